@@ -1,0 +1,16 @@
+"""The component library.  Every block type registers itself by class name,
+which is the ``type`` a diagram file names."""
+from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, State, register, sigmoid
+from ._initialisers import Initialiser, parse_initialiser
+from . import neural, signals, sources  # noqa: F401  (registers the blocks)
+from .neural import CTRNN, MLP
+from .signals import Demux, Gain, Mux, Saturation, Selector, Sum
+from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTask, Sine, Step
+
+__all__ = [
+    "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "State", "register", "sigmoid",
+    "Initialiser", "parse_initialiser",
+    "CTRNN", "MLP",
+    "Demux", "Gain", "Mux", "Saturation", "Selector", "Sum",
+    "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "Sine", "Step",
+]

@@ -1,0 +1,136 @@
+"""Signal blocks: gain, sum, mux, demux, selector, saturation."""
+from __future__ import annotations
+
+import casadi as ca
+
+from motorblocks.errors import BlockError
+
+from ._core import Block, Option, register
+
+
+@register
+class Gain(Block):
+    """y = k * u (k a number, or one number per element)."""
+
+    summary = "y = k u, elementwise"
+    options = {
+        "size": Option("int", 1, "size of u and y", minimum=1),
+        "k": Option("floats", [1.0], "gain: one number, or one per element"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        n, k = self.config["size"], self.config["k"]
+        if len(k) not in (1, n):
+            raise BlockError("k", f"expected 1 or size = {n} gains, found {len(k)}")
+        self.declare_input("u", n)
+        self.declare_output("y", n)
+
+    def output(self, t, x, u, p):
+        return {"y": ca.DM(self.config["k"]) * u["u"] if len(self.config["k"]) > 1 else self.config["k"][0] * u["u"]}
+
+
+@register
+class Sum(Block):
+    """y = sum_i signs[i] * u<i+1>, inputs u1, u2, ... of equal size."""
+
+    summary = "signed sum of inputs u1, u2, ..."
+    options = {
+        "size": Option("int", 1, "size of every input and of y", minimum=1),
+        "signs": Option("floats", [1.0, 1.0], "one sign (or weight) per input; their count sets the inputs"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        for i in range(len(self.config["signs"])):
+            self.declare_input(f"u{i + 1}", self.config["size"])
+        self.declare_output("y", self.config["size"])
+
+    def output(self, t, x, u, p):
+        y = 0
+        for i, s in enumerate(self.config["signs"]):
+            y = y + s * u[f"u{i + 1}"]
+        return {"y": y}
+
+
+@register
+class Mux(Block):
+    """y = [u1; u2; ...] with the given input sizes."""
+
+    summary = "stack inputs u1, u2, ... into y"
+    options = {"sizes": Option("ints", required=True, doc="sizes of u1, u2, ...")}
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        for i, n in enumerate(self.config["sizes"]):
+            self.declare_input(f"u{i + 1}", n)
+        self.declare_output("y", sum(self.config["sizes"]))
+
+    def output(self, t, x, u, p):
+        return {"y": ca.vertcat(*[u[f"u{i + 1}"] for i in range(len(self.config["sizes"]))])}
+
+
+@register
+class Demux(Block):
+    """[y1; y2; ...] = u with the given output sizes."""
+
+    summary = "split u into y1, y2, ..."
+    options = {"sizes": Option("ints", required=True, doc="sizes of y1, y2, ...")}
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        self.declare_input("u", sum(self.config["sizes"]))
+        for i, n in enumerate(self.config["sizes"]):
+            self.declare_output(f"y{i + 1}", n)
+
+    def output(self, t, x, u, p):
+        out, k = {}, 0
+        for i, n in enumerate(self.config["sizes"]):
+            out[f"y{i + 1}"] = u["u"][k : k + n]
+            k += n
+        return out
+
+
+@register
+class Selector(Block):
+    """y = u[indices] (0-based)."""
+
+    summary = "pick elements of u by index"
+    options = {
+        "size": Option("int", required=True, minimum=1, doc="size of u"),
+        "indices": Option("ints", required=True, doc="0-based indices into u"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        n = self.config["size"]
+        bad = [i for i in self.config["indices"] if i >= n]
+        if bad:
+            raise BlockError("indices", f"expected indices in 0..{n - 1} (size = {n}), found {bad}")
+        self.declare_input("u", n)
+        self.declare_output("y", len(self.config["indices"]))
+
+    def output(self, t, x, u, p):
+        return {"y": ca.vertcat(*[u["u"][i] for i in self.config["indices"]])}
+
+
+@register
+class Saturation(Block):
+    """y = min(max(u, lower), upper)."""
+
+    summary = "clip u to [lower, upper]"
+    options = {
+        "size": Option("int", 1, "size of u and y", minimum=1),
+        "lower": Option("float", 0.0, "lower limit"),
+        "upper": Option("float", 1.0, "upper limit"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        if self.config["upper"] < self.config["lower"]:
+            raise BlockError("upper", f"limits must be consistent, but upper (={self.config['upper']:g}) < lower (={self.config['lower']:g})")
+        self.declare_input("u", self.config["size"])
+        self.declare_output("y", self.config["size"])
+
+    def output(self, t, x, u, p):
+        return {"y": ca.fmin(ca.fmax(u["u"], self.config["lower"]), self.config["upper"])}
