@@ -1,0 +1,586 @@
+"""Load, validate and resolve a diagram file into a System plus settings.
+
+Every problem in a file (and in the files it includes) is collected and
+raised at once as one DiagramError; each names the file, the line where it
+can be known, the key, what was expected and found, and what would be valid.
+Nothing in a file is run as code.
+"""
+from __future__ import annotations
+
+import tomllib
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from motorblocks.blocks import REGISTRY, parse_initialiser
+from motorblocks.blocks._core import BlockErrors
+from motorblocks.errors import BlockError, DiagramError, Problem, valid_hint
+
+from ._source import Source, read_source
+from .compose import Connection, DiagramBlock, Instance, ParamSetting, compose
+from .refs import RefError, parse_connection, parse_ref, parse_target
+from .settings import GRADIENTS, METHODS, OPTIMIZERS, Experiment, Optimizer, Target, Training
+from .system import System
+
+LIBRARY = Path(__file__).parent / "library"
+TOP_KEYS = ("diagram", "blocks", "experiment", "training")
+DIAGRAM_KEYS = ("name", "doc", "inputs", "outputs", "connect")
+RESERVED = ("type", "diagram", "init", "values", "freeze", "load", "doc")
+EXPERIMENT_KEYS = ("method", "dt", "steps", "rtol", "atol")
+TRAINING_KEYS = ("targets", "optimizer", "epochs", "seed", "times", "hold", "gradient", "smoothing",
+                 "threshold", "eval_inputs", "diverge_above", "loss")
+
+
+@dataclass(frozen=True)
+class Diagram:
+    """A validated diagram: its System and, for a top-level file, its settings."""
+
+    path: Path
+    system: System
+    experiment: Experiment
+    training: Training | None
+    files: tuple[Path, ...]
+    data: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.system.name
+
+
+def library_names() -> list[str]:
+    """Names of the shipped diagrams ('ch4/vf_cpg' and so on)."""
+    return sorted(str(p.relative_to(LIBRARY).with_suffix("")) for p in LIBRARY.rglob("*.toml"))
+
+
+def find_diagram(name: str | Path) -> Path:
+    """A diagram file by path, or a shipped diagram by name ('vf_cpg' or 'ch4/vf_cpg')."""
+    p = Path(name)
+    if p.exists():
+        return p
+    names = library_names()
+    stems = {}
+    for n in names:
+        stems.setdefault(Path(n).name, []).append(n)
+    key = str(name).removesuffix(".toml")
+    if key in names:
+        return LIBRARY / f"{key}.toml"
+    if key in stems and len(stems[key]) == 1:
+        return LIBRARY / f"{stems[key][0]}.toml"
+    if key in stems:
+        raise DiagramError([Problem(str(name), None, "diagram", f"ambiguous name; say one of {stems[key]}")])
+    hint = valid_hint(Path(key).name, list(stems))
+    raise DiagramError([Problem(str(name), None, "file", f"no such file, and no shipped diagram of that name; {hint} "
+                                                          f"(see 'motorblocks check --list')")])
+
+
+def apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
+    """Apply ``key.path=value`` settings (value in TOML syntax, else a string); return errors."""
+    errors = []
+    for item in overrides:
+        if "=" not in item:
+            errors.append(f"--set {item!r}: expected KEY=VALUE, e.g. training.epochs=200")
+            continue
+        key, raw = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        parts = key.strip().split(".")
+        node = data
+        for part in parts[:-1]:
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                errors.append(f"--set {item!r}: {part} is not a table")
+                break
+            node = nxt
+        else:
+            node[parts[-1]] = value
+    return errors
+
+
+def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
+    """'run:NAME' (latest run of diagram NAME), 'run:NAME/ID', or a path relative to ``base``."""
+    if spec.startswith("run:"):
+        ref = spec[4:].strip("/")
+        name, _, rid = ref.partition("/")
+        root = runs_dir / name
+        if rid:
+            return root / rid / "params.npz"
+        runs = sorted(d for d in root.glob("*") if (d / "params.npz").exists()) if root.is_dir() else []
+        if not runs:
+            raise FileNotFoundError(f"no run of {name!r} under {runs_dir}/ (train it first: motorblocks train {name}; "
+                                    f"or point load at a params.npz file)")
+        return runs[-1] / "params.npz"
+    p = Path(spec)
+    return p if p.is_absolute() else base / p
+
+
+def read_params(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k], dtype=float) for k in z.files}
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no such params file {path}") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise ValueError(f"cannot read params file {path}: not a valid .npz of parameter arrays ({type(e).__name__}: {e})") from None
+
+
+class _Loader:
+    def __init__(self, runs_dir: Path):
+        self.runs_dir = runs_dir
+        self.problems: list[Problem] = []
+        self.files: list[Path] = []
+
+    def add(self, src: Source, keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
+        self.problems.append(src.problem(keys, msg, line))
+
+    # -- one file ----------------------------------------------------------------
+    def system(self, path: Path, stack: tuple[Path, ...], overrides: Sequence[str] = ()) -> tuple[System | None, Source | None]:
+        src, prob = read_source(path)
+        if prob:
+            self.problems.append(prob)
+            return None, None
+        self.files.append(path)
+        for e in apply_overrides(src.data, overrides):
+            self.problems.append(Problem(src.name, None, "--set", e))
+        data = src.data
+        for key in data:
+            if key not in TOP_KEYS:
+                hint = "connections go in [diagram] as connect = [...]" if key == "connect" else valid_hint(key, TOP_KEYS)
+                self.add(src, (key,), f"unknown section; {hint}")
+        dia = data.get("diagram", {})
+        if not isinstance(dia, dict):
+            self.add(src, ("diagram",), "expected a table [diagram]")
+            dia = {}
+        for key in dia:
+            if key not in DIAGRAM_KEYS:
+                self.add(src, ("diagram", key), f"unknown key; {valid_hint(key, DIAGRAM_KEYS)}")
+        name = dia.get("name", path.stem)
+        if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
+            self.add(src, ("diagram", "name"), f"expected a name of letters, digits, '_' and '-', found {name!r}")
+            name = path.stem
+        doc = dia.get("doc", "")
+        if not isinstance(doc, str):
+            self.add(src, ("diagram", "doc"), f"expected a string, found {doc!r}")
+            doc = ""
+
+        inputs: dict[str, int] = {}
+        raw_in = dia.get("inputs", {})
+        if not isinstance(raw_in, dict):
+            self.add(src, ("diagram", "inputs"), "expected a table of input name = size, e.g. { I = 1 }")
+            raw_in = {}
+        for k, v in raw_in.items():
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                self.add(src, ("diagram", "inputs", k), f"expected a positive integer size, found {v!r}")
+            elif not k.isidentifier():
+                self.add(src, ("diagram", "inputs", k), "expected a name of letters, digits and '_'")
+            else:
+                inputs[k] = v
+
+        blocks = data.get("blocks", {})
+        if not isinstance(blocks, dict):
+            self.add(src, ("blocks",), "expected tables [blocks.NAME]")
+            blocks = {}
+        instances, broken = [], set()
+        for bname, bdata in blocks.items():
+            inst = self.instance(src, bname, bdata, stack + (path.resolve(),))
+            if inst is None:
+                broken.add(bname)
+            else:
+                if bname in inputs:
+                    self.add(src, ("blocks", bname), f"name {bname!r} is also a diagram input; rename one")
+                instances.append(inst)
+
+        connections = []
+        raw_conn = dia.get("connect", [])
+        if not isinstance(raw_conn, list):
+            self.add(src, ("diagram", "connect"), "expected a list of strings 'source.port -> block.port'")
+            raw_conn = []
+        base_line = src.line("diagram", "connect")
+        for text in raw_conn:
+            line = src.line_of_text(text, base_line) if isinstance(text, str) else base_line
+            try:
+                a, b = parse_connection(text)
+            except RefError as e:
+                self.add(src, ("diagram", "connect"), str(e), line)
+                continue
+            if a.path[0] in broken or b.path[0] in broken:
+                continue  # its block is already reported
+            connections.append(Connection(a, b, text, line))
+
+        outputs = {}
+        raw_out = dia.get("outputs", {})
+        if not isinstance(raw_out, dict):
+            self.add(src, ("diagram", "outputs"), "expected a table of output name = 'block.port[slice]'")
+            raw_out = {}
+        for k, v in raw_out.items():
+            line = src.line("diagram", "outputs", k)
+            try:
+                ref = parse_ref(v)
+            except RefError as e:
+                self.add(src, ("diagram", "outputs", k), str(e), line)
+                continue
+            if ref.path[0] not in broken:
+                outputs[k] = (ref, line)
+
+        def report(keys, msg, line):
+            self.add(src, keys, msg, line)
+
+        system = compose(name, doc, instances, connections, inputs, outputs, report, source=data)
+        return system, src
+
+    # -- one block instance ----------------------------------------------------------
+    def instance(self, src: Source, bname: str, bdata: Any, stack: tuple[Path, ...]) -> Instance | None:
+        keys = ("blocks", bname)
+        line = src.line(*keys)
+        if not bname.isidentifier():
+            self.add(src, keys, "block names are letters, digits and '_' (no dots), starting with a letter")
+            return None
+        if not isinstance(bdata, dict):
+            self.add(src, keys, f"expected a table [blocks.{bname}], found {type(bdata).__name__}")
+            return None
+        if "connect" in bdata:
+            self.add(src, keys + ("connect",), "connections go in [diagram] as connect = [...], not inside a block")
+        options = {k: v for k, v in bdata.items() if k not in RESERVED and k != "connect"}
+        if "type" in bdata and "diagram" in bdata:
+            self.add(src, keys, "give either type = (a block type) or diagram = (a diagram file), not both")
+            return None
+        if "diagram" in bdata:
+            block = self.include(src, bname, bdata["diagram"], options, stack)
+            if block is None:
+                return None
+        elif "type" in bdata:
+            tname = bdata["type"]
+            if tname not in REGISTRY:
+                self.add(src, keys + ("type",), f"unknown block type {tname!r}; {valid_hint(str(tname), list(REGISTRY))}")
+                return None
+            try:
+                block = REGISTRY[tname](**options)
+            except BlockErrors as es:
+                for e in es.errors:
+                    self.add(src, keys + (e.key,), e.message)
+                return None
+            except BlockError as e:
+                self.add(src, keys + (e.key.split(".")[0],), f"{e.key}: {e.message}" if "." in e.key else e.message)
+                return None
+        else:
+            self.add(src, keys, f"expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
+            return None
+        settings = self.settings(src, bname, bdata, block)
+        return Instance(bname, block, settings, line)
+
+    def include(self, src, bname, file, options, stack) -> DiagramBlock | None:
+        keys = ("blocks", bname, "diagram")
+        if options:
+            for k in options:
+                self.add(src, ("blocks", bname, k), "a sub-diagram takes no options; change its own file, or use init/values/freeze/load")
+            return None
+        if not isinstance(file, str):
+            self.add(src, keys, f"expected a file name string, found {file!r}")
+            return None
+        path = (src.path.parent / file)
+        if not path.exists():
+            try:
+                path = find_diagram(file) if not Path(file).suffix else path
+            except DiagramError:
+                pass
+        if not path.exists():
+            self.add(src, keys, f"included diagram {file!r} not found (looked for {path}); paths are relative to this file")
+            return None
+        if path.resolve() in stack:
+            chain = " -> ".join(p.name for p in stack + (path.resolve(),))
+            self.add(src, keys, f"cyclic include: {chain}")
+            return None
+        inner, _ = self.system(path, stack)
+        if inner is None:
+            self.add(src, keys, f"included diagram {file!r} has problems (listed above)")
+            return None
+        return DiagramBlock(inner)
+
+    def settings(self, src: Source, bname: str, bdata: dict, block) -> dict[str, ParamSetting]:
+        keys = ("blocks", bname)
+        names = list(block.params)
+        out: dict[str, ParamSetting] = {}
+        if isinstance(block, DiagramBlock):
+            for v in block.system.params:
+                value = None if v.value is None else np.asarray(v.value).reshape(v.shape, order="F")
+                out[v.name] = ParamSetting(v.init, value, v.frozen, v.origin)
+
+        def get(pname):
+            return out.setdefault(pname, ParamSetting())
+
+        def select(pattern: str, key: str) -> list[str]:
+            if pattern in block.params:
+                return [pattern]
+            hits = [n for n in names if n.startswith(pattern + ".")]
+            if hits:
+                return hits
+            self.add(src, keys + (key,), f"{bname} has no parameter {pattern!r}; {valid_hint(pattern, names)}")
+            return []
+
+        init = bdata.get("init", {})
+        if not isinstance(init, dict):
+            self.add(src, keys + ("init",), "expected a table of parameter = initialiser, e.g. { W = \"normal(0, 1)\" }")
+            init = {}
+        for pat, text in init.items():
+            for pname in select(pat, "init"):
+                try:
+                    get(pname).init = parse_initialiser(text, f"init.{pat}")
+                    get(pname).value, get(pname).origin = None, "init"
+                except BlockError as e:
+                    self.add(src, keys + ("init", pat), e.message)
+
+        load = bdata.get("load")
+        if load is not None:
+            self.load(src, bname, load, block, get)
+
+        values = bdata.get("values", {})
+        if not isinstance(values, dict):
+            self.add(src, keys + ("values",), "expected a table of parameter = number or array")
+            values = {}
+        for pname, val in values.items():
+            if pname not in block.params:
+                self.add(src, keys + ("values",), f"{bname} has no parameter {pname!r}; {valid_hint(pname, names)}")
+                continue
+            shape = block.params[pname].shape
+            try:
+                arr = np.asarray(val, dtype=float)
+            except (TypeError, ValueError):
+                self.add(src, keys + ("values", pname), f"expected numbers (a number, a list, or a list of lists), found {val!r}")
+                continue
+            if arr.size == 1 and arr.ndim == 0:
+                arr = np.full(shape, float(arr))
+            if arr.size != shape[0] * shape[1]:
+                self.add(src, keys + ("values", pname), f"expected shape {shape[0]}x{shape[1]} ({shape[0] * shape[1]} values), found {arr.size} values")
+                continue
+            if not np.all(np.isfinite(arr)):
+                self.add(src, keys + ("values", pname), "expected finite numbers, found inf or nan")
+                continue
+            get(pname).value = arr.reshape(shape) if arr.ndim == 2 else arr.reshape(shape, order="C")
+            get(pname).origin = "diagram"
+
+        freeze = bdata.get("freeze", [])
+        if freeze is True:
+            freeze = names
+        if freeze is False:
+            freeze = []
+        if not isinstance(freeze, list) or not all(isinstance(f, str) for f in freeze):
+            self.add(src, keys + ("freeze",), f"expected true, or a list of parameter names like [\"W\", \"T\"], found {freeze!r}")
+            freeze = []
+        for pat in freeze:
+            for pname in select(pat, "freeze"):
+                get(pname).frozen = True
+                if block.params[pname].sample is not None:
+                    pass  # sampled inputs are never trained anyway
+        return out
+
+    def load(self, src, bname, load, block, get) -> None:
+        keys = ("blocks", bname, "load")
+        if isinstance(load, str):
+            spec, prefix, only = load, bname, None
+        elif isinstance(load, dict):
+            bad = [k for k in load if k not in ("from", "prefix", "only")]
+            for k in bad:
+                self.add(src, keys + (k,), f"unknown key; {valid_hint(k, ['from', 'prefix', 'only'])}")
+            spec, prefix, only = load.get("from"), load.get("prefix", bname), load.get("only")
+            if not isinstance(spec, str):
+                self.add(src, keys + ("from",), "expected the params file: 'run:NAME' or a path to params.npz")
+                return
+        else:
+            self.add(src, keys, f"expected 'run:NAME', a path to params.npz, or {{ from = ..., prefix = ... }}, found {load!r}")
+            return
+        try:
+            path = resolve_params_file(spec, src.path.parent, self.runs_dir)
+            values = read_params(path)
+        except (FileNotFoundError, ValueError) as e:
+            self.add(src, keys, str(e))
+            return
+        hits = 0
+        for pname, par in block.params.items():
+            if only is not None and pname not in only:
+                continue
+            key = f"{prefix}.{pname}" if prefix else pname
+            if key not in values:
+                continue
+            arr = values[key]
+            if arr.size != par.size:
+                self.add(src, keys, f"{key} in {path} has shape {arr.shape}, but {bname}.{pname} needs {par.shape}")
+                continue
+            st = get(pname)
+            st.value, st.origin = arr.reshape(par.shape), f"loaded from {path}"
+            hits += 1
+        if hits == 0:
+            prefixes = sorted({k.rsplit(".", 1)[0] for k in values if "." in k})
+            self.add(src, keys, f"no parameter of {bname} found in {path} under prefix {prefix!r}; "
+                                f"the file holds prefixes {prefixes}: set load = {{ from = ..., prefix = ... }}")
+
+    # -- settings sections ---------------------------------------------------------------
+    def experiment(self, src: Source) -> Experiment:
+        data = src.data.get("experiment", {})
+        if not isinstance(data, dict):
+            self.add(src, ("experiment",), "expected a table [experiment]")
+            return Experiment()
+        for k in data:
+            if k not in EXPERIMENT_KEYS:
+                self.add(src, ("experiment", k), f"unknown key; {valid_hint(k, EXPERIMENT_KEYS)}")
+        kw = {}
+        m = data.get("method", "euler")
+        if m not in METHODS:
+            self.add(src, ("experiment", "method"), f"unknown method {m!r}; {valid_hint(str(m), METHODS)}")
+        else:
+            kw["method"] = m
+        for k in ("dt", "rtol", "atol"):
+            if k in data:
+                v = data[k]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                    self.add(src, ("experiment", k), f"expected a positive number, found {v!r}")
+                else:
+                    kw[k] = float(v)
+        if "steps" in data:
+            v = data["steps"]
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                self.add(src, ("experiment", "steps"), f"expected a positive integer, found {v!r}")
+            else:
+                kw["steps"] = v
+        return Experiment(**kw)
+
+    def training(self, src: Source, system: System, exp: Experiment) -> Training | None:
+        if "training" not in src.data:
+            return None
+        data = src.data["training"]
+        sec = ("training",)
+        if not isinstance(data, dict):
+            self.add(src, sec, "expected a table [training]")
+            return None
+        for k in data:
+            if k not in TRAINING_KEYS:
+                self.add(src, sec + (k,), f"unknown key; {valid_hint(k, TRAINING_KEYS)}")
+        if data.get("loss", "squared_error") != "squared_error":
+            self.add(src, sec + ("loss",), f"unknown loss {data['loss']!r}; valid: 'squared_error'")
+        targets = []
+        raw = data.get("targets")
+        if not isinstance(raw, list) or not raw:
+            self.add(src, sec + ("targets",), "expected a non-empty list of 'signal ~ target', e.g. [\"cpg.x[4] ~ task.y1\"]")
+            raw = []
+        sig_names = [v.name for v in system.signals]
+        base = src.line("training", "targets")
+        for text in raw:
+            line = src.line_of_text(text, base) if isinstance(text, str) else base
+            try:
+                a, b = parse_target(text)
+            except RefError as e:
+                self.add(src, sec + ("targets",), str(e), line)
+                continue
+            idx = []
+            for ref in (a, b):
+                if ref.name not in sig_names:
+                    self.add(src, sec + ("targets",), f"unknown signal {ref.name!r} in {text!r}; {valid_hint(ref.name, sig_names)}", line)
+                    break
+                try:
+                    idx.append(tuple(ref.indices(system.signal(ref.name).size)))
+                except RefError as e:
+                    self.add(src, sec + ("targets",), str(e), line)
+                    break
+            else:
+                if len(idx[0]) != len(idx[1]):
+                    self.add(src, sec + ("targets",), f"sizes differ in {text!r}: {len(idx[0])} against {len(idx[1])}", line)
+                    continue
+                targets.append(Target(a.name, idx[0], b.name, idx[1], text))
+        kw: dict[str, Any] = {}
+        for k, lo in (("epochs", 1), ("seed", 0), ("smoothing", 1)):
+            if k in data:
+                v = data[k]
+                if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                    self.add(src, sec + (k,), f"expected an integer >= {lo}, found {v!r}")
+                else:
+                    kw[k] = v
+        for k in ("threshold", "diverge_above", "hold"):
+            if k in data:
+                v = data[k]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
+                    self.add(src, sec + (k,), f"expected a non-negative number, found {v!r}")
+                else:
+                    kw[k] = float(v)
+        for k in ("times", "eval_inputs"):
+            if k in data:
+                v = data[k]
+                if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+                    self.add(src, sec + (k,), f"expected a non-empty list of numbers, found {v!r}")
+                else:
+                    kw[k] = tuple(float(x) for x in v)
+        if "times" in kw:
+            out = [x for x in kw["times"] if not 0 < x <= exp.stop_time]
+            if out:
+                self.add(src, sec + ("times",), f"times {out} lie outside the window (0, {exp.stop_time:g}] of the experiment")
+        g = data.get("gradient", "discrete")
+        if g not in GRADIENTS:
+            self.add(src, sec + ("gradient",), f"unknown gradient {g!r}; {valid_hint(str(g), GRADIENTS)}")
+        else:
+            kw["gradient"] = g
+        kw["optimizer"] = self.optimizer(src, data.get("optimizer", {"type": "sgd"}), system)
+        return Training(targets=tuple(targets), **kw)
+
+    def optimizer(self, src: Source, data: Any, system: System) -> Optimizer:
+        keys = ("training", "optimizer")
+        if isinstance(data, str):
+            data = {"type": data}
+        if not isinstance(data, dict):
+            self.add(src, keys, f"expected a table like {{ type = \"sgd\", lr = 0.2 }}, found {data!r}")
+            return Optimizer()
+        otype = data.get("type", "sgd")
+        if otype not in OPTIMIZERS:
+            self.add(src, keys + ("type",), f"unknown optimizer {otype!r}; {valid_hint(str(otype), list(OPTIMIZERS))}")
+            return Optimizer()
+        schema = OPTIMIZERS[otype]
+        opts: dict[str, float] = {}
+        lr: Any = schema["lr"][1]
+        groups = sorted({v.group for v in system.params if v.trainable})
+        for k, v in data.items():
+            if k == "type":
+                continue
+            if k not in schema:
+                self.add(src, keys + (k,), f"{otype} has no option {k!r}; {valid_hint(k, list(schema))}")
+                continue
+            if k == "lr":
+                if isinstance(v, dict):
+                    for g, r in v.items():
+                        if g not in groups:
+                            self.add(src, keys + ("lr", g), f"no trainable parameter is in group {g!r}; {valid_hint(g, groups)}")
+                        elif isinstance(r, bool) or not isinstance(r, (int, float)) or r < 0:
+                            self.add(src, keys + ("lr", g), f"expected a non-negative number, found {r!r}")
+                    lr = {g: float(r) for g, r in v.items() if isinstance(r, (int, float))}
+                elif isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0:
+                    lr = float(v)
+                else:
+                    self.add(src, keys + ("lr",), f"expected a number or a table of group = rate, found {v!r}")
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                self.add(src, keys + (k,), f"expected a number, found {v!r}")
+            else:
+                opts[k] = float(v)
+        if isinstance(lr, dict):
+            missing = [g for g in groups if g not in lr]
+            if missing:
+                self.add(src, keys + ("lr",), f"no learning rate for trainable group(s) {missing}; give one for each of {groups}")
+        for k, (_, default, _) in schema.items():
+            if k != "lr":
+                opts.setdefault(k, default)
+        return Optimizer(otype, lr, opts)
+
+
+def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str | Path = "runs") -> Diagram:
+    """Load, validate and compose a diagram file (or a shipped diagram by name)."""
+    path = find_diagram(name)
+    loader = _Loader(Path(runs_dir))
+    system, src = loader.system(path, (), overrides)
+    exp = training = None
+    if src is not None:
+        exp = loader.experiment(src)
+        if system is not None:
+            training = loader.training(src, system, exp)
+    if loader.problems or system is None:
+        raise DiagramError(loader.problems or [Problem(str(path), None, "diagram", "could not be composed")])
+    return Diagram(path, system, exp, training, tuple(loader.files), src.data)

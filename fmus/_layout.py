@@ -1,0 +1,160 @@
+"""Which FMU variables a System becomes, their value references and dependencies.
+
+The value references follow the layout the C wrapper (``c/fmi3_model.c``)
+indexes directly: 0 is time, then states, their derivatives, inputs,
+outputs and parameters, one scalar each, in the System's flat order.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from motorblocks.diagrams.system import System, Var
+from motorblocks.errors import ExportError
+
+#: one name of the structured naming convention (FMI 3.0 section 2.4.7.5.1), without der()
+_STRUCTURED = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])?)*")
+
+
+@dataclass(frozen=True)
+class FmuVariable:
+    """One scalar FMU variable (all are Float64)."""
+
+    name: str
+    vr: int
+    causality: str  # independent | local | input | output | parameter
+    variability: str  # continuous | tunable
+    initial: str | None = None  # exact | calculated | None (attribute left out)
+    start: float | None = None
+    derivative: int | None = None  # for der(x): the value reference of x
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Unknown:
+    """One entry of the ModelStructure: a value reference and what it depends on."""
+
+    vr: int
+    dependencies: tuple[int, ...]
+    kinds: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Layout:
+    variables: tuple[FmuVariable, ...]
+    outputs: tuple[Unknown, ...]
+    derivatives: tuple[Unknown, ...]
+    initial_unknowns: tuple[Unknown, ...]
+    vr_x: int
+    vr_dx: int
+    vr_u: int
+    vr_y: int
+    vr_p: int
+
+    def by_name(self) -> dict[str, FmuVariable]:
+        return {v.name: v for v in self.variables}
+
+
+def scalar_names(var: Var) -> list[str]:
+    """FMU names of a declaration's scalars: ``name`` when it has one element,
+    else ``name[i]`` / ``name[i,j]`` (0-based, column-major, as ``Var.scalar_names``)."""
+    return [var.name] if var.size == 1 else var.scalar_names()
+
+
+def _names(vars_: tuple[Var, ...]) -> list[str]:
+    return [n for v in vars_ for n in scalar_names(v)]
+
+
+def _check_names(system: System) -> None:
+    bad = []
+    for title, vars_ in (("state", system.states), ("input", system.inputs), ("output", system.outputs),
+                         ("parameter", system.params)):
+        bad += [f"{title} {v.name!r}" for v in vars_ if not _STRUCTURED.fullmatch(v.name)]
+    if bad:
+        raise ExportError(
+            f"system {system.name}: cannot export {', '.join(bad)}: FMU variable names must follow the "
+            "structured naming convention (identifiers joined by '.', e.g. 'cpg.x')")
+
+
+def _finite(system: System, what: str, names: list[str], values: np.ndarray) -> None:
+    bad = [n for n, v in zip(names, values) if not np.isfinite(v)]
+    if bad:
+        raise ExportError(f"system {system.name}: {what} {', '.join(bad[:5])} not finite "
+                          f"(found {values[~np.isfinite(values)][:5].tolist()}); an FMU start value must be a number")
+
+
+def _depends(expr: ca.SX, knowns: list[tuple[int, ca.SX]], params: ca.SX) -> list[Unknown]:
+    """For each element of ``expr``: the knowns it depends on (structurally), and how.
+
+    A dependency is ``constant`` when the element is linear in that known
+    with a constant coefficient, ``tunable`` when the coefficient involves
+    only parameters, else ``dependent``."""
+    if not knowns or expr.numel() == 0:
+        return [Unknown(0, ()) for _ in range(expr.numel())]
+    vrs = [vr for vr, _ in knowns]
+    sym = ca.vertcat(*[s for _, s in knowns])
+    jac = ca.jacobian(expr, sym)
+    sp = jac.sparsity()
+    out = []
+    for i in range(expr.numel()):
+        deps, kinds = [], []
+        for j in range(sym.numel()):
+            if not sp.has_nz(i, j):
+                continue
+            d = jac[i, j]
+            deps.append(vrs[j])
+            if ca.depends_on(d, sym):
+                kinds.append("dependent")
+            elif params.numel() and ca.depends_on(d, params):
+                kinds.append("tunable")
+            else:
+                kinds.append("constant")
+        out.append(Unknown(0, tuple(deps), tuple(kinds)))
+    return out
+
+
+def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
+    """The FMU variables of ``system`` with parameter values ``pvec`` and
+    initial states ``x0`` as start values."""
+    _check_names(system)
+    nx, nu, ny, np_ = system.nx, system.nu, system.ny, system.np
+    vr_x, vr_dx = 1, 1 + nx
+    vr_u = vr_dx + nx
+    vr_y = vr_u + nu
+    vr_p = vr_y + ny
+    xn, un, yn, pn = _names(system.states), _names(system.inputs), _names(system.outputs), _names(system.params)
+    _finite(system, "parameters", pn, pvec)
+    _finite(system, "initial states", xn, x0)
+
+    def docs(vars_):
+        return [v.doc for v in vars_ for _ in range(v.size)]
+
+    variables = [FmuVariable("time", 0, "independent", "continuous", description="simulation time")]
+    variables += [FmuVariable(n, vr_x + i, "local", "continuous", "exact", float(x0[i]), description=d)
+                  for i, (n, d) in enumerate(zip(xn, docs(system.states)))]
+    variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i)
+                  for i, n in enumerate(xn)]
+    variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, 0.0, description=d)
+                  for i, (n, d) in enumerate(zip(un, docs(system.inputs)))]
+    variables += [FmuVariable(n, vr_y + i, "output", "continuous", "calculated", description=d)
+                  for i, (n, d) in enumerate(zip(yn, docs(system.outputs)))]
+    variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d)
+                  for i, (n, d) in enumerate(zip(pn, docs(system.params)))]
+
+    # knowns in Continuous-Time Mode: time, states, inputs; at initialization also the parameters
+    t_known = [(0, system.t)] if ca.depends_on(ca.vertcat(system.xdot, system.y), system.t) else []
+    run_knowns = t_known + [(vr_x + i, system.x[i]) for i in range(nx)] + [(vr_u + i, system.u[i]) for i in range(nu)]
+    init_knowns = run_knowns + [(vr_p + i, system.p[i]) for i in range(np_)]
+
+    def unknowns(expr, vr0, knowns, with_kinds=True):
+        deps = _depends(expr, knowns, system.p)
+        return tuple(Unknown(vr0 + i, d.dependencies, d.kinds if with_kinds else None) for i, d in enumerate(deps))
+
+    outputs = unknowns(system.y, vr_y, run_knowns)
+    derivatives = unknowns(system.xdot, vr_dx, run_knowns)
+    # ordered by value reference: derivatives come before outputs
+    initial = unknowns(system.xdot, vr_dx, init_knowns, False) + unknowns(system.y, vr_y, init_knowns, False)
+    return Layout(tuple(variables), outputs, derivatives, initial, vr_x, vr_dx, vr_u, vr_y, vr_p)

@@ -1,0 +1,48 @@
+"""Compile CasADi Functions to C once per machine and reuse them.
+
+The generated C of a Function is hashed; the shared library lives in the
+cache directory (``$MOTORBLOCKS_CACHE``, else ``~/.cache/motorblocks``) under
+that hash, so every later epoch, run and process loads it at once.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from motorblocks.errors import SolverError
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("MOTORBLOCKS_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "motorblocks"
+
+
+def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
+    """``fn`` as compiled C (cached by the hash of its code); ``fn`` itself when no C compiler works."""
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if cc is None:
+        return fn
+    with tempfile.TemporaryDirectory() as tmp:
+        cname = f"{fn.name()}.c"
+        gen = ca.CodeGenerator(cname, {"with_header": False})
+        gen.add(fn)
+        gen.generate(tmp + os.sep)
+        code = (Path(tmp) / cname).read_bytes()
+        key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:20]
+        lib = cache_dir() / f"{fn.name()}-{key}.so"
+        if not lib.exists():
+            lib.parent.mkdir(parents=True, exist_ok=True)
+            part = lib.with_suffix(f".{os.getpid()}.part")
+            cmd = [cc, "-shared", "-fPIC", *flags, "-o", str(part), str(Path(tmp) / cname), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                part.unlink(missing_ok=True)
+                raise SolverError(f"compiling {fn.name()} with {cc} failed: {res.stderr.strip()[:500]}")
+            os.replace(part, lib)  # atomic: concurrent processes never see half a library
+    return ca.external(fn.name(), str(lib))

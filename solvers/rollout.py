@@ -1,0 +1,125 @@
+"""Loss and gradient of a fixed-grid rollout, built once and reused every epoch.
+
+E = dt * sum_k w_k sum_targets (s_a(t_k) - s_b(t_k))^2 over the samples
+t_k = k dt, k = 1..steps (the thesis's cost functional as a Riemann sum;
+w_k = 1 everywhere, or only at chosen times).  The gradient is CasADi's
+reverse-mode AD of the whole rollout (the discrete form of recurrent
+backpropagation), or CVODES adjoint sensitivities of the continuous
+integral (``gradient = "adjoint"``).
+"""
+from __future__ import annotations
+
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from motorblocks.diagrams.settings import Experiment, Target
+from motorblocks.diagrams.system import System
+from motorblocks.errors import SolverError
+
+from .compile import compiled
+from .integrate import FIXED_STEP, step_function
+
+
+def target_error(system: System, targets: tuple[Target, ...]) -> ca.SX:
+    """Stacked differences s_a - s_b of every target element, as an SX of (t, x, u, p)."""
+    rows = []
+    for tg in targets:
+        a, b = system.signal(tg.signal), system.signal(tg.target)
+        for i, j in zip(tg.signal_index, tg.target_index):
+            rows.append(system.s[a.offset + i] - system.s[b.offset + j])
+    return ca.vertcat(*rows)
+
+
+def sample_weights(exp: Experiment, times: tuple[float, ...] | None, hold: float) -> np.ndarray:
+    """w_k for the samples t_k = k dt, k = 1..steps."""
+    if times is None:
+        return np.ones(exp.steps)
+    tk = exp.dt * np.arange(1, exp.steps + 1)
+    w = np.zeros(exp.steps)
+    for t in times:
+        if hold > 0:
+            w[(tk >= t - 1e-9) & (tk <= t + hold + 1e-9)] = 1.0
+        else:
+            w[int(np.argmin(np.abs(tk - t)))] = 1.0
+    return w
+
+
+class Rollout:
+    """Everything a trainer evaluates per epoch, for one (System, grid, method, targets)."""
+
+    def __init__(self, system: System, exp: Experiment, targets: tuple[Target, ...], *,
+                 times=None, hold: float = 0.0, gradient: str = "discrete", compile: bool = True):
+        if system.nu:
+            raise SolverError(f"{system.name} has free inputs {[v.name for v in system.inputs]}; "
+                              "a diagram that trains must drive every input from a block (e.g. a task)")
+        if gradient == "adjoint" and times is not None:
+            raise SolverError("gradient = 'adjoint' integrates the error over the whole window; remove 'times' or use 'discrete'")
+        if gradient == "discrete" and exp.method not in FIXED_STEP:
+            raise SolverError(f"gradient = 'discrete' differentiates a fixed-step rollout; method {exp.method!r} is adaptive: "
+                              "use method = 'euler' or 'rk4', or gradient = 'adjoint'")
+        self.system, self.exp, self.targets = system, exp, targets
+        self.gradient, self.do_compile = gradient, compile
+        self.weights = sample_weights(exp, times, hold)
+        self.err = ca.Function("err", [system.t, system.x, system.u, system.p], [target_error(system, targets)])
+
+    @cached_property
+    def _sym(self):
+        s, exp = self.system, self.exp
+        x0, p = ca.MX.sym("x0", s.nx), ca.MX.sym("p", s.np)
+        t_in = ca.DM(exp.dt * np.arange(exp.steps)).T
+        t_out = ca.DM(exp.dt * np.arange(1, exp.steps + 1)).T
+        return x0, p, t_in, t_out
+
+    @cached_property
+    def loss_grad(self) -> ca.Function:
+        """(x0, p) -> (E, dE/dp), reverse mode; compiled to C where a compiler is available."""
+        s, exp = self.system, self.exp
+        x0, p, t_in, t_out = self._sym
+        if self.gradient == "discrete":
+            E = self._euler_like_loss(x0, p, t_in, t_out)
+        else:
+            E = self._adjoint_loss(x0, p)
+        fn = ca.Function("loss_grad", [x0, p], [E, ca.gradient(E, p)], ["x0", "p"], ["E", "grad"])
+        return compiled(fn) if self.do_compile and self.gradient == "discrete" else fn
+
+    @cached_property
+    def loss(self) -> ca.Function:
+        x0, p, t_in, t_out = self._sym
+        E = self._euler_like_loss(x0, p, t_in, t_out) if self.gradient == "discrete" else self._adjoint_loss(x0, p)
+        return ca.Function("loss", [x0, p], [E], ["x0", "p"], ["E"])
+
+    def _rollout_states(self, x0, p, t_in):
+        s, exp = self.system, self.exp
+        step = step_function(s, exp.method, exp.dt)
+        # step signature is (t, x, u, p); accumulate over x (input 1)
+        F = ca.Function("F", [s.x, s.t, s.u, s.p], [step(s.t, s.x, s.u, s.p)], ["x", "t", "u", "p"], ["x_next"])
+        return F.mapaccum("roll", exp.steps)(x0, t_in, ca.DM.zeros(s.nu, 1), p)
+
+    def _euler_like_loss(self, x0, p, t_in, t_out):
+        s, exp = self.system, self.exp
+        X = self._rollout_states(x0, p, t_in)
+        err = self.err.map(exp.steps)(t_out, X, ca.DM.zeros(s.nu, 1), p)
+        w = ca.DM(self.weights).T
+        return exp.dt * ca.sum2(w * ca.sum1(err**2))
+
+    def _adjoint_loss(self, x0, p):
+        s, exp = self.system, self.exp
+        e = target_error(s, self.targets)
+        dae = {"x": s.x, "p": s.p, "t": s.t, "ode": s.xdot, "quad": ca.sumsqr(e)}
+        opts = {"abstol": exp.atol, "reltol": exp.rtol, "max_num_steps": 200000}
+        F = ca.integrator("F", "cvodes", dae, 0.0, exp.stop_time, opts)
+        return F(x0=x0, p=p)["qf"]
+
+    def batched(self, n: int, threads: int = 2) -> ca.Function:
+        """loss_grad over n parameter columns at once: (X0 nx x n, P np x n) -> (E 1 x n, G np x n)."""
+        return self.loss_grad.map(n, "thread", threads)
+
+    def __call__(self, p: np.ndarray, x0: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        x0 = self.system.x0() if x0 is None else x0
+        try:
+            E, g = self.loss_grad(x0, p)
+        except RuntimeError as e:
+            raise SolverError(f"evaluating the loss of {self.system.name} failed: {str(e).splitlines()[-1]}") from None
+        return float(E), np.asarray(g).ravel()
