@@ -18,7 +18,9 @@ FIXED_STEP = ("euler", "rk4")
 
 
 def step_function(system: System, method: str, dt: float) -> ca.Function:
-    """One step of ``method`` with step ``dt``: (t, x, u, p) -> x_next."""
+    """One step of ``method`` with step ``dt``: (x, t, u, p) -> x_next.
+
+    The state comes first so that ``mapaccum`` folds over it."""
     f = system.ode
     t, x, u, p = system.t, system.x, system.u, system.p
     if method == "euler":
@@ -31,7 +33,7 @@ def step_function(system: System, method: str, dt: float) -> ca.Function:
         nxt = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     else:
         raise SolverError(f"no fixed-step method {method!r}; valid: {FIXED_STEP}")
-    return ca.Function("step", [t, x, u, p], [nxt], ["t", "x", "u", "p"], ["x_next"])
+    return ca.Function("step", [x, t, u, p], [nxt], ["x", "t", "u", "p"], ["x_next"])
 
 
 @dataclass(frozen=True)

@@ -93,9 +93,7 @@ class Rollout:
     def _rollout_states(self, x0, p, t_in):
         s, exp = self.system, self.exp
         step = step_function(s, exp.method, exp.dt)
-        # step signature is (t, x, u, p); accumulate over x (input 1)
-        F = ca.Function("F", [s.x, s.t, s.u, s.p], [step(s.t, s.x, s.u, s.p)], ["x", "t", "u", "p"], ["x_next"])
-        return F.mapaccum("roll", exp.steps)(x0, t_in, ca.DM.zeros(s.nu, 1), p)
+        return step.mapaccum("roll", exp.steps)(x0, t_in, ca.DM.zeros(s.nu, 1), p)
 
     def _euler_like_loss(self, x0, p, t_in, t_out):
         s, exp = self.system, self.exp

@@ -1,0 +1,250 @@
+"""export_fmu: a System with parameter values -> a checked FMI 3.0 Model Exchange FMU."""
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from motorblocks.diagrams.system import System
+from motorblocks.errors import ExportError, SolverError
+from motorblocks.fmus import _build, _check, _xml
+from motorblocks.fmus._layout import Layout, layout
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How an FMU is built and checked (the defaults suit the tests and the CLI)."""
+
+    #: largest deviation allowed between fmpy's Euler and the native Euler run,
+    #: relative to max(1, largest native value)
+    euler_tol: float = 1e-9
+    #: also compare fmpy's CVode with a native CVODES run
+    cvode: bool = True
+    cvode_tol: float = 1e-5
+    #: relative tolerance given to fmpy's CVode (its absolute tolerance is the same times the nominals, 1)
+    cvode_rtol: float = 1e-10
+    #: inputs of the check runs: None (a smooth default signal, 0.5 sin(2 pi t / T + i) for input i),
+    #: a constant vector (nu,) or a table (steps+1, nu) on the grid; CVode holds the first row constant
+    check_inputs: np.ndarray | None = None
+    #: also run fmu_manipulation_toolbox's checkers when it is installed
+    toolbox_check: bool = True
+    compiler: str = "gcc"
+    cflags: tuple[str, ...] = ("-O2",)
+    description: str | None = None
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What was exported and how well it checked out."""
+
+    path: Path
+    model_identifier: str
+    instantiation_token: str
+    platform: str
+    n_states: int
+    n_inputs: int
+    n_outputs: int
+    n_parameters: int
+    checked: bool
+    #: problems found by fmpy.validation.validate_fmu (always empty in a returned report)
+    problems: tuple[str, ...] = ()
+    #: problems found by fmu_manipulation_toolbox (None: not run)
+    toolbox_problems: tuple[str, ...] | None = None
+    #: largest absolute deviation of states and outputs, fmpy vs native (None: not run)
+    euler_deviation: float | None = None
+    cvode_deviation: float | None = None
+    dt: float = 0.0
+    steps: int = 0
+    seconds: float = 0.0
+
+    def __str__(self) -> str:
+        lines = [f"FMU {self.path} ({self.model_identifier}, FMI 3.0 Model Exchange, {self.platform}): "
+                 f"{self.n_states} states, {self.n_inputs} inputs, {self.n_outputs} outputs, "
+                 f"{self.n_parameters} parameters"]
+        if not self.checked:
+            lines.append("  not checked")
+            return "\n".join(lines)
+        lines.append("  validate_fmu: no problems")
+        if self.toolbox_problems is not None:
+            lines.append("  fmu_manipulation_toolbox: no problems")
+        lines.append(f"  fmpy Euler vs native Euler ({self.steps} steps of {self.dt:g}): "
+                     f"max deviation {self.euler_deviation:.3g}")
+        if self.cvode_deviation is not None:
+            lines.append(f"  fmpy CVode vs native CVODES: max deviation {self.cvode_deviation:.3g}")
+        return "\n".join(lines)
+
+
+def _default_inputs(system: System, dt: float, steps: int) -> np.ndarray:
+    t = np.arange(steps + 1) * dt
+    period = max(steps * dt, dt)
+    return np.column_stack([0.5 * np.sin(2 * np.pi * t / period + i) for i in range(system.nu)]) \
+        if system.nu else np.zeros((steps + 1, 0))
+
+
+def _input_table(system: System, u, steps: int) -> np.ndarray:
+    a = np.asarray(u, dtype=float)
+    if a.ndim <= 1:
+        if a.size != system.nu:
+            raise ExportError(f"check inputs: expected {system.nu} values, found {a.size}")
+        return np.tile(a.reshape(1, system.nu), (steps + 1, 1))
+    if a.shape != (steps + 1, system.nu):
+        raise ExportError(f"check inputs: expected shape ({steps + 1}, {system.nu}), found {a.shape}")
+    return a
+
+
+def _native(system: System, pvec, x0, *, dt, steps, u, method, where) -> np.ndarray:
+    """States and outputs of the native simulation, (steps+1, nx+ny)."""
+    from motorblocks.solvers import simulate
+
+    try:
+        tr = simulate(system, pvec, dt=dt, steps=steps, method=method, x0=x0, u=u, rtol=1e-12, atol=1e-14)
+    except SolverError as e:
+        raise ExportError(f"{where}: the native {method} run to compare against failed: {e}") from e
+    return np.hstack([tr.x, tr.y])
+
+
+def _deviation(what: str, names: list[str], t: np.ndarray, fmu: np.ndarray, native: np.ndarray, tol: float,
+               where: str) -> float:
+    if fmu.size == 0:
+        return 0.0
+    err = np.abs(fmu - native)
+    err = np.where(np.isnan(err), np.inf, err)
+    k, j = np.unravel_index(np.argmax(err), err.shape)
+    dev = float(err[k, j])
+    scale = max(1.0, float(np.nanmax(np.abs(native))))
+    if not dev <= tol * scale:
+        raise ExportError(
+            f"{where}: {what} deviates from the native run by {dev:.3g} in {names[j]} at t={t[k]:g} "
+            f"(FMU {fmu[k, j]!r}, native {native[k, j]!r}); expected at most {tol:g} x {scale:.3g}")
+    return dev
+
+
+def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np.ndarray, *, dt: float, steps: int,
+                opts: ExportOptions, where: str) -> dict:
+    problems = _check.validate(str(fmu))
+    if problems:
+        raise ExportError(f"{where}: fmpy's validate_fmu found {len(problems)} problem(s):\n  " + "\n  ".join(problems))
+    found = {}
+    if opts.toolbox_check:
+        tb = _check.toolbox_check(str(fmu))
+        if tb:
+            raise ExportError(f"{where}: fmu_manipulation_toolbox found {len(tb)} problem(s):\n  " + "\n  ".join(tb))
+        found["toolbox_problems"] = None if tb is None else ()
+    names = [v.name for v in lay.variables if v.causality == "local" and v.derivative is None and v.vr > 0] + \
+            [v.name for v in lay.variables if v.causality == "output"]
+    in_names = [v.name for v in lay.variables if v.causality == "input"]
+    u = _default_inputs(system, dt, steps) if opts.check_inputs is None \
+        else _input_table(system, opts.check_inputs, steps)
+
+    def run(solver):
+        uu = u if solver == "Euler" else np.tile(u[:1], (steps + 1, 1))
+        try:
+            return uu, _check.simulate(str(fmu), names, solver=solver, dt=dt, steps=steps,
+                                       inputs={n: uu[:, i] for i, n in enumerate(in_names)}, rtol=opts.cvode_rtol)
+        except ExportError:
+            raise
+        except Exception as e:  # fmpy raises bare Exceptions (FMICallException, ...)
+            raise ExportError(f"{where}: simulating the FMU with fmpy's {solver} failed: {e}") from e
+
+    uu, got = run("Euler")
+    t = np.arange(steps + 1) * dt
+    ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu, method="euler", where=where)
+    found["euler_deviation"] = _deviation("fmpy's Euler", names, t, got, ref, opts.euler_tol, where)
+    if opts.cvode and system.nx > 0:
+        uu, got = run("CVode")
+        ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu[0], method="cvodes", where=where)
+        found["cvode_deviation"] = _deviation("fmpy's CVode", names, t, got, ref, opts.cvode_tol, where)
+    return found
+
+
+def _params(system: System, pvec) -> np.ndarray:
+    if isinstance(pvec, Mapping):
+        return system.pack(pvec)
+    p = np.asarray(pvec, dtype=float).ravel()
+    if p.size != system.np:
+        raise ExportError(f"system {system.name}: expected {system.np} parameter values, found {p.size}")
+    return p
+
+
+def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path: str | os.PathLike, *,
+               model_name: str | None = None, x0: np.ndarray | None = None, check: bool = True,
+               dt: float = 0.01, steps: int = 200, options: ExportOptions | None = None) -> ExportReport:
+    """Export ``system`` with parameter values ``pvec`` (flat vector or dict by
+    qualified name) as an FMI 3.0 Model Exchange FMU at ``path``.
+
+    Ports become inputs and outputs, parameters tunable parameters with
+    ``pvec`` as start values, states continuous states with ``x0`` (default:
+    the declared start values) as settable start values.  Unless ``check`` is
+    False the FMU is validated and simulated with fmpy for ``steps`` steps of
+    ``dt`` against the native simulation.  Raises ExportError on any failure;
+    then nothing is left at ``path``.
+    """
+    opts = options or ExportOptions()
+    t0 = time.perf_counter()
+    path = Path(path)
+    where = f"FMU export of system {system.name} to {path}"
+    if path.suffix != ".fmu":
+        raise ExportError(f"{where}: the file name must end in .fmu (found {path.name!r})")
+    if not (dt > 0 and steps >= 1):
+        raise ExportError(f"{where}: expected dt > 0 and steps >= 1 for the check runs, found dt={dt}, steps={steps}")
+    p = _params(system, pvec)
+    x_start = system.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if x_start.size != system.nx:
+        raise ExportError(f"{where}: expected {system.nx} initial states, found {x_start.size}")
+    name = model_name or system.name
+    ident = _build.c_identifier(name)
+    token = "{" + str(uuid.uuid4()) + "}"
+    prefix = f"mb_{ident}_{token[1:9]}_"
+    lay = layout(system, p, x_start)
+    platform = _build.platform_tuple()
+
+    tmp_fmu = None
+    try:
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".fmu.part", dir=path.parent or ".")
+        except OSError as e:
+            raise ExportError(f"{where}: cannot write into {path.parent or '.'}: {e.strerror}") from None
+        os.close(fd)
+        tmp_fmu = Path(tmp)
+        with tempfile.TemporaryDirectory(prefix="motorblocks-fmu-") as build:
+            build = Path(build)
+            src_dir, root = build / "src", build / "fmu"
+            src_dir.mkdir()
+            src = _build.write_sources(system, src_dir, identifier=ident, token=token, prefix=prefix, pvec=p, x0=x_start)
+            bindir = root / "binaries" / platform
+            bindir.mkdir(parents=True)
+            _build.compile_library(src, bindir / f"{ident}.so", compiler=opts.compiler, flags=opts.cflags)
+            c_files = _build.copy_sources(src, root / "sources")
+            (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
+            from motorblocks import __version__ as version
+            (root / "modelDescription.xml").write_text(_xml.model_description(
+                lay, model_name=name, identifier=ident, token=token,
+                description=opts.description or system.doc, version=version,
+                start_time=0.0, stop_time=steps * dt, step=dt))
+            _build.pack(root, tmp_fmu)
+        found = _run_checks(system, lay, tmp_fmu, p, x_start, dt=dt, steps=steps, opts=opts, where=where) \
+            if check else {}
+        os.replace(tmp_fmu, path)
+        tmp_fmu = None
+    except BaseException as e:
+        if tmp_fmu is not None:
+            tmp_fmu.unlink(missing_ok=True)
+        stale = path.is_file()
+        if stale:
+            path.unlink(missing_ok=True)
+        if isinstance(e, ExportError):
+            if stale:
+                raise ExportError(f"{e} (the previous {path.name} there was removed: it is not this export)") from e
+            raise
+        if isinstance(e, (OSError, RuntimeError, ValueError)):
+            raise ExportError(f"{where}: {type(e).__name__}: {e}") from e
+        raise
+    return ExportReport(path=path, model_identifier=ident, instantiation_token=token, platform=platform,
+                        n_states=system.nx, n_inputs=system.nu, n_outputs=system.ny, n_parameters=system.np,
+                        checked=check, dt=dt, steps=steps, seconds=time.perf_counter() - t0, **found)

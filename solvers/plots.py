@@ -1,0 +1,51 @@
+"""PNG plots of a run: learning curves and outputs against targets."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Trailing moving mean over ``n`` epochs (shorter at the start)."""
+    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
+    k = np.arange(1, len(x) + 1)
+    lo = np.maximum(k - n, 0)
+    return (c[k] - c[lo]) / (k - lo)
+
+
+def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothing: int, threshold: float | None = None) -> None:
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    for E in curves:
+        ax.plot(np.arange(1, len(E) + 1), E, lw=0.6, alpha=0.35, color="C0")
+        ax.plot(np.arange(1, len(E) + 1), moving_mean(E, smoothing), lw=1.2, color="C1")
+    if threshold is not None:
+        ax.axhline(threshold, color="k", ls=":", lw=1, label=f"threshold {threshold:.3g}")
+        ax.legend(loc="upper right")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("E (integral of squared error)")
+    ax.set_title(title + f"  (orange: mean over {smoothing} epochs)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]]) -> None:
+    """One panel per case; each with (label, output, target) lines."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 * len(panels)), dpi=110, sharex=True, squeeze=False)
+    for ax, (title, lines) in zip(axes[:, 0], panels):
+        for k, (label, out, target) in enumerate(lines):
+            ax.plot(t, out, color=f"C{k}", lw=1.2, label=f"{label}")
+            ax.plot(t, target, color=f"C{k}", lw=1.0, ls=":", label=f"target")
+        ax.set_title(title, fontsize=9)
+        ax.set_ylim(-0.05, 1.05)
+        ax.legend(loc="upper right", fontsize=7, ncol=2 * len(lines))
+    axes[-1, 0].set_xlabel("t")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,99 @@
+"""Run directories: written whole or not at all.
+
+A run is assembled in a hidden temporary directory beside its final place
+and renamed into ``runs/<diagram>/<stamp>-s<seed>`` only when everything in
+it has been written; on any failure the temporary directory is removed.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def versions() -> dict[str, str]:
+    import casadi
+    import matplotlib
+    import scipy
+
+    from motorblocks import __version__
+
+    out = {"motorblocks": __version__, "python": platform.python_version(), "casadi": casadi.__version__,
+           "numpy": np.__version__, "scipy": scipy.__version__, "matplotlib": matplotlib.__version__}
+    try:
+        import fmpy
+
+        out["fmpy"] = fmpy.__version__
+    except ImportError:
+        pass
+    return out
+
+
+class NewRun:
+    """``with NewRun(runs_dir, name, seed) as run:`` fill ``run.path``; on a
+    clean exit it is renamed to ``run.final``, on an exception removed."""
+
+    def __init__(self, runs_dir: str | Path, name: str, seed: int):
+        self.root = Path(runs_dir) / name
+        self.seed = seed
+        self.path: Path | None = None
+        self.final: Path | None = None
+
+    def __enter__(self) -> "NewRun":
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.path = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.root))
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            shutil.rmtree(self.path, ignore_errors=True)
+            return
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        final = self.root / f"{stamp}-s{self.seed}"
+        n = 1
+        while final.exists():
+            n += 1
+            final = self.root / f"{stamp}-s{self.seed}-{n}"
+        os.rename(self.path, final)
+        self.final = final
+
+
+def save_params(path: Path, params: dict[str, np.ndarray]) -> None:
+    np.savez(path, **params)
+
+
+def save_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)
+
+
+def copy_sources(files, dest: Path) -> None:
+    """Copy every diagram file a run read into ``dest`` (flat; names made unique)."""
+    dest.mkdir()
+    seen = set()
+    for f in files:
+        name = Path(f).name
+        while name in seen:
+            name = "_" + name
+        seen.add(name)
+        shutil.copy2(f, dest / name)
+
+
+def command_line() -> str:
+    return " ".join([Path(sys.argv[0]).name] + sys.argv[1:])
