@@ -27,7 +27,7 @@ class CosimResult:
         return self.values[name]
 
 
-def _read_inputs(source, inputs: list[str], where: str) -> np.ndarray | None:
+def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarray | None:
     """None, {name: constant} or a CSV file (first column 'time') -> fmpy's input table."""
     if source is None:
         return None
@@ -36,7 +36,7 @@ def _read_inputs(source, inputs: list[str], where: str) -> np.ndarray | None:
         if unknown:
             raise ExportError(f"{where}: no input {unknown[0]!r}; {valid_hint(unknown[0], inputs)}")
         table = np.zeros(2, dtype=[("time", float)] + [(n, float) for n in source])
-        table["time"] = [0.0, 1.0]
+        table["time"] = [0.0, stop]
         for n, v in source.items():
             table[n] = float(v)
         return table
@@ -124,7 +124,7 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     dt = step if step is not None else (float(exp.stepSize) if exp and exp.stepSize else stop / 500)
     if not (stop > 0 and dt > 0):
         raise ExportError(f"{where}: expected stop_time > 0 and step > 0, found {stop} and {dt}")
-    table = _read_inputs(inputs, in_names, where)
+    table = _read_inputs(inputs, in_names, stop, where)
     kw = dict(step_size=dt) if solver == "Euler" else dict(relative_tolerance=rtol)
     try:
         res = simulate_fmu(str(fmu_path), fmi_type="ModelExchange", solver=solver, start_time=0.0, stop_time=stop,
@@ -134,7 +134,7 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
         raise ExportError(f"{where}: fmpy's {solver} run failed: {e}") from e
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    stem = md.coSimulation.modelIdentifier if md.modelExchange is None else md.modelExchange.modelIdentifier
+    stem = md.modelExchange.modelIdentifier
     csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
     t = np.asarray(res["time"], dtype=float)
     values = {n: np.asarray(res[n], dtype=float) for n in record}
