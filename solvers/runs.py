@@ -40,9 +40,10 @@ class NewRun:
     """``with NewRun(runs_dir, name, seed) as run:`` fill ``run.path``; on a
     clean exit it is renamed to ``run.final``, on an exception removed."""
 
-    def __init__(self, runs_dir: str | Path, name: str, seed: int):
+    def __init__(self, runs_dir: str | Path, name: str, seed: int, kind: str = ""):
         self.root = Path(runs_dir) / name
         self.seed = seed
+        self.tag = f"-{kind}" if kind else ""
         self.path: Path | None = None
         self.final: Path | None = None
 
@@ -56,11 +57,11 @@ class NewRun:
             shutil.rmtree(self.path, ignore_errors=True)
             return
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        final = self.root / f"{stamp}-s{self.seed}"
+        final = self.root / f"{stamp}-s{self.seed}{self.tag}"
         n = 1
         while final.exists():
             n += 1
-            final = self.root / f"{stamp}-s{self.seed}-{n}"
+            final = self.root / f"{stamp}-s{self.seed}{self.tag}-{n}"
         os.rename(self.path, final)
         self.final = final
 

@@ -1,0 +1,105 @@
+"""The ``motorblocks`` command line: check | simulate | train | export | cosim | reproduce.
+
+Every verb takes a diagram file or a shipped diagram's name.  Exit 0 on
+success; on bad input exit 2 with a one-line reason (``--debug`` shows the
+traceback).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from motorblocks.errors import MotorblocksError
+
+
+def _common(p: argparse.ArgumentParser, diagram: bool = True) -> None:
+    if diagram:
+        p.add_argument("diagram", help="a diagram file, or a shipped diagram's name (see 'motorblocks check --list')")
+        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a key of the diagram file, e.g. --set training.epochs=200 (value in TOML syntax)")
+    p.add_argument("--runs", default="runs", metavar="DIR", help="runs directory (default: ./runs)")
+    p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="motorblocks", description="Block diagrams of neural motor controllers: check, simulate, train, export FMUs, co-simulate.")
+    ap.add_argument("--version", action="version", version=_version())
+    sub = ap.add_subparsers(dest="verb", metavar="VERB", required=True)
+
+    p = sub.add_parser("check", help="validate a diagram and describe the composed System")
+    p.add_argument("diagram", nargs="?", help="a diagram file or a shipped diagram's name")
+    p.add_argument("--list", action="store_true", help="list the shipped diagrams")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a key of the diagram")
+    _common(p, diagram=False)
+
+    p = sub.add_parser("simulate", help="simulate a diagram and write a CSV and a plot")
+    _common(p)
+    p.add_argument("--params", metavar="RUN", help="parameters: a run directory, a params.npz, or run:NAME (default: the diagram's own)")
+    p.add_argument("--seed", type=int, default=0, help="seed for parameters drawn from initialisers (default 0)")
+    p.add_argument("--method", choices=["euler", "rk4", "cvodes"], help="integrator (default: the diagram's)")
+    p.add_argument("--steps", type=int, help="number of steps (default: the diagram's)")
+    p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE",
+                   help="value of a sampled task input (e.g. task.I=0.5) or a diagram input")
+
+    p = sub.add_parser("train", help="train a diagram and write a run directory")
+    _common(p)
+    p.add_argument("--epochs", type=int, help="number of epochs (default: the diagram's)")
+    p.add_argument("--seed", type=int, help="random seed (default: the diagram's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("export", help="export a diagram (or a sub-diagram) with a run's parameters as an FMI 3.0 FMU")
+    _common(p)
+    p.add_argument("--run", required=True, metavar="RUN", help="a run directory, its params.npz, or run:NAME")
+    p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
+    p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
+    p.add_argument("--tolerance", type=float, default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
+
+    p = sub.add_parser("cosim", help="simulate an exported FMU with fmpy; write a CSV and a plot")
+    p.add_argument("fmu", help="the .fmu file")
+    p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE", help="a constant input value")
+    p.add_argument("--csv", metavar="FILE", help="inputs over time: a CSV whose first column is time")
+    p.add_argument("--start", dest="starts", action="append", default=[], metavar="NAME=VALUE", help="start value of a parameter or state")
+    p.add_argument("--stop", type=float, default=30.0, help="stop time (default 30)")
+    p.add_argument("--step", type=float, default=0.01, help="step size and output interval (default 0.01)")
+    p.add_argument("--solver", choices=["Euler", "CVode"], default="Euler", help="fmpy solver (default Euler)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: beside the FMU)")
+    p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+
+    p = sub.add_parser("reproduce", help="run a thesis experiment pipeline end to end")
+    p.add_argument("experiment", choices=["4.7"], help="4.7: train the mean-task CPG, then the variable-frequency controller through it, export and co-simulate")
+    p.add_argument("--full", action="store_true", help="the thesis's full epochs (10 000 for the CPG, 20 000 for the controller)")
+    p.add_argument("--cpg-epochs", type=int, help="epochs of the CPG step (default 8000; --full: 10 000)")
+    p.add_argument("--ctrl-epochs", type=int, help="epochs of the controller step (default 6000; --full: 20 000)")
+    p.add_argument("--seed", type=int, default=0, help="seed offset for both steps")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _common(p, diagram=False)
+    return ap
+
+
+def _version() -> str:
+    from motorblocks import __version__
+
+    return f"motorblocks {__version__}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        from . import commands
+
+        return getattr(commands, f"cmd_{args.verb}")(args) or 0
+    except MotorblocksError as e:
+        if args.debug:
+            raise
+        print(f"motorblocks {args.verb}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"motorblocks {args.verb}: interrupted; nothing was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""What each CLI verb does (argument parsing lives in cli.py)."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from motorblocks.errors import DiagramError, MotorblocksError, Problem, SolverError
+
+
+def _load(args):
+    from motorblocks.diagrams import load_diagram
+
+    return load_diagram(args.diagram, overrides=args.overrides, runs_dir=args.runs)
+
+
+def run_params_path(spec: str, runs_dir: str) -> Path:
+    """A run directory, a params.npz, or run:NAME[/ID] -> the params.npz path."""
+    from motorblocks.diagrams.load import resolve_params_file
+
+    try:
+        if spec.startswith("run:"):
+            path = resolve_params_file(spec, Path("."), Path(runs_dir))
+        else:
+            path = Path(spec)
+            if path.is_dir():
+                path = path / "params.npz"
+    except FileNotFoundError as e:
+        raise MotorblocksError(str(e)) from None
+    if not path.exists():
+        raise MotorblocksError(f"{spec}: no params file at {path}; expected a run directory, a params.npz or run:NAME")
+    return path
+
+
+def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = None) -> np.ndarray:
+    """``system``'s flat parameters from a params.npz (keys ``prefix.name``); the rest from ``base``."""
+    from motorblocks.diagrams import read_params
+
+    try:
+        values = read_params(path)
+    except (FileNotFoundError, ValueError) as e:
+        raise MotorblocksError(str(e)) from None
+    pre = f"{prefix}." if prefix else ""
+    mine = {k[len(pre):]: v for k, v in values.items() if k.startswith(pre) and k[len(pre):] in {p.name for p in system.params}}
+    if not mine:
+        raise MotorblocksError(f"{path}: holds no parameter of {system.name} (looked for {pre}{system.params[0].name} and the like)")
+    base = base if base is not None else system.initial_params(np.random.default_rng(0))
+    for k, v in mine.items():
+        if v.size != system.param(k).size:
+            raise MotorblocksError(f"{path}: {pre}{k} has shape {v.shape}, {system.name} needs {system.param(k).shape}")
+    return system.pack(mine, base)
+
+
+def cmd_check(args) -> int:
+    from motorblocks.diagrams import library_names, load_diagram
+
+    if args.list or not args.diagram:
+        if not args.list:
+            raise MotorblocksError("name a diagram to check, or pass --list to see the shipped ones")
+        for name in library_names():
+            print(name)
+        return 0
+    d = load_diagram(args.diagram, overrides=args.overrides, runs_dir=args.runs)
+    print(f"{d.path}: ok")
+    print(d.system.describe())
+    e = d.experiment
+    print(f"  experiment: {e.method}, dt = {e.dt:g}, {e.steps} steps ({e.stop_time:g} time units)")
+    if d.training:
+        t = d.training
+        print(f"  training: {len(t.targets)} target(s) [{'; '.join(x.text for x in t.targets)}], "
+              f"{t.optimizer.type} lr {t.optimizer.lr}, {t.epochs} epochs, seed {t.seed}, gradient {t.gradient}")
+    return 0
+
+
+def _sample_inputs(system, p: np.ndarray, items: list[str]) -> tuple[np.ndarray, np.ndarray | None]:
+    """Apply NAME=VALUE to sampled parameters (task inputs) or diagram inputs."""
+    u = np.zeros(system.nu) if system.nu else None
+    for item in items:
+        name, _, val = item.partition("=")
+        try:
+            value = float(val)
+        except ValueError:
+            raise MotorblocksError(f"--input {item!r}: expected NAME=NUMBER") from None
+        names = [v.name for v in system.sampled()] + [v.name for v in system.inputs]
+        if name in [v.name for v in system.inputs]:
+            u[system.input(name).slice] = value
+        elif name in [v.name for v in system.sampled()]:
+            p[system.param(name).slice] = value
+        else:
+            from motorblocks.errors import valid_hint
+
+            raise MotorblocksError(f"--input {name!r}: not a sampled task input or diagram input; {valid_hint(name, names)}")
+    return p, u
+
+
+def cmd_simulate(args) -> int:
+    from motorblocks.solvers import simulate
+    from motorblocks.solvers import plots, runs
+
+    d = _load(args)
+    s, exp = d.system, d.experiment
+    p = s.initial_params(np.random.default_rng(args.seed))
+    if args.params:
+        p = params_from(s, run_params_path(args.params, args.runs), base=p)
+    for v in s.sampled():
+        p[v.slice] = 0.5 if v.sample.kind == "uniform" else v.sample.args[0]
+    p, u = _sample_inputs(s, p, args.inputs)
+    method, steps = args.method or exp.method, args.steps or exp.steps
+    traj = simulate(s, p, dt=exp.dt, steps=steps, method=method, u=u, rtol=exp.rtol, atol=exp.atol)
+    with runs.NewRun(args.runs, s.name, args.seed, kind="sim") as run:
+        names = [n for v in s.signals for n in v.scalar_names()]
+        data = np.column_stack([traj.t, traj.s])
+        np.savetxt(run.path / "signals.csv", data, delimiter=",", header=",".join(["t"] + names), comments="", fmt="%.10g")
+        panels = [(v.name, [(v.name + (f"[{i}]" if v.size > 1 else ""), traj.s[:, v.offset + i], np.full_like(traj.t, np.nan))
+                            for i in range(min(v.size, 6))]) for v in s.signals[:8]]
+        plots.outputs_vs_targets(run.path / "signals.png", traj.t, panels)
+        runs.save_params(run.path / "params.npz", s.unpack(p))
+        runs.save_json(run.path / "metadata.json", {"diagram": s.name, "method": method, "steps": steps, "dt": exp.dt,
+                                                    "command": runs.command_line(), "versions": runs.versions()})
+    print(f"simulated {s.name}: {steps} steps of {exp.dt:g} ({method}); wrote {run.final}")
+    return 0
+
+
+def cmd_train(args) -> int:
+    from motorblocks.solvers.train import train, write_run
+
+    d = _load(args)
+    if d.training is None:
+        raise MotorblocksError(f"{d.path}: no [training] section; add targets, optimizer and epochs (see docs in README)")
+    res = train(d, epochs=args.epochs, seed=args.seed, progress=not args.no_progress)
+    out = write_run(res, args.runs, args.overrides)
+    _summary(res, out)
+    return 0
+
+
+def _summary(res, out) -> None:
+    h = res.history
+    conv = f"epoch {res.convergence_epoch}" if res.convergence_epoch else "not reached"
+    print(f"trained {res.diagram.name}: {len(h)} epochs in {res.seconds:.1f} s ({1e3 * res.seconds / len(h):.2f} ms/epoch); "
+          f"E {h[0]:.4g} -> {h[-1]:.4g} (mean of last 100: {h[-100:].mean():.4g}); E_flat {res.E_flat:.4g}, "
+          f"threshold {res.threshold:.4g}: {conv}")
+    print(f"run directory: {out}")
