@@ -204,7 +204,8 @@ def test_bad_value_reference_and_call_order_return_error(unzipped):
     fmu = instance(unzipped, "checked")
     n = len(unzipped[1].modelVariables)
     errors_with_status(lambda: derivatives(fmu))  # before initialization
-    errors_with_status(lambda: fmu.getFloat64([vr(unzipped, "y1")]))  # Get in Instantiated
+    errors_with_status(lambda: fmu.getFloat64([vr(unzipped, "y1")]))  # outputs have no value yet
+    assert fmu.getFloat64([vr(unzipped, "net.W[1,0]")]) == [P[1]]  # start values can be read
     errors_with_status(lambda: fmu.exitInitializationMode())
     errors_with_status(lambda: fmu.enterContinuousTimeMode())
     errors_with_status(lambda: fmu.setFloat64([n + 5], [1.0]))
@@ -216,9 +217,8 @@ def test_bad_value_reference_and_call_order_return_error(unzipped):
     errors_with_status(lambda: fmu.setFloat64([0], [1.0]))  # time: fmi3SetTime
     errors_with_status(lambda: fmu.getInt32([1]))  # no Int32 variables
     fmu.exitInitializationMode()
-    # Event Mode: tunable parameters may change, states may not (SetContinuousStates in CT mode)
-    fmu.setFloat64([vr(unzipped, "net.T[0]")], [0.4])
-    errors_with_status(lambda: fmu.setFloat64([vr(unzipped, "net.x[0]")], [0.0]))
+    # Event Mode: tunable parameters and states may change
+    fmu.setFloat64([vr(unzipped, "net.T[0]"), vr(unzipped, "net.x[0]")], [0.4, 0.0])
     fmu.updateDiscreteStates()
     fmu.enterContinuousTimeMode()
     errors_with_status(lambda: fmu.setFloat64([vr(unzipped, "net.T[0]")], [0.5]))  # not in CT mode
@@ -229,6 +229,8 @@ def test_bad_value_reference_and_call_order_return_error(unzipped):
     assert fmu.getFloat64([vr(unzipped, "net.T[0]"), vr(unzipped, "I")]) == [0.4, 0.25]
     fmu.terminate()
     errors_with_status(lambda: fmu.setTime(1.0))
+    errors_with_status(lambda: fmu.setFloat64([vr(unzipped, "net.x[0]")], [0.0]))  # nothing after Terminate
+    assert fmu.getFloat64([vr(unzipped, "net.x[0]")]) == [0.0]  # final values can be read
     fmu.reset()
     fmu.enterInitializationMode(startTime=0.0)
     assert fmu.getFloat64([vr(unzipped, "net.T[0]")]) == [P[12]]  # start values again

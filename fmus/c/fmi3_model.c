@@ -7,7 +7,7 @@
  * Value references index one flat array per instance:
  *
  *     0                time
- *     VR_X  .. +NX     continuous states            (settable before ExitInitializationMode)
+ *     VR_X  .. +NX     continuous states            (settable in every mode but Terminated)
  *     VR_DX .. +NX     their derivatives             (computed)
  *     VR_U  .. +NU     inputs                        (settable in every mode but Terminated)
  *     VR_Y  .. +NY     outputs                       (computed)
@@ -274,7 +274,7 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    GET_INSTANCE("fmi3Terminate", ModeEvent | ModeContinuousTime);
+    GET_INSTANCE("fmi3Terminate", ModeInitialization | ModeEvent | ModeContinuousTime);
     s->mode = ModeTerminated;
     return fmi3OK;
 }
@@ -419,7 +419,7 @@ static const char *vr_kind(fmi3ValueReference vr) {
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
     size_t i;
-    GET_INSTANCE("fmi3GetFloat64", RUNNING);
+    GET_INSTANCE("fmi3GetFloat64", ANY_MODE);
     if (nValues != nValueReferences)
         return ERROR(s, "fmi3GetFloat64: nValues is %zu, expected %zu (all variables are scalars)", nValues,
                      nValueReferences);
@@ -432,6 +432,9 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     for (i = 0; i < nValueReferences; i++) {
         fmi3ValueReference vr = valueReferences[i];
         if ((vr >= VR_DX && vr < VR_U) || (vr >= VR_Y && vr < VR_P)) {
+            if (s->mode == ModeInstantiated)
+                return ERROR(s, "fmi3GetFloat64: value reference %u is %s, which has no value before "
+                                "fmi3EnterInitializationMode", vr, vr_kind(vr));
             if (update(s) != fmi3OK) return fmi3Error;
             break;
         }
@@ -442,7 +445,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 
 /* may the variable with this value reference be set in the current mode? */
 static int settable(Instance *s, fmi3ValueReference vr) {
-    if (vr >= VR_X && vr < VR_DX) return s->mode & (ModeInstantiated | ModeInitialization);
+    /* FMI 3.0.2: continuous-time states may be set with fmi3SetFloat64 in every mode but Terminated */
+    if (vr >= VR_X && vr < VR_DX) return s->mode & (ModeInstantiated | ModeInitialization | ModeEvent | ModeContinuousTime);
     if (vr >= VR_U && vr < VR_Y) return s->mode & (ModeInstantiated | ModeInitialization | ModeEvent | ModeContinuousTime);
     if (vr >= VR_P && vr < VR_END) return s->mode & (ModeInstantiated | ModeInitialization | ModeEvent);
     return 0;
@@ -464,9 +468,9 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                          VR_END - 1u);
         if (!settable(s, vr))
             return ERROR(s,
-                         "fmi3SetFloat64: value reference %u is %s, which cannot be set in %s (states: before "
-                         "fmi3ExitInitializationMode, then fmi3SetContinuousStates; parameters: not in "
-                         "Continuous-Time Mode; time: fmi3SetTime; derivatives and outputs: never)",
+                         "fmi3SetFloat64: value reference %u is %s, which cannot be set in %s (parameters: "
+                         "not in Continuous-Time Mode, enter Event Mode first; time: use fmi3SetTime; "
+                         "derivatives and outputs: never)",
                          vr, vr_kind(vr), mode_name(s->mode));
     }
     for (i = 0; i < nValueReferences; i++) s->v[valueReferences[i]] = values[i];
