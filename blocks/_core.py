@@ -121,10 +121,11 @@ class Option:
                 raise bad("a table of port name = size (positive integers), e.g. { u = 3 }")
             return dict(value)
         if k == "ints":
+            lo = 1 if self.minimum is None else int(self.minimum)
             if not isinstance(value, list) or not value or not all(
-                isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in value
+                isinstance(n, int) and not isinstance(n, bool) and n >= lo for n in value
             ):
-                raise bad("a non-empty list of positive integers")
+                raise bad(f"a non-empty list of integers >= {lo}")
             return list(value)
         if k == "floats":
             if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -231,6 +232,9 @@ class BlockErrors(BlockError):
     def __init__(self, errors: list[BlockError]):
         self.errors = errors
         super().__init__(errors[0].key, "; ".join(f"{e.key}: {e.message}" for e in errors))
+
+    def __str__(self) -> str:
+        return self.message
 
 
 REGISTRY: dict[str, type[Block]] = {}

@@ -98,7 +98,7 @@ class Selector(Block):
     summary = "pick elements of u by index"
     options = {
         "size": Option("int", required=True, minimum=1, doc="size of u"),
-        "indices": Option("ints", required=True, doc="0-based indices into u"),
+        "indices": Option("ints", required=True, minimum=0, doc="0-based indices into u"),
     }
 
     def __init__(self, **config):

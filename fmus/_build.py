@@ -22,7 +22,8 @@ CONFIG = "model_config.h"
 
 def c_identifier(name: str) -> str:
     """``name`` made into a C identifier (the FMU's modelIdentifier)."""
-    ident = re.sub(r"\W", "_", name, flags=re.ASCII).strip("_") or "model"
+    # no runs of underscores: CasADi refuses them in function names, which start with it
+    ident = re.sub(r"_+", "_", re.sub(r"\W", "_", name, flags=re.ASCII)).strip("_") or "model"
     return ident if not ident[0].isdigit() else "m_" + ident
 
 
@@ -65,10 +66,20 @@ def write_sources(system: System, directory: Path, *, identifier: str, token: st
     args = [system.t, system.x, system.u, system.p]
     ode = ca.Function(f"{prefix}ode", args, [system.xdot], ["t", "x", "u", "p"], ["xdot"])
     out = ca.Function(f"{prefix}out", args, [system.y], ["t", "x", "u", "p"], ["y"])
+    # one forward (J v) and one reverse (J^T w) sweep of [xdot; y] w.r.t. [t; x; u; p]
+    z = ca.vertcat(*args)
+    st, sx, su, sp = (ca.SX.sym(f"seed_{n}", a.numel()) for n, a in zip("txup", args))
+    v = ca.vertcat(st, sx, su, sp)
+    fwd = ca.Function(f"{prefix}fwd", [*args, st, sx, su, sp],
+                      [ca.jtimes(system.xdot, z, v), ca.jtimes(system.y, z, v)])
+    bxdot, by = ca.SX.sym("seed_xdot", system.nx), ca.SX.sym("seed_y", system.ny)
+    bz = ca.jtimes(ca.vertcat(system.xdot, system.y), z, ca.vertcat(bxdot, by), True)
+    cuts = np.cumsum([0] + [a.numel() for a in args])
+    adj = ca.Function(f"{prefix}adj", [*args, bxdot, by], [bz[int(a):int(b)] for a, b in zip(cuts[:-1], cuts[1:])])
     casadi_c = f"{prefix}casadi.c"
     gen = ca.CodeGenerator(casadi_c, {"with_header": True, "prefix": prefix})
-    gen.add(ode)
-    gen.add(out)
+    for f in (ode, out, fwd, adj):
+        gen.add(f)
     gen.generate(str(directory) + os.sep)
     config = "\n".join([
         "/* Model configuration written by motorblocks for the FMI 3.0 wrapper fmi3_model.c. */",
@@ -80,6 +91,8 @@ def write_sources(system: System, directory: Path, *, identifier: str, token: st
         f"#define MB_NY {system.ny}", f"#define MB_NP {system.np}",
         f"#define MB_ODE {prefix}ode", f"#define MB_ODE_WORK {prefix}ode_work",
         f"#define MB_OUT {prefix}out", f"#define MB_OUT_WORK {prefix}out_work",
+        f"#define MB_FWD {prefix}fwd", f"#define MB_FWD_WORK {prefix}fwd_work",
+        f"#define MB_ADJ {prefix}adj", f"#define MB_ADJ_WORK {prefix}adj_work",
         _c_array("MB_X_START", x0), _c_array("MB_U_START", np.zeros(system.nu)), _c_array("MB_P_START", pvec),
         "#endif", ""])
     (directory / CONFIG).write_text(config)

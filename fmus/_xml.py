@@ -31,7 +31,7 @@ def model_description(lay: Layout, *, model_name: str, identifier: str, token: s
                   generationDateAndTime=now, variableNamingConvention="structured")
     me = _attrs(modelIdentifier=identifier, needsCompletedIntegratorStep="false", canBeInstantiatedOnlyOncePerProcess="false",
                 canGetAndSetFMUState="false", canSerializeFMUState="false",
-                providesDirectionalDerivatives="false", providesAdjointDerivatives="false")
+                providesDirectionalDerivatives="true", providesAdjointDerivatives="true")
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', f"<fmiModelDescription {head}>",
              f"  <ModelExchange {me}/>",
              f"  <DefaultExperiment {_attrs(startTime=_num(start_time), stopTime=_num(stop_time), stepSize=_num(step))}/>",

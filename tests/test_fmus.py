@@ -237,6 +237,32 @@ def test_bad_value_reference_and_call_order_return_error(unzipped):
     fmu.freeInstance()
 
 
+def test_directional_and_adjoint_derivatives_match_casadi_jacobian(unzipped):
+    fmu = instance(unzipped, "jacobian")
+    fmu.setFloat64([vr(unzipped, "I")], [0.3])
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    fmu.enterContinuousTimeMode()
+    z = ca.vertcat(SYSTEM.x, SYSTEM.u, SYSTEM.p)
+    jac = ca.Function("jacobian", [SYSTEM.t, SYSTEM.x, SYSTEM.u, SYSTEM.p], [ca.jacobian(ca.vertcat(SYSTEM.xdot, SYSTEM.y), z)])
+    J = np.asarray(jac(0.0, SYSTEM.x0(), 0.3, P))
+    unknowns = ["der(net.x[0])", "der(net.x[2])", "y2"]
+    knowns = ["net.x[0]", "net.x[2]", "I", "net.W[2,1]", "net.T[2]"]
+    rows = [0, 2, 4]  # in [der(x); y]
+    cols = [0, 2, 3, 4 + 5, 4 + 14]  # in [x; u; p]
+    seed = np.array([0.5, -1.0, 2.0, 0.25, 3.0])
+    got = fmu.getDirectionalDerivative([vr(unzipped, n) for n in unknowns], [vr(unzipped, n) for n in knowns], seed)
+    assert np.allclose(got, J[np.ix_(rows, cols)] @ seed, rtol=1e-13, atol=1e-15)
+    wseed = np.array([1.0, -0.5, 2.0])
+    # fmpy's default nSensitivity is len(unknowns); FMI 3.0 wants one sensitivity per known
+    got = fmu.getAdjointDerivative([vr(unzipped, n) for n in unknowns], [vr(unzipped, n) for n in knowns], wseed,
+                                   nSensitivity=len(knowns))
+    assert np.allclose(got, wseed @ J[np.ix_(rows, cols)], rtol=1e-13, atol=1e-15)
+    errors_with_status(lambda: fmu.getDirectionalDerivative([vr(unzipped, "net.x[0]")], [vr(unzipped, "I")], [1.0]))
+    errors_with_status(lambda: fmu.getDirectionalDerivative([vr(unzipped, "y1")], [10 ** 6], [1.0]))
+    fmu.freeInstance()
+
+
 def test_wrong_instantiation_token_is_refused(unzipped):
     d, md = unzipped
     fmu = FMU3Model(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=d,

@@ -14,6 +14,10 @@
  *     VR_P  .. +NP     tunable parameters            (settable in Instantiated, Initialization
  *                                                     and Event Mode)
  *
+ * Directional and adjoint derivatives are one CasADi forward (J v) or
+ * reverse (J^T w) sweep of [der(x); y] with respect to [time; x; u; p], with
+ * the seed and the result held in arrays indexed by value reference too.
+ *
  * Every call checks its instance, its mode and its value references and
  * returns fmi3Error with a logged message when one is wrong.  Only the
  * fmi3* functions are exported (compile with -fvisibility=hidden).
@@ -54,6 +58,8 @@ typedef struct {
     Mode mode;
     int dirty; /* derivatives and outputs need recomputing */
     double v[VR_END];
+    double seed[VR_END]; /* seeds of directional / adjoint derivatives, by value reference */
+    double sens[VR_END]; /* their results, by value reference */
     /* work memory of the CasADi functions */
     const double **arg;
     double **res;
@@ -191,11 +197,16 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     s->name = (char *)malloc(strlen(instanceName ? instanceName : MB_MODEL_IDENTIFIER) + 1);
     if (s->name) strcpy(s->name, instanceName ? instanceName : MB_MODEL_IDENTIFIER);
     MB_ODE_WORK(&n_arg, &n_res, &n_iw, &n_w);
-    MB_OUT_WORK(&a2, &r2, &i2, &w2);
-    if (a2 > n_arg) n_arg = a2;
-    if (r2 > n_res) n_res = r2;
-    if (i2 > n_iw) n_iw = i2;
+#define MAX_WORK(fn)                                                                                     \
+    fn(&a2, &r2, &i2, &w2);                                                                              \
+    if (a2 > n_arg) n_arg = a2;                                                                          \
+    if (r2 > n_res) n_res = r2;                                                                          \
+    if (i2 > n_iw) n_iw = i2;                                                                            \
     if (w2 > n_w) n_w = w2;
+    MAX_WORK(MB_OUT_WORK)
+    MAX_WORK(MB_FWD_WORK)
+    MAX_WORK(MB_ADJ_WORK)
+#undef MAX_WORK
     s->arg = (const double **)calloc((size_t)n_arg + 1, sizeof(double *));
     s->res = (double **)calloc((size_t)n_res + 1, sizeof(double *));
     s->iw = (casadi_int *)calloc((size_t)n_iw + 1, sizeof(casadi_int));
@@ -479,6 +490,83 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 }
 
 /* -------------------------------------------------------------------------- */
+/* Partial derivatives                                                         */
+
+static int is_unknown(fmi3ValueReference vr) { return (vr >= VR_DX && vr < VR_U) || (vr >= VR_Y && vr < VR_P); }
+static int is_known(fmi3ValueReference vr) { return vr < VR_DX || (vr >= VR_U && vr < VR_Y) || (vr >= VR_P && vr < VR_END); }
+
+static fmi3Status check_derivative_args(Instance *s, const char *fn, const fmi3ValueReference unknowns[],
+                                        size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+                                        const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+                                        size_t nSensitivity, size_t want_seed, size_t want_sens) {
+    size_t i;
+    if (nSeed != want_seed || nSensitivity != want_sens)
+        return ERROR(s, "%s: nSeed is %zu and nSensitivity %zu, expected %zu and %zu", fn, nSeed, nSensitivity,
+                     want_seed, want_sens);
+    if ((nUnknowns && !unknowns) || (nKnowns && !knowns) || (nSeed && !seed) || (nSensitivity && !sensitivity))
+        return ERROR(s, "%s: a non-empty array argument is NULL", fn);
+    for (i = 0; i < nUnknowns; i++)
+        if (unknowns[i] >= VR_END || !is_unknown(unknowns[i]))
+            return ERROR(s, "%s: value reference %u is not a state derivative or an output", fn, unknowns[i]);
+    for (i = 0; i < nKnowns; i++)
+        if (knowns[i] >= VR_END || !is_known(knowns[i]))
+            return ERROR(s, "%s: value reference %u is not time, a state, an input or a parameter", fn, knowns[i]);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    size_t i;
+    GET_INSTANCE("fmi3GetDirectionalDerivative", RUNNING);
+    if (check_derivative_args(s, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns, seed, nSeed,
+                              sensitivity, nSensitivity, nKnowns, nUnknowns) != fmi3OK)
+        return fmi3Error;
+    memset(s->seed, 0, sizeof s->seed);
+    for (i = 0; i < nKnowns; i++) s->seed[knowns[i]] += seed[i];
+    s->arg[0] = &s->v[VR_TIME];
+    s->arg[1] = &s->v[VR_X];
+    s->arg[2] = &s->v[VR_U];
+    s->arg[3] = &s->v[VR_P];
+    s->arg[4] = &s->seed[VR_TIME];
+    s->arg[5] = &s->seed[VR_X];
+    s->arg[6] = &s->seed[VR_U];
+    s->arg[7] = &s->seed[VR_P];
+    s->res[0] = &s->sens[VR_DX];
+    s->res[1] = &s->sens[VR_Y];
+    if (MB_FWD(s->arg, s->res, s->iw, s->w, 0))
+        return ERROR(s, "fmi3GetDirectionalDerivative: evaluation failed at time %g", s->v[VR_TIME]);
+    for (i = 0; i < nUnknowns; i++) sensitivity[i] = s->sens[unknowns[i]];
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    size_t i;
+    GET_INSTANCE("fmi3GetAdjointDerivative", RUNNING);
+    if (check_derivative_args(s, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns, nKnowns, seed, nSeed,
+                              sensitivity, nSensitivity, nUnknowns, nKnowns) != fmi3OK)
+        return fmi3Error;
+    memset(s->seed, 0, sizeof s->seed);
+    for (i = 0; i < nUnknowns; i++) s->seed[unknowns[i]] += seed[i];
+    s->arg[0] = &s->v[VR_TIME];
+    s->arg[1] = &s->v[VR_X];
+    s->arg[2] = &s->v[VR_U];
+    s->arg[3] = &s->v[VR_P];
+    s->arg[4] = &s->seed[VR_DX];
+    s->arg[5] = &s->seed[VR_Y];
+    s->res[0] = &s->sens[VR_TIME];
+    s->res[1] = &s->sens[VR_X];
+    s->res[2] = &s->sens[VR_U];
+    s->res[3] = &s->sens[VR_P];
+    if (MB_ADJ(s->arg, s->res, s->iw, s->w, 0))
+        return ERROR(s, "fmi3GetAdjointDerivative: evaluation failed at time %g", s->v[VR_TIME]);
+    for (i = 0; i < nKnowns; i++) sensitivity[i] = s->sens[knowns[i]];
+    return fmi3OK;
+}
+
+/* -------------------------------------------------------------------------- */
 /* Other variable types: this FMU has none                                    */
 
 #define NO_SUCH_TYPE(T, CT, CONST)                                                                       \
@@ -578,14 +666,6 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                    fmi3FMUState *FMUState)
     UNSUPPORTED("fmi3DeserializeFMUState", "canSerializeFMUState is false")
 
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)
-    UNSUPPORTED("fmi3GetDirectionalDerivative", "providesDirectionalDerivatives is false")
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)
-    UNSUPPORTED("fmi3GetAdjointDerivative", "providesAdjointDerivatives is false")
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
     UNSUPPORTED("fmi3EnterConfigurationMode", "there are no structural parameters")
