@@ -538,6 +538,7 @@ class _Loader:
         opts: dict[str, float] = {}
         lr: Any = schema["lr"][1]
         groups = sorted({v.group for v in system.params if v.trainable})
+        known = sorted({v.group for v in system.params if v.sample is None})
         for k, v in data.items():
             if k == "type":
                 continue
@@ -547,8 +548,8 @@ class _Loader:
             if k == "lr":
                 if isinstance(v, dict):
                     for g, r in v.items():
-                        if g not in groups:
-                            self.add(src, keys + ("lr", g), f"no trainable parameter is in group {g!r}; {valid_hint(g, groups)}")
+                        if g not in known:
+                            self.add(src, keys + ("lr", g), f"no parameter is in group {g!r}; {valid_hint(g, known)}")
                         elif isinstance(r, bool) or not isinstance(r, (int, float)) or r < 0:
                             self.add(src, keys + ("lr", g), f"expected a non-negative number, found {r!r}")
                     lr = {g: float(r) for g, r in v.items() if isinstance(r, (int, float))}

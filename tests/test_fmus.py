@@ -224,6 +224,8 @@ def test_bad_value_reference_and_call_order_return_error(unzipped):
     errors_with_status(lambda: fmu.setFloat64([vr(unzipped, "net.T[0]")], [0.5]))  # not in CT mode
     errors_with_status(lambda: fmu.getContinuousStateDerivatives((c_double * 2)(), 2))  # wrong size
     errors_with_status(lambda: fmu.fmi3GetNumberOfContinuousStates(None, byref(c_size_t())))  # null instance
+    errors_with_status(lambda: fmu.fmi3SetFloat64(fmu.component, None, 1, None, 1))  # null arrays
+    fmu.fmi3FreeInstance(None)  # a no-op, not a crash
     errors_with_status(lambda: fmu.getFMUState())  # unsupported capability
     fmu.setFloat64([vr(unzipped, "I")], [0.25])  # inputs may change in CT mode
     assert fmu.getFloat64([vr(unzipped, "net.T[0]"), vr(unzipped, "I")]) == [0.4, 0.25]
@@ -324,10 +326,18 @@ def _leftovers(directory):
 
 
 def test_failing_compile_raises_and_leaves_nothing(tmp_path):
+    import tempfile
+    from pathlib import Path
+
+    def build_dirs():
+        return set(Path(tempfile.gettempdir()).glob("motorblocks-fmu-*"))
+
+    before = build_dirs()
     path = tmp_path / "broken.fmu"
-    with pytest.raises(ExportError, match="compiling the FMU failed"):
+    with pytest.raises(ExportError, match="compiling the FMU failed .*no-such-option"):
         export_fmu(SYSTEM, P, path, options=ExportOptions(cflags=("-fno-such-option-exists",)))
     assert _leftovers(tmp_path) == []
+    assert build_dirs() <= before
 
 
 def test_unmet_tolerance_raises_and_removes_stale_fmu(tmp_path):
@@ -359,6 +369,17 @@ def test_unchecked_export_is_fast_and_valid(tmp_path):
     report = export_fmu(SYSTEM, P, tmp_path / "m.fmu", check=False)
     assert not report.checked and report.euler_deviation is None
     assert validate_fmu(str(tmp_path / "m.fmu")) == []
+
+
+def test_export_of_a_shipped_diagram(tmp_path):
+    from motorblocks.diagrams import load_diagram
+
+    system = load_diagram("single_oscillation").system
+    p = system.initial_params(np.random.default_rng(1))
+    report = export_fmu(system, p, tmp_path / "osc.fmu", dt=DT, steps=100)
+    assert report.euler_deviation <= 1e-9 and report.cvode_deviation <= 1e-5
+    names = {v.name for v in read_model_description(str(tmp_path / "osc.fmu")).modelVariables}
+    assert set(system.state_names()) <= names
 
 
 # -- co-simulation -------------------------------------------------------------------------
