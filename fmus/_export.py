@@ -219,7 +219,10 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
             src = _build.write_sources(system, src_dir, identifier=ident, token=token, prefix=prefix, pvec=p, x0=x_start)
             bindir = root / "binaries" / platform
             bindir.mkdir(parents=True)
-            _build.compile_library(src, bindir / f"{ident}.so", compiler=opts.compiler, flags=opts.cflags)
+            try:
+                _build.compile_library(src, bindir / f"{ident}.so", compiler=opts.compiler, flags=opts.cflags)
+            except ExportError as e:
+                raise ExportError(f"{where}: {e}") from None
             c_files = _build.copy_sources(src, root / "sources")
             (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
             from motorblocks import __version__ as version

@@ -334,7 +334,7 @@ def test_failing_compile_raises_and_leaves_nothing(tmp_path):
 
     before = build_dirs()
     path = tmp_path / "broken.fmu"
-    with pytest.raises(ExportError, match="compiling the FMU failed .*no-such-option"):
+    with pytest.raises(ExportError, match="(?s)FMU export of system ctrnn to .*: compiling the FMU failed .*no-such-option"):
         export_fmu(SYSTEM, P, path, options=ExportOptions(cflags=("-fno-such-option-exists",)))
     assert _leftovers(tmp_path) == []
     assert build_dirs() <= before
