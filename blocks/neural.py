@@ -25,8 +25,6 @@ class CTRNN(Block):
         "drive": Option("bool", True, "add the optional additive drive port I (size n)"),
         "bias": Option("bool", False, "add a trainable bias b inside the sigmoid"),
         "x0": Option("float", 0.5, "initial value of every unit"),
-        "init_w": Option("str", "normal(0, 1)", "initialiser of W, V_* and b"),
-        "init_T": Option("str", "normal(1, 0.1)", "initialiser of the time constants"),
         "T_min": Option("float", 0.1, "lower bound on time constants, enforced after each update"),
     }
 
@@ -38,15 +36,15 @@ class CTRNN(Block):
             if name in ("I", "x"):
                 raise BlockError(f"inputs.{name}", "the port names 'I' (drive) and 'x' (output) are taken; choose another, e.g. 'u'")
             self.declare_input(name, c["inputs"][name], f"weighted input (through V_{name})")
-            self.declare_param(f"V_{name}", (n, c["inputs"][name]), c["init_w"], "weight", doc=f"weights from input {name}")
+            self.declare_param(f"V_{name}", (n, c["inputs"][name]), "normal(0, 1)", "weight", doc=f"weights from input {name}")
         if c["drive"]:
             self.declare_input("I", n, "additive external drive", optional=True)
         self.declare_state("x", n, c["x0"], "unit activations")
         self.declare_output("x", n, "unit activations")
-        self.declare_param("W", (n, n), c["init_w"], "weight", doc="recurrent weights, W[i, j] from unit j to unit i")
-        self.declare_param("T", n, c["init_T"], "time_constant", lower=c["T_min"], doc="time constants")
+        self.declare_param("W", (n, n), "normal(0, 1)", "weight", doc="recurrent weights, W[i, j] from unit j to unit i")
+        self.declare_param("T", n, "normal(1, 0.1)", "time_constant", lower=c["T_min"], doc="time constants")
         if c["bias"]:
-            self.declare_param("b", n, c["init_w"], "bias", doc="biases inside the sigmoid")
+            self.declare_param("b", n, "normal(0, 1)", "bias", doc="biases inside the sigmoid")
 
     def net_input(self, x: dict, u: dict, p: dict) -> ca.SX:
         z = ca.mtimes(p["W"], x["x"])
@@ -78,7 +76,6 @@ class MLP(Block):
         "layers": Option("ints", required=True, doc="sizes of the hidden layers and the output layer"),
         "activations": Option("strs", None, "one per layer (default: logistic everywhere)", choices=tuple(ACTIVATIONS)),
         "bias": Option("bool", True, "biases in every layer"),
-        "init": Option("str", "normal(0, 1)", "initialiser of every weight and bias"),
     }
 
     def __init__(self, **config):
@@ -96,9 +93,9 @@ class MLP(Block):
         self.declare_output("y", layers[-1], "output layer")
         fan_in = sum(c["inputs"].values())
         for k, size in enumerate(layers, start=1):
-            self.declare_param(f"W{k}", (size, fan_in), c["init"], "weight", doc=f"layer {k} weights")
+            self.declare_param(f"W{k}", (size, fan_in), "normal(0, 1)", "weight", doc=f"layer {k} weights")
             if c["bias"]:
-                self.declare_param(f"b{k}", size, c["init"], "bias", doc=f"layer {k} biases")
+                self.declare_param(f"b{k}", size, "normal(0, 1)", "bias", doc=f"layer {k} biases")
             fan_in = size
 
     def output(self, t, x, u, p):

@@ -322,8 +322,10 @@ class _Loader:
             return []
 
         init = bdata.get("init", {})
+        if isinstance(init, str):  # one initialiser for every parameter of the block
+            init = {n: init for n in block.params if block.params[n].sample is None}
         if not isinstance(init, dict):
-            self.add(src, keys + ("init",), "expected a table of parameter = initialiser, e.g. { W = \"normal(0, 1)\" }")
+            self.add(src, keys + ("init",), "expected an initialiser for every parameter (\"normal(0, 0.2)\") or a table of parameter = initialiser, e.g. { W = \"normal(0, 1)\" }")
             init = {}
         for pat, text in init.items():
             for pname in select(pat, "init"):

@@ -11,6 +11,7 @@ from typing import Mapping
 
 import numpy as np
 
+from motorblocks import __version__
 from motorblocks.diagrams.system import System
 from motorblocks.errors import ExportError, SolverError
 from motorblocks.fmus import _build, _check, _xml
@@ -136,9 +137,9 @@ def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np
         if tb:
             raise ExportError(f"{where}: fmu_manipulation_toolbox found {len(tb)} problem(s):\n  " + "\n  ".join(tb))
         found["toolbox_problems"] = None if tb is None else ()
-    names = [v.name for v in lay.variables if v.causality == "local" and v.derivative is None and v.vr > 0] + \
-            [v.name for v in lay.variables if v.causality == "output"]
-    in_names = [v.name for v in lay.variables if v.causality == "input"]
+    # states then outputs: the columns of the native [x, y]
+    names = [v.name for v in lay.variables if lay.vr_x <= v.vr < lay.vr_dx or lay.vr_y <= v.vr < lay.vr_p]
+    in_names = [v.name for v in lay.variables if lay.vr_u <= v.vr < lay.vr_y]
     u = _default_inputs(system, dt, steps) if opts.check_inputs is None \
         else _input_table(system, opts.check_inputs, steps)
 
@@ -225,10 +226,9 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
                 raise ExportError(f"{where}: {e}") from None
             c_files = _build.copy_sources(src, root / "sources")
             (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
-            from motorblocks import __version__ as version
             (root / "modelDescription.xml").write_text(_xml.model_description(
                 lay, model_name=name, identifier=ident, token=token,
-                description=opts.description or system.doc, version=version,
+                description=opts.description or system.doc, version=__version__,
                 start_time=0.0, stop_time=steps * dt, step=dt))
             _build.pack(root, tmp_fmu)
         found = _run_checks(system, lay, tmp_fmu, p, x_start, dt=dt, steps=steps, opts=opts, where=where) \
