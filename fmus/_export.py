@@ -166,7 +166,10 @@ def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np
 
 def _params(system: System, pvec) -> np.ndarray:
     if isinstance(pvec, Mapping):
-        return system.pack(pvec)
+        try:
+            return system.pack(pvec)
+        except (SolverError, KeyError) as e:
+            raise ExportError(f"system {system.name}: parameter values: {e}") from None
     p = np.asarray(pvec, dtype=float).ravel()
     if p.size != system.np:
         raise ExportError(f"system {system.name}: expected {system.np} parameter values, found {p.size}")
