@@ -135,10 +135,16 @@ class OscillationTask(Block):
 
 @register
 class MeanTask(Block):
-    """Thesis 4.7 mean pattern: y1 = a + b sin(1.5 omega t), y2 = a + b cos(pi/2 + 1.5 omega t)."""
+    """Thesis 4.7 mean pattern: y1 = a + b sin(1.5 omega t), y2 = a + b sin(1.5 omega t + phase).
+
+    The thesis writes y2 = a + b cos(pi/2 + 1.5 omega t), which is phase = pi
+    (antiphase), the default here; the "mean" of the frequency task
+    (phase pi/2) and of the phase task (0..pi, mean pi/2) would be pi/2.
+    """
 
     summary = "the 'mean' of the frequency and phase patterns (thesis 4.7)"
-    options = {**_WAVE, "frequency": Option("float", 1.5, "multiple of omega")}
+    options = {**_WAVE, "frequency": Option("float", 1.5, "multiple of omega"),
+               "phase": Option("float", math.pi, "phase of y2 against y1 in radians (thesis formula: pi)")}
 
     def __init__(self, **config):
         super().__init__(**config)
@@ -148,4 +154,4 @@ class MeanTask(Block):
     def output(self, t, x, u, p):
         c = self.config
         w = c["frequency"] * c["omega"] * t
-        return {"y1": c["offset"] + c["amplitude"] * ca.sin(w), "y2": c["offset"] + c["amplitude"] * ca.cos(math.pi / 2 + w)}
+        return {"y1": c["offset"] + c["amplitude"] * ca.sin(w), "y2": c["offset"] + c["amplitude"] * ca.sin(w + c["phase"])}
