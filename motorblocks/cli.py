@@ -70,10 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run a thesis experiment pipeline end to end")
     p.add_argument("experiment", choices=["4.7"], help="4.7: train the mean-task CPG, then the variable-frequency controller through it, export and co-simulate")
-    p.add_argument("--full", action="store_true", help="the thesis's full epochs (10 000 for the CPG, 20 000 for the controller)")
-    p.add_argument("--cpg-epochs", type=int, help="epochs of the CPG step (default 8000; --full: 10 000)")
-    p.add_argument("--ctrl-epochs", type=int, help="epochs of the controller step (default 6000; --full: 20 000)")
-    p.add_argument("--seed", type=int, default=0, help="seed offset for both steps")
+    p.add_argument("--full", action="store_true", help="the thesis's full experiment: 20 controllers, each on a fresh CPG")
+    p.add_argument("--pairs", type=int, help="number of CPG + controller pairs (default 2; --full: 20)")
+    p.add_argument("--cpg-epochs", type=int, help="epochs of each CPG (default 10 000)")
+    p.add_argument("--ctrl-epochs", type=int, help="epochs of each controller (default 20 000, the thesis's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first pair (pair k uses seed + k)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     _common(p, diagram=False)
     return ap

@@ -34,7 +34,7 @@ def run_params_path(spec: str, runs_dir: str) -> Path:
     return path
 
 
-def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = None) -> np.ndarray:
+def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = None, require_all: bool = False) -> np.ndarray:
     """``system``'s flat parameters from a params.npz (keys ``prefix.name``); the rest from ``base``."""
     from motorblocks.diagrams import read_params
 
@@ -46,6 +46,9 @@ def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = 
     mine = {k[len(pre):]: v for k, v in values.items() if k.startswith(pre) and k[len(pre):] in {p.name for p in system.params}}
     if not mine:
         raise MotorblocksError(f"{path}: holds no parameter of {system.name} (looked for {pre}{system.params[0].name} and the like)")
+    missing = [v.name for v in system.params if v.name not in mine and v.sample is None]
+    if require_all and missing:
+        raise MotorblocksError(f"{path}: has no values for {[pre + m for m in missing]}; export the run of the diagram that trained them")
     base = base if base is not None else system.initial_params(np.random.default_rng(0))
     for k, v in mine.items():
         if v.size != system.param(k).size:
@@ -142,3 +145,65 @@ def _summary(res, out) -> None:
           f"E {h[0]:.4g} -> {h[-1]:.4g} (mean of last 100: {h[-100:].mean():.4g}); E_flat {res.E_flat:.4g}, "
           f"threshold {res.threshold:.4g}: {conv}")
     print(f"run directory: {out}")
+
+
+def subsystem(d, block: str | None):
+    """The System to export: the whole diagram, or the sub-diagram instance at ``block``."""
+    if not block:
+        return d.system
+    subs = d.system.subsystems
+    if block not in subs:
+        from motorblocks.errors import valid_hint
+
+        raise MotorblocksError(f"--block {block!r}: {d.path} has no sub-diagram instance of that name; "
+                               f"{valid_hint(block, list(subs)) if subs else 'it has no sub-diagrams (export the whole diagram)'}")
+    return subs[block]
+
+
+def cmd_export(args) -> int:
+    from motorblocks.fmus import ExportOptions, export_fmu
+
+    d = _load(args)
+    system = subsystem(d, args.block)
+    ppath = run_params_path(args.run, args.runs)
+    p = params_from(system, ppath, args.block or "", require_all=True)
+    out = Path(args.out) if args.out else ppath.parent / f"{system.name}.fmu"
+    report = export_fmu(system, p, out, dt=d.experiment.dt, steps=d.experiment.steps,
+                        options=ExportOptions(euler_tol=args.tolerance))
+    print(report)
+    return 0
+
+
+def _named_values(items: list[str], flag: str) -> dict[str, float]:
+    out = {}
+    for item in items:
+        name, sep, val = item.partition("=")
+        try:
+            out[name.strip()] = float(val)
+        except ValueError:
+            raise MotorblocksError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} I=0.5") from None
+        if not sep:
+            raise MotorblocksError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} I=0.5")
+    return out
+
+
+def cmd_cosim(args) -> int:
+    from motorblocks.fmus import cosim
+
+    fmu = Path(args.fmu)
+    if not fmu.is_file():
+        raise MotorblocksError(f"{fmu}: no such FMU file")
+    if args.csv and args.inputs:
+        raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
+    inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
+    out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
+    res = cosim(fmu, inputs=inputs, stop_time=args.stop, step=args.step, solver=args.solver, out_dir=out,
+                start_values=_named_values(args.starts, "--start") or None)
+    print(f"co-simulated {fmu.name} with fmpy ({args.solver}, step {args.step:g}, to t = {args.stop:g}); wrote {res.csv} and {res.png}")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from motorblocks import pipelines
+
+    return pipelines.cpg_shaping(args)

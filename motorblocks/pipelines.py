@@ -1,0 +1,124 @@
+"""Thesis pipelines that chain several diagrams: ``motorblocks reproduce``.
+
+4.7 (structural shaping): for each pair k, train a fresh 6-unit CPG on the
+mean pattern (cpg_mean), then a 3-unit controller on the variable-frequency
+task through that frozen CPG (vf_cpg, its CPG loaded from the pair's CPG
+run); export the first pair's trained controller+CPG (the ``net``
+sub-diagram) as an FMU with input I and outputs y1, y2; simulate it with fmpy
+at I = 0, 0.5, 1 and compare with the native simulation.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_PAIRS = 2
+THESIS_PAIRS = 20
+CPG_EPOCHS = 10_000  # the thesis gives none for the CPG step; 4.4's count
+CTRL_EPOCHS = 20_000  # thesis 4.7
+
+
+def cpg_shaping(args) -> int:
+    from motorblocks.commands import _summary, params_from
+    from motorblocks.diagrams import load_diagram
+    from motorblocks.fmus import export_fmu
+    from motorblocks.solvers import plots
+    from motorblocks.solvers.train import train, write_run
+
+    pairs = THESIS_PAIRS if args.full else (args.pairs or DEFAULT_PAIRS)
+    cpg_epochs = args.cpg_epochs or CPG_EPOCHS
+    ctrl_epochs = args.ctrl_epochs or CTRL_EPOCHS
+    runs_dir = Path(args.runs)
+    progress = not args.no_progress
+    t_start = time.perf_counter()
+    print(f"thesis 4.7: {pairs} CPG + controller pair(s); CPG {cpg_epochs} epochs on the mean pattern, "
+          f"controller {ctrl_epochs} epochs on the variable-frequency task; runs under {runs_dir}/")
+    results = []
+    for k in range(pairs):
+        seed = args.seed + k
+        cpg = load_diagram("cpg_mean", runs_dir=runs_dir)
+        r1 = train(cpg, epochs=cpg_epochs, seed=seed, progress=progress)
+        run1 = write_run(r1, runs_dir)
+        print(f"[pair {k + 1}/{pairs}] CPG:")
+        _summary(r1, run1)
+        pin = f'blocks.net.load={{ from = "{(run1 / "params.npz").resolve().as_posix()}", prefix = "" }}'
+        vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
+        r2 = train(vf, epochs=ctrl_epochs, seed=seed, progress=progress)
+        r2.extra["cpg_run"] = str(run1)
+        run2 = write_run(r2, runs_dir, [pin])
+        print(f"[pair {k + 1}/{pairs}] controller through the frozen CPG:")
+        _summary(r2, run2)
+        results.append((r1, run1, r2, run2))
+
+    # learning curves of every controller, as thesis Fig 4.13
+    r2, run2 = results[0][2], results[0][3]
+    smoothing = r2.diagram.training.smoothing
+    plots.learning_curve(run2 / "learning_curves_all_pairs.png", [r[2].history for r in results],
+                         title=f"4.7 vf_cpg: {pairs} controllers, each on a fresh CPG", smoothing=smoothing,
+                         threshold=r2.threshold)
+
+    # export the first pair's controller + CPG and co-simulate it
+    vf = r2.diagram
+    net = vf.system.subsystems["net"]
+    p = params_from(net, run2 / "params.npz", "net", require_all=True)
+    exp = vf.experiment
+    fmu_path = run2 / "cpg_controller.fmu"
+    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps)
+    print(report)
+    table = _cosim_compare(net, p, fmu_path, exp, run2)
+
+    summary = {
+        "pairs": pairs, "cpg_epochs": cpg_epochs, "ctrl_epochs": ctrl_epochs,
+        "cpg_convergence_epochs": [r[0].convergence_epoch for r in results],
+        "ctrl_convergence_epochs": [r[2].convergence_epoch for r in results],
+        "ctrl_final_E_smoothed": [float(plots.moving_mean(r[2].history, smoothing)[-1]) for r in results],
+        "threshold": r2.threshold, "E_flat": r2.E_flat,
+        "fmu": str(fmu_path), "fmu_euler_deviation_check": report.euler_deviation,
+        "fmu_cvode_deviation_check": report.cvode_deviation, "cosim": table,
+        "runs": [[str(r[1]), str(r[3])] for r in results], "wall_seconds": time.perf_counter() - t_start,
+    }
+    (run2 / "reproduce_4.7.json").write_text(json.dumps(summary, indent=2) + "\n")
+    conv = summary["ctrl_convergence_epochs"]
+    print(f"controllers reaching the threshold {r2.threshold:.3g} (E_flat/4): {sum(c is not None for c in conv)}/{pairs}, "
+          f"epochs {conv}")
+    print(f"done in {summary['wall_seconds']:.0f} s; plots, FMU and co-simulation in {run2}")
+    return 0
+
+
+def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path) -> list[dict]:
+    """fmpy Euler at I = 0, 0.5, 1 against the native Euler rollout; one PNG of all three."""
+    from motorblocks.fmus import cosim
+    from motorblocks.solvers import plots, simulate
+
+    tmp = Path(tempfile.mkdtemp(prefix=".partial-cosim-", dir=run_dir))
+    rows, panels = [], []
+    try:
+        for I in (0.0, 0.5, 1.0):
+            res = cosim(fmu_path, inputs={"I": I}, stop_time=exp.stop_time, step=exp.dt, solver="Euler",
+                        out_dir=tmp / f"I={I:g}")
+            nat = simulate(system, p, dt=exp.dt, steps=exp.steps, method="euler", u=[I])
+            dev = 0.0
+            lines = []
+            w = (1 + I) * 2 * np.pi / 10 * nat.t
+            targets = {"y1": 0.5 + 0.45 * np.sin(w), "y2": 0.5 + 0.45 * np.cos(w)}
+            for v in system.outputs:
+                fm = np.interp(nat.t, res.t, res[v.name])
+                dev = max(dev, float(np.max(np.abs(fm - nat.y[:, v.offset]))))
+                lines.append((f"{v.name} (FMU)", fm, targets.get(v.name, np.full_like(nat.t, np.nan))))
+            rows.append({"I": I, "max_abs_deviation": dev})
+            print(f"  fmpy Euler vs native at I = {I:g}: max |deviation| of y1, y2 = {dev:.3g}")
+            panels.append((f"FMU co-simulation with fmpy, I = {I:g} (dotted: targets); |FMU - native| <= {dev:.2g}", lines))
+        plots.outputs_vs_targets(tmp / "cosim.png", nat.t, panels)
+        final = run_dir / "cosim"
+        if final.exists():
+            shutil.rmtree(final)
+        tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return rows
