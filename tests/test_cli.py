@@ -1,0 +1,106 @@
+"""The command line end to end: every verb's --help, check, train, simulate,
+export, cosim, and the main pipeline on tiny epochs."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motorblocks.cli import main
+
+VERBS = ["check", "simulate", "train", "export", "cosim", "reproduce"]
+
+
+def console_script() -> str:
+    return str(Path(sys.executable).parent / "motorblocks")
+
+
+@pytest.mark.parametrize("verb", VERBS)
+def test_every_verb_has_help(verb, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([verb, "--help"])
+    assert e.value.code == 0
+    assert "usage: motorblocks " + verb in capsys.readouterr().out
+
+
+def test_check_lists_shipped_diagrams(capsys):
+    assert main(["check", "--list"]) == 0
+    names = capsys.readouterr().out.split()
+    assert {"ch4/single_oscillation", "ch4/cpg_mean", "ch4/vf_cpg", "ch4/cpg_controller", "ch4/ff_cpg"} <= set(names)
+
+
+def test_unknown_shipped_name_suggests_the_closest(capsys):
+    assert main(["check", "single_oscilation"]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'single_oscillation'" in err and "Traceback" not in err
+
+
+def test_console_script_exit_code_and_one_line_error(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[blocks.net]\ntype = "CTRN"\n')
+    r = subprocess.run([console_script(), "check", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().count("\n") == 0, r.stderr
+    assert f"{bad}:2: blocks.net.type: unknown block type 'CTRN'; did you mean 'CTRNN'?" in r.stderr
+
+
+def test_train_export_cosim_round_trip(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["train", "single_oscillation", "--epochs", "20", "--runs", str(runs), "--no-progress",
+                 "--set", "diagram.outputs={ y = \"net.x[0]\" }"]) == 0
+    (run,) = list((runs / "single_oscillation").iterdir())
+    fmu = tmp_path / "osc.fmu"
+    assert main(["export", "single_oscillation", "--run", str(run), "--out", str(fmu), "--runs", str(runs),
+                 "--set", "diagram.outputs={ y = \"net.x[0]\" }"]) == 0
+    out = capsys.readouterr().out
+    assert "validate_fmu: no problems" in out and fmu.is_file()
+    assert main(["cosim", str(fmu), "--stop", "30", "--step", "0.01", "--out", str(tmp_path / "co")]) == 0
+    csv = np.genfromtxt(tmp_path / "co" / "single_oscillation.csv", delimiter=",", names=True)
+    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import simulate
+
+    d = load_diagram("single_oscillation", overrides=['diagram.outputs={ y = "net.x[0]" }'])
+    with np.load(run / "params.npz") as z:
+        p = d.system.pack({k: z[k] for k in z.files})
+    nat = simulate(d.system, p, dt=0.01, steps=3000)
+    assert np.max(np.abs(np.interp(nat.t, csv["time"], csv["y"]) - nat.y[:, 0])) < 1e-9
+
+
+def test_export_refuses_an_unknown_block(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["train", "single_oscillation", "--epochs", "5", "--runs", str(runs), "--no-progress"]) == 0
+    (run,) = list((runs / "single_oscillation").iterdir())
+    assert main(["export", "single_oscillation", "--run", str(run), "--block", "nett", "--runs", str(runs)]) == 2
+    assert "it has no sub-diagrams" in capsys.readouterr().err
+    assert not list(run.glob("*.fmu"))
+
+
+def test_cosim_refuses_a_missing_file(tmp_path, capsys):
+    assert main(["cosim", str(tmp_path / "none.fmu")]) == 2
+    assert "no such FMU file" in capsys.readouterr().err
+
+
+def test_reproduce_4_7_pipeline_on_tiny_epochs(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["reproduce", "4.7", "--pairs", "1", "--cpg-epochs", "30", "--ctrl-epochs", "30",
+                 "--runs", str(runs), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    (vf,) = list((runs / "vf_cpg").iterdir())
+    (cpg,) = list((runs / "cpg_mean").iterdir())
+    assert (vf / "cpg_controller.fmu").is_file()
+    assert {"I=0", "I=0.5", "I=1", "cosim.png"} <= {p.name for p in (vf / "cosim").iterdir()}
+    summary = json.loads((vf / "reproduce_4.7.json").read_text())
+    assert all(row["max_abs_deviation"] < 1e-9 for row in summary["cosim"])
+    assert summary["fmu_euler_deviation_check"] < 1e-9
+    assert "fmpy Euler vs native at I = 0.5" in out
+    # the controller run used exactly this pair's CPG, frozen
+    meta = json.loads((vf / "metadata.json").read_text())
+    assert meta["cpg_run"] == str(cpg)
+    with np.load(cpg / "params.npz") as a, np.load(vf / "params.npz") as b:
+        np.testing.assert_array_equal(a["cpg.W"], b["net.cpg.W"])
+        np.testing.assert_array_equal(a["cpg.T"], b["net.cpg.T"])
+    assert not list(runs.rglob(".partial-*"))
