@@ -1,0 +1,247 @@
+"""The corpus of malformed diagrams in tests/diagrams/bad/: every one is refused
+with a located, complete message, by the loader and by the CLI, and nothing
+is written.
+
+Each corpus file starts with comment lines stating what must be reported:
+
+    # expect: KEY | SUBSTRING OF THE MESSAGE | line=N        (a problem at this file, line N)
+    # expect: KEY | SUBSTRING | at=helpers/other.toml:N      (a problem located in another file)
+    # also:   KEY | SUBSTRING | line=N                       (a follow-on problem that may be reported)
+
+Every ``expect`` must be among the problems raised, and every problem raised
+must be an ``expect`` or an ``also``.  Files under bad/helpers/ are valid
+material that the bad files include or load; they are not cases.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from motorblocks.cli import main
+from motorblocks.diagrams import load_diagram
+from motorblocks.errors import DiagramError, Problem
+
+BAD = Path(__file__).parent / "diagrams" / "bad"
+CASES = sorted(BAD.glob("*.toml"))
+
+#: cases where the library raises something other than a DiagramError (every test of the case fails)
+CRASHES = {
+    "block_type_not_string.toml": "diagrams/load.py _Loader.instance: `tname not in REGISTRY` raises TypeError for a list type",
+    "optimizer_type_not_string.toml": "diagrams/load.py _Loader.optimizer: `otype not in OPTIMIZERS` raises TypeError for a list type",
+    "load_only_not_list.toml": "diagrams/load.py _Loader.load: `pname not in only` raises TypeError when 'only' is not a list",
+}
+#: cases the library accepts (the loader and check tests fail; train fails for want of a [training] section)
+ACCEPTED = {
+    "experiment_infinite_dt.toml": "diagrams/load.py _Loader.experiment accepts dt = inf (no finiteness check)",
+}
+#: cases that are refused, but with a message that is missing, misplaced or wrong (only the message test fails)
+WEAK = {
+    "not_utf8.toml": "diagrams/_source.py read_source gives a byte offset but no line for a UnicodeDecodeError",
+    "cycle_a.toml": "diagrams/load.py _Loader.include: an included file with problems still yields a System, so the "
+                    "including file's line is never reported",
+    "cycle_b.toml": "as cycle_a.toml: the including line is not reported",
+    "include_has_problems.toml": "as cycle_a.toml: the including file (and its line) is not named at all",
+    "init_block_string_bad.toml": "diagrams/load.py _Loader.settings: a whole-block init string is parsed once per "
+                                  "parameter, so one typo is reported once per parameter (as init.W, init.T)",
+    "task_sample_bad.toml": "blocks/sources.py _Task: a bad 'sample' option is reported as blocks.task.I with 'I.sample:' "
+                            "at the table header, not at the 'sample' key",
+    "load_wrong_shape.toml": "diagrams/load.py _Loader.load: after shape mismatches it also claims no parameter was "
+                             "found under the prefix the file does hold",
+    "line_after_multiline_doc.toml": "diagrams/_source.py scan_lines reads table headers and keys inside multi-line strings",
+    "slice_negative.toml": "diagrams/refs.py parse_connection passes unstripped halves, so messages quote 'cpg.x[-1] '",
+    "training_checked_despite_block_errors.toml": "diagrams/load.py load_diagram skips [training] when composition "
+                                                  "failed, and reports targets on broken blocks as unknown signals",
+}
+
+assert not (set(CRASHES) | set(ACCEPTED) | set(WEAK)) - {p.name for p in CASES}, "a marked case is not in the corpus"
+
+
+def _cases(marks: dict[str, str]) -> list:
+    return [pytest.param(p, id=p.stem, marks=[pytest.mark.xfail(strict=True, reason=marks[p.name])] if p.name in marks else [])
+            for p in CASES]
+
+
+@dataclass(frozen=True)
+class Expect:
+    required: bool  # expect (True) or also (False)
+    key: str
+    text: str
+    file: Path | None = None  # where the problem must be located (None: not checked)
+    line: int | None = None
+
+    def matches(self, p: Problem) -> bool:
+        return p.key == self.key and self.text in p.message
+
+    def __str__(self) -> str:
+        where = "" if self.file is None else f" at {self.file.name}:{self.line}"
+        return f"{self.key} | {self.text}{where}"
+
+
+def expectations(path: Path) -> list[Expect]:
+    """The leading '# expect:' and '# also:' lines of a corpus file."""
+    out = []
+    for raw in path.read_bytes().split(b"\n"):
+        row = raw.decode("utf-8", errors="replace")
+        if not row.startswith("#"):
+            break
+        for tag, required in (("# expect:", True), ("# also:", False)):
+            if row.startswith(tag):
+                key, text, *rest = [f.strip() for f in row[len(tag):].split(" | ")]
+                file = line = None
+                for r in rest:
+                    if r.startswith("line="):
+                        file, line = path, int(r[5:])
+                    elif r.startswith("at="):
+                        rel, _, n = r[3:].rpartition(":")
+                        file, line = BAD / rel, int(n)
+                    else:
+                        raise AssertionError(f"{path.name}: cannot read {r!r} in {row!r}")
+                out.append(Expect(required, key, text, file, line))
+    return out
+
+
+def _error(path: Path, runs: Path) -> DiagramError:
+    with pytest.raises(DiagramError) as info:
+        load_diagram(path, runs_dir=runs)
+    return info.value
+
+
+# -- the corpus itself -------------------------------------------------------------
+def test_corpus_is_large_and_well_formed():
+    assert len(CASES) >= 30
+    for path in CASES:
+        first = path.read_bytes().split(b"\n", 1)[0]
+        assert first.startswith(b"# expect: "), f"{path.name}: the first line must be '# expect: KEY | TEXT'"
+        exps = expectations(path)
+        assert any(e.required for e in exps), path.name
+        assert all(e.text for e in exps), path.name
+
+
+# -- (a) the loader -----------------------------------------------------------------
+@pytest.mark.parametrize("path", _cases({**CRASHES, **ACCEPTED, **WEAK}))
+def test_loader_reports_every_problem_located(path, tmp_path):
+    exps = expectations(path)
+    err = _error(path, tmp_path / "runs")
+    text = str(err)
+    assert path.name in text
+    for e in (e for e in exps if e.required):
+        hits = [p for p in err.problems if e.matches(p)]
+        assert hits, f"{path.name}: no problem {e}; got:\n{text}"
+        assert e.key in text and e.text in text
+        if e.file is not None:
+            located = [p for p in hits if p.line == e.line and Path(p.file).resolve() == e.file.resolve()]
+            assert located, f"{path.name}: {e} reported at {[f'{Path(p.file).name}:{p.line}' for p in hits]}"
+            assert f"{located[0].file}:{e.line}: {e.key}: " in text
+    unexpected = [str(p) for p in err.problems if not any(e.matches(p) for e in exps)]
+    assert not unexpected, f"{path.name}: problems the file does not expect: {unexpected}"
+    if len(err.problems) > 1:
+        assert text.startswith(f"{len(err.problems)} problems in diagram:")
+
+
+# -- (b), (c) the command line, in-process ----------------------------------------
+@pytest.mark.parametrize("path", _cases({**CRASHES, **ACCEPTED}))
+def test_cli_check_exits_2_with_one_message(path, tmp_path, capsys):
+    err = _error(path, tmp_path / "runs")
+    rc = main(["check", str(path), "--runs", str(tmp_path / "runs")])
+    out, errtext = capsys.readouterr()
+    assert rc == 2
+    assert out == ""
+    assert errtext == f"motorblocks check: error: {err}\n"
+    assert "Traceback" not in errtext
+
+
+@pytest.mark.parametrize("path", _cases(CRASHES))
+def test_cli_train_exits_2_and_writes_nothing(path, tmp_path, capsys):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    rc = main(["train", str(path), "--runs", str(runs), "--no-progress"])
+    out, errtext = capsys.readouterr()
+    assert rc == 2
+    assert out == ""
+    assert errtext.startswith("motorblocks train: error: ") and errtext.count("motorblocks train: error:") == 1
+    assert list(runs.rglob("*")) == [], "a failed train left files in the runs directory"
+
+
+# -- the real console script, for a handful ---------------------------------------
+SCRIPT = Path(sys.executable).parent / "motorblocks"
+SUBPROCESS_CASES = ["unknown_block_type.toml", "many_problems.toml", "binary_blob.toml", "load_missing_run.toml"]
+
+
+@pytest.mark.parametrize("name", SUBPROCESS_CASES)
+@pytest.mark.parametrize("verb", ["check", "train"])
+def test_console_script_exits_2_cleanly(name, verb, tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    path = BAD / name
+    r = subprocess.run([str(SCRIPT), verb, str(path), "--runs", str(runs)], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert r.stdout == ""
+    assert r.stderr.startswith(f"motorblocks {verb}: error: ") and r.stderr.count("error:") == 1
+    assert "Traceback" not in r.stderr
+    assert path.name in r.stderr
+    assert list(runs.rglob("*")) == []
+    assert list(tmp_path.iterdir()) == [runs], "the command wrote outside its runs directory"
+
+
+def test_console_script_debug_shows_the_traceback(tmp_path):
+    r = subprocess.run([str(SCRIPT), "check", str(BAD / "unknown_block_type.toml"), "--runs", str(tmp_path), "--debug"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "Traceback" in r.stderr and "DiagramError" in r.stderr
+
+
+# -- problems that the corpus format cannot express -----------------------------------
+def test_cyclic_include_names_the_chain(tmp_path):
+    err = _error(BAD / "cycle_a.toml", tmp_path)
+    assert "cyclic include: cycle_a.toml -> cycle_b.toml -> cycle_a.toml" in str(err)
+    err = _error(BAD / "include_self.toml", tmp_path)
+    assert [p.key for p in err.problems] == ["blocks.me.diagram"]
+
+
+def test_problem_in_included_file_is_located_there(tmp_path):
+    err = _error(BAD / "include_has_problems.toml", tmp_path)
+    p = next(p for p in err.problems if p.key == "blocks.net.tau")
+    assert Path(p.file).resolve() == (BAD / "helpers" / "sub_bad.toml").resolve() and p.line == 10
+
+
+CASCADES = ["size_mismatch.toml", "size_mismatch_sliced.toml", "unknown_source_port.toml", "unknown_dest_port.toml",
+            "slice_double_bracket.toml", "source_is_input_port.toml", "unknown_block_in_connection.toml"]
+
+
+@pytest.mark.xfail(strict=True, reason="diagrams/compose.py compose: an input port whose connection was rejected is "
+                                       "reported again as 'not connected'")
+def test_rejected_connection_is_reported_once(tmp_path):
+    counts = {name: len(_error(BAD / name, tmp_path).problems) for name in CASCADES}
+    assert counts == {name: 1 for name in CASCADES}
+
+
+def test_missing_top_level_file(tmp_path):
+    with pytest.raises(DiagramError, match="no such file, and no shipped diagram of that name"):
+        load_diagram(tmp_path / "nowhere.toml", runs_dir=tmp_path)
+
+
+def test_a_directory_is_not_a_diagram(tmp_path):
+    (tmp_path / "d.toml").mkdir()
+    with pytest.raises(DiagramError, match="found a directory"):
+        load_diagram(tmp_path / "d.toml", runs_dir=tmp_path)
+
+
+@pytest.mark.parametrize("item, text", [
+    ("training.epochs", "expected KEY=VALUE"),
+    ("blocks.ctrl.n.x=3", "n is not a table"),
+])
+def test_bad_set_override(item, text, tmp_path):
+    path = Path(__file__).parent / "diagrams" / "good" / "flat.toml"
+    with pytest.raises(DiagramError) as info:
+        load_diagram(path, overrides=[item], runs_dir=tmp_path)
+    assert [p.key for p in info.value.problems] == ["--set"] and text in str(info.value)
+
+
+def test_set_override_is_validated_like_the_file(tmp_path):
+    path = Path(__file__).parent / "diagrams" / "good" / "flat.toml"
+    with pytest.raises(DiagramError, match="experiment.steps: expected a positive integer, found 0"):
+        load_diagram(path, overrides=["experiment.steps=0"], runs_dir=tmp_path)
