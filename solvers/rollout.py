@@ -65,50 +65,35 @@ class Rollout:
         self.err = ca.Function("err", [system.t, system.x, system.u, system.p], [target_error(system, targets)])
 
     @cached_property
-    def _sym(self):
+    def _graph(self) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """Symbols x0, p and the expression E(x0, p), built once."""
         s, exp = self.system, self.exp
         x0, p = ca.MX.sym("x0", s.nx), ca.MX.sym("p", s.np)
+        if self.gradient == "adjoint":
+            dae = {"x": s.x, "p": s.p, "t": s.t, "ode": s.xdot, "quad": ca.sumsqr(target_error(s, self.targets))}
+            opts = {"abstol": exp.atol, "reltol": exp.rtol, "max_num_steps": 200000}
+            E = ca.integrator("F", "cvodes", dae, 0.0, exp.stop_time, opts)(x0=x0, p=p)["qf"]
+            return x0, p, E
         t_in = ca.DM(exp.dt * np.arange(exp.steps)).T
         t_out = ca.DM(exp.dt * np.arange(1, exp.steps + 1)).T
-        return x0, p, t_in, t_out
+        u = ca.DM.zeros(s.nu, 1)
+        X = step_function(s, exp.method, exp.dt).mapaccum("roll", exp.steps)(x0, t_in, u, p)
+        err = self.err.map(exp.steps)(t_out, X, u, p)
+        E = exp.dt * ca.sum2(ca.DM(self.weights).T * ca.sum1(err**2))
+        return x0, p, E
 
     @cached_property
     def loss_grad(self) -> ca.Function:
         """(x0, p) -> (E, dE/dp), reverse mode; compiled to C where a compiler is available."""
-        s, exp = self.system, self.exp
-        x0, p, t_in, t_out = self._sym
-        if self.gradient == "discrete":
-            E = self._euler_like_loss(x0, p, t_in, t_out)
-        else:
-            E = self._adjoint_loss(x0, p)
+        x0, p, E = self._graph
         fn = ca.Function("loss_grad", [x0, p], [E, ca.gradient(E, p)], ["x0", "p"], ["E", "grad"])
         return compiled(fn) if self.do_compile and self.gradient == "discrete" else fn
 
     @cached_property
     def loss(self) -> ca.Function:
-        x0, p, t_in, t_out = self._sym
-        E = self._euler_like_loss(x0, p, t_in, t_out) if self.gradient == "discrete" else self._adjoint_loss(x0, p)
+        """(x0, p) -> E, no gradient."""
+        x0, p, E = self._graph
         return ca.Function("loss", [x0, p], [E], ["x0", "p"], ["E"])
-
-    def _rollout_states(self, x0, p, t_in):
-        s, exp = self.system, self.exp
-        step = step_function(s, exp.method, exp.dt)
-        return step.mapaccum("roll", exp.steps)(x0, t_in, ca.DM.zeros(s.nu, 1), p)
-
-    def _euler_like_loss(self, x0, p, t_in, t_out):
-        s, exp = self.system, self.exp
-        X = self._rollout_states(x0, p, t_in)
-        err = self.err.map(exp.steps)(t_out, X, ca.DM.zeros(s.nu, 1), p)
-        w = ca.DM(self.weights).T
-        return exp.dt * ca.sum2(w * ca.sum1(err**2))
-
-    def _adjoint_loss(self, x0, p):
-        s, exp = self.system, self.exp
-        e = target_error(s, self.targets)
-        dae = {"x": s.x, "p": s.p, "t": s.t, "ode": s.xdot, "quad": ca.sumsqr(e)}
-        opts = {"abstol": exp.atol, "reltol": exp.rtol, "max_num_steps": 200000}
-        F = ca.integrator("F", "cvodes", dae, 0.0, exp.stop_time, opts)
-        return F(x0=x0, p=p)["qf"]
 
     def batched(self, n: int, threads: int = 2) -> ca.Function:
         """loss_grad over n parameter columns at once: (X0 nx x n, P np x n) -> (E 1 x n, G np x n)."""

@@ -19,7 +19,7 @@ from motorblocks.errors import SolverError
 from . import plots, runs
 from .integrate import simulate
 from .optim import make_optimizer
-from .rollout import Rollout
+from .rollout import Rollout, sample_weights
 
 
 @dataclass
@@ -43,7 +43,7 @@ class TrainResult:
 def flat_error(diagram: Diagram, params: np.ndarray) -> float:
     """E of the best constant output for the targets (SPEC: E_flat), averaged over ``eval_inputs``."""
     s, exp, tr = diagram.system, diagram.experiment, diagram.training
-    rollout_w = Rollout(s, exp, tr.targets, times=tr.times, hold=tr.hold, compile=False).weights
+    rollout_w = sample_weights(exp, tr.times, tr.hold)
     vals = []
     for value in _eval_values(diagram):
         p = _with_samples(diagram, params, value)
@@ -167,7 +167,7 @@ def _fmt(v) -> str:
 def _plot_outputs(d: Diagram, params: np.ndarray, path: Path) -> dict[str, float]:
     s, exp, tr = d.system, d.experiment, d.training
     panels, finals = [], {}
-    w = Rollout(s, exp, tr.targets, times=tr.times, hold=tr.hold, compile=False).weights
+    w = sample_weights(exp, tr.times, tr.hold)
     for value in _eval_values(d):
         p = _with_samples(d, params, value)
         traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method if exp.method != "cvodes" else "rk4")
