@@ -33,6 +33,7 @@ CRASHES = {
     "block_type_not_string.toml": "diagrams/load.py _Loader.instance: `tname not in REGISTRY` raises TypeError for a list type",
     "optimizer_type_not_string.toml": "diagrams/load.py _Loader.optimizer: `otype not in OPTIMIZERS` raises TypeError for a list type",
     "load_only_not_list.toml": "diagrams/load.py _Loader.load: `pname not in only` raises TypeError when 'only' is not a list",
+    "slice_huge_index.toml": "diagrams/refs.py parse_ref: int() of a > 4300-digit index raises a plain ValueError, not RefError",
 }
 #: cases the library accepts (the loader and check tests fail; train fails for want of a [training] section)
 ACCEPTED = {
