@@ -28,42 +28,47 @@ from motorblocks.errors import DiagramError, Problem
 BAD = Path(__file__).parent / "diagrams" / "bad"
 CASES = sorted(BAD.glob("*.toml"))
 
-#: cases where the library raises something other than a DiagramError (every test of the case fails)
-CRASHES = {
-    "block_type_not_string.toml": "diagrams/load.py _Loader.instance: `tname not in REGISTRY` raises TypeError for a list type",
-    "optimizer_type_not_string.toml": "diagrams/load.py _Loader.optimizer: `otype not in OPTIMIZERS` raises TypeError for a list type",
-    "load_only_not_list.toml": "diagrams/load.py _Loader.load: `pname not in only` raises TypeError when 'only' is not a list",
-    "slice_huge_index.toml": "diagrams/refs.py parse_ref: int() of a > 4300-digit index raises a plain ValueError, not RefError",
-}
-#: cases the library accepts (the loader and check tests fail; train fails for want of a [training] section)
-ACCEPTED = {
-    "experiment_infinite_dt.toml": "diagrams/load.py _Loader.experiment accepts dt = inf (no finiteness check)",
-}
-#: cases that are refused, but with a message that is missing, misplaced or wrong (only the message test fails)
-WEAK = {
-    "not_utf8.toml": "diagrams/_source.py read_source gives a byte offset but no line for a UnicodeDecodeError",
-    "cycle_a.toml": "diagrams/load.py _Loader.include: an included file with problems still yields a System, so the "
-                    "including file's line is never reported",
-    "cycle_b.toml": "as cycle_a.toml: the including line is not reported",
-    "include_has_problems.toml": "as cycle_a.toml: the including file (and its line) is not named at all",
-    "init_block_string_bad.toml": "diagrams/load.py _Loader.settings: a whole-block init string is parsed once per "
-                                  "parameter, so one typo is reported once per parameter (as init.W, init.T)",
-    "task_sample_bad.toml": "blocks/sources.py _Task: a bad 'sample' option is reported as blocks.task.I with 'I.sample:' "
-                            "at the table header, not at the 'sample' key",
-    "load_wrong_shape.toml": "diagrams/load.py _Loader.load: after shape mismatches it also claims no parameter was "
-                             "found under the prefix the file does hold",
-    "line_after_multiline_doc.toml": "diagrams/_source.py scan_lines reads table headers and keys inside multi-line strings",
-    "slice_negative.toml": "diagrams/refs.py parse_connection passes unstripped halves, so messages quote 'cpg.x[-1] '",
-    "training_checked_despite_block_errors.toml": "diagrams/load.py load_diagram skips [training] when composition "
-                                                  "failed, and reports targets on broken blocks as unknown signals",
+#: case -> (what is wrong in the library, the tests that fail until it is fixed)
+LOAD, CHECK, TRAIN = "load", "check", "train"
+ALL = {LOAD, CHECK, TRAIN}
+MARKS: dict[str, tuple[str, set[str]]] = {
+    # raises something other than a DiagramError
+    "block_type_not_string.toml": ("diagrams/load.py _Loader.instance: `tname not in REGISTRY` raises TypeError for a list type", ALL),
+    "optimizer_type_not_string.toml": ("diagrams/load.py _Loader.optimizer: `otype not in OPTIMIZERS` raises TypeError for a list type", ALL),
+    "load_only_not_list.toml": ("diagrams/load.py _Loader.load: `pname not in only` raises TypeError when 'only' is not a list", ALL),
+    "slice_huge_index.toml": ("diagrams/refs.py parse_ref: int() of a > 4300-digit index raises a plain ValueError, not RefError", ALL),
+    # accepted
+    "experiment_infinite_dt.toml": ("diagrams/load.py _Loader.experiment accepts dt = inf (no finiteness check)", {LOAD, CHECK}),
+    "lr_group_all_frozen.toml": ("diagrams/load.py _Loader.optimizer accepts a rate for a group whose every parameter is "
+                                 "frozen (checks `known`, not `groups`, since 1c1f731)", ALL),
+    # refused, but the message is missing, misplaced or wrong
+    "not_utf8.toml": ("diagrams/_source.py read_source gives a byte offset but no line for a UnicodeDecodeError", {LOAD}),
+    "cycle_a.toml": ("diagrams/load.py _Loader.include: an included file with problems still yields a System, so the "
+                     "including file's line is never reported", {LOAD}),
+    "cycle_b.toml": ("as cycle_a.toml: the including line is not reported", {LOAD}),
+    "include_has_problems.toml": ("as cycle_a.toml: the including file (and its line) is not named at all", {LOAD}),
+    "init_block_string_bad.toml": ("diagrams/load.py _Loader.settings: a whole-block init string is parsed once per "
+                                   "parameter, so one typo is reported once per parameter (as init.W, init.T)", {LOAD}),
+    "task_sample_bad.toml": ("blocks/sources.py _Task: a bad 'sample' option is reported as blocks.task.I with 'I.sample:' "
+                             "at the table header, not at the 'sample' key", {LOAD}),
+    "load_wrong_shape.toml": ("diagrams/load.py _Loader.load: after shape mismatches it also claims no parameter was "
+                              "found under the prefix the file does hold", {LOAD}),
+    "line_after_multiline_doc.toml": ("diagrams/_source.py scan_lines reads table headers and keys inside multi-line strings", {LOAD}),
+    "slice_negative.toml": ("diagrams/refs.py parse_connection passes unstripped halves, so messages quote 'cpg.x[-1] '", {LOAD}),
+    "training_checked_despite_block_errors.toml": ("diagrams/load.py load_diagram skips [training] when composition "
+                                                   "failed, and reports targets on broken blocks as unknown signals", {LOAD}),
 }
 
-assert not (set(CRASHES) | set(ACCEPTED) | set(WEAK)) - {p.name for p in CASES}, "a marked case is not in the corpus"
+assert not set(MARKS) - {p.name for p in CASES}, "a marked case is not in the corpus"
 
 
-def _cases(marks: dict[str, str]) -> list:
-    return [pytest.param(p, id=p.stem, marks=[pytest.mark.xfail(strict=True, reason=marks[p.name])] if p.name in marks else [])
-            for p in CASES]
+def _cases(test: str) -> list:
+    """The corpus as parameters of ``test``, strictly xfailed where MARKS says the library is wrong."""
+    out = []
+    for p in CASES:
+        reason, tests = MARKS.get(p.name, ("", set()))
+        out.append(pytest.param(p, id=p.stem, marks=[pytest.mark.xfail(strict=True, reason=reason)] if test in tests else []))
+    return out
 
 
 @dataclass(frozen=True)
@@ -123,7 +128,7 @@ def test_corpus_is_large_and_well_formed():
 
 
 # -- (a) the loader -----------------------------------------------------------------
-@pytest.mark.parametrize("path", _cases({**CRASHES, **ACCEPTED, **WEAK}))
+@pytest.mark.parametrize("path", _cases(LOAD))
 def test_loader_reports_every_problem_located(path, tmp_path):
     exps = expectations(path)
     err = _error(path, tmp_path / "runs")
@@ -144,7 +149,7 @@ def test_loader_reports_every_problem_located(path, tmp_path):
 
 
 # -- (b), (c) the command line, in-process ----------------------------------------
-@pytest.mark.parametrize("path", _cases({**CRASHES, **ACCEPTED}))
+@pytest.mark.parametrize("path", _cases(CHECK))
 def test_cli_check_exits_2_with_one_message(path, tmp_path, capsys):
     err = _error(path, tmp_path / "runs")
     rc = main(["check", str(path), "--runs", str(tmp_path / "runs")])
@@ -155,7 +160,7 @@ def test_cli_check_exits_2_with_one_message(path, tmp_path, capsys):
     assert "Traceback" not in errtext
 
 
-@pytest.mark.parametrize("path", _cases(CRASHES))
+@pytest.mark.parametrize("path", _cases(TRAIN))
 def test_cli_train_exits_2_and_writes_nothing(path, tmp_path, capsys):
     runs = tmp_path / "runs"
     runs.mkdir()
@@ -209,8 +214,8 @@ def test_problem_in_included_file_is_located_there(tmp_path):
     assert Path(p.file).resolve() == (BAD / "helpers" / "sub_bad.toml").resolve() and p.line == 10
 
 
-CASCADES = ["size_mismatch.toml", "size_mismatch_sliced.toml", "unknown_source_port.toml", "unknown_dest_port.toml",
-            "slice_double_bracket.toml", "source_is_input_port.toml", "unknown_block_in_connection.toml"]
+#: a connection refused for its sizes or its source: its destination port must not be reported again as unconnected
+CASCADES = ["size_mismatch.toml", "size_mismatch_sliced.toml", "unknown_source_port.toml", "unknown_block_in_connection.toml"]
 
 
 @pytest.mark.xfail(strict=True, reason="diagrams/compose.py compose: an input port whose connection was rejected is "
