@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -23,7 +24,7 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "motorblocks"
 
 
-def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
+def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O3", "-march=native")) -> ca.Function:
     """``fn`` as compiled C (cached by the hash of its code); ``fn`` itself when no C compiler works."""
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if cc is None:
@@ -34,7 +35,9 @@ def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
         gen.add(fn)
         gen.generate(tmp + os.sep)
         code = (Path(tmp) / cname).read_bytes()
-        key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:20]
+        # -march=native code suits this CPU only: the machine and CPU model are part of the key
+        cpu = f"{platform.machine()} {_cpu_model()}"
+        key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode() + cpu.encode()).hexdigest()[:20]
         lib = cache_dir() / f"{fn.name()}-{key}.so"
         if not lib.exists():
             lib.parent.mkdir(parents=True, exist_ok=True)
@@ -46,3 +49,13 @@ def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
                 raise SolverError(f"compiling {fn.name()} with {cc} failed: {res.stderr.strip()[:500]}")
             os.replace(part, lib)  # atomic: concurrent processes never see half a library
     return ca.external(fn.name(), str(lib))
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
