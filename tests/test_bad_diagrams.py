@@ -39,8 +39,6 @@ MARKS: dict[str, tuple[str, set[str]]] = {
     "slice_huge_index.toml": ("diagrams/refs.py parse_ref: int() of a > 4300-digit index raises a plain ValueError, not RefError", ALL),
     # accepted
     "experiment_infinite_dt.toml": ("diagrams/load.py _Loader.experiment accepts dt = inf (no finiteness check)", {LOAD, CHECK}),
-    "lr_group_all_frozen.toml": ("diagrams/load.py _Loader.optimizer accepts a rate for a group whose every parameter is "
-                                 "frozen (checks `known`, not `groups`, since 1c1f731)", ALL),
     # refused, but the message is missing, misplaced or wrong
     "not_utf8.toml": ("diagrams/_source.py read_source gives a byte offset but no line for a UnicodeDecodeError", {LOAD}),
     "cycle_a.toml": ("diagrams/load.py _Loader.include: an included file with problems still yields a System, so the "
