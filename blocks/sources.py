@@ -11,6 +11,7 @@ import math
 import casadi as ca
 
 from ._core import Block, Option, register
+from ._initialisers import parse_initialiser
 
 OMEGA = 2 * math.pi / 10  # SPEC: chosen base angular frequency (three periods in 30 time units)
 
@@ -86,6 +87,7 @@ class _Task(Block):
 
     def __init__(self, **config):
         super().__init__(**config)
+        parse_initialiser(self.config["sample"], "sample")  # a bad distribution is the 'sample' option's problem
         self.declare_param("I", 1, 0.5, group="task", sample=self.config["sample"], doc="task input, drawn each epoch")
         self.declare_output("I", 1, "the task input")
         self.declare_output("y1", 1, "first target")

@@ -62,7 +62,15 @@ def scan_lines(text: str) -> dict[str, int]:
     """Map 'table.key' paths to the line where each is first written."""
     out: dict[str, int] = {}
     table = ""
+    open_quote = None
     for i, row in enumerate(text.splitlines(), start=1):
+        if open_quote:
+            if row.count(open_quote) % 2 == 1:
+                open_quote = None
+            continue
+        for q in ('"""', "'''"):
+            if row.count(q) % 2 == 1:
+                open_quote = q
         m = _HEADER.match(row)
         if m:
             table = _norm(m.group(1))
@@ -88,7 +96,8 @@ def read_source(path: Path) -> tuple[Source | None, Problem | None]:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        return None, Problem(str(path), None, "file", f"not UTF-8 text (byte {e.start}); a diagram is a TOML text file")
+        line = raw[: e.start].count(b"\n") + 1
+        return None, Problem(str(path), line, "file", f"not UTF-8 text (byte {e.start}); a diagram is a TOML text file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

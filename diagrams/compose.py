@@ -208,6 +208,7 @@ def compose(
 
     # inbound[block][port] = list of (dst indices, (src block, src port, src indices), text)
     inbound: dict[str, dict[str, list]] = {i.name: {} for i in instances}
+    rejected: set[tuple[str, str]] = set()  # input ports whose connection was refused (reported once, there)
     for c in connections:
         keys = ("diagram", "connect")
         src = source_of(c.src, keys, c.line)
@@ -227,14 +228,17 @@ def compose(
             didx = c.dst.indices(b.inputs[dport].size)
         except RefError as e:
             bad(keys, str(e), c.line)
+            rejected.add((dblk, dport))
             continue
         if src is None:
+            rejected.add((dblk, dport))
             continue
         if len(src[2]) != len(didx):
             sname = f"{src[0]}.{src[1]}" if src[0] else f"diagram input {src[1]}"
             bad(keys, f"mismatched sizes connecting {sname}{'' if not c.src.sliced else str(c.src)[len(c.src.name):]} "
                       f"(size {len(src[2])}) to input port {dport} of block {dblk}{'' if not c.dst.sliced else str(c.dst)[len(c.dst.name):]} "
                       f"(size {len(didx)}) in {c.text!r}; slice one side so the sizes agree", c.line)
+            rejected.add((dblk, dport))
             continue
         inbound[dblk].setdefault(dport, []).append((didx, src, c.text, c.line))
 
@@ -247,7 +251,7 @@ def compose(
                     if d in covered:
                         bad(("diagram", "connect"), f"{inst.name}.{iname}[{d}] is driven twice: by {covered[d]!r} and {text!r}", line)
                     covered[d] = text
-            if not port.optional and len(covered) < port.size:
+            if not port.optional and len(covered) < port.size and (inst.name, iname) not in rejected:
                 missing = [d for d in range(port.size) if d not in covered]
                 bad(("blocks", inst.name), f"input port {iname} (size {port.size}) of {inst.name} ({type(inst.block).__name__}) "
                     f"is not connected at elements {missing}; add a connection like 'source.port -> {inst.name}.{iname}'", inst.line)

@@ -132,6 +132,7 @@ class _Loader:
     def __init__(self, runs_dir: Path):
         self.runs_dir = runs_dir
         self.problems: list[Problem] = []
+        self.broken: set[str] = set()
         self.files: list[Path] = []
 
     def add(self, src: Source, keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
@@ -185,6 +186,8 @@ class _Loader:
             self.add(src, ("blocks",), "expected tables [blocks.NAME]")
             blocks = {}
         instances, broken = [], set()
+        if not stack:
+            self.broken = broken
         for bname, bdata in blocks.items():
             inst = self.instance(src, bname, bdata, stack + (path.resolve(),))
             if inst is None:
@@ -254,7 +257,7 @@ class _Loader:
                 return None
         elif "type" in bdata:
             tname = bdata["type"]
-            if tname not in REGISTRY:
+            if not isinstance(tname, str) or tname not in REGISTRY:
                 self.add(src, keys + ("type",), f"unknown block type {tname!r}; {valid_hint(str(tname), list(REGISTRY))}")
                 return None
             try:
@@ -294,8 +297,9 @@ class _Loader:
             chain = " -> ".join(p.name for p in stack + (path.resolve(),))
             self.add(src, keys, f"cyclic include: {chain}")
             return None
+        before = len(self.problems)
         inner, _ = self.system(path, stack)
-        if inner is None:
+        if inner is None or len(self.problems) > before:
             self.add(src, keys, f"included diagram {file!r} has problems (listed above)")
             return None
         return DiagramBlock(inner)
@@ -323,7 +327,12 @@ class _Loader:
 
         init = bdata.get("init", {})
         if isinstance(init, str):  # one initialiser for every parameter of the block
-            init = {n: init for n in block.params if block.params[n].sample is None}
+            try:
+                parse_initialiser(init, "init")
+                init = {n: init for n in block.params if block.params[n].sample is None}
+            except BlockError as e:
+                self.add(src, keys + ("init",), e.message)
+                init = {}
         if not isinstance(init, dict):
             self.add(src, keys + ("init",), "expected an initialiser for every parameter (\"normal(0, 0.2)\") or a table of parameter = initialiser, e.g. { W = \"normal(0, 1)\" }")
             init = {}
@@ -388,6 +397,9 @@ class _Loader:
             for k in bad:
                 self.add(src, keys + (k,), f"unknown key; {valid_hint(k, ['from', 'prefix', 'only'])}")
             spec, prefix, only = load.get("from"), load.get("prefix", bname), load.get("only")
+            if only is not None and (not isinstance(only, list) or not all(isinstance(n, str) for n in only)):
+                self.add(src, keys + ("only",), f"expected a list of parameter names like [\"W\", \"T\"], found {only!r}")
+                return
             if not isinstance(spec, str):
                 self.add(src, keys + ("from",), "expected the params file: 'run:NAME' or a path to params.npz")
                 return
@@ -410,6 +422,7 @@ class _Loader:
             arr = values[key]
             if arr.size != par.size:
                 self.add(src, keys, f"{key} in {path} has shape {arr.shape}, but {bname}.{pname} needs {par.shape}")
+                hits += 1  # found, though unusable: reported above
                 continue
             st = get(pname)
             st.value, st.origin = arr.reshape(par.shape), f"loaded from {path}"
@@ -437,7 +450,7 @@ class _Loader:
         for k in ("dt", "rtol", "atol"):
             if k in data:
                 v = data[k]
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
                     self.add(src, ("experiment", k), f"expected a positive number, found {v!r}")
                 else:
                     kw[k] = float(v)
@@ -467,7 +480,7 @@ class _Loader:
         if not isinstance(raw, list) or not raw:
             self.add(src, sec + ("targets",), "expected a non-empty list of 'signal ~ target', e.g. [\"cpg.x[4] ~ task.y1\"]")
             raw = []
-        sig_names = [v.name for v in system.signals]
+        sig_names = [v.name for v in system.signals] if system is not None else None
         base = src.line("training", "targets")
         for text in raw:
             line = src.line_of_text(text, base) if isinstance(text, str) else base
@@ -476,6 +489,8 @@ class _Loader:
             except RefError as e:
                 self.add(src, sec + ("targets",), str(e), line)
                 continue
+            if sig_names is None or a.path[0] in self.broken or b.path[0] in self.broken:
+                continue  # its blocks are already reported
             idx = []
             for ref in (a, b):
                 if ref.name not in sig_names:
@@ -533,14 +548,15 @@ class _Loader:
             self.add(src, keys, f"expected a table like {{ type = \"sgd\", lr = 0.2 }}, found {data!r}")
             return Optimizer()
         otype = data.get("type", "sgd")
-        if otype not in OPTIMIZERS:
+        if not isinstance(otype, str) or otype not in OPTIMIZERS:
             self.add(src, keys + ("type",), f"unknown optimizer {otype!r}; {valid_hint(str(otype), list(OPTIMIZERS))}")
             return Optimizer()
         schema = OPTIMIZERS[otype]
         opts: dict[str, float] = {}
         lr: Any = schema["lr"][1]
-        groups = sorted({v.group for v in system.params if v.trainable})
-        known = sorted({v.group for v in system.params if v.sample is None})
+        # without a System (its blocks are broken) the groups are unknown: check everything else
+        groups = sorted({v.group for v in system.params if v.trainable}) if system is not None else None
+        known = sorted({v.group for v in system.params if v.sample is None}) if system is not None else None
         for k, v in data.items():
             if k == "type":
                 continue
@@ -550,7 +566,7 @@ class _Loader:
             if k == "lr":
                 if isinstance(v, dict):
                     for g, r in v.items():
-                        if g not in known:
+                        if known is not None and g not in known:
                             self.add(src, keys + ("lr", g), f"no parameter is in group {g!r}; {valid_hint(g, known)}")
                         elif isinstance(r, bool) or not isinstance(r, (int, float)) or r < 0:
                             self.add(src, keys + ("lr", g), f"expected a non-negative number, found {r!r}")
@@ -564,7 +580,7 @@ class _Loader:
                 self.add(src, keys + (k,), f"expected a number, found {v!r}")
             else:
                 opts[k] = float(v)
-        if isinstance(lr, dict):
+        if isinstance(lr, dict) and groups is not None:
             missing = [g for g in groups if g not in lr]
             if missing:
                 self.add(src, keys + ("lr",), f"no learning rate for trainable group(s) {missing}; give one for each of {groups}")
@@ -582,8 +598,7 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
     exp = training = None
     if src is not None:
         exp = loader.experiment(src)
-        if system is not None:
-            training = loader.training(src, system, exp)
+        training = loader.training(src, system, exp)
     if loader.problems or system is None:
         raise DiagramError(loader.problems or [Problem(str(path), None, "diagram", "could not be composed")])
     return Diagram(path, system, exp, training, tuple(loader.files), src.data)

@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass
 
 _REF = re.compile(r"^\s*([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*)\s*(?:\[\s*([^\]]*)\s*\])?\s*$")
-_INT = re.compile(r"^\d+$")
+_INT = re.compile(r"^[0-9]{1,9}$")
 
 SLICE_FORMS = "[i], [a:b], [a:] or [:b] with 0-based non-negative integers"
 
@@ -83,7 +83,7 @@ def parse_connection(text: str) -> tuple[Ref, Ref]:
     parts = text.split("->")
     if len(parts) != 2:
         raise RefError(f"cannot read connection {text!r}; expected 'source.port[slice] -> block.port[slice]'")
-    return parse_ref(parts[0]), parse_ref(parts[1])
+    return parse_ref(parts[0].strip()), parse_ref(parts[1].strip())
 
 
 def parse_target(text: str) -> tuple[Ref, Ref]:

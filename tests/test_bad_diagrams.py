@@ -32,29 +32,7 @@ CASES = sorted(BAD.glob("*.toml"))
 LOAD, CHECK, TRAIN = "load", "check", "train"
 ALL = {LOAD, CHECK, TRAIN}
 MARKS: dict[str, tuple[str, set[str]]] = {
-    # raises something other than a DiagramError
-    "block_type_not_string.toml": ("diagrams/load.py _Loader.instance: `tname not in REGISTRY` raises TypeError for a list type", ALL),
-    "optimizer_type_not_string.toml": ("diagrams/load.py _Loader.optimizer: `otype not in OPTIMIZERS` raises TypeError for a list type", ALL),
-    "load_only_not_list.toml": ("diagrams/load.py _Loader.load: `pname not in only` raises TypeError when 'only' is not a list", ALL),
-    "slice_huge_index.toml": ("diagrams/refs.py parse_ref: int() of a > 4300-digit index raises a plain ValueError, not RefError", ALL),
-    # accepted
-    "experiment_infinite_dt.toml": ("diagrams/load.py _Loader.experiment accepts dt = inf (no finiteness check)", {LOAD, CHECK}),
-    # refused, but the message is missing, misplaced or wrong
-    "not_utf8.toml": ("diagrams/_source.py read_source gives a byte offset but no line for a UnicodeDecodeError", {LOAD}),
-    "cycle_a.toml": ("diagrams/load.py _Loader.include: an included file with problems still yields a System, so the "
-                     "including file's line is never reported", {LOAD}),
-    "cycle_b.toml": ("as cycle_a.toml: the including line is not reported", {LOAD}),
-    "include_has_problems.toml": ("as cycle_a.toml: the including file (and its line) is not named at all", {LOAD}),
-    "init_block_string_bad.toml": ("diagrams/load.py _Loader.settings: a whole-block init string is parsed once per "
-                                   "parameter, so one typo is reported once per parameter (as init.W, init.T)", {LOAD}),
-    "task_sample_bad.toml": ("blocks/sources.py _Task: a bad 'sample' option is reported as blocks.task.I with 'I.sample:' "
-                             "at the table header, not at the 'sample' key", {LOAD}),
-    "load_wrong_shape.toml": ("diagrams/load.py _Loader.load: after shape mismatches it also claims no parameter was "
-                              "found under the prefix the file does hold", {LOAD}),
-    "line_after_multiline_doc.toml": ("diagrams/_source.py scan_lines reads table headers and keys inside multi-line strings", {LOAD}),
-    "slice_negative.toml": ("diagrams/refs.py parse_connection passes unstripped halves, so messages quote 'cpg.x[-1] '", {LOAD}),
-    "training_checked_despite_block_errors.toml": ("diagrams/load.py load_diagram skips [training] when composition "
-                                                   "failed, and reports targets on broken blocks as unknown signals", {LOAD}),
+    # none at present: add "case.toml": ("what the library gets wrong", {LOAD, CHECK, TRAIN}) while a fix is pending
 }
 
 assert not set(MARKS) - {p.name for p in CASES}, "a marked case is not in the corpus"
@@ -216,8 +194,6 @@ def test_problem_in_included_file_is_located_there(tmp_path):
 CASCADES = ["size_mismatch.toml", "size_mismatch_sliced.toml", "unknown_source_port.toml", "unknown_block_in_connection.toml"]
 
 
-@pytest.mark.xfail(strict=True, reason="diagrams/compose.py compose: an input port whose connection was rejected is "
-                                       "reported again as 'not connected'")
 def test_rejected_connection_is_reported_once(tmp_path):
     counts = {name: len(_error(BAD / name, tmp_path).problems) for name in CASCADES}
     assert counts == {name: 1 for name in CASCADES}

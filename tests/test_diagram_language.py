@@ -309,7 +309,6 @@ def test_parse_ref_refuses(text):
         parse_ref(text)
 
 
-@pytest.mark.xfail(strict=True, reason="diagrams/refs.py parse_ref: int() of a > 4300-digit index raises ValueError, not RefError")
 def test_parse_ref_refuses_a_huge_index_with_ref_error():
     with pytest.raises(RefError):
         parse_ref("x[" + "9" * 5000 + "]")
