@@ -241,15 +241,14 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
     except BaseException as e:
         if tmp_fmu is not None:
             tmp_fmu.unlink(missing_ok=True)
-        stale = path.is_file()
-        if stale:
-            path.unlink(missing_ok=True)
+        # an FMU already at ``path`` is left as it was: only a finished, checked export replaces it
+        kept = f" ({path.name} already there is left unchanged)" if path.is_file() else ""
         if isinstance(e, ExportError):
-            if stale:
-                raise ExportError(f"{e} (the previous {path.name} there was removed: it is not this export)") from e
+            if kept:
+                raise ExportError(f"{e}{kept}") from e
             raise
         if isinstance(e, (OSError, RuntimeError, ValueError)):
-            raise ExportError(f"{where}: {type(e).__name__}: {e}") from e
+            raise ExportError(f"{where}: {type(e).__name__}: {e}{kept}") from e
         raise
     return ExportReport(path=path, model_identifier=ident, instantiation_token=token, platform=platform,
                         n_states=system.nx, n_inputs=system.nu, n_outputs=system.ny, n_parameters=system.np,

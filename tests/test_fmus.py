@@ -340,12 +340,13 @@ def test_failing_compile_raises_and_leaves_nothing(tmp_path):
     assert build_dirs() <= before
 
 
-def test_unmet_tolerance_raises_and_removes_stale_fmu(tmp_path):
+def test_unmet_tolerance_raises_and_keeps_an_earlier_fmu(tmp_path):
     path = tmp_path / "model.fmu"
     path.write_bytes(b"an older export")
-    with pytest.raises(ExportError, match=r"fmpy's CVode deviates from the native run by .* in .* at t="):
+    with pytest.raises(ExportError, match=r"fmpy's CVode deviates from the native run by .* in .* at t=.*left unchanged"):
         export_fmu(SYSTEM, P, path, dt=DT, steps=50, options=ExportOptions(cvode_tol=1e-15, toolbox_check=False))
-    assert _leftovers(tmp_path) == []
+    assert path.read_bytes() == b"an older export"
+    assert [p.name for p in tmp_path.iterdir()] == ["model.fmu"]
 
 
 def test_unwritable_path_raises(tmp_path):
