@@ -204,3 +204,38 @@ def re_escape(s):
     import re
 
     return re.escape(s)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: blocks.Gain(size=2, k=[1.5, -0.5]),
+    lambda: blocks.Sum(size=2, signs=[1.0, -1.0]),
+    lambda: blocks.Mux(sizes=[1, 1]),
+    lambda: blocks.Selector(size=2, indices=[1, 0]),
+    lambda: blocks.Saturation(size=2, lower=0.2, upper=0.7),
+], ids=["Gain", "Sum", "Mux", "Selector", "Saturation"])
+def test_rollout_gradient_through_a_signal_block(make, rng):
+    """Signal blocks have no parameters: differentiate a CTRNN whose output
+    passes through the block and back into the CTRNN."""
+    from motorblocks.diagrams.compose import Connection, Instance, compose
+    from motorblocks.diagrams.refs import parse_ref
+
+    blk = make()
+    net = blocks.CTRNN(n=2, inputs={"c": 2}, drive=False)
+    ins = list(blk.inputs)
+    pairs = [("net.x", f"sig.{ins[0]}")] if len(ins) == 1 else [(f"net.x[{i}]" if blk.inputs[n].size == 1 else "net.x", f"sig.{n}") for i, n in enumerate(ins)]
+    pairs.append(("sig.y", "net.c"))
+    conns = [Connection(parse_ref(a), parse_ref(b), f"{a} -> {b}") for a, b in pairs]
+    s = compose("t", "", [Instance("net", net), Instance("sig", blk)], conns, {}, {"y": (parse_ref("sig.y"), None)},
+                lambda *a: pytest.fail(str(a)))
+    check_gradient(s, s.initial_params(rng))
+
+
+def test_rollout_gradient_through_a_task_source(rng):
+    """A FrequencyTask driving a CTRNN: gradients w.r.t. the net's parameters."""
+    from motorblocks.diagrams.compose import Connection, Instance, compose
+    from motorblocks.diagrams.refs import parse_ref
+
+    conns = [Connection(parse_ref("task.y1"), parse_ref("net.u"), "task.y1 -> net.u")]
+    s = compose("t", "", [Instance("task", blocks.FrequencyTask()), Instance("net", blocks.CTRNN(n=3, inputs={"u": 1}))],
+                conns, {}, {"y": (parse_ref("net.x"), None)}, lambda *a: pytest.fail(str(a)))
+    check_gradient(s, s.initial_params(rng))
