@@ -115,7 +115,10 @@ def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
                                     f"or point load at a params.npz file)")
         return runs[-1] / "params.npz"
     p = Path(spec)
-    return p if p.is_absolute() else base / p
+    if p.is_absolute():
+        return p
+    # relative to the diagram file; a path given on the command line (--set) is relative to where it was typed
+    return base / p if (base / p).exists() or not p.exists() else p
 
 
 def read_params(path: Path) -> dict[str, np.ndarray]:
@@ -554,9 +557,10 @@ class _Loader:
         schema = OPTIMIZERS[otype]
         opts: dict[str, float] = {}
         lr: Any = schema["lr"][1]
-        # without a System (its blocks are broken) the groups are unknown: check everything else
-        groups = sorted({v.group for v in system.params if v.trainable}) if system is not None else None
-        known = sorted({v.group for v in system.params if v.sample is None}) if system is not None else None
+        # without a whole System (some blocks are broken) the groups are unknown: check everything else
+        whole = system is not None and not self.broken
+        groups = sorted({v.group for v in system.params if v.trainable}) if whole else None
+        known = sorted({v.group for v in system.params if v.sample is None}) if whole else None
         for k, v in data.items():
             if k == "type":
                 continue
