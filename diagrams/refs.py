@@ -77,19 +77,20 @@ def parse_ref(text: str) -> Ref:
     return Ref(path, lo, hi, sliced=True)
 
 
-def parse_connection(text: str) -> tuple[Ref, Ref]:
+def _pair(text, sep: str, what: str, form: str, example: str) -> tuple[Ref, Ref]:
     if not isinstance(text, str):
-        raise RefError(f"expected a connection string 'src.port -> dst.port', found {text!r}")
-    parts = text.split("->")
+        raise RefError(f"expected a {what} string {form!r}, found {text!r}")
+    parts = text.split(sep)
     if len(parts) != 2:
-        raise RefError(f"cannot read connection {text!r}; expected 'source.port[slice] -> block.port[slice]'")
+        raise RefError(f"cannot read {what} {text!r}; expected {form!r}, e.g. {example!r}")
     return parse_ref(parts[0].strip()), parse_ref(parts[1].strip())
 
 
+def parse_connection(text: str) -> tuple[Ref, Ref]:
+    """'source.port[slice] -> block.port[slice]'."""
+    return _pair(text, "->", "connection", "source.port[slice] -> block.port[slice]", "cpg.x[4:6] -> ctrl.u")
+
+
 def parse_target(text: str) -> tuple[Ref, Ref]:
-    if not isinstance(text, str):
-        raise RefError(f"expected a target string 'signal ~ target', found {text!r}")
-    parts = text.split("~")
-    if len(parts) != 2:
-        raise RefError(f"cannot read target {text!r}; expected 'signal ~ target', e.g. 'cpg.x[4] ~ task.y1'")
-    return parse_ref(parts[0]), parse_ref(parts[1])
+    """'signal ~ target', e.g. 'cpg.x[4] ~ task.y1'."""
+    return _pair(text, "~", "target", "signal ~ target", "cpg.x[4] ~ task.y1")
