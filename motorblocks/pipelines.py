@@ -10,6 +10,7 @@ at I = 0, 0.5, 1 and compare with the native simulation.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -23,47 +24,82 @@ CPG_EPOCHS = 10_000  # the thesis gives none for the CPG step; 4.4's count
 CTRL_EPOCHS = 20_000  # thesis 4.7
 
 
+def _pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool) -> dict:
+    """One CPG + controller pair; returns what the summary needs (runs in a worker process)."""
+    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import plots
+    from motorblocks.solvers.train import train, write_run
+
+    cpg = load_diagram("cpg_mean", runs_dir=runs_dir)
+    r1 = train(cpg, epochs=cpg_epochs, seed=seed, progress=progress)
+    run1 = write_run(r1, runs_dir)
+    pin = f'blocks.net.load={{ from = "{(run1 / "params.npz").resolve().as_posix()}", prefix = "" }}'
+    vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
+    r2 = train(vf, epochs=ctrl_epochs, seed=seed, progress=progress)
+    r2.extra["cpg_run"] = str(run1)
+    run2 = write_run(r2, runs_dir, [pin])
+    smoothing = vf.training.smoothing
+    return {
+        "k": k, "seed": seed, "pin": pin, "cpg_run": str(run1), "ctrl_run": str(run2),
+        "cpg": _brief(r1), "ctrl": _brief(r2), "ctrl_history": r2.history,
+        "ctrl_final_E_smoothed": float(plots.moving_mean(r2.history, smoothing)[-1]),
+        "threshold": r2.threshold, "E_flat": r2.E_flat, "smoothing": smoothing,
+    }
+
+
+def _brief(res) -> dict:
+    h = res.history
+    return {"epochs": len(h), "seconds": res.seconds, "E_first": float(h[0]), "E_last100": float(h[-100:].mean()),
+            "E_flat": res.E_flat, "threshold": res.threshold, "convergence_epoch": res.convergence_epoch}
+
+
+def _say(name: str, b: dict, run: str) -> str:
+    conv = f"epoch {b['convergence_epoch']}" if b["convergence_epoch"] else "not reached"
+    return (f"  {name}: {b['epochs']} epochs in {b['seconds']:.0f} s; E {b['E_first']:.3g} -> {b['E_last100']:.3g} "
+            f"(mean of last 100); threshold {b['threshold']:.3g} (E_flat/4): {conv}; {run}")
+
+
 def cpg_shaping(args) -> int:
-    from motorblocks.commands import _summary, params_from
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    from motorblocks.commands import params_from
     from motorblocks.diagrams import load_diagram
     from motorblocks.fmus import export_fmu
     from motorblocks.solvers import plots
-    from motorblocks.solvers.train import train, write_run
 
     pairs = THESIS_PAIRS if args.full else (args.pairs or DEFAULT_PAIRS)
     cpg_epochs = args.cpg_epochs or CPG_EPOCHS
     ctrl_epochs = args.ctrl_epochs or CTRL_EPOCHS
-    runs_dir = Path(args.runs)
-    progress = not args.no_progress
+    runs_dir = str(args.runs)
+    workers = max(1, min(pairs, os.cpu_count() or 1))
     t_start = time.perf_counter()
-    print(f"thesis 4.7: {pairs} CPG + controller pair(s); CPG {cpg_epochs} epochs on the mean pattern, "
-          f"controller {ctrl_epochs} epochs on the variable-frequency task; runs under {runs_dir}/")
+    print(f"thesis 4.7: {pairs} CPG + controller pair(s) on {workers} process(es); each CPG {cpg_epochs} epochs on "
+          f"the mean pattern, each controller {ctrl_epochs} epochs on the variable-frequency task; runs under {runs_dir}/")
     results = []
-    for k in range(pairs):
-        seed = args.seed + k
-        cpg = load_diagram("cpg_mean", runs_dir=runs_dir)
-        r1 = train(cpg, epochs=cpg_epochs, seed=seed, progress=progress)
-        run1 = write_run(r1, runs_dir)
-        print(f"[pair {k + 1}/{pairs}] CPG:")
-        _summary(r1, run1)
-        pin = f'blocks.net.load={{ from = "{(run1 / "params.npz").resolve().as_posix()}", prefix = "" }}'
-        vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
-        r2 = train(vf, epochs=ctrl_epochs, seed=seed, progress=progress)
-        r2.extra["cpg_run"] = str(run1)
-        run2 = write_run(r2, runs_dir, [pin])
-        print(f"[pair {k + 1}/{pairs}] controller through the frozen CPG:")
-        _summary(r2, run2)
-        results.append((r1, run1, r2, run2))
+    jobs = [(k, args.seed + k, cpg_epochs, ctrl_epochs, runs_dir, False) for k in range(pairs)]
+    bar = tqdm(total=pairs, desc="4.7 pairs", unit="pair", disable=args.no_progress, leave=False)
+    if workers == 1:
+        for job in jobs:
+            results.append(_pair(*job[:-1], progress=not args.no_progress))
+            _report(results[-1], pairs, bar)
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            for fut in as_completed([pool.submit(_pair, *job) for job in jobs]):
+                results.append(fut.result())
+                _report(results[-1], pairs, bar)
+    bar.close()
+    results.sort(key=lambda r: r["k"])
 
-    # learning curves of every controller, as thesis Fig 4.13
-    r2, run2 = results[0][2], results[0][3]
-    smoothing = r2.diagram.training.smoothing
-    plots.learning_curve(run2 / "learning_curves_all_pairs.png", [r[2].history for r in results],
-                         title=f"4.7 vf_cpg: {pairs} controllers, each on a fresh CPG", smoothing=smoothing,
-                         threshold=r2.threshold)
+    first = results[0]
+    run2 = Path(first["ctrl_run"])
+    plots.learning_curve(run2 / "learning_curves_all_pairs.png", [r["ctrl_history"] for r in results],
+                         title=f"4.7 vf_cpg: {pairs} controllers, each on a fresh CPG", smoothing=first["smoothing"],
+                         threshold=first["threshold"])
 
     # export the first pair's controller + CPG and co-simulate it
-    vf = r2.diagram
+    vf = load_diagram("vf_cpg", overrides=[first["pin"]], runs_dir=runs_dir)
     net = vf.system.subsystems["net"]
     p = params_from(net, run2 / "params.npz", "net", require_all=True)
     exp = vf.experiment
@@ -72,22 +108,29 @@ def cpg_shaping(args) -> int:
     print(report)
     table = _cosim_compare(net, p, fmu_path, exp, run2)
 
+    conv = [r["ctrl"]["convergence_epoch"] for r in results]
     summary = {
         "pairs": pairs, "cpg_epochs": cpg_epochs, "ctrl_epochs": ctrl_epochs,
-        "cpg_convergence_epochs": [r[0].convergence_epoch for r in results],
-        "ctrl_convergence_epochs": [r[2].convergence_epoch for r in results],
-        "ctrl_final_E_smoothed": [float(plots.moving_mean(r[2].history, smoothing)[-1]) for r in results],
-        "threshold": r2.threshold, "E_flat": r2.E_flat,
+        "cpg_convergence_epochs": [r["cpg"]["convergence_epoch"] for r in results],
+        "ctrl_convergence_epochs": conv,
+        "ctrl_final_E_smoothed": [r["ctrl_final_E_smoothed"] for r in results],
+        "threshold": first["threshold"], "E_flat": first["E_flat"],
         "fmu": str(fmu_path), "fmu_euler_deviation_check": report.euler_deviation,
         "fmu_cvode_deviation_check": report.cvode_deviation, "cosim": table,
-        "runs": [[str(r[1]), str(r[3])] for r in results], "wall_seconds": time.perf_counter() - t_start,
+        "runs": [[r["cpg_run"], r["ctrl_run"]] for r in results], "wall_seconds": time.perf_counter() - t_start,
     }
     (run2 / "reproduce_4.7.json").write_text(json.dumps(summary, indent=2) + "\n")
-    conv = summary["ctrl_convergence_epochs"]
-    print(f"controllers reaching the threshold {r2.threshold:.3g} (E_flat/4): {sum(c is not None for c in conv)}/{pairs}, "
-          f"epochs {conv}")
+    print(f"controllers reaching the threshold {first['threshold']:.3g} (E_flat/4, smoothed over {first['smoothing']} "
+          f"epochs): {sum(c is not None for c in conv)}/{pairs}, at epochs {conv}")
     print(f"done in {summary['wall_seconds']:.0f} s; plots, FMU and co-simulation in {run2}")
     return 0
+
+
+def _report(r: dict, pairs: int, bar) -> None:
+    bar.write(f"[pair {r['k'] + 1}/{pairs}, seed {r['seed']}]")
+    bar.write(_say("CPG", r["cpg"], r["cpg_run"]))
+    bar.write(_say("controller through the frozen CPG", r["ctrl"], r["ctrl_run"]))
+    bar.update(1)
 
 
 def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path) -> list[dict]:
