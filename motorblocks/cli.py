@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, help="number of epochs (default: the diagram's)")
     p.add_argument("--seed", type=int, help="random seed (default: the diagram's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted training from its checkpoint")
+    p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
+                   help="save a checkpoint (runs/NAME/.checkpoint-sSEED.npz) this often (default 60 s)")
 
     p = sub.add_parser("export", help="export a diagram (or a sub-diagram) with a run's parameters as an FMI 3.0 FMU")
     _common(p)
@@ -98,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"motorblocks {args.verb}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"motorblocks {args.verb}: interrupted; nothing was written", file=sys.stderr)
+        extra = " (a training's last checkpoint is kept: continue it with --resume)" if args.verb == "train" else ""
+        print(f"motorblocks {args.verb}: interrupted; no run directory was written{extra}", file=sys.stderr)
         return 130
 
 

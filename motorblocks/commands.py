@@ -132,8 +132,17 @@ def cmd_train(args) -> int:
     d = _load(args)
     if d.training is None:
         raise MotorblocksError(f"{d.path}: no [training] section; add targets, optimizer and epochs (see docs in README)")
-    res = train(d, epochs=args.epochs, seed=args.seed, progress=not args.no_progress)
+    from motorblocks.solvers.checkpoint import checkpoint_path
+
+    seed = d.training.seed if args.seed is None else args.seed
+    ck = checkpoint_path(args.runs, d.name, seed)
+    if ck.exists() and not args.resume:
+        raise MotorblocksError(f"a checkpoint of an unfinished training is at {ck}: continue it with --resume, "
+                               f"or delete it to start afresh")
+    res = train(d, epochs=args.epochs, seed=seed, progress=not args.no_progress, checkpoint=ck,
+                checkpoint_every=args.checkpoint_every, resume=args.resume)
     out = write_run(res, args.runs, args.overrides)
+    ck.unlink(missing_ok=True)
     _summary(res, out)
     return 0
 

@@ -36,6 +36,9 @@ class SGD:
     def state(self) -> dict[str, np.ndarray]:
         return {"v": self.v}
 
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        self.v = np.array(state["v"], dtype=float)
+
 
 class DeltaBarDelta:
     """Thesis eq. 4.5-4.7 (Fang and Sejnowski), as written there:
@@ -65,6 +68,9 @@ class DeltaBarDelta:
     def state(self) -> dict[str, np.ndarray]:
         return {"eta": self.eta, "delta": self.delta}
 
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        self.eta, self.delta = np.array(state["eta"], dtype=float), np.array(state["delta"], dtype=float)
+
 
 class Adam:
     """Kingma and Ba (2015), with per-element step sizes."""
@@ -84,7 +90,10 @@ class Adam:
         return theta - self.eta * mhat / (np.sqrt(vhat) + self.eps)
 
     def state(self) -> dict[str, np.ndarray]:
-        return {"m": self.m, "v": self.v}
+        return {"m": self.m, "v": self.v, "k": np.array(self.k)}
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        self.m, self.v, self.k = np.array(state["m"], dtype=float), np.array(state["v"], dtype=float), int(state["k"])
 
 
 def make_optimizer(spec: OptimizerSpec, groups: np.ndarray):

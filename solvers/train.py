@@ -16,6 +16,7 @@ from tqdm import tqdm
 from motorblocks.diagrams import Diagram
 from motorblocks.errors import SolverError
 
+from . import checkpoint as ckpt
 from . import plots, runs
 from .integrate import simulate
 from .optim import make_optimizer
@@ -78,8 +79,14 @@ def convergence_epoch(E: np.ndarray, smoothing: int, threshold: float) -> int | 
 
 
 def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = None,
-          params: np.ndarray | None = None, progress: bool = True, compile: bool = True) -> TrainResult:
-    """Train ``diagram`` per its [training] section; returns the result (writes nothing)."""
+          params: np.ndarray | None = None, progress: bool = True, compile: bool = True,
+          checkpoint: Path | None = None, checkpoint_every: float = 60.0, resume: bool = False) -> TrainResult:
+    """Train ``diagram`` per its [training] section; returns the result.
+
+    With ``checkpoint``, the state is saved there (atomically) every
+    ``checkpoint_every`` seconds and removed when training ends normally;
+    ``resume`` continues exactly from it.  Nothing else is written.
+    """
     s, exp, tr = diagram.system, diagram.experiment, diagram.training
     if tr is None:
         raise SolverError(f"{diagram.path}: no [training] section; add one with targets, optimizer and epochs")
@@ -98,11 +105,31 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
     history = np.empty(epochs)
     sampled = s.sampled()
     samples = {v.name: np.empty(epochs) for v in sampled if v.size == 1}
+    key = ckpt.fingerprint(s.describe(), vars(exp), repr(tr), epochs, seed, params is None or params.tobytes())
+    start, before = 0, 0.0
+    if resume:
+        if checkpoint is None:
+            raise SolverError("resume needs a checkpoint path")
+        c = ckpt.load(checkpoint, key)
+        start, before, p, initial = c["epoch"], c["seconds"], c["p"], c["initial"]
+        history[:start] = c["history"]
+        for name, v in c["samples"].items():
+            samples[name][:start] = v
+        rng.bit_generator.state = c["rng"]
+        opt.restore(c["opt"])
     rollout.loss_grad  # build (and compile) before the clock and the bar start
-    t0 = time.perf_counter()
-    bar = tqdm(range(epochs), desc=f"train {s.name}", unit="epoch", disable=not progress, mininterval=0.5,
-               dynamic_ncols=True, leave=False)
+    t0 = last_save = time.perf_counter()
+
+    def save(k_done: int) -> None:
+        ckpt.save(checkpoint, key=key, epoch=k_done, p=p, initial=initial, history=history, samples=samples, rng=rng,
+                  opt_state=opt.state(), seconds=before + time.perf_counter() - t0)
+
+    bar = tqdm(range(start, epochs), desc=f"train {s.name}", unit="epoch", disable=not progress, mininterval=0.5,
+               dynamic_ncols=True, leave=False, initial=start, total=epochs)
     for k in bar:
+        if checkpoint is not None and time.perf_counter() - last_save >= checkpoint_every:
+            save(k)
+            last_save = time.perf_counter()
         for name, val in s.resample(p, rng).items():
             if name in samples:
                 samples[name][k] = val
@@ -117,7 +144,7 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
         if k % 50 == 0:
             bar.set_postfix(E=f"{E:.4g}", refresh=False)
     bar.close()
-    seconds = time.perf_counter() - t0
+    seconds = before + time.perf_counter() - t0
     E_flat = flat_error(diagram, p)
     threshold = tr.threshold if tr.threshold is not None else E_flat / 4
     return TrainResult(diagram, p, initial, history, samples, seed, seconds, E_flat, threshold,

@@ -209,3 +209,49 @@ def test_cli_divergence_exits_2_and_leaves_no_run(tmp_path, capsys):
     assert err.count("\n") == 1 and "diverged at epoch" in err and "Traceback" not in err
     leftovers = [p for p in tmp_path.rglob("*") if p.is_file()]
     assert leftovers == []
+
+
+def test_checkpoint_resume_continues_exactly(tmp_path, monkeypatch):
+    """Interrupt a training mid-way; resuming from its checkpoint gives the
+    same parameters and history as an uninterrupted run, bit for bit."""
+    from motorblocks.solvers import checkpoint as ckpt
+    from motorblocks.solvers.rollout import Rollout as R
+    from motorblocks.solvers.train import train
+
+    d = load_diagram("vf_single", overrides=["experiment.steps=300"])
+    whole = train(d, epochs=40, seed=5, progress=False)
+    path = tmp_path / "ck.npz"
+    calls = {"n": 0}
+    real = R.__call__
+
+    def flaky(self, p, x0=None):
+        calls["n"] += 1
+        if calls["n"] == 26:
+            raise KeyboardInterrupt
+        return real(self, p, x0)
+
+    monkeypatch.setattr(R, "__call__", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        train(d, epochs=40, seed=5, progress=False, checkpoint=path, checkpoint_every=0.0)
+    monkeypatch.setattr(R, "__call__", real)
+    assert path.exists() and not list(tmp_path.glob("*.part"))
+    resumed = train(d, epochs=40, seed=5, progress=False, checkpoint=path, resume=True)
+    np.testing.assert_array_equal(resumed.params, whole.params)
+    np.testing.assert_array_equal(resumed.history, whole.history)
+    np.testing.assert_array_equal(resumed.samples["task.I"], whole.samples["task.I"])
+    with pytest.raises(SolverError, match="belongs to another training"):
+        train(d, epochs=41, seed=5, progress=False, checkpoint=path, resume=True)
+    path.write_bytes(b"torn")
+    with pytest.raises(SolverError, match="cannot be read"):
+        ckpt.load(path, "x")
+
+
+def test_cli_refuses_to_overwrite_an_unfinished_training(tmp_path, capsys):
+    from motorblocks.cli import main
+    from motorblocks.solvers.checkpoint import checkpoint_path
+
+    ck = checkpoint_path(tmp_path, "single_oscillation", 0)
+    ck.parent.mkdir(parents=True)
+    ck.write_bytes(b"x")
+    assert main(["train", "single_oscillation", "--epochs", "3", "--runs", str(tmp_path), "--no-progress"]) == 2
+    assert "continue it with --resume" in capsys.readouterr().err
