@@ -40,7 +40,8 @@ class State:
 
     name: str
     size: int
-    start: float = 0.0
+    #: one value for every element, or one per element
+    start: float | tuple[float, ...] = 0.0
     doc: str = ""
 
 

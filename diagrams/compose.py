@@ -14,7 +14,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from motorblocks.blocks import Block, Initialiser
+from motorblocks.blocks import Block, Initialiser, Param, State
 from motorblocks.errors import BlockError, valid_hint
 
 from .refs import Ref, RefError
@@ -64,9 +64,9 @@ class DiagramBlock(Block):
         for v in system.outputs:
             self.declare_output(v.name, v.size, v.doc)
         for v in system.states:
-            self.states[v.name] = _VectorState(v.name, v.size, v.start, v.doc)
+            self.states[v.name] = State(v.name, v.size, v.start, v.doc)
         for v in system.params:
-            self.params[v.name] = _param_of(v)
+            self.params[v.name] = Param(v.name, v.shape, v.init, v.group, v.lower, v.doc, v.sample)
 
     def _stack(self, x, u, p):
         s = self.system
@@ -86,20 +86,6 @@ class DiagramBlock(Block):
     def inner_signals(self, t, x, u, p):
         s = self.system.sig(t, *self._stack(x, u, p))
         return {v.name: s[v.slice] for v in self.system.signals}
-
-
-@dataclass(frozen=True)
-class _VectorState:
-    name: str
-    size: int
-    start: tuple[float, ...]
-    doc: str = ""
-
-
-def _param_of(v: ParamVar):
-    from motorblocks.blocks import Param
-
-    return Param(v.name, v.shape, v.init, v.group, v.lower, v.doc, v.sample)
 
 
 def compose(
@@ -128,7 +114,7 @@ def compose(
     nx = npar = 0
     for inst in instances:
         for s in inst.block.states.values():
-            start = s.start if isinstance(s.start, tuple) else (float(s.start),) * s.size
+            start = tuple(s.start) if isinstance(s.start, tuple) else (float(s.start),) * s.size
             states.append(StateVar(f"{inst.name}.{s.name}", (s.size, 1), nx, s.doc, tuple(start)))
             nx += s.size
         for pname, par in inst.block.params.items():
