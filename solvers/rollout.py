@@ -50,7 +50,7 @@ class Rollout:
     """Everything a trainer evaluates per epoch, for one (System, grid, method, targets)."""
 
     def __init__(self, system: System, exp: Experiment, targets: tuple[Target, ...], *,
-                 times=None, hold: float = 0.0, gradient: str = "discrete", compile: bool = True):
+                 times=None, hold: float = 0.0, gradient: str = "discrete", compile: bool = True, chunk: int = 10):
         if system.nu:
             raise SolverError(f"{system.name} has free inputs {[v.name for v in system.inputs]}; "
                               "a diagram that trains must drive every input from a block (e.g. a task)")
@@ -60,7 +60,7 @@ class Rollout:
             raise SolverError(f"gradient = 'discrete' differentiates a fixed-step rollout; method {exp.method!r} is adaptive: "
                               "use method = 'euler' or 'rk4', or gradient = 'adjoint'")
         self.system, self.exp, self.targets = system, exp, targets
-        self.gradient, self.do_compile = gradient, compile
+        self.gradient, self.do_compile, self.chunk = gradient, compile, chunk
         self.weights = sample_weights(exp, times, hold)
         self.err = ca.Function("err", [system.t, system.x, system.u, system.p], [target_error(system, targets)])
 
@@ -74,13 +74,31 @@ class Rollout:
             opts = {"abstol": exp.atol, "reltol": exp.rtol, "max_num_steps": 200000}
             E = ca.integrator("F", "cvodes", dae, 0.0, exp.stop_time, opts)(x0=x0, p=p)["qf"]
             return x0, p, E
-        t_in = ca.DM(exp.dt * np.arange(exp.steps)).T
-        t_out = ca.DM(exp.dt * np.arange(1, exp.steps + 1)).T
-        u = ca.DM.zeros(s.nu, 1)
-        X = step_function(s, exp.method, exp.dt).mapaccum("roll", exp.steps)(x0, t_in, u, p)
-        err = self.err.map(exp.steps)(t_out, X, u, p)
-        E = exp.dt * ca.sum2(ca.DM(self.weights).T * ca.sum1(err**2))
+        # the rollout is folded over chunks of K steps, each one SX function with the error
+        # accumulated in an extra state: the C compiler optimises across the K steps, and the
+        # parameters are passed once per chunk rather than once per step (about 1.8x faster
+        # than one call per step for the 9-unit net of the benchmark)
+        K = max(1, min(self.chunk, exp.steps))
+        n, rest = divmod(exp.steps, K)
+        xa = ca.vertcat(x0, 0)
+        W = self.weights[: n * K].reshape(n, K).T
+        xa = self._chunk(K).fold(n)(xa, ca.DM(exp.dt * K * np.arange(n)).T, ca.DM(W), p)
+        if rest:
+            xa = self._chunk(rest)(xa, exp.dt * K * n, ca.DM(self.weights[n * K:]), p)
+        E = xa[s.nx]
         return x0, p, E
+
+    def _chunk(self, K: int) -> ca.Function:
+        """K steps as one SX function: ([x; E], t0, w (K), p) -> [x; E + dt sum_j w_j |err(t_j+1)|^2]."""
+        s, exp = self.system, self.exp
+        step = step_function(s, exp.method, exp.dt)
+        xa, t0, w = ca.SX.sym("xa", s.nx + 1), ca.SX.sym("t0"), ca.SX.sym("w", K)
+        u = ca.SX.zeros(s.nu, 1)
+        x, E = xa[: s.nx], xa[s.nx]
+        for j in range(K):
+            x = step(x, t0 + j * exp.dt, u, s.p)
+            E = E + exp.dt * w[j] * ca.sumsqr(self.err(t0 + (j + 1) * exp.dt, x, u, s.p))
+        return ca.Function(f"chunk{K}", [xa, t0, w, s.p], [ca.vertcat(x, E)], ["xa", "t0", "w", "p"], ["xa_next"])
 
     @cached_property
     def loss_grad(self) -> ca.Function:
