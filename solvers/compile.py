@@ -20,8 +20,16 @@ from motorblocks.errors import SolverError
 
 
 def cache_dir() -> Path:
+    """``$MOTORBLOCKS_CACHE``, else ``~/.cache/motorblocks``; a temporary folder when neither can be written."""
     root = os.environ.get("MOTORBLOCKS_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "motorblocks"
+    path = Path(root) if root else Path.home() / ".cache" / "motorblocks"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if os.access(path, os.W_OK):
+            return path
+    except OSError:
+        pass
+    return Path(tempfile.gettempdir()) / f"motorblocks-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
 
 
 def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O3", "-march=native")) -> ca.Function:
