@@ -255,3 +255,22 @@ def test_cli_refuses_to_overwrite_an_unfinished_training(tmp_path, capsys):
     ck.write_bytes(b"x")
     assert main(["train", "single_oscillation", "--epochs", "3", "--runs", str(tmp_path), "--no-progress"]) == 2
     assert "continue it with --resume" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 10])
+def test_compiled_chunked_rollout_equals_the_plain_casadi_one(chunk):
+    """The compiled C of the chunked rollout against CasADi's virtual machine on
+    a one-step-per-call rollout: same E and gradient to 1e-12 (7 does not divide
+    the 300 steps, so the remainder chunk is exercised too)."""
+    d = load_diagram("vf_single", overrides=["experiment.steps=300", "training.times=[0.5, 1.25, 2.0]",
+                                             "training.hold=0.2"])
+    p = d.system.initial_params(np.random.default_rng(2))
+    plain = Rollout(d.system, d.experiment, d.training.targets, times=d.training.times, hold=d.training.hold,
+                    compile=False, chunk=1)
+    fast = Rollout(d.system, d.experiment, d.training.targets, times=d.training.times, hold=d.training.hold,
+                   compile=True, chunk=chunk)
+    E0, g0 = plain(p)
+    E1, g1 = fast(p)
+    assert E1 == pytest.approx(E0, rel=1e-12)
+    np.testing.assert_allclose(g1, g0, rtol=1e-11, atol=1e-13)
+    assert 0 < (plain.weights > 0).sum() < 300
