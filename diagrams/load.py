@@ -273,7 +273,7 @@ class _Loader:
                 self.add(src, keys + (e.key.split(".")[0],), f"{e.key}: {e.message}" if "." in e.key else e.message)
                 return None
         else:
-            self.add(src, keys, f"expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
+            self.add(src, keys, "expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
             return None
         settings = self.settings(src, bname, bdata, block)
         return Instance(bname, block, settings, line)

@@ -1,13 +1,11 @@
 """What each CLI verb does (argument parsing lives in cli.py)."""
 from __future__ import annotations
 
-import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from motorblocks.errors import DiagramError, MotorblocksError, Problem, SolverError
+from motorblocks.errors import MotorblocksError
 
 
 def _load(args):

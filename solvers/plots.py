@@ -41,7 +41,7 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
     for ax, (title, lines) in zip(axes[:, 0], panels):
         for k, (label, out, target) in enumerate(lines):
             ax.plot(t, out, color=f"C{k}", lw=1.2, label=f"{label}")
-            ax.plot(t, target, color=f"C{k}", lw=1.0, ls=":", label=f"target")
+            ax.plot(t, target, color=f"C{k}", lw=1.0, ls=":", label="target")
         ax.set_title(title, fontsize=9)
         ax.set_ylim(-0.05, 1.05)
         ax.legend(loc="upper right", fontsize=7, ncol=2 * len(lines))

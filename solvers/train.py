@@ -117,7 +117,7 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
             samples[name][:start] = v
         rng.bit_generator.state = c["rng"]
         opt.restore(c["opt"])
-    rollout.loss_grad  # build (and compile) before the clock and the bar start
+    _ = rollout.loss_grad  # build (and compile) before the clock and the bar start
     t0 = last_save = time.perf_counter()
 
     def save(k_done: int) -> None:

@@ -3,14 +3,13 @@ optimisers against hand-computed updates, training and run directories."""
 from __future__ import annotations
 
 import json
-import math
 
 import casadi as ca
 import numpy as np
 import pytest
 from helpers import wrap
 
-from motorblocks.blocks import Block, register
+from motorblocks.blocks import Block
 from motorblocks.diagrams import Experiment, load_diagram
 from motorblocks.errors import SolverError
 from motorblocks.solvers import Rollout, simulate
