@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="run a thesis experiment pipeline end to end")
     p.add_argument("experiment", choices=["4.7"], help="4.7: train the mean-task CPG, then the variable-frequency controller through it, export and co-simulate")
     p.add_argument("--full", action="store_true", help="the thesis's full experiment: 20 controllers, each on a fresh CPG")
-    p.add_argument("--pairs", type=int, help="number of CPG + controller pairs (default 6, about 5 minutes on 2 cores; --full: 20)")
+    p.add_argument("--pairs", type=int, help="number of CPG + controller pairs (default 10, about 5 minutes on 2 cores; --full: 20)")
     p.add_argument("--cpg-epochs", type=int, help="epochs of each CPG (default 10 000)")
     p.add_argument("--ctrl-epochs", type=int, help="epochs of each controller (default 20 000, the thesis's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first pair (pair k uses seed + k)")

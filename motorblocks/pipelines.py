@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_PAIRS = 6  # about 4-5 minutes on 2 cores
+DEFAULT_PAIRS = 10  # about 5 minutes on 2 cores
 THESIS_PAIRS = 20
 CPG_EPOCHS = 10_000  # the thesis gives none for the CPG step; 4.4's count
 CTRL_EPOCHS = 20_000  # thesis 4.7
