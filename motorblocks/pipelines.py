@@ -24,20 +24,23 @@ CPG_EPOCHS = 10_000  # the thesis gives none for the CPG step; 4.4's count
 CTRL_EPOCHS = 20_000  # thesis 4.7
 
 
-def _pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool) -> dict:
-    """One CPG + controller pair; returns what the summary needs (runs in a worker process)."""
+def _pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
+          cpg_sets: tuple[str, ...] = (), ctrl_sets: tuple[str, ...] = ()) -> dict:
+    """One CPG + controller pair; returns what the summary needs (runs in a worker process).
+
+    ``cpg_sets`` / ``ctrl_sets`` are ``--set`` overrides of cpg_mean / vf_cpg."""
     from motorblocks.diagrams import load_diagram
     from motorblocks.solvers import plots
     from motorblocks.solvers.train import train, write_run
 
-    cpg = load_diagram("cpg_mean", runs_dir=runs_dir)
+    cpg = load_diagram("cpg_mean", overrides=list(cpg_sets), runs_dir=runs_dir)
     r1 = train(cpg, epochs=cpg_epochs, seed=seed, progress=progress)
     run1 = write_run(r1, runs_dir)
     pin = f'blocks.net.load={{ from = "{(run1 / "params.npz").resolve().as_posix()}", prefix = "" }}'
-    vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
+    vf = load_diagram("vf_cpg", overrides=[pin, *ctrl_sets], runs_dir=runs_dir)
     r2 = train(vf, epochs=ctrl_epochs, seed=seed, progress=progress)
     r2.extra["cpg_run"] = str(run1)
-    run2 = write_run(r2, runs_dir, [pin])
+    run2 = write_run(r2, runs_dir, [pin, *ctrl_sets])
     smoothing = vf.training.smoothing
     return {
         "k": k, "seed": seed, "pin": pin, "cpg_run": str(run1), "ctrl_run": str(run2),

@@ -1,0 +1,108 @@
+"""Thesis 4.7 against 4.5: is learning the variable-frequency task faster
+through a CPG built by shaping than in a single net?
+
+For seeds 0..N-1 this trains (a) a fresh CPG on the mean pattern and a
+controller through it (``cpg_mean`` then ``vf_cpg``) and (b) a single 9-unit
+net (``vf_single``), all with the same optimiser, two at a time; then it
+compares the epochs to convergence (E smoothed over 300 epochs below E_flat/4)
+with a paired t-test (scipy.stats.ttest_rel, df = N - 1) as the thesis does.
+The CPG method is charged its CPG's epochs too ("CPG cost included").
+A run that never converges counts as its epoch budget (censored; reported).
+
+    python experiments/ch4_shaping_vs_single.py --pairs 10
+    python experiments/ch4_shaping_vs_single.py --pairs 20 --optimizer thesis
+
+Thesis figures to set beside: 4328 (CPG, cost included) vs 6265 (single net).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from motorblocks.pipelines import _pair
+from motorblocks.solvers import plots
+
+OPTIMISERS = {
+    # the shipped diagrams' choices (see their comments)
+    "chosen": {"cpg": (), "ctrl": (), "single": ('training.optimizer={type="adam", lr=0.003}',)},
+    # the thesis: plain gradient descent at 0.2 / 0.1 everywhere
+    "thesis": {k: ('training.optimizer={type="sgd", lr={weight=0.2, time_constant=0.1}}',) for k in ("cpg", "ctrl", "single")},
+}
+
+
+def single(seed: int, epochs: int, runs_dir: str, sets: tuple[str, ...]) -> dict:
+    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers.train import train, write_run
+
+    d = load_diagram("vf_single", overrides=list(sets), runs_dir=runs_dir)
+    r = train(d, epochs=epochs, seed=seed, progress=False)
+    run = write_run(r, runs_dir, list(sets))
+    return {"seed": seed, "run": str(run), "history": r.history, "convergence_epoch": r.convergence_epoch,
+            "threshold": r.threshold, "E_flat": r.E_flat}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--pairs", type=int, default=10, help="number of seeds (the thesis: 20)")
+    ap.add_argument("--optimizer", choices=list(OPTIMISERS), default="chosen")
+    ap.add_argument("--cpg-epochs", type=int, default=10_000)
+    ap.add_argument("--epochs", type=int, default=20_000, help="epochs of each controller and each single net")
+    ap.add_argument("--runs", default="runs")
+    args = ap.parse_args()
+    sets = OPTIMISERS[args.optimizer]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max(1, min(2 * args.pairs, os.cpu_count() or 1))) as pool:
+        cpg_jobs = [pool.submit(_pair, k, k, args.cpg_epochs, args.epochs, args.runs, False, sets["cpg"], sets["ctrl"])
+                    for k in range(args.pairs)]
+        single_jobs = [pool.submit(single, k, args.epochs, args.runs, sets["single"]) for k in range(args.pairs)]
+        cpg = [j.result() for j in cpg_jobs]
+        one = [j.result() for j in single_jobs]
+
+    def cost(epoch, budget):
+        return budget if epoch is None else epoch
+
+    a = np.array([cost(r["cpg"]["convergence_epoch"], args.cpg_epochs) + cost(r["ctrl"]["convergence_epoch"], args.epochs)
+                  for r in cpg], dtype=float)
+    a_ctrl = np.array([cost(r["ctrl"]["convergence_epoch"], args.epochs) for r in cpg], dtype=float)
+    b = np.array([cost(r["convergence_epoch"], args.epochs) for r in one], dtype=float)
+    test = stats.ttest_rel(a, b) if args.pairs > 1 else None
+    out = Path(args.runs) / "experiments" / f"ch4_shaping_vs_single-{time.strftime('%Y%m%d-%H%M%S')}-{args.optimizer}"
+    out.mkdir(parents=True)
+    plots.learning_curve(out / "cpg_controllers.png", [r["ctrl_history"] for r in cpg],
+                         title="4.7: controllers through a CPG from shaping", smoothing=300, threshold=cpg[0]["threshold"])
+    plots.learning_curve(out / "single_nets.png", [r["history"] for r in one],
+                         title="4.5: single 9-unit nets", smoothing=300, threshold=one[0]["threshold"])
+    summary = {
+        "optimizer": args.optimizer, "overrides": sets, "pairs": args.pairs, "cpg_epochs": args.cpg_epochs,
+        "epochs": args.epochs, "threshold": one[0]["threshold"], "E_flat": one[0]["E_flat"],
+        "cpg_method_epochs_including_cpg": a.tolist(), "controller_epochs": a_ctrl.tolist(), "single_net_epochs": b.tolist(),
+        "censored": {"cpg": sum(r["cpg"]["convergence_epoch"] is None for r in cpg),
+                     "controller": sum(r["ctrl"]["convergence_epoch"] is None for r in cpg),
+                     "single": sum(r["convergence_epoch"] is None for r in one)},
+        "mean": {"cpg_method": a.mean(), "controller_only": a_ctrl.mean(), "single": b.mean()},
+        "paired_t": None if test is None else {"t": float(test.statistic), "p": float(test.pvalue), "df": args.pairs - 1},
+        "thesis": {"cpg_method": 4328, "single": 6265},
+        "runs": {"cpg": [[r["cpg_run"], r["ctrl_run"]] for r in cpg], "single": [r["run"] for r in one]},
+        "wall_seconds": time.perf_counter() - t0,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"{args.pairs} seeds, optimiser '{args.optimizer}', threshold {summary['threshold']:.3g} (E_flat/4)")
+    print(f"  CPG method (CPG + controller epochs): mean {a.mean():.0f}  {a.astype(int).tolist()}")
+    print(f"  controller only:                      mean {a_ctrl.mean():.0f}  {a_ctrl.astype(int).tolist()}")
+    print(f"  single 9-unit net:                    mean {b.mean():.0f}  {b.astype(int).tolist()}")
+    print(f"  censored (did not converge): {summary['censored']}")
+    if test is not None:
+        print(f"  paired t-test, CPG method vs single: t = {test.statistic:.3f}, p = {test.pvalue:.4g}, df = {args.pairs - 1}")
+    print(f"  thesis: 4328 (CPG, cost included) vs 6265 (single net); wrote {out}  ({summary['wall_seconds']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
