@@ -117,7 +117,7 @@ def cmd_simulate(args) -> int:
         panels = [(v.name, [(v.name + (f"[{i}]" if v.size > 1 else ""), traj.s[:, v.offset + i], np.full_like(traj.t, np.nan))
                             for i in range(min(v.size, 6))]) for v in s.signals[:8]]
         plots.outputs_vs_targets(run.path / "signals.png", traj.t, panels)
-        runs.save_params(run.path / "params.npz", s.unpack(p))
+        runs.save_params(run.path / "params_used.npz", s.unpack(p))  # not params.npz: a simulation is no run to load from
         runs.save_json(run.path / "metadata.json", {"diagram": s.name, "method": method, "steps": steps, "dt": exp.dt,
                                                     "command": runs.command_line(), "versions": runs.versions()})
     print(f"simulated {s.name}: {steps} steps of {exp.dt:g} ({method}); wrote {run.final}")
