@@ -41,8 +41,10 @@ class Var:
         return slice(self.offset, self.offset + self.size)
 
     def scalar_names(self) -> list[str]:
-        """``name[i]`` for vectors, ``name[i,j]`` (column-major order) for matrices."""
+        """``name`` for one element, ``name[i]`` for vectors, ``name[i,j]`` (column-major order) for matrices."""
         r, c = self.shape
+        if r * c == 1:
+            return [self.name]
         if c == 1:
             return [f"{self.name}[{i}]" for i in range(r)]
         return [f"{self.name}[{i},{j}]" for j in range(c) for i in range(r)]

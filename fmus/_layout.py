@@ -61,7 +61,7 @@ class Layout:
 def scalar_names(var: Var) -> list[str]:
     """FMU names of a declaration's scalars: ``name`` when it has one element,
     else ``name[i]`` / ``name[i,j]`` (0-based, column-major, as ``Var.scalar_names``)."""
-    return [var.name] if var.size == 1 else var.scalar_names()
+    return var.scalar_names()
 
 
 def _names(vars_: tuple[Var, ...]) -> list[str]:

@@ -114,9 +114,7 @@ def cmd_simulate(args) -> int:
         names = [n for v in s.signals for n in v.scalar_names()]
         data = np.column_stack([traj.t, traj.s])
         np.savetxt(run.path / "signals.csv", data, delimiter=",", header=",".join(["t"] + names), comments="", fmt="%.10g")
-        panels = [(v.name, [(v.name + (f"[{i}]" if v.size > 1 else ""), traj.s[:, v.offset + i], np.full_like(traj.t, np.nan))
-                            for i in range(min(v.size, 6))]) for v in s.signals[:8]]
-        plots.outputs_vs_targets(run.path / "signals.png", traj.t, panels)
+        plots.signals(run.path / "signals.png", traj.t, [(v.name, traj.s[:, v.slice]) for v in s.signals])
         runs.save_params(run.path / "params_used.npz", s.unpack(p))  # not params.npz: a simulation is no run to load from
         runs.save_json(run.path / "metadata.json", {"diagram": s.name, "method": method, "steps": steps, "dt": exp.dt,
                                                     "command": runs.command_line(), "versions": runs.versions()})

@@ -49,3 +49,20 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max_lines: int = 9) -> None:
+    """One panel per signal (name, values (steps+1, size)), one line per element."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.7 * len(panels) + 0.6), dpi=110, sharex=True, squeeze=False)
+    for ax, (name, values) in zip(axes[:, 0], panels):
+        values = values.reshape(len(t), -1)
+        for j in range(min(values.shape[1], max_lines)):
+            ax.plot(t, values[:, j], lw=1.1, label=f"[{j}]")
+        more = "" if values.shape[1] <= max_lines else f" (first {max_lines} of {values.shape[1]})"
+        ax.set_title(name + more, fontsize=9, loc="left")
+        if 1 < values.shape[1]:
+            ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7, frameon=False)
+    axes[-1, 0].set_xlabel("t")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -104,3 +104,17 @@ def test_reproduce_4_7_pipeline_on_tiny_epochs(tmp_path, capsys):
         np.testing.assert_array_equal(a["cpg.W"], b["net.cpg.W"])
         np.testing.assert_array_equal(a["cpg.T"], b["net.cpg.T"])
     assert not list(runs.rglob(".partial-*"))
+
+
+def test_simulate_writes_signals_and_is_no_run_to_load(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["simulate", "vf_single", "--runs", str(runs), "--input", "task.I=0.25", "--steps", "200"]) == 0
+    (sim,) = list((runs / "vf_single").iterdir())
+    assert {"signals.csv", "signals.png", "params_used.npz", "metadata.json"} <= {p.name for p in sim.iterdir()}
+    data = np.genfromtxt(sim / "signals.csv", delimiter=",", names=True)
+    assert len(data) == 201 and np.all(data["taskI"] == 0.25) and "net.x[8]" in open(sim / "signals.csv").readline()
+    # a simulation does not count as a run for run:NAME
+    assert main(["simulate", "vf_single", "--runs", str(runs), "--params", "run:vf_single"]) == 2
+    assert "no run of 'vf_single'" in capsys.readouterr().err
+    assert main(["simulate", "vf_single", "--runs", str(runs), "--input", "task.J=1"]) == 2
+    assert "did you mean 'task.I'" in capsys.readouterr().err
