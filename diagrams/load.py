@@ -137,6 +137,8 @@ class _Loader:
         self.problems: list[Problem] = []
         self.broken: set[str] = set()
         self.files: list[Path] = []
+        #: per included file being loaded: inner parameter names an outer ``load`` will supply
+        self.supplied: list[set[str]] = []
 
     def add(self, src: Source, keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
         self.problems.append(src.problem(keys, msg, line))
@@ -255,7 +257,7 @@ class _Loader:
             self.add(src, keys, "give either type = (a block type) or diagram = (a diagram file), not both")
             return None
         if "diagram" in bdata:
-            block = self.include(src, bname, bdata["diagram"], options, stack)
+            block = self.include(src, bname, bdata["diagram"], options, stack, bdata.get("load"))
             if block is None:
                 return None
         elif "type" in bdata:
@@ -278,7 +280,7 @@ class _Loader:
         settings = self.settings(src, bname, bdata, block)
         return Instance(bname, block, settings, line)
 
-    def include(self, src, bname, file, options, stack) -> DiagramBlock | None:
+    def include(self, src, bname, file, options, stack, load=None) -> DiagramBlock | None:
         keys = ("blocks", bname, "diagram")
         if options:
             for k in options:
@@ -301,7 +303,13 @@ class _Loader:
             self.add(src, keys, f"cyclic include: {chain}")
             return None
         before = len(self.problems)
-        inner, _ = self.system(path, stack)
+        # an outer load replaces the loads inside the sub-diagram for the blocks it covers
+        outer = {n[len(bname) + 1:] for n in (self.supplied[-1] if self.supplied else ()) if n.startswith(bname + ".")}
+        self.supplied.append(outer | self.peek(src, bname, load))
+        try:
+            inner, _ = self.system(path, stack)
+        finally:
+            self.supplied.pop()
         if inner is None or len(self.problems) > before:
             self.add(src, keys, f"included diagram {file!r} has problems (listed above)")
             return None
@@ -391,8 +399,26 @@ class _Loader:
                     pass  # sampled inputs are never trained anyway
         return out
 
+    def peek(self, src, bname, load) -> set[str]:
+        """Parameter names (within the block) that ``load`` would supply; empty when it cannot be read."""
+        if isinstance(load, str):
+            spec, prefix, only = load, bname, None
+        elif isinstance(load, dict) and isinstance(load.get("from"), str):
+            spec, prefix, only = load["from"], load.get("prefix", bname), load.get("only")
+        else:
+            return set()
+        try:
+            values = read_params(resolve_params_file(spec, src.path.parent, self.runs_dir))
+        except (FileNotFoundError, ValueError):
+            return set()
+        pre = f"{prefix}." if prefix else ""
+        names = {k[len(pre):] for k in values if k.startswith(pre)}
+        return names if not isinstance(only, list) else names & set(only)
+
     def load(self, src, bname, load, block, get) -> None:
         keys = ("blocks", bname, "load")
+        if self.supplied and any(n.startswith(bname + ".") for n in self.supplied[-1]):
+            return  # the including diagram loads this block's parameters itself
         if isinstance(load, str):
             spec, prefix, only = load, bname, None
         elif isinstance(load, dict):

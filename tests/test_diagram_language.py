@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from motorblocks.cli import main
 from motorblocks.diagrams import library_names, load_diagram
+from motorblocks.errors import DiagramError
 from motorblocks.diagrams.refs import Ref, RefError, parse_connection, parse_ref, parse_target
 from motorblocks.solvers import simulate
 
@@ -242,7 +243,6 @@ def test_shipped_diagram_loads(name, runs_with_cpg_mean):
 
 
 def test_shipped_diagram_without_its_run_says_how_to_make_it(tmp_path):
-    from motorblocks.errors import DiagramError
 
     with pytest.raises(DiagramError, match=r"no run of 'cpg_mean'.*motorblocks train cpg_mean"):
         load_diagram("ch4/vf_cpg", runs_dir=tmp_path)
@@ -323,3 +323,19 @@ def test_slice_indices():
     for bad in ("x[4]", "x[3:5]", "x[2:2]", "x[3:1]"):
         with pytest.raises(RefError):
             parse_ref(bad).indices(4)
+
+
+def test_an_outer_load_replaces_the_loads_inside_a_sub_diagram(tmp_path):
+    """vf_cpg's inner cpg_controller loads run:cpg_mean; with no such run, an
+    outer load of net's CPG parameters is enough, and its values are the ones used."""
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    W, T = np.arange(36.0).reshape(6, 6) / 100, np.full((6, 1), 1.5)
+    np.savez(tmp_path / "cpg.npz", **{"cpg.W": W, "cpg.T": T})
+    with pytest.raises(DiagramError, match="no run of 'cpg_mean'"):
+        load_diagram("vf_cpg", runs_dir=runs)
+    d = load_diagram("vf_cpg", runs_dir=runs,
+                     overrides=[f'blocks.net.load={{ from = "{(tmp_path / "cpg.npz").as_posix()}", prefix = "" }}'])
+    vals = d.system.unpack(d.system.initial_params(np.random.default_rng(0)))
+    np.testing.assert_array_equal(vals["net.cpg.W"], W)
+    assert d.system.param("net.cpg.W").frozen and d.system.param("net.cpg.T").frozen
