@@ -118,3 +118,21 @@ def test_simulate_writes_signals_and_is_no_run_to_load(tmp_path, capsys):
     assert "no run of 'vf_single'" in capsys.readouterr().err
     assert main(["simulate", "vf_single", "--runs", str(runs), "--input", "task.J=1"]) == 2
     assert "did you mean 'task.I'" in capsys.readouterr().err
+
+
+def test_export_a_sub_diagram_from_the_cli(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["train", "cpg_mean", "--epochs", "5", "--runs", str(runs), "--no-progress"]) == 0
+    assert main(["train", "vf_cpg", "--epochs", "5", "--runs", str(runs), "--no-progress"]) == 0
+    fmu = tmp_path / "net.fmu"
+    assert main(["export", "vf_cpg", "--run", "run:vf_cpg", "--block", "net", "--out", str(fmu), "--runs", str(runs)]) == 0
+    out = capsys.readouterr().out
+    assert "9 states, 1 inputs, 2 outputs, 90 parameters" in out and "validate_fmu: no problems" in out
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    names = {v.name: v for v in md.modelVariables}
+    assert names["I"].causality == "input" and names["y1"].causality == "output"
+    assert names["ctrl.W[0,1]"].causality == "parameter" and names["ctrl.W[0,1]"].variability == "tunable"
+    with np.load(next((runs / "vf_cpg").iterdir()) / "params.npz") as z:
+        assert float(names["ctrl.W[0,1]"].start) == z["net.ctrl.W"][0, 1]
