@@ -48,6 +48,19 @@ class Initialiser:
             return np.zeros(shape)
         return np.ones(shape)
 
+    def mean(self) -> float:
+        """The distribution's mean (a typical value, e.g. for a simulation without sampling)."""
+        k, a = self.kind, self.args
+        if k == "normal":
+            return a[0]
+        if k == "uniform":
+            return (a[0] + a[1]) / 2
+        if k == "choice":
+            return float(np.mean(a))
+        if k == "constant":
+            return a[0]
+        return 0.0 if k == "zeros" else 1.0
+
     def __str__(self) -> str:
         if not self.args and self.kind in ("zeros", "ones"):
             return self.kind

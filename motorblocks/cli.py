@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=["euler", "rk4", "cvodes"], help="integrator (default: the diagram's)")
     p.add_argument("--steps", type=int, help="number of steps (default: the diagram's)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE",
-                   help="value of a sampled task input (e.g. task.I=0.5) or a diagram input")
+                   help="value of a sampled task input (e.g. task.I=0.25; default: its mean) or a diagram input")
 
     p = sub.add_parser("train", help="train a diagram and write a run directory")
     _common(p)

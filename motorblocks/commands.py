@@ -105,8 +105,8 @@ def cmd_simulate(args) -> int:
     p = s.initial_params(np.random.default_rng(args.seed))
     if args.params:
         p = params_from(s, run_params_path(args.params, args.runs), base=p)
-    for v in s.sampled():
-        p[v.slice] = 0.5 if v.sample.kind == "uniform" else v.sample.args[0]
+    for v in s.sampled():  # task inputs at their mean unless --input says otherwise
+        p[v.slice] = v.sample.mean()
     p, u = _sample_inputs(s, p, args.inputs)
     method, steps = args.method or exp.method, args.steps or exp.steps
     traj = simulate(s, p, dt=exp.dt, steps=steps, method=method, u=u, rtol=exp.rtol, atol=exp.atol)
