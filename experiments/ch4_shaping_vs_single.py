@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from motorblocks.pipelines import _pair
+from motorblocks.pipelines import train_pair
 from motorblocks.solvers import plots
 
 OPTIMISERS = {
@@ -59,7 +59,7 @@ def main() -> int:
     sets = OPTIMISERS[args.optimizer]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max(1, min(2 * args.pairs, os.cpu_count() or 1))) as pool:
-        cpg_jobs = [pool.submit(_pair, k, k, args.cpg_epochs, args.epochs, args.runs, False, sets["cpg"], sets["ctrl"])
+        cpg_jobs = [pool.submit(train_pair, k, k, args.cpg_epochs, args.epochs, args.runs, False, sets["cpg"], sets["ctrl"])
                     for k in range(args.pairs)]
         single_jobs = [pool.submit(single, k, args.epochs, args.runs, sets["single"]) for k in range(args.pairs)]
         cpg = [j.result() for j in cpg_jobs]

@@ -24,7 +24,7 @@ CPG_EPOCHS = 10_000  # the thesis gives none for the CPG step; 4.4's count
 CTRL_EPOCHS = 20_000  # thesis 4.7
 
 
-def _pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
+def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
           cpg_sets: tuple[str, ...] = (), ctrl_sets: tuple[str, ...] = ()) -> dict:
     """One CPG + controller pair; returns what the summary needs (runs in a worker process).
 
@@ -85,11 +85,11 @@ def cpg_shaping(args) -> int:
     bar = tqdm(total=pairs, desc="4.7 pairs", unit="pair", disable=args.no_progress, leave=False)
     if workers == 1:
         for job in jobs:
-            results.append(_pair(*job[:-1], progress=not args.no_progress))
+            results.append(train_pair(*job[:-1], progress=not args.no_progress))
             _report(results[-1], pairs, bar)
     else:
         with ProcessPoolExecutor(workers) as pool:
-            for fut in as_completed([pool.submit(_pair, *job) for job in jobs]):
+            for fut in as_completed([pool.submit(train_pair, *job) for job in jobs]):
                 results.append(fut.result())
                 _report(results[-1], pairs, bar)
     bar.close()
