@@ -207,14 +207,7 @@ class _Loader:
         if not isinstance(raw_conn, list):
             self.add(src, ("diagram", "connect"), "expected a list of strings 'source.port -> block.port'")
             raw_conn = []
-        base_line = src.line("diagram", "connect")
-        for text in raw_conn:
-            line = src.line_of_text(text, base_line) if isinstance(text, str) else base_line
-            try:
-                a, b = parse_connection(text)
-            except RefError as e:
-                self.add(src, ("diagram", "connect"), str(e), line)
-                continue
+        for a, b, text, line in self.pairs(src, ("diagram", "connect"), raw_conn, parse_connection):
             if a.path[0] in broken or b.path[0] in broken:
                 continue  # its block is already reported
             connections.append(Connection(a, b, text, line))
@@ -239,6 +232,18 @@ class _Loader:
 
         system = compose(name, doc, instances, connections, inputs, outputs, report, source=data)
         return system, src
+
+    def pairs(self, src: Source, keys: tuple[str, ...], texts: list, parse):
+        """Parse each 'a -> b' / 'a ~ b' string of the list at ``keys``; report the bad ones with their line."""
+        base = src.line(*keys)
+        for text in texts:
+            line = src.line_of_text(text, base) if isinstance(text, str) else base
+            try:
+                a, b = parse(text)
+            except RefError as e:
+                self.add(src, keys, str(e), line)
+                continue
+            yield a, b, text, line
 
     # -- one block instance ----------------------------------------------------------
     def instance(self, src: Source, bname: str, bdata: Any, stack: tuple[Path, ...]) -> Instance | None:
@@ -510,14 +515,7 @@ class _Loader:
             self.add(src, sec + ("targets",), "expected a non-empty list of 'signal ~ target', e.g. [\"cpg.x[4] ~ task.y1\"]")
             raw = []
         sig_names = [v.name for v in system.signals] if system is not None else None
-        base = src.line("training", "targets")
-        for text in raw:
-            line = src.line_of_text(text, base) if isinstance(text, str) else base
-            try:
-                a, b = parse_target(text)
-            except RefError as e:
-                self.add(src, sec + ("targets",), str(e), line)
-                continue
+        for a, b, text, line in self.pairs(src, sec + ("targets",), raw, parse_target):
             if sig_names is None or a.path[0] in self.broken or b.path[0] in self.broken:
                 continue  # its blocks are already reported
             idx = []
