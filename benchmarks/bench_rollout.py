@@ -7,7 +7,7 @@ x(0) = 0.5; explicit Euler, dt = 0.01, 3000 steps;
 E = dt * sum_{k=1..3000} [(x7(t_k) - y1(t_k))^2 + (x8(t_k) - y2(t_k))^2];
 the gradient is dE/dW (9x9) and dE/dT (9).
 
-motorblocks builds it from the diagram file vf_single.toml (next to this script)
+motorblocks builds it from the shipped diagram ch4/vf_single (diagrams/library/ch4/vf_single.toml)
 through the real library: load_diagram -> Rollout -> loss_grad (CasADi
 reverse-mode AD, code-generated and compiled to C by solvers/compile.py).
 JAX (the peer) is float64 jit + lax.scan + value_and_grad, vmap for the batch.
@@ -33,12 +33,10 @@ import shutil
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-DIAGRAM = HERE / "vf_single.toml"
+DIAGRAM = "ch4/vf_single"  # the shipped diagram of thesis 4.5 T1
 N_BATCH = 20
 TOL = 1e-9
 
@@ -239,7 +237,7 @@ def run(args, repeats: int, variants: bool) -> int:
 
     mb = motorblocks_setup(args.threads)
     system, exp = mb["system"], mb["exp"]
-    print(f"diagram {DIAGRAM.name}: {system.nx} states, {system.np} parameters, "
+    print(f"diagram {DIAGRAM}: {system.nx} states, {system.np} parameters, "
           f"{exp.method} dt = {exp.dt} x {exp.steps} steps")
     lg, batched, x0, params, P, X0 = mb["lg"], mb["batched"], mb["x0"], mb["params"], mb["P"], mb["X0"]
 
