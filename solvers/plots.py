@@ -1,6 +1,7 @@
 """PNG plots of a run: learning curves and outputs against targets."""
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -29,7 +30,7 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
     ax.set_yscale("log")
     ax.set_xlabel("epoch")
     ax.set_ylabel("E (integral of squared error)")
-    ax.set_title(title + f"  (orange: mean over {smoothing} epochs)", fontsize=9)
+    ax.set_title(textwrap.fill(title + f"  (orange: mean over {smoothing} epochs)", 80), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
