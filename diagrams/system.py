@@ -14,6 +14,7 @@ dicts of numpy arrays in their declared shapes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Mapping
 
 import casadi as ca
@@ -117,15 +118,15 @@ class System:
     def _fn(self, name: str, out: ca.SX, out_name: str) -> ca.Function:
         return ca.Function(name, [self.t, self.x, self.u, self.p], [out], ["t", "x", "u", "p"], [out_name])
 
-    @property
+    @cached_property
     def ode(self) -> ca.Function:
         return self._fn("ode", self.xdot, "xdot")
 
-    @property
+    @cached_property
     def out(self) -> ca.Function:
         return self._fn("out", self.y, "y")
 
-    @property
+    @cached_property
     def sig(self) -> ca.Function:
         return self._fn("sig", self.s, "s")
 
