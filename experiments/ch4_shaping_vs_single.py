@@ -11,8 +11,10 @@ A run that never converges counts as its epoch budget (censored; reported).
 
     python experiments/ch4_shaping_vs_single.py --pairs 10
     python experiments/ch4_shaping_vs_single.py --pairs 20 --optimizer thesis
+    python experiments/ch4_shaping_vs_single.py --pairs 20 --task phase
 
-Thesis figures to set beside: 4328 (CPG, cost included) vs 6265 (single net).
+Thesis figures to set beside: 4328 (CPG, cost included) vs 6265 (single net)
+for frequency, 4283 vs 4440 for phase.
 """
 from __future__ import annotations
 
@@ -37,11 +39,14 @@ OPTIMISERS = {
 }
 
 
-def single(seed: int, epochs: int, runs_dir: str, sets: tuple[str, ...]) -> dict:
+TASKS = {"frequency": ("vf_cpg", "vf_single"), "phase": ("phase_cpg", "phase_single")}
+
+
+def single(seed: int, epochs: int, runs_dir: str, sets: tuple[str, ...], diagram: str = "vf_single") -> dict:
     from motorblocks.diagrams import load_diagram
     from motorblocks.solvers.train import train, write_run
 
-    d = load_diagram("vf_single", overrides=list(sets), runs_dir=runs_dir)
+    d = load_diagram(diagram, overrides=list(sets), runs_dir=runs_dir)
     r = train(d, epochs=epochs, seed=seed, progress=False)
     run = write_run(r, runs_dir, list(sets))
     return {"seed": seed, "run": str(run), "history": r.history, "convergence_epoch": r.convergence_epoch,
@@ -52,16 +57,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=10, help="number of seeds (the thesis: 20)")
     ap.add_argument("--optimizer", choices=list(OPTIMISERS), default="chosen")
+    ap.add_argument("--task", choices=list(TASKS), default="frequency", help="variable frequency (4.5 T1) or phase (T2)")
     ap.add_argument("--cpg-epochs", type=int, default=10_000)
     ap.add_argument("--epochs", type=int, default=20_000, help="epochs of each controller and each single net")
     ap.add_argument("--runs", default="runs")
     args = ap.parse_args()
     sets = OPTIMISERS[args.optimizer]
+    ctrl_diagram, single_diagram = TASKS[args.task]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max(1, min(2 * args.pairs, os.cpu_count() or 1))) as pool:
-        cpg_jobs = [pool.submit(train_pair, k, k, args.cpg_epochs, args.epochs, args.runs, False, sets["cpg"], sets["ctrl"])
-                    for k in range(args.pairs)]
-        single_jobs = [pool.submit(single, k, args.epochs, args.runs, sets["single"]) for k in range(args.pairs)]
+        cpg_jobs = [pool.submit(train_pair, k, k, args.cpg_epochs, args.epochs, args.runs, False, sets["cpg"], sets["ctrl"],
+                                ctrl_diagram) for k in range(args.pairs)]
+        single_jobs = [pool.submit(single, k, args.epochs, args.runs, sets["single"], single_diagram)
+                       for k in range(args.pairs)]
         cpg = [j.result() for j in cpg_jobs]
         one = [j.result() for j in single_jobs]
 
@@ -73,14 +81,14 @@ def main() -> int:
     a_ctrl = np.array([cost(r["ctrl"]["convergence_epoch"], args.epochs) for r in cpg], dtype=float)
     b = np.array([cost(r["convergence_epoch"], args.epochs) for r in one], dtype=float)
     test = stats.ttest_rel(a, b) if args.pairs > 1 else None
-    out = Path(args.runs) / "experiments" / f"ch4_shaping_vs_single-{time.strftime('%Y%m%d-%H%M%S')}-{args.optimizer}"
+    out = Path(args.runs) / "experiments" / f"ch4_shaping_vs_single-{time.strftime('%Y%m%d-%H%M%S')}-{args.task}-{args.optimizer}"
     out.mkdir(parents=True)
     plots.learning_curve(out / "cpg_controllers.png", [r["ctrl_history"] for r in cpg],
-                         title="4.7: controllers through a CPG from shaping", smoothing=300, threshold=cpg[0]["threshold"])
+                         title=f"4.7 ({args.task}): controllers through a CPG from shaping", smoothing=300, threshold=cpg[0]["threshold"])
     plots.learning_curve(out / "single_nets.png", [r["history"] for r in one],
-                         title="4.5: single 9-unit nets", smoothing=300, threshold=one[0]["threshold"])
+                         title=f"4.5 ({args.task}): single 9-unit nets", smoothing=300, threshold=one[0]["threshold"])
     summary = {
-        "optimizer": args.optimizer, "overrides": sets, "pairs": args.pairs, "cpg_epochs": args.cpg_epochs,
+        "task": args.task, "optimizer": args.optimizer, "overrides": sets, "pairs": args.pairs, "cpg_epochs": args.cpg_epochs,
         "epochs": args.epochs, "threshold": one[0]["threshold"], "E_flat": one[0]["E_flat"],
         "cpg_method_epochs_including_cpg": a.tolist(), "controller_epochs": a_ctrl.tolist(), "single_net_epochs": b.tolist(),
         "censored": {"cpg": sum(r["cpg"]["convergence_epoch"] is None for r in cpg),
@@ -88,19 +96,20 @@ def main() -> int:
                      "single": sum(r["convergence_epoch"] is None for r in one)},
         "mean": {"cpg_method": a.mean(), "controller_only": a_ctrl.mean(), "single": b.mean()},
         "paired_t": None if test is None else {"t": float(test.statistic), "p": float(test.pvalue), "df": args.pairs - 1},
-        "thesis": {"cpg_method": 4328, "single": 6265},
+        "thesis": {"frequency": {"cpg_method": 4328, "single": 6265}, "phase": {"cpg_method": 4283, "single": 4440}}[args.task],
         "runs": {"cpg": [[r["cpg_run"], r["ctrl_run"]] for r in cpg], "single": [r["run"] for r in one]},
         "wall_seconds": time.perf_counter() - t0,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"{args.pairs} seeds, optimiser '{args.optimizer}', threshold {summary['threshold']:.3g} (E_flat/4)")
+    print(f"{args.task} task, {args.pairs} seeds, optimiser '{args.optimizer}', threshold {summary['threshold']:.3g} (E_flat/4)")
     print(f"  CPG method (CPG + controller epochs): mean {a.mean():.0f}  {a.astype(int).tolist()}")
     print(f"  controller only:                      mean {a_ctrl.mean():.0f}  {a_ctrl.astype(int).tolist()}")
     print(f"  single 9-unit net:                    mean {b.mean():.0f}  {b.astype(int).tolist()}")
     print(f"  censored (did not converge): {summary['censored']}")
     if test is not None:
         print(f"  paired t-test, CPG method vs single: t = {test.statistic:.3f}, p = {test.pvalue:.4g}, df = {args.pairs - 1}")
-    print(f"  thesis: 4328 (CPG, cost included) vs 6265 (single net); wrote {out}  ({summary['wall_seconds']:.0f} s)")
+    th = summary["thesis"]
+    print(f"  thesis: {th['cpg_method']} (CPG, cost included) vs {th['single']} (single net); wrote {out}  ({summary['wall_seconds']:.0f} s)")
     return 0
 
 

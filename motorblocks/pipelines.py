@@ -25,10 +25,11 @@ CTRL_EPOCHS = 20_000  # thesis 4.7
 
 
 def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
-          cpg_sets: tuple[str, ...] = (), ctrl_sets: tuple[str, ...] = ()) -> dict:
+               cpg_sets: tuple[str, ...] = (), ctrl_sets: tuple[str, ...] = (), controller: str = "vf_cpg") -> dict:
     """One CPG + controller pair; returns what the summary needs (runs in a worker process).
 
-    ``cpg_sets`` / ``ctrl_sets`` are ``--set`` overrides of cpg_mean / vf_cpg."""
+    ``controller`` is the diagram trained through the CPG (vf_cpg or phase_cpg);
+    ``cpg_sets`` / ``ctrl_sets`` are ``--set`` overrides of cpg_mean / it."""
     from motorblocks.diagrams import load_diagram
     from motorblocks.solvers import plots
     from motorblocks.solvers.train import train, write_run
@@ -37,7 +38,7 @@ def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: s
     r1 = train(cpg, epochs=cpg_epochs, seed=seed, progress=progress)
     run1 = write_run(r1, runs_dir)
     pin = f'blocks.net.load={{ from = "{(run1 / "params.npz").resolve().as_posix()}", prefix = "" }}'
-    vf = load_diagram("vf_cpg", overrides=[pin, *ctrl_sets], runs_dir=runs_dir)
+    vf = load_diagram(controller, overrides=[pin, *ctrl_sets], runs_dir=runs_dir)
     r2 = train(vf, epochs=ctrl_epochs, seed=seed, progress=progress)
     r2.extra["cpg_run"] = str(run1)
     run2 = write_run(r2, runs_dir, [pin, *ctrl_sets])
