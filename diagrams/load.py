@@ -400,8 +400,6 @@ class _Loader:
         for pat in freeze:
             for pname in select(pat, "freeze"):
                 get(pname).frozen = True
-                if block.params[pname].sample is not None:
-                    pass  # sampled inputs are never trained anyway
         return out
 
     def peek(self, src, bname, load) -> set[str]:

@@ -117,20 +117,22 @@ static void set_start_values(Instance *s) {
 }
 
 /* evaluate derivatives and outputs from time, states, inputs and parameters */
+/* the point (t, x, u, p) as the first four arguments of every generated function */
+static void point_args(Instance *s) {
+    s->arg[0] = &s->v[VR_TIME];
+    s->arg[1] = &s->v[VR_X];
+    s->arg[2] = &s->v[VR_U];
+    s->arg[3] = &s->v[VR_P];
+}
+
 static fmi3Status update(Instance *s) {
     int i;
     if (!s->dirty) return fmi3OK;
-    s->arg[0] = &s->v[VR_TIME];
-    s->arg[1] = &s->v[VR_X];
-    s->arg[2] = &s->v[VR_U];
-    s->arg[3] = &s->v[VR_P];
+    point_args(s);
     s->res[0] = &s->v[VR_DX];
     if (MB_ODE(s->arg, s->res, s->iw, s->w, 0))
         return ERROR(s, "evaluating the derivatives failed at time %g", s->v[VR_TIME]);
-    s->arg[0] = &s->v[VR_TIME];
-    s->arg[1] = &s->v[VR_X];
-    s->arg[2] = &s->v[VR_U];
-    s->arg[3] = &s->v[VR_P];
+    point_args(s);
     s->res[0] = &s->v[VR_Y];
     if (MB_OUT(s->arg, s->res, s->iw, s->w, 0))
         return ERROR(s, "evaluating the outputs failed at time %g", s->v[VR_TIME]);
@@ -524,10 +526,7 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
         return fmi3Error;
     memset(s->seed, 0, sizeof s->seed);
     for (i = 0; i < nKnowns; i++) s->seed[knowns[i]] += seed[i];
-    s->arg[0] = &s->v[VR_TIME];
-    s->arg[1] = &s->v[VR_X];
-    s->arg[2] = &s->v[VR_U];
-    s->arg[3] = &s->v[VR_P];
+    point_args(s);
     s->arg[4] = &s->seed[VR_TIME];
     s->arg[5] = &s->seed[VR_X];
     s->arg[6] = &s->seed[VR_U];
@@ -550,10 +549,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
         return fmi3Error;
     memset(s->seed, 0, sizeof s->seed);
     for (i = 0; i < nUnknowns; i++) s->seed[unknowns[i]] += seed[i];
-    s->arg[0] = &s->v[VR_TIME];
-    s->arg[1] = &s->v[VR_X];
-    s->arg[2] = &s->v[VR_U];
-    s->arg[3] = &s->v[VR_P];
+    point_args(s);
     s->arg[4] = &s->seed[VR_DX];
     s->arg[5] = &s->seed[VR_Y];
     s->res[0] = &s->sens[VR_TIME];
