@@ -18,7 +18,7 @@ from motorblocks.errors import SolverError
 
 from . import checkpoint as ckpt
 from . import plots, runs
-from .integrate import simulate
+from .integrate import Trajectory, simulate
 from .optim import make_optimizer
 from .rollout import Rollout, sample_weights
 
@@ -39,20 +39,30 @@ class TrainResult:
     convergence_epoch: int | None
     run_dir: Path | None = None
     extra: dict = field(default_factory=dict)
+    #: simulations of the trained parameters at each evaluation input (for E_flat and the plots)
+    evaluations: list = field(default_factory=list)
 
 
-def flat_error(diagram: Diagram, params: np.ndarray) -> float:
-    """E of the best constant output for the targets (SPEC: E_flat), averaged over ``eval_inputs``."""
-    s, exp, tr = diagram.system, diagram.experiment, diagram.training
-    rollout_w = sample_weights(exp, tr.times, tr.hold)
-    vals = []
+def evaluate(diagram: Diagram, params: np.ndarray) -> list[tuple[str, Trajectory]]:
+    """Simulations at every value of ``eval_inputs`` (one, for a task without sampled inputs)."""
+    s, exp = diagram.system, diagram.experiment
+    out = []
     for value in _eval_values(diagram):
-        p = _with_samples(diagram, params, value)
-        traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method if exp.method != "cvodes" else "rk4")
+        traj = simulate(s, _with_samples(diagram, params, value), dt=exp.dt, steps=exp.steps,
+                        method=exp.method if exp.method != "cvodes" else "rk4")
+        out.append(("fixed task" if value is None else f"I = {value:g}", traj))
+    return out
+
+
+def flat_error(diagram: Diagram, evaluations: list[tuple[str, Trajectory]]) -> float:
+    """E of the best constant output for the targets (SPEC: E_flat), averaged over the evaluations."""
+    s, exp, tr = diagram.system, diagram.experiment, diagram.training
+    w = sample_weights(exp, tr.times, tr.hold)[:, None]
+    vals = []
+    for _, traj in evaluations:
         E = 0.0
         for tg in tr.targets:
             b = traj.signal(s, tg.target)[1:, list(tg.target_index)]
-            w = rollout_w[:, None]
             mean = (w * b).sum(0) / w.sum()
             E += exp.dt * float((w * (b - mean) ** 2).sum())
         vals.append(E)
@@ -145,10 +155,11 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
             bar.set_postfix(E=f"{E:.4g}", refresh=False)
     bar.close()
     seconds = before + time.perf_counter() - t0
-    E_flat = flat_error(diagram, p)
+    evaluations = evaluate(diagram, p)
+    E_flat = flat_error(diagram, evaluations)
     threshold = tr.threshold if tr.threshold is not None else E_flat / 4
     return TrainResult(diagram, p, initial, history, samples, seed, seconds, E_flat, threshold,
-                       convergence_epoch(history, tr.smoothing, threshold))
+                       convergence_epoch(history, tr.smoothing, threshold), evaluations=evaluations)
 
 
 def write_run(result: TrainResult, runs_dir: str | Path, overrides=()) -> Path:
@@ -169,7 +180,7 @@ def write_run(result: TrainResult, runs_dir: str | Path, overrides=()) -> Path:
         (out / "history.csv").write_text("\n".join(",".join(_fmt(v) for v in r) for r in rows) + "\n")
         plots.learning_curve(out / "learning_curve.png", [result.history], title=f"{s.name}: {d.system.doc}",
                              smoothing=tr.smoothing, threshold=result.threshold)
-        finals = _plot_outputs(d, result.params, out / "outputs.png")
+        finals = _plot_outputs(d, result.evaluations, out / "outputs.png")
         runs.save_json(out / "metadata.json", {
             "diagram": s.name, "file": str(d.path), "command": runs.command_line(), "overrides": list(overrides),
             "seed": result.seed, "epochs": len(result.history), "wall_seconds": round(result.seconds, 3),
@@ -191,13 +202,11 @@ def _fmt(v) -> str:
     return f"{v:.10g}" if isinstance(v, (float, np.floating)) else str(v)
 
 
-def _plot_outputs(d: Diagram, params: np.ndarray, path: Path) -> dict[str, float]:
+def _plot_outputs(d: Diagram, evaluations: list[tuple[str, Trajectory]], path: Path) -> dict[str, float]:
     s, exp, tr = d.system, d.experiment, d.training
     panels, finals = [], {}
     w = sample_weights(exp, tr.times, tr.hold)
-    for value in _eval_values(d):
-        p = _with_samples(d, params, value)
-        traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method if exp.method != "cvodes" else "rk4")
+    for label, traj in evaluations:
         lines, E = [], 0.0
         for tg in tr.targets:
             a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
@@ -205,8 +214,7 @@ def _plot_outputs(d: Diagram, params: np.ndarray, path: Path) -> dict[str, float
             E += exp.dt * float((w[:, None] * (a[1:] - b[1:]) ** 2).sum())
             for j in range(a.shape[1]):
                 lines.append((tg.text.split("~")[0].strip(), a[:, j], b[:, j]))
-        label = "fixed task" if value is None else f"I = {value:g}"
         finals[label] = E
         panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
-    plots.outputs_vs_targets(path, traj.t, panels)
+    plots.outputs_vs_targets(path, evaluations[0][1].t, panels)
     return finals
