@@ -18,7 +18,9 @@ from typing import Any, Callable, ClassVar, Mapping
 
 import casadi as ca
 
-from motorblocks.errors import BlockError, valid_hint
+from motorblocks.core.errors import BlockError, OptionErrors
+from motorblocks.core.options import Option, read_options
+from motorblocks.core.registry import Registry
 
 from ._initialisers import Initialiser, parse_initialiser
 
@@ -68,77 +70,6 @@ class Param:
         return self.shape[0] * self.shape[1]
 
 
-@dataclass(frozen=True)
-class Option:
-    """A configuration key a block accepts in a diagram file."""
-
-    kind: str  # "int", "float", "bool", "str", "sizes" (dict str->int), "ints" (list), "floats"
-    default: Any = None
-    doc: str = ""
-    required: bool = False
-    choices: tuple[str, ...] | None = None
-    minimum: float | None = None
-
-    def check(self, key: str, value: Any) -> Any:
-        """Return ``value`` converted to the option's type or raise BlockError."""
-
-        def bad(expected: str) -> BlockError:
-            return BlockError(key, f"expected {expected}, found {value!r}")
-
-        k = self.kind
-        if k == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise bad("an integer")
-            if self.minimum is not None and value < self.minimum:
-                raise BlockError(key, f"expected an integer >= {self.minimum:g}, found {value}")
-            return value
-        if k == "float":
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise bad("a number")
-            if self.minimum is not None and value < self.minimum:
-                raise BlockError(key, f"expected a number >= {self.minimum:g}, found {value}")
-            return float(value)
-        if k == "bool":
-            if not isinstance(value, bool):
-                raise bad("true or false")
-            return value
-        if k == "str":
-            if not isinstance(value, str):
-                raise bad("a string")
-            if self.choices and value not in self.choices:
-                raise BlockError(key, f"unknown value {value!r}; {valid_hint(value, self.choices)}")
-            return value
-        if k == "strs":
-            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-                raise bad("a list of strings")
-            for v in value:
-                if self.choices and v not in self.choices:
-                    raise BlockError(key, f"unknown value {v!r}; {valid_hint(v, self.choices)}")
-            return list(value)
-        if k == "sizes":
-            if not isinstance(value, dict) or not all(
-                isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in value.values()
-            ):
-                raise bad("a table of port name = size (positive integers), e.g. { u = 3 }")
-            return dict(value)
-        if k == "ints":
-            lo = 1 if self.minimum is None else int(self.minimum)
-            if not isinstance(value, list) or not value or not all(
-                isinstance(n, int) and not isinstance(n, bool) and n >= lo for n in value
-            ):
-                raise bad(f"a non-empty list of integers >= {lo}")
-            return list(value)
-        if k == "floats":
-            if isinstance(value, (int, float)) and not isinstance(value, bool):
-                return [float(value)]
-            if not isinstance(value, list) or not value or not all(
-                isinstance(n, (int, float)) and not isinstance(n, bool) for n in value
-            ):
-                raise bad("a number or a non-empty list of numbers")
-            return [float(v) for v in value]
-        raise AssertionError(f"unknown option kind {k}")  # programming error, not user input
-
-
 class Block:
     """Base of every block.  Subclasses set ``options`` and, in ``__init__``,
     call ``self.declare_*``; then implement ``ode`` and ``output``."""
@@ -158,26 +89,11 @@ class Block:
     # -- declaration -------------------------------------------------------
     @classmethod
     def read_options(cls, config: Mapping[str, Any]) -> dict[str, Any]:
-        """Check ``config`` against ``options``; collect every problem."""
-        errors: list[BlockError] = []
-        out: dict[str, Any] = {}
-        for key, value in config.items():
-            if key not in cls.options:
-                errors.append(BlockError(key, f"{cls.__name__} has no option {key!r}; {valid_hint(key, list(cls.options))}"))
-                continue
-            try:
-                out[key] = cls.options[key].check(key, value)
-            except BlockError as e:
-                errors.append(e)
-        for key, opt in cls.options.items():
-            if key not in out and key not in config:
-                if opt.required:
-                    errors.append(BlockError(key, f"{cls.__name__} needs option {key!r} ({opt.kind}): {opt.doc}"))
-                else:
-                    out[key] = opt.default
-        if errors:
-            raise BlockErrors(errors)
-        return out
+        """Check ``config`` against ``options``; BlockErrors with every problem."""
+        try:
+            return read_options(cls.__name__, cls.options, config)
+        except OptionErrors as es:
+            raise BlockErrors([BlockError(e.key, e.message) for e in es.errors]) from None
 
     def declare_input(self, name: str, size: int, doc: str = "", optional: bool = False) -> None:
         self.inputs[name] = Port(name, int(size), doc, optional)
@@ -227,24 +143,18 @@ class Block:
         return t, x, u, p
 
 
-class BlockErrors(BlockError):
+class BlockErrors(OptionErrors, BlockError):
     """Several BlockErrors from one block's options."""
 
-    def __init__(self, errors: list[BlockError]):
-        self.errors = errors
-        super().__init__(errors[0].key, "; ".join(f"{e.key}: {e.message}" for e in errors))
 
-    def __str__(self) -> str:
-        return self.message
-
-
-REGISTRY: dict[str, type[Block]] = {}
+#: every block type, by the name diagrams give as ``type``
+REGISTRY = Registry("block type")
 
 
 def register(cls: type[Block]) -> type[Block]:
-    """Class decorator: make ``cls`` available to diagrams by its class name."""
-    REGISTRY[cls.__name__] = cls
-    return cls
+    """Class decorator: make ``cls`` available to diagrams by its class name
+    (a name taken by another class is refused with a RegistryError)."""
+    return REGISTRY.register(cls, name=cls.__name__)
 
 
 def sigmoid(z: ca.SX) -> ca.SX:

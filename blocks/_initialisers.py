@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motorblocks.errors import BlockError
+from motorblocks.core.errors import BlockError
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _CALL = re.compile(rf"^\s*([a-z_]+)\s*(?:\(\s*((?:{_NUMBER}\s*(?:,\s*{_NUMBER}\s*)*)?)\))?\s*$")
@@ -84,7 +84,7 @@ def parse_initialiser(text: str | float | int, key: str = "init") -> Initialiser
             raise BlockError(key, f"cannot read initialiser {text!r}; valid forms: {valid}") from None
     name, argtext = m.group(1), m.group(2)
     if name not in KINDS:
-        from motorblocks.errors import valid_hint
+        from motorblocks.core.errors import valid_hint
 
         raise BlockError(key, f"unknown initialiser {name!r} ({valid_hint(name, list(KINDS))}); valid forms: {valid}")
     args = tuple(float(x) for x in argtext.split(",")) if argtext else ()

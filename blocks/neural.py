@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from motorblocks.errors import BlockError
+from motorblocks.core.errors import BlockError
 
 from ._core import ACTIVATIONS, Block, Option, register, sigmoid
 

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.blocks import Block, Initialiser, Param, State
-from motorblocks.errors import BlockError, valid_hint
+from motorblocks.core.errors import BlockError, valid_hint
 
 from .refs import Ref, RefError
 from .system import ParamVar, StateVar, System, Var

@@ -17,7 +17,7 @@ import numpy as np
 
 from motorblocks.blocks import REGISTRY, parse_initialiser
 from motorblocks.blocks._core import BlockErrors
-from motorblocks.errors import BlockError, DiagramError, Problem, valid_hint
+from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
 from ._source import Source, read_source
 from .compose import Connection, DiagramBlock, Instance, ParamSetting, compose

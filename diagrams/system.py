@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.blocks import Initialiser
-from motorblocks.errors import SolverError, valid_hint
+from motorblocks.core.errors import SolverError, valid_hint
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.diagrams.system import System
-from motorblocks.errors import ExportError
+from motorblocks.core.errors import ExportError
 
 WRAPPER = "fmi3_model.c"
 CONFIG = "model_config.h"

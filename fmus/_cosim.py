@@ -9,7 +9,7 @@ from typing import Mapping
 
 import numpy as np
 
-from motorblocks.errors import ExportError, valid_hint
+from motorblocks.core.errors import ExportError, valid_hint
 
 SOLVERS = ("Euler", "CVode")
 

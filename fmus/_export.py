@@ -13,7 +13,7 @@ import numpy as np
 
 from motorblocks import __version__
 from motorblocks.diagrams.system import System
-from motorblocks.errors import ExportError, SolverError
+from motorblocks.core.errors import ExportError, SolverError
 from motorblocks.fmus import _build, _check, _xml
 from motorblocks.fmus._layout import Layout, layout
 

@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.diagrams.system import System, Var
-from motorblocks.errors import ExportError
+from motorblocks.core.errors import ExportError
 
 #: one name of the structured naming convention (FMI 3.0 section 2.4.7.5.1), without der()
 _STRUCTURED = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])?)*")

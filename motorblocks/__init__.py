@@ -12,7 +12,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-from .errors import (  # noqa: E402
+from .core.errors import (  # noqa: E402
     BlockError,
     DiagramError,
     ExportError,

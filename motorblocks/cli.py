@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from motorblocks.errors import MotorblocksError
+from motorblocks.core.errors import MotorblocksError
 
 
 def _common(p: argparse.ArgumentParser, diagram: bool = True) -> None:

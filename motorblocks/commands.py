@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motorblocks.errors import MotorblocksError
+from motorblocks.core.errors import MotorblocksError
 
 
 def _load(args):
@@ -90,7 +90,7 @@ def _sample_inputs(system, p: np.ndarray, items: list[str]) -> tuple[np.ndarray,
         elif name in [v.name for v in system.sampled()]:
             p[system.param(name).slice] = value
         else:
-            from motorblocks.errors import valid_hint
+            from motorblocks.core.errors import valid_hint
 
             raise MotorblocksError(f"--input {name!r}: not a sampled task input or diagram input; {valid_hint(name, names)}")
     return p, u
@@ -158,7 +158,7 @@ def subsystem(d, block: str | None):
         return d.system
     subs = d.system.subsystems
     if block not in subs:
-        from motorblocks.errors import valid_hint
+        from motorblocks.core.errors import valid_hint
 
         raise MotorblocksError(f"--block {block!r}: {d.path} has no sub-diagram instance of that name; "
                                f"{valid_hint(block, list(subs)) if subs else 'it has no sub-diagrams (export the whole diagram)'}")

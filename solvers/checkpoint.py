@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 
 
 def fingerprint(*parts) -> str:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 
 
 def cache_dir() -> Path:

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.diagrams.system import System
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 
 FIXED_STEP = ("euler", "rk4")
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from motorblocks.diagrams.settings import Optimizer as OptimizerSpec
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 
 
 def rate_vector(lr: float | dict[str, float], groups: np.ndarray) -> np.ndarray:

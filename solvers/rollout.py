@@ -16,7 +16,7 @@ import numpy as np
 
 from motorblocks.diagrams.settings import Experiment, Target
 from motorblocks.diagrams.system import System
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 
 from .compile import compiled
 from .integrate import FIXED_STEP, step_function

@@ -14,7 +14,7 @@ import numpy as np
 from tqdm import tqdm
 
 from motorblocks.diagrams import Diagram
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 
 from . import checkpoint as ckpt
 from . import plots, runs

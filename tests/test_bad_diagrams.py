@@ -23,7 +23,7 @@ import pytest
 
 from motorblocks.cli import main
 from motorblocks.diagrams import load_diagram
-from motorblocks.errors import DiagramError, Problem
+from motorblocks.core.errors import DiagramError, Problem
 
 BAD = Path(__file__).parent / "diagrams" / "bad"
 CASES = sorted(BAD.glob("*.toml"))

@@ -10,7 +10,7 @@ import pytest
 from helpers import check_gradient, wrap
 
 from motorblocks import blocks
-from motorblocks.errors import BlockError
+from motorblocks.core.errors import BlockError
 
 
 def logistic(z):

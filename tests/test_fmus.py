@@ -20,7 +20,7 @@ from fmpy.fmi3 import FMU3Model
 from fmpy.validation import validate_fmu
 
 from motorblocks.diagrams.system import ParamVar, StateVar, System, Var
-from motorblocks.errors import ExportError
+from motorblocks.core.errors import ExportError
 from motorblocks.fmus import ExportOptions, cosim, export_fmu
 from motorblocks.solvers import simulate
 

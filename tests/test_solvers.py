@@ -11,7 +11,7 @@ from helpers import wrap
 
 from motorblocks.blocks import Block
 from motorblocks.diagrams import Experiment, load_diagram
-from motorblocks.errors import SolverError
+from motorblocks.core.errors import SolverError
 from motorblocks.solvers import Rollout, simulate
 from motorblocks.solvers.optim import SGD, Adam, DeltaBarDelta
 

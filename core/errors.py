@@ -60,14 +60,34 @@ class DiagramError(MotorblocksError):
         super().__init__(head + "\n  ".join(str(p) for p in self.problems))
 
 
-class BlockError(MotorblocksError):
-    """A block was configured or connected wrongly (raised by blocks; the
-    diagram loader turns it into a located Problem)."""
+class OptionError(MotorblocksError):
+    """A key of a block's or a section's options has a bad value (the diagram
+    loader turns it into a located Problem)."""
 
     def __init__(self, key: str, message: str):
         self.key = key
         self.message = message
         super().__init__(f"{key}: {message}")
+
+
+class OptionErrors(OptionError):
+    """Every problem found in one table of options, at once."""
+
+    def __init__(self, errors: Sequence[OptionError]):
+        self.errors = list(errors)
+        super().__init__(self.errors[0].key, "; ".join(f"{e.key}: {e.message}" for e in self.errors))
+
+    def __str__(self) -> str:
+        return self.message
+
+
+class BlockError(OptionError):
+    """A block was configured or connected wrongly, or a block's own code broke
+    the block contract (raised by blocks and by composition)."""
+
+
+class RegistryError(MotorblocksError):
+    """An extension (a block type, an integrator, an optimiser, ...) was registered twice or wrongly."""
 
 
 class SolverError(MotorblocksError):

@@ -1,0 +1,193 @@
+"""The one option/schema mechanism: what a block, an integrator, an optimiser,
+a loss, a learner or a settings section accepts, declared as a table of
+``Option``s and checked by ``read_options``.
+
+A schema is a plain mapping ``{key: Option}``.  ``read_options`` converts a
+table from a diagram file (or from ``--set``) against it and collects every
+problem at once; the registry and the CLI read the same schema for keys,
+choices, defaults and "valid: ..." hints, so nothing is written twice.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from .errors import OptionError, OptionErrors, valid_hint
+
+#: kind -> what a value of that kind looks like (for messages and docs)
+KINDS = {
+    "int": "an integer",
+    "float": "a number",
+    "bool": "true or false",
+    "str": "a string",
+    "strs": "a list of strings",
+    "sizes": "a table of name = size (positive integers), e.g. { u = 3 }",
+    "ints": "a non-empty list of integers",
+    "floats": "a number or a non-empty list of numbers",
+    "rates": "a number, or a table of parameter group = number, e.g. { weight = 0.2, time_constant = 0.1 }",
+    "any": "a value",
+}
+
+Schema = Mapping[str, "Option"]
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+@dataclass(frozen=True)
+class Option:
+    """One key a block or a section accepts, with its kind, default and limits.
+
+    ``minimum``/``maximum`` are inclusive, ``above``/``below`` exclusive; they
+    apply to every number of the value (each element of a list, each rate).
+    Numbers must be finite unless ``finite`` is False.
+    """
+
+    kind: str
+    default: Any = None
+    doc: str = ""
+    required: bool = False
+    choices: tuple[str, ...] | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    above: float | None = None
+    below: float | None = None
+    finite: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown option kind {self.kind!r}; valid: {', '.join(KINDS)}")
+
+    def describe(self) -> str:
+        """What a valid value is, in words (for messages and the block reference)."""
+        what = KINDS[self.kind]
+        limits = []
+        if self.minimum is not None:
+            limits.append(f">= {self.minimum:g}")
+        if self.above is not None:
+            limits.append(f"> {self.above:g}")
+        if self.maximum is not None:
+            limits.append(f"<= {self.maximum:g}")
+        if self.below is not None:
+            limits.append(f"< {self.below:g}")
+        if self.choices:
+            limits.append("one of " + ", ".join(repr(c) for c in self.choices))
+        return " ".join([what, *limits[:1], *(f"and {x}" for x in limits[1:])])
+
+    # -- checks ------------------------------------------------------------
+    def _number(self, key: str, v: float, found: Any) -> None:
+        if self.finite and not math.isfinite(v):
+            raise OptionError(key, f"expected {self.describe()}, found {found!r} (not finite)")
+        bad = ((self.minimum is not None and v < self.minimum) or (self.maximum is not None and v > self.maximum)
+               or (self.above is not None and v <= self.above) or (self.below is not None and v >= self.below))
+        if bad:
+            raise OptionError(key, f"expected {self.describe()}, found {found!r}")
+
+    def _choice(self, key: str, v: str) -> None:
+        if self.choices and v not in self.choices:
+            raise OptionError(key, f"unknown value {v!r}; {valid_hint(v, self.choices)}")
+
+    def check(self, key: str, value: Any) -> Any:
+        """Return ``value`` converted to the option's kind or raise OptionError."""
+
+        def bad() -> OptionError:  # the wrong kind of value: say which kind is right
+            return OptionError(key, f"expected {KINDS[self.kind]}, found {value!r}")
+
+        k = self.kind
+        if k == "any":
+            return value
+        if k == "int":
+            if not _is_int(value):
+                raise bad()
+            self._number(key, value, value)
+            return value
+        if k == "float":
+            if not _is_num(value):
+                raise bad()
+            self._number(key, float(value), value)
+            return float(value)
+        if k == "bool":
+            if not isinstance(value, bool):
+                raise bad()
+            return value
+        if k == "str":
+            if not isinstance(value, str):
+                raise bad()
+            self._choice(key, value)
+            return value
+        if k == "strs":
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise bad()
+            for v in value:
+                self._choice(key, v)
+            return list(value)
+        if k == "sizes":
+            if not isinstance(value, dict) or not all(_is_int(n) and n >= 1 for n in value.values()):
+                raise bad()
+            return dict(value)
+        if k == "ints":
+            lo = 1 if self.minimum is None else int(self.minimum)
+            if not isinstance(value, list) or not value or not all(_is_int(n) and n >= lo for n in value):
+                raise OptionError(key, f"expected a non-empty list of integers >= {lo}, found {value!r}")
+            return list(value)
+        if k == "floats":
+            items = [value] if _is_num(value) else value
+            if not isinstance(items, list) or not items or not all(_is_num(n) for n in items):
+                raise bad()
+            for n in items:
+                self._number(key, float(n), value)
+            return [float(n) for n in items]
+        # rates: a number or {group: number}
+        if _is_num(value):
+            self._number(key, float(value), value)
+            return float(value)
+        if isinstance(value, dict) and value:
+            out = {}
+            for g, r in value.items():
+                if not _is_num(r):
+                    raise OptionError(f"{key}.{g}", f"expected a number, found {r!r}")
+                self._number(f"{key}.{g}", float(r), r)
+                out[g] = float(r)
+            return out
+        raise bad()
+
+
+def read_options(owner: str, schema: Schema, config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` checked against ``schema``, with defaults filled in.
+
+    Raises OptionErrors with every problem (unknown keys with the closest
+    valid ones, bad values, missing required keys); ``owner`` names what the
+    options belong to (``CTRNN``, ``optimizer adam``) in the messages.
+    """
+    errors: list[OptionError] = []
+    out: dict[str, Any] = {}
+    if not isinstance(config, Mapping):
+        raise OptionErrors([OptionError(owner, f"expected a table of options, found {config!r}")])
+    for key, value in config.items():
+        if key not in schema:
+            errors.append(OptionError(key, f"{owner} has no option {key!r}; {valid_hint(key, list(schema))}"))
+            continue
+        try:
+            out[key] = schema[key].check(key, value)
+        except OptionError as e:
+            errors.append(e)
+    for key, opt in schema.items():
+        if key not in out and key not in config:
+            if opt.required:
+                errors.append(OptionError(key, f"{owner} needs option {key!r} ({opt.describe()}): {opt.doc}"))
+            else:
+                out[key] = opt.default
+    if errors:
+        raise OptionErrors(errors)
+    return out
+
+
+def defaults(schema: Schema) -> dict[str, Any]:
+    """The default of every optional key."""
+    return {k: o.default for k, o in schema.items() if not o.required}
