@@ -123,7 +123,7 @@ def fmt_ms(row: Row | None) -> str:
 # --------------------------------------------------------------------------- motorblocks
 def motorblocks_setup(threads: int):
     """Load the diagram, build the compiled loss+gradient, draw the 20 parameter sets."""
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
     from motorblocks.solvers import Rollout
 
     t0 = time.perf_counter()

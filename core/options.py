@@ -59,6 +59,10 @@ class Option:
     above: float | None = None
     below: float | None = None
     finite: bool = True
+    #: what a valid value is, in words, where the kind and limits say it badly ("a positive integer")
+    expect: str | None = None
+    #: what a value is called in "unknown <noun> 'x'; did you mean ..." (choices)
+    noun: str = "value"
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -66,6 +70,8 @@ class Option:
 
     def describe(self) -> str:
         """What a valid value is, in words (for messages and the block reference)."""
+        if self.expect:
+            return self.expect
         what = KINDS[self.kind]
         limits = []
         if self.minimum is not None:
@@ -91,13 +97,13 @@ class Option:
 
     def _choice(self, key: str, v: str) -> None:
         if self.choices and v not in self.choices:
-            raise OptionError(key, f"unknown value {v!r}; {valid_hint(v, self.choices)}")
+            raise OptionError(key, f"unknown {self.noun} {v!r}; {valid_hint(v, self.choices)}")
 
     def check(self, key: str, value: Any) -> Any:
         """Return ``value`` converted to the option's kind or raise OptionError."""
 
         def bad() -> OptionError:  # the wrong kind of value: say which kind is right
-            return OptionError(key, f"expected {KINDS[self.kind]}, found {value!r}")
+            return OptionError(key, f"expected {self.expect or KINDS[self.kind]}, found {value!r}")
 
         k = self.kind
         if k == "any":

@@ -21,17 +21,14 @@ from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hin
 
 from ._source import Source, read_source
 from .compose import Connection, DiagramBlock, Instance, ParamSetting, compose
-from .refs import RefError, parse_connection, parse_ref, parse_target
-from .settings import GRADIENTS, METHODS, OPTIMIZERS, Experiment, Optimizer, Target, Training
+from .refs import RefError, parse_connection, parse_ref
+from .sections import SectionContext, SectionReader
 from .system import System
 
 LIBRARY = Path(__file__).parent / "library"
-TOP_KEYS = ("diagram", "blocks", "experiment", "training")
+TOP_KEYS = ("diagram", "blocks")
 DIAGRAM_KEYS = ("name", "doc", "inputs", "outputs", "connect")
 RESERVED = ("type", "diagram", "init", "values", "freeze", "load", "doc")
-EXPERIMENT_KEYS = ("method", "dt", "steps", "rtol", "atol")
-TRAINING_KEYS = ("targets", "optimizer", "epochs", "seed", "times", "hold", "gradient", "smoothing",
-                 "threshold", "eval_inputs", "diverge_above", "loss")
 
 
 @dataclass(frozen=True)
@@ -40,14 +37,24 @@ class Diagram:
 
     path: Path
     system: System
-    experiment: Experiment
-    training: Training | None
     files: tuple[Path, ...]
     data: dict = field(default_factory=dict)
+    #: what each section reader returned, by section name
+    settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
         return self.system.name
+
+    @property
+    def experiment(self) -> Any:
+        """The [experiment] settings (read by ``motorblocks.solvers``), else None."""
+        return self.settings.get("experiment")
+
+    @property
+    def training(self) -> Any:
+        """The [training] settings (read by ``motorblocks.solvers``), else None."""
+        return self.settings.get("training")
 
 
 def library_names() -> list[str]:
@@ -132,8 +139,10 @@ def read_params(path: Path) -> dict[str, np.ndarray]:
 
 
 class _Loader:
-    def __init__(self, runs_dir: Path):
+    def __init__(self, runs_dir: Path, section_names: tuple[str, ...] | None = None):
         self.runs_dir = runs_dir
+        #: the top-level tables besides [diagram] and [blocks]; None: any (kept unread)
+        self.section_names = section_names
         self.problems: list[Problem] = []
         self.broken: set[str] = set()
         self.files: list[Path] = []
@@ -153,10 +162,12 @@ class _Loader:
         for e in apply_overrides(src.data, overrides):
             self.problems.append(Problem(src.name, None, "--set", e))
         data = src.data
-        for key in data:
-            if key not in TOP_KEYS:
-                hint = "connections go in [diagram] as connect = [...]" if key == "connect" else valid_hint(key, TOP_KEYS)
-                self.add(src, (key,), f"unknown section; {hint}")
+        if self.section_names is not None:
+            top = TOP_KEYS + self.section_names
+            for key in data:
+                if key not in top:
+                    hint = "connections go in [diagram] as connect = [...]" if key == "connect" else valid_hint(key, top)
+                    self.add(src, (key,), f"unknown section; {hint}")
         dia = data.get("diagram", {})
         if not isinstance(dia, dict):
             self.add(src, ("diagram",), "expected a table [diagram]")
@@ -465,166 +476,31 @@ class _Loader:
                                 f"the file holds prefixes {prefixes}: set load = {{ from = ..., prefix = ... }}")
 
     # -- settings sections ---------------------------------------------------------------
-    def experiment(self, src: Source) -> Experiment:
-        data = src.data.get("experiment", {})
-        if not isinstance(data, dict):
-            self.add(src, ("experiment",), "expected a table [experiment]")
-            return Experiment()
-        for k in data:
-            if k not in EXPERIMENT_KEYS:
-                self.add(src, ("experiment", k), f"unknown key; {valid_hint(k, EXPERIMENT_KEYS)}")
-        kw = {}
-        m = data.get("method", "euler")
-        if m not in METHODS:
-            self.add(src, ("experiment", "method"), f"unknown method {m!r}; {valid_hint(str(m), METHODS)}")
-        else:
-            kw["method"] = m
-        for k in ("dt", "rtol", "atol"):
-            if k in data:
-                v = data[k]
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
-                    self.add(src, ("experiment", k), f"expected a positive number, found {v!r}")
-                else:
-                    kw[k] = float(v)
-        if "steps" in data:
-            v = data["steps"]
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                self.add(src, ("experiment", "steps"), f"expected a positive integer, found {v!r}")
-            else:
-                kw["steps"] = v
-        return Experiment(**kw)
-
-    def training(self, src: Source, system: System, exp: Experiment) -> Training | None:
-        if "training" not in src.data:
-            return None
-        data = src.data["training"]
-        sec = ("training",)
-        if not isinstance(data, dict):
-            self.add(src, sec, "expected a table [training]")
-            return None
-        for k in data:
-            if k not in TRAINING_KEYS:
-                self.add(src, sec + (k,), f"unknown key; {valid_hint(k, TRAINING_KEYS)}")
-        if data.get("loss", "squared_error") != "squared_error":
-            self.add(src, sec + ("loss",), f"unknown loss {data['loss']!r}; valid: 'squared_error'")
-        targets = []
-        raw = data.get("targets")
-        if not isinstance(raw, list) or not raw:
-            self.add(src, sec + ("targets",), "expected a non-empty list of 'signal ~ target', e.g. [\"cpg.x[4] ~ task.y1\"]")
-            raw = []
-        sig_names = [v.name for v in system.signals] if system is not None else None
-        for a, b, text, line in self.pairs(src, sec + ("targets",), raw, parse_target):
-            if sig_names is None or a.path[0] in self.broken or b.path[0] in self.broken:
-                continue  # its blocks are already reported
-            idx = []
-            for ref in (a, b):
-                if ref.name not in sig_names:
-                    self.add(src, sec + ("targets",), f"unknown signal {ref.name!r} in {text!r}; {valid_hint(ref.name, sig_names)}", line)
-                    break
-                try:
-                    idx.append(tuple(ref.indices(system.signal(ref.name).size)))
-                except RefError as e:
-                    self.add(src, sec + ("targets",), str(e), line)
-                    break
-            else:
-                if len(idx[0]) != len(idx[1]):
-                    self.add(src, sec + ("targets",), f"sizes differ in {text!r}: {len(idx[0])} against {len(idx[1])}", line)
-                    continue
-                targets.append(Target(a.name, idx[0], b.name, idx[1], text))
-        kw: dict[str, Any] = {}
-        for k, lo in (("epochs", 1), ("seed", 0), ("smoothing", 1)):
-            if k in data:
-                v = data[k]
-                if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                    self.add(src, sec + (k,), f"expected an integer >= {lo}, found {v!r}")
-                else:
-                    kw[k] = v
-        for k in ("threshold", "diverge_above", "hold"):
-            if k in data:
-                v = data[k]
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
-                    self.add(src, sec + (k,), f"expected a non-negative number, found {v!r}")
-                else:
-                    kw[k] = float(v)
-        for k in ("times", "eval_inputs"):
-            if k in data:
-                v = data[k]
-                if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-                    self.add(src, sec + (k,), f"expected a non-empty list of numbers, found {v!r}")
-                else:
-                    kw[k] = tuple(float(x) for x in v)
-        if "times" in kw:
-            out = [x for x in kw["times"] if not 0 < x <= exp.stop_time]
-            if out:
-                self.add(src, sec + ("times",), f"times {out} lie outside the window (0, {exp.stop_time:g}] of the experiment")
-        g = data.get("gradient", "discrete")
-        if g not in GRADIENTS:
-            self.add(src, sec + ("gradient",), f"unknown gradient {g!r}; {valid_hint(str(g), GRADIENTS)}")
-        else:
-            kw["gradient"] = g
-        kw["optimizer"] = self.optimizer(src, data.get("optimizer", {"type": "sgd"}), system)
-        return Training(targets=tuple(targets), **kw)
-
-    def optimizer(self, src: Source, data: Any, system: System) -> Optimizer:
-        keys = ("training", "optimizer")
-        if isinstance(data, str):
-            data = {"type": data}
-        if not isinstance(data, dict):
-            self.add(src, keys, f"expected a table like {{ type = \"sgd\", lr = 0.2 }}, found {data!r}")
-            return Optimizer()
-        otype = data.get("type", "sgd")
-        if not isinstance(otype, str) or otype not in OPTIMIZERS:
-            self.add(src, keys + ("type",), f"unknown optimizer {otype!r}; {valid_hint(str(otype), list(OPTIMIZERS))}")
-            return Optimizer()
-        schema = OPTIMIZERS[otype]
-        opts: dict[str, float] = {}
-        lr: Any = schema["lr"][1]
-        # without a whole System (some blocks are broken) the groups are unknown: check everything else
-        whole = system is not None and not self.broken
-        groups = sorted({v.group for v in system.params if v.trainable}) if whole else None
-        known = sorted({v.group for v in system.params if v.sample is None}) if whole else None
-        for k, v in data.items():
-            if k == "type":
-                continue
-            if k not in schema:
-                self.add(src, keys + (k,), f"{otype} has no option {k!r}; {valid_hint(k, list(schema))}")
-                continue
-            if k == "lr":
-                if isinstance(v, dict):
-                    for g, r in v.items():
-                        if known is not None and g not in known:
-                            self.add(src, keys + ("lr", g), f"no parameter is in group {g!r}; {valid_hint(g, known)}")
-                        elif isinstance(r, bool) or not isinstance(r, (int, float)) or r < 0:
-                            self.add(src, keys + ("lr", g), f"expected a non-negative number, found {r!r}")
-                    lr = {g: float(r) for g, r in v.items() if isinstance(r, (int, float))}
-                elif isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0:
-                    lr = float(v)
-                else:
-                    self.add(src, keys + ("lr",), f"expected a number or a table of group = rate, found {v!r}")
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                self.add(src, keys + (k,), f"expected a number, found {v!r}")
-            else:
-                opts[k] = float(v)
-        if isinstance(lr, dict) and groups is not None:
-            missing = [g for g in groups if g not in lr]
-            if missing:
-                self.add(src, keys + ("lr",), f"no learning rate for trainable group(s) {missing}; give one for each of {groups}")
-        for k, (_, default, _) in schema.items():
-            if k != "lr":
-                opts.setdefault(k, default)
-        return Optimizer(otype, lr, opts)
+    def sections(self, src: Source, system: System | None, readers: Sequence[SectionReader]) -> dict[str, Any]:
+        """Hand each settings section of the top-level file to its reader, in order."""
+        ctx = SectionContext(src, system, system is not None and not self.broken, {}, self.add, frozenset(self.broken))
+        for reader in readers:
+            data = src.data.get(reader.name)
+            ctx.settings[reader.name] = reader.read(data, ctx) if data is not None else reader.missing(ctx)
+        return ctx.settings
 
 
-def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str | Path = "runs") -> Diagram:
-    """Load, validate and compose a diagram file (or a shipped diagram by name)."""
+def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str | Path = "runs",
+                 sections: Sequence[SectionReader] | None = None) -> Diagram:
+    """Load, validate and compose a diagram file (or a shipped diagram by name).
+
+    ``sections`` are the readers of the settings sections (``motorblocks.solvers``
+    passes its [experiment] and [training] readers: use
+    ``motorblocks.solvers.load_diagram`` for a diagram you mean to run).  Without
+    them the file's structure is checked and other top-level tables are kept
+    unread in ``Diagram.data``.
+    """
     path = find_diagram(name)
-    loader = _Loader(Path(runs_dir))
+    loader = _Loader(Path(runs_dir), None if sections is None else tuple(r.name for r in sections))
     system, src = loader.system(path, (), overrides)
-    exp = training = None
-    if src is not None:
-        exp = loader.experiment(src)
-        training = loader.training(src, system, exp)
+    settings: dict[str, Any] = {}
+    if src is not None and sections:
+        settings = loader.sections(src, system, sections)
     if loader.problems or system is None:
         raise DiagramError(loader.problems or [Problem(str(path), None, "diagram", "could not be composed")])
-    return Diagram(path, system, exp, training, tuple(loader.files), src.data)
+    return Diagram(path, system, tuple(loader.files), src.data, settings)

@@ -43,7 +43,7 @@ TASKS = {"frequency": ("vf_cpg", "vf_single"), "phase": ("phase_cpg", "phase_sin
 
 
 def single(seed: int, epochs: int, runs_dir: str, sets: tuple[str, ...], diagram: str = "vf_single") -> dict:
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train, write_run
 
     d = load_diagram(diagram, overrides=list(sets), runs_dir=runs_dir)

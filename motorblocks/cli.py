@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--params", metavar="RUN", help="parameters: a run directory, a params.npz, or run:NAME (default: the diagram's own)")
     p.add_argument("--seed", type=int, default=0, help="seed for parameters drawn from initialisers (default 0)")
-    p.add_argument("--method", choices=["euler", "rk4", "cvodes"], help="integrator (default: the diagram's)")
+    p.add_argument("--method", choices=_methods(), help="integrator (default: the diagram's)")
     p.add_argument("--steps", type=int, help="number of steps (default: the diagram's)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE",
                    help="value of a sampled task input (e.g. task.I=0.25; default: its mean) or a diagram input")
@@ -78,6 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     _common(p, diagram=False)
     return ap
+
+
+def _methods() -> list[str]:
+    from motorblocks.solvers.integrators import INTEGRATORS
+
+    return INTEGRATORS.names()
 
 
 def _version() -> str:

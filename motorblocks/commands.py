@@ -9,7 +9,7 @@ from motorblocks.core.errors import MotorblocksError
 
 
 def _load(args):
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
 
     return load_diagram(args.diagram, overrides=args.overrides, runs_dir=args.runs)
 
@@ -55,7 +55,8 @@ def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = 
 
 
 def cmd_check(args) -> int:
-    from motorblocks.diagrams import library_names, load_diagram
+    from motorblocks.diagrams import library_names
+    from motorblocks.solvers import load_diagram
 
     if args.list or not args.diagram:
         if not args.list:

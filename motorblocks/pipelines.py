@@ -30,7 +30,7 @@ def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: s
 
     ``controller`` is the diagram trained through the CPG (vf_cpg or phase_cpg);
     ``cpg_sets`` / ``ctrl_sets`` are ``--set`` overrides of cpg_mean / it."""
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
     from motorblocks.solvers import plots
     from motorblocks.solvers.train import train, write_run
 
@@ -69,7 +69,7 @@ def cpg_shaping(args) -> int:
     from tqdm import tqdm
 
     from motorblocks.commands import params_from
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
     from motorblocks.fmus import export_fmu
     from motorblocks.solvers import plots
 

@@ -1,8 +1,8 @@
-"""Integration of a System on a time grid: explicit Euler, RK4, CVODES.
+"""Simulation of a System on a time grid with any registered integrator.
 
-Fixed-step methods are one CasADi step function ``(t, x, u, p) -> x_next``
-folded over the grid with ``mapaccum``; CVODES is CasADi's adaptive
-integrator.  The grid is ``t_k = k dt``, k = 0..steps.
+Fixed-step methods are one CasADi step function ``(x, t, u, p) -> x_next``
+folded over the grid with ``mapaccum``; adaptive ones solve between the grid
+times.  The grid is ``t_k = k dt``, k = 0..steps.
 """
 from __future__ import annotations
 
@@ -11,28 +11,21 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from motorblocks.diagrams.system import System
 from motorblocks.core.errors import SolverError
+from motorblocks.diagrams.system import System
 
-FIXED_STEP = ("euler", "rk4")
+from .integrators import INTEGRATORS, fixed_step_methods, integrator
 
 
 def step_function(system: System, method: str, dt: float) -> ca.Function:
     """One step of ``method`` with step ``dt``: (x, t, u, p) -> x_next.
 
     The state comes first so that ``mapaccum`` folds over it."""
-    f = system.ode
+    m = integrator(method, "integration")
+    if not m.fixed_step:
+        raise SolverError(f"no fixed-step method {method!r}; valid: {', '.join(fixed_step_methods())}")
     t, x, u, p = system.t, system.x, system.u, system.p
-    if method == "euler":
-        nxt = x + dt * f(t, x, u, p)
-    elif method == "rk4":
-        k1 = f(t, x, u, p)
-        k2 = f(t + dt / 2, x + dt / 2 * k1, u, p)
-        k3 = f(t + dt / 2, x + dt / 2 * k2, u, p)
-        k4 = f(t + dt, x + dt * k3, u, p)
-        nxt = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    else:
-        raise SolverError(f"no fixed-step method {method!r}; valid: {FIXED_STEP}")
+    nxt = m.step(system.ode, t, x, u, p, dt)
     return ca.Function("step", [x, t, u, p], [nxt], ["x", "t", "u", "p"], ["x_next"])
 
 
@@ -88,16 +81,11 @@ def simulate(
     x0 = system.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
     if x0.size != system.nx:
         raise SolverError(f"initial state: expected {system.nx} values ({system.state_names()[:6]}...), found {x0.size}")
+    if method not in INTEGRATORS:
+        raise SolverError(f"unknown method {method!r}; {INTEGRATORS.hint(str(method))}")
     U = _inputs(system, u, steps)
     tgrid = dt * np.arange(steps + 1)
-    if method in FIXED_STEP:
-        roll = step_function(system, method, dt).mapaccum("roll", steps)
-        X = np.asarray(roll(x0, tgrid[None, :-1], U[:, :-1], p))
-        X = np.hstack([x0[:, None], X.reshape(system.nx, steps)])
-    elif method == "cvodes":
-        X = _cvodes(system, p, x0, U, tgrid, rtol, atol)
-    else:
-        raise SolverError(f"unknown method {method!r}; valid: euler, rk4, cvodes")
+    X = integrator(method).solve(system, p, x0, U, tgrid, rtol, atol)
     if not np.all(np.isfinite(X)):
         k = int(np.argmax(~np.isfinite(X).all(axis=0)))
         raise SolverError(f"simulation of {system.name} diverged at t = {tgrid[k]:g} (step {k}, method {method}); "
@@ -107,21 +95,3 @@ def simulate(
     S = np.asarray(sig(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     Y = np.asarray(out(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     return Trajectory(tgrid, X.T, Y.T, S.T)
-
-
-def _cvodes(system, p, x0, U, tgrid, rtol, atol) -> np.ndarray:
-    dae = {"x": system.x, "p": ca.vertcat(system.p, system.u), "t": system.t, "ode": system.xdot}
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
-    const_u = np.allclose(U, U[:, :1])
-    try:
-        if const_u:
-            F = ca.integrator("F", "cvodes", dae, 0.0, tgrid[1:], opts)
-            X = np.asarray(F(x0=x0, p=np.concatenate([p, U[:, 0]]))["xf"])
-            return np.hstack([x0[:, None], X])
-        X = [x0]
-        for k in range(len(tgrid) - 1):  # zero-order hold on the inputs
-            F = ca.integrator("F", "cvodes", dae, tgrid[k], tgrid[k + 1], opts)
-            X.append(np.asarray(F(x0=X[-1], p=np.concatenate([p, U[:, k]]))["xf"]).ravel())
-        return np.array(X).T
-    except RuntimeError as e:
-        raise SolverError(f"CVODES failed on {system.name}: {str(e).splitlines()[-1]}") from None

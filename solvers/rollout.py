@@ -14,36 +14,14 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from motorblocks.diagrams.settings import Experiment, Target
-from motorblocks.diagrams.system import System
 from motorblocks.core.errors import SolverError
+from motorblocks.diagrams.system import System
 
 from .compile import compiled
-from .integrate import FIXED_STEP, step_function
-
-
-def target_error(system: System, targets: tuple[Target, ...]) -> ca.SX:
-    """Stacked differences s_a - s_b of every target element, as an SX of (t, x, u, p)."""
-    rows = []
-    for tg in targets:
-        a, b = system.signal(tg.signal), system.signal(tg.target)
-        for i, j in zip(tg.signal_index, tg.target_index):
-            rows.append(system.s[a.offset + i] - system.s[b.offset + j])
-    return ca.vertcat(*rows)
-
-
-def sample_weights(exp: Experiment, times: tuple[float, ...] | None, hold: float) -> np.ndarray:
-    """w_k for the samples t_k = k dt, k = 1..steps."""
-    if times is None:
-        return np.ones(exp.steps)
-    tk = exp.dt * np.arange(1, exp.steps + 1)
-    w = np.zeros(exp.steps)
-    for t in times:
-        if hold > 0:
-            w[(tk >= t - 1e-9) & (tk <= t + hold + 1e-9)] = 1.0
-        else:
-            w[int(np.argmin(np.abs(tk - t)))] = 1.0
-    return w
+from .integrate import step_function
+from .integrators import fixed_step_methods
+from .losses import Target, sample_weights, target_error
+from .settings import Experiment
 
 
 class Rollout:
@@ -56,7 +34,7 @@ class Rollout:
                               "a diagram that trains must drive every input from a block (e.g. a task)")
         if gradient == "adjoint" and times is not None:
             raise SolverError("gradient = 'adjoint' integrates the error over the whole window; remove 'times' or use 'discrete'")
-        if gradient == "discrete" and exp.method not in FIXED_STEP:
+        if gradient == "discrete" and exp.method not in fixed_step_methods():
             raise SolverError(f"gradient = 'discrete' differentiates a fixed-step rollout; method {exp.method!r} is adaptive: "
                               "use method = 'euler' or 'rk4', or gradient = 'adjoint'")
         self.system, self.exp, self.targets = system, exp, targets

@@ -19,8 +19,9 @@ from motorblocks.core.errors import SolverError
 from . import checkpoint as ckpt
 from . import plots, runs
 from .integrate import Trajectory, simulate
-from .optim import make_optimizer
-from .rollout import Rollout, sample_weights
+from .optimizers import make_optimizer
+from .losses import sample_weights
+from .rollout import Rollout
 
 
 @dataclass

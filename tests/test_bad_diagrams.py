@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from motorblocks.cli import main
-from motorblocks.diagrams import load_diagram
+from motorblocks.solvers import load_diagram
 from motorblocks.core.errors import DiagramError, Problem
 
 BAD = Path(__file__).parent / "diagrams" / "bad"

@@ -60,7 +60,7 @@ def test_train_export_cosim_round_trip(tmp_path, capsys):
     assert "validate_fmu: no problems" in out and fmu.is_file()
     assert main(["cosim", str(fmu), "--stop", "30", "--step", "0.01", "--out", str(tmp_path / "co")]) == 0
     csv = np.genfromtxt(tmp_path / "co" / "single_oscillation.csv", delimiter=",", names=True)
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
     from motorblocks.solvers import simulate
 
     d = load_diagram("single_oscillation", overrides=['diagram.outputs={ y = "net.x[0]" }'])

@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from motorblocks.cli import main
-from motorblocks.diagrams import library_names, load_diagram
+from motorblocks.diagrams import library_names
+from motorblocks.solvers import load_diagram
 from motorblocks.core.errors import DiagramError
 from motorblocks.diagrams.refs import Ref, RefError, parse_connection, parse_ref, parse_target
 from motorblocks.solvers import simulate

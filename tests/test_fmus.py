@@ -373,7 +373,7 @@ def test_unchecked_export_is_fast_and_valid(tmp_path):
 
 
 def test_export_of_a_shipped_diagram(tmp_path):
-    from motorblocks.diagrams import load_diagram
+    from motorblocks.solvers import load_diagram
 
     system = load_diagram("single_oscillation").system
     p = system.initial_params(np.random.default_rng(1))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from motorblocks.cli import main
-from motorblocks.diagrams import load_diagram
+from motorblocks.solvers import load_diagram
 from motorblocks.solvers.train import train
 
 pytestmark = pytest.mark.slow

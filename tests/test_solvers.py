@@ -10,10 +10,10 @@ import pytest
 from helpers import wrap
 
 from motorblocks.blocks import Block
-from motorblocks.diagrams import Experiment, load_diagram
+from motorblocks.solvers import Experiment, load_diagram
 from motorblocks.core.errors import SolverError
 from motorblocks.solvers import Rollout, simulate
-from motorblocks.solvers.optim import SGD, Adam, DeltaBarDelta
+from motorblocks.solvers.optimizers import SGD, Adam, DeltaBarDelta
 
 
 class Rotation(Block):
@@ -108,7 +108,7 @@ def test_rollout_gradient_matches_finite_differences_on_the_thesis_grid():
 def test_delta_bar_delta_against_hand_computed_updates():
     """E = 0.5 * (a th1^2 + b th2^2); eq. 4.5-4.7 worked by hand below."""
     a, b, lam, alpha, phi = 1.0, 4.0, 0.01, 0.1, 0.8
-    opt = DeltaBarDelta(np.array([0.2, 0.3]), lam=lam, alpha=alpha, phi=phi)
+    opt = DeltaBarDelta(np.array([0.2, 0.3]), alpha=alpha, phi=phi, **{"lambda": lam})
     th = np.array([1.0, 1.0])
     E = lambda t: 0.5 * (a * t[0] ** 2 + b * t[1] ** 2)  # noqa: E731
     grad = lambda t: np.array([a * t[0], b * t[1]])  # noqa: E731

@@ -1,0 +1,25 @@
+"""Integration methods, one class per file, registered by name.
+
+``INTEGRATORS`` is what [experiment] method, the CLI's ``--method`` choices
+and their "valid: ..." hints are read from: a new method is one file here
+(a subclass of ``Integrator`` with ``name``, ``order`` and ``step``) plus its
+line below.
+"""
+from motorblocks.core.registry import Registry
+
+INTEGRATORS = Registry("integration method")
+
+from ._base import Integrator  # noqa: E402
+from . import euler, rk4, cvodes  # noqa: E402,F401  (register the methods)
+
+
+def integrator(name: str, where: str = "") -> Integrator:
+    """An instance of the method registered as ``name`` (RegistryError naming the valid ones)."""
+    return INTEGRATORS.get_class(name, where)()
+
+
+def fixed_step_methods() -> list[str]:
+    return [n for n, c in INTEGRATORS.items() if c.fixed_step]
+
+
+__all__ = ["INTEGRATORS", "Integrator", "integrator", "fixed_step_methods"]

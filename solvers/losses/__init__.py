@@ -1,0 +1,10 @@
+"""Losses and metrics, one class per file, registered by name ([training] loss)."""
+from motorblocks.core.registry import Registry
+
+LOSSES = Registry("loss")
+
+from ._base import Loss  # noqa: E402
+from . import squared_error  # noqa: E402,F401  (registers it)
+from .squared_error import Target, sample_weights, target_error  # noqa: E402
+
+__all__ = ["LOSSES", "Loss", "Target", "sample_weights", "target_error"]

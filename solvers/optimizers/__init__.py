@@ -1,0 +1,26 @@
+"""Optimisers, one class per file, registered by name.
+
+``OPTIMIZERS`` is what [training] optimizer = { type = ... } and its keys,
+defaults and hints are read from: a new rule is one file here (a subclass of
+``Optimizer`` with ``name``, ``options`` and ``step``) plus its line below.
+"""
+from __future__ import annotations
+
+from motorblocks.core.registry import Registry
+
+OPTIMIZERS = Registry("optimizer")
+
+from ._base import Optimizer, rate_vector  # noqa: E402
+from . import sgd, delta_bar_delta, adam  # noqa: E402,F401  (register the rules)
+from .adam import Adam  # noqa: E402
+from .delta_bar_delta import DeltaBarDelta  # noqa: E402
+from .sgd import SGD  # noqa: E402
+
+
+def make_optimizer(spec, groups) -> Optimizer:
+    """The optimiser a [training].optimizer spec names, over elements of ``groups``."""
+    cls = OPTIMIZERS.get_class(spec.type, "training.optimizer.type")
+    return cls(rate_vector(spec.lr, groups), **spec.options)
+
+
+__all__ = ["OPTIMIZERS", "Optimizer", "rate_vector", "make_optimizer", "SGD", "DeltaBarDelta", "Adam"]

@@ -1,0 +1,199 @@
+"""The [experiment] and [training] sections: their schemas and their readers.
+
+The diagram loader hands each section to the reader here (``SECTIONS``);
+the keys, defaults and "valid: ..." hints come from the schemas below and
+from the registries of integrators, optimisers and losses.  What they
+return is plain data that rollouts, optimisers and the loop consume.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from motorblocks.core.errors import OptionError, OptionErrors, valid_hint
+from motorblocks.core.options import Option, read_options
+
+from .integrators import INTEGRATORS
+from .losses import LOSSES, Target
+from .optimizers import OPTIMIZERS
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """The time grid and integrator: ``steps`` steps of ``dt`` from t = 0."""
+
+    method: str = "euler"
+    dt: float = 0.01
+    steps: int = 3000
+    rtol: float = 1e-8
+    atol: float = 1e-10
+
+    @property
+    def stop_time(self) -> float:
+        return self.dt * self.steps
+
+
+@dataclass(frozen=True)
+class Optimizer:
+    """Which optimiser, its learning rates and its other options (plain data)."""
+
+    type: str = "sgd"
+    lr: float | dict[str, float] = 0.1
+    options: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Training:
+    targets: tuple[Target, ...]
+    optimizer: Optimizer = Optimizer()
+    epochs: int = 1000
+    seed: int = 0
+    #: sample times at which the error counts; None: every sample
+    times: tuple[float, ...] | None = None
+    #: how long each target at ``times`` is held, in time units (0: one sample)
+    hold: float = 0.0
+    gradient: str = "discrete"
+    #: smoothing window (epochs) and threshold for "time to convergence"; None: a quarter of E_flat
+    smoothing: int = 300
+    threshold: float | None = None
+    #: values of the random task inputs shown in the final plots
+    eval_inputs: tuple[float, ...] = (0.0, 0.5, 1.0)
+    #: give up when E exceeds this (or is not finite)
+    diverge_above: float = 1e6
+    loss: str = "squared_error"
+
+
+GRADIENTS = ("discrete", "adjoint")
+POSITIVE = "a positive number"
+
+
+def experiment_schema() -> dict[str, Option]:
+    return {
+        "method": Option("str", "euler", "integration method", choices=tuple(INTEGRATORS), noun="method"),
+        "dt": Option("float", 0.01, "step size (fixed-step methods) and output interval", above=0.0, expect=POSITIVE),
+        "steps": Option("int", 3000, "number of steps of dt", minimum=1, expect="a positive integer"),
+        "rtol": Option("float", 1e-8, "relative tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
+        "atol": Option("float", 1e-10, "absolute tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
+    }
+
+
+def training_schema(loss: str) -> dict[str, Option]:
+    """The general [training] keys, then those of the loss."""
+    general = {
+        "loss": Option("str", "squared_error", "the loss", choices=tuple(LOSSES), noun="loss"),
+        "optimizer": Option("any", None, "the optimiser: { type = ..., lr = ..., ... }"),
+        "epochs": Option("int", 1000, "number of epochs", minimum=1),
+        "seed": Option("int", 0, "seed of initial parameters and random inputs", minimum=0),
+        "gradient": Option("str", "discrete", "reverse-mode AD of the rollout, or CVODES adjoints",
+                           choices=GRADIENTS, noun="gradient"),
+        "smoothing": Option("int", 300, "moving-mean window (epochs) of the convergence test", minimum=1),
+        "threshold": Option("float", None, "E below which a run counts as converged (default E_flat / 4)",
+                            minimum=0.0, expect="a non-negative number"),
+        "eval_inputs": Option("floats", (0.0, 0.5, 1.0), "random task input values shown in the final plots",
+                              expect="a non-empty list of numbers"),
+        "diverge_above": Option("float", 1e6, "give up when E exceeds this", above=0.0, expect=POSITIVE),
+    }
+    return {**general, **LOSSES[loss].options} if loss in LOSSES else general
+
+
+def _checked(ctx, sec: tuple[str, ...], schema: dict[str, Option], data: dict) -> dict[str, Any]:
+    """Each key of ``data`` checked on its own (so every problem is reported), unknown keys named."""
+    out = {}
+    for k, v in data.items():
+        if k not in schema:
+            ctx.problem(sec + (k,), f"unknown key; {valid_hint(k, list(schema))}", ctx.line(*sec, k))
+            continue
+        try:
+            out[k] = schema[k].check(k, v)
+        except OptionError as e:
+            ctx.problem(sec + (k,), e.message, ctx.line(*sec, k))
+    return out
+
+
+class ExperimentSection:
+    name = "experiment"
+
+    def missing(self, ctx) -> Experiment:
+        return Experiment()
+
+    def read(self, data: Any, ctx) -> Experiment:
+        if not isinstance(data, dict):
+            ctx.problem(("experiment",), "expected a table [experiment]", ctx.line("experiment"))
+            return Experiment()
+        return Experiment(**_checked(ctx, ("experiment",), experiment_schema(), data))
+
+
+class TrainingSection:
+    name = "training"
+
+    def missing(self, ctx) -> None:
+        return None
+
+    def read(self, data: Any, ctx) -> Training | None:
+        sec = ("training",)
+        if not isinstance(data, dict):
+            ctx.problem(sec, "expected a table [training]", ctx.line(*sec))
+            return None
+        raw_loss = data.get("loss", "squared_error")
+        loss = LOSSES[raw_loss] if isinstance(raw_loss, str) and raw_loss in LOSSES else None
+        own = loss.options if loss is not None else {}
+        general = {k: o for k, o in training_schema("").items()}
+        kw = _checked(ctx, sec, {**general, **own}, {k: v for k, v in data.items() if k not in own})
+        kw.pop("optimizer", None)
+        kw["loss"] = kw.get("loss", "squared_error") if loss is not None else "squared_error"
+        if "eval_inputs" in kw:
+            kw["eval_inputs"] = tuple(kw["eval_inputs"])
+        if loss is not None:
+            kw.update(loss.parse(data, ctx, ctx.settings.get("experiment")))
+        kw["optimizer"] = read_optimizer(data.get("optimizer", {"type": "sgd"}), ctx)
+        kw.setdefault("targets", ())
+        return Training(**kw)
+
+
+def read_optimizer(data: Any, ctx) -> Optimizer:
+    keys = ("training", "optimizer")
+    line = ctx.line(*keys)
+    if isinstance(data, str):
+        data = {"type": data}
+    if not isinstance(data, dict):
+        ctx.problem(keys, f"expected a table like {{ type = \"sgd\", lr = 0.2 }}, found {data!r}", line)
+        return Optimizer()
+    otype = data.get("type", "sgd")
+    if not isinstance(otype, str) or otype not in OPTIMIZERS:
+        ctx.problem(keys + ("type",), f"unknown optimizer {otype!r}; {OPTIMIZERS.hint(str(otype))}", ctx.line(*keys, "type"))
+        return Optimizer()
+    schema = OPTIMIZERS.schema(otype)
+    rest = {k: v for k, v in data.items() if k != "type"}
+    try:
+        opts = read_options(otype, schema, rest)
+    except OptionErrors as es:
+        opts = None
+        for e in es.errors:
+            sub = tuple(e.key.split("."))
+            ctx.problem(keys + sub, e.message, ctx.line(*keys, *sub[:1]))
+    if opts is None:
+        return Optimizer(otype)
+    lr = opts.pop("lr")
+    _check_groups(lr, ctx, keys)
+    return Optimizer(otype, lr, opts)
+
+
+def _check_groups(lr, ctx, keys) -> None:
+    """Every trainable group has a rate; every rate names a group that exists."""
+    system = ctx.system
+    if system is None or not ctx.whole:
+        return  # some blocks are broken: the groups are unknown
+    known = sorted({v.group for v in system.params if v.sample is None})
+    groups = sorted({v.group for v in system.params if v.trainable})
+    line = ctx.line(*keys)
+    if isinstance(lr, dict):
+        for g in lr:
+            if g not in known:
+                ctx.problem(keys + ("lr", g), f"no parameter is in group {g!r}; {valid_hint(g, known)}", line)
+        missing = [g for g in groups if g not in lr]
+        if missing:
+            ctx.problem(keys + ("lr",), f"no learning rate for trainable group(s) {missing}; give one for each of {groups}", line)
+
+
+#: the readers the loader is given, in reading order (training reads experiment)
+SECTIONS = (ExperimentSection(), TrainingSection())
