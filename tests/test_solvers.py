@@ -12,7 +12,7 @@ from helpers import wrap
 from motorblocks.blocks import Block
 from motorblocks.solvers import Experiment, load_diagram
 from motorblocks.core.errors import SolverError
-from motorblocks.solvers import Rollout, simulate
+from motorblocks.solvers import INTEGRATORS, Rollout, simulate
 from motorblocks.solvers.optimizers import SGD, Adam, DeltaBarDelta
 
 
@@ -40,8 +40,9 @@ def rotation_error(method: str, dt: float, T: float = 2.0) -> float:
     return float(np.max(np.abs(tr.x[-1] - exact)))
 
 
-@pytest.mark.parametrize("method,order", [("euler", 1), ("rk4", 4)])
+@pytest.mark.parametrize("method,order", [(n, c.order) for n, c in INTEGRATORS.items() if c.fixed_step])
 def test_order_of_convergence(method, order):
+    """Every registered fixed-step method converges at the order it declares."""
     dts = np.array([0.04, 0.02, 0.01, 0.005])
     errs = np.array([rotation_error(method, dt) for dt in dts])
     slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]

@@ -2,15 +2,17 @@
 
 ``INTEGRATORS`` is what [experiment] method, the CLI's ``--method`` choices
 and their "valid: ..." hints are read from: a new method is one file here
-(a subclass of ``Integrator`` with ``name``, ``order`` and ``step``) plus its
-line below.
+(a subclass of ``Integrator`` with ``name``, ``order`` and ``step``),
+found and imported by ``import_all``.
 """
 from motorblocks.core.registry import Registry
 
 INTEGRATORS = Registry("integration method")
 
 from ._base import Integrator  # noqa: E402
-from . import euler, rk4, cvodes  # noqa: E402,F401  (register the methods)
+from motorblocks.core.discover import import_all  # noqa: E402
+
+import_all(__name__, __path__)  # every module here registers its method
 
 
 def integrator(name: str, where: str = "") -> Integrator:

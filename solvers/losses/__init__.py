@@ -4,7 +4,9 @@ from motorblocks.core.registry import Registry
 LOSSES = Registry("loss")
 
 from ._base import Loss  # noqa: E402
-from . import squared_error  # noqa: E402,F401  (registers it)
+from motorblocks.core.discover import import_all  # noqa: E402
+
+import_all(__name__, __path__)  # every module here registers its loss
 from .squared_error import Target, sample_weights, target_error  # noqa: E402
 
 __all__ = ["LOSSES", "Loss", "Target", "sample_weights", "target_error"]

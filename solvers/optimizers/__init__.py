@@ -2,7 +2,7 @@
 
 ``OPTIMIZERS`` is what [training] optimizer = { type = ... } and its keys,
 defaults and hints are read from: a new rule is one file here (a subclass of
-``Optimizer`` with ``name``, ``options`` and ``step``) plus its line below.
+``Optimizer`` with ``name``, ``options`` and ``step``), found by ``import_all``.
 """
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from motorblocks.core.registry import Registry
 OPTIMIZERS = Registry("optimizer")
 
 from ._base import Optimizer, rate_vector  # noqa: E402
-from . import sgd, delta_bar_delta, adam  # noqa: E402,F401  (register the rules)
+from motorblocks.core.discover import import_all  # noqa: E402
+
+import_all(__name__, __path__)  # every module here registers its rule
 from .adam import Adam  # noqa: E402
 from .delta_bar_delta import DeltaBarDelta  # noqa: E402
 from .sgd import SGD  # noqa: E402
