@@ -1,9 +1,9 @@
 """Training checkpoints: written atomically, so a crash never leaves a torn one.
 
 A checkpoint holds everything needed to continue a training exactly where it
-stopped: parameters, optimiser state, the random generator's state, the
-history so far, and a fingerprint of the diagram and settings, so that it is
-never resumed into a different training.
+stopped: named arrays (parameters, optimiser and learner state, the history
+so far), the state of every random generator, and a fingerprint of the
+diagram and settings, so that it is never resumed into a different training.
 """
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -25,20 +26,25 @@ def checkpoint_path(runs_dir: str | Path, name: str, seed: int) -> Path:
     return Path(runs_dir) / name / f".checkpoint-s{seed}.npz"
 
 
-def save(path: Path, *, key: str, epoch: int, p: np.ndarray, initial: np.ndarray, history: np.ndarray,
-         samples: dict[str, np.ndarray], rng: np.random.Generator, opt_state: dict[str, np.ndarray], seconds: float) -> None:
+def save(path: Path, *, key: str, epoch: int, seconds: float, rngs: Sequence[np.random.Generator],
+         arrays: dict[str, np.ndarray]) -> None:
+    """Write the checkpoint beside ``path`` and rename it into place (atomic on POSIX)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".{os.getpid()}.part")
-    arrays = {"p": p, "initial": initial, "history": history[:epoch], "epoch": np.array(epoch), "seconds": np.array(seconds),
-              "key": np.frombuffer(key.encode(), dtype=np.uint8),
-              "rng": np.frombuffer(json.dumps(rng.bit_generator.state).encode(), dtype=np.uint8)}
-    arrays.update({f"sample:{k}": v[:epoch] for k, v in samples.items()})
-    arrays.update({f"opt:{k}": np.asarray(v) for k, v in opt_state.items()})
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    states = [r.bit_generator.state for r in rngs]
+    data = {f"a:{k}": np.asarray(v) for k, v in arrays.items()}
+    data.update({"epoch": np.array(epoch), "seconds": np.array(seconds),
+                 "key": np.frombuffer(key.encode(), dtype=np.uint8),
+                 "rngs": np.frombuffer(json.dumps(states).encode(), dtype=np.uint8)})
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def load(path: Path, key: str) -> dict:
@@ -46,17 +52,15 @@ def load(path: Path, key: str) -> dict:
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
+        found = bytes(data["key"]).decode()
+        rngs = json.loads(bytes(data["rngs"]).decode())
+        epoch, seconds = int(data["epoch"]), float(data["seconds"])
     except FileNotFoundError:
         raise SolverError(f"no checkpoint to resume at {path}; start without --resume") from None
-    except (OSError, ValueError, EOFError) as e:
+    except (OSError, ValueError, EOFError, KeyError, UnicodeDecodeError) as e:
         raise SolverError(f"checkpoint {path} cannot be read ({type(e).__name__}); delete it to start afresh") from None
-    found = bytes(data["key"]).decode()
     if found != key:
         raise SolverError(f"checkpoint {path} belongs to another training (a different diagram, settings, epochs or seed); "
                           f"delete it to start afresh, or resume with the settings it was made with")
-    return {
-        "epoch": int(data["epoch"]), "p": data["p"], "initial": data["initial"], "history": data["history"],
-        "seconds": float(data["seconds"]), "rng": json.loads(bytes(data["rng"]).decode()),
-        "samples": {k[7:]: v for k, v in data.items() if k.startswith("sample:")},
-        "opt": {k[4:]: v for k, v in data.items() if k.startswith("opt:")},
-    }
+    return {"epoch": epoch, "seconds": seconds, "rngs": rngs,
+            "arrays": {k[2:]: v for k, v in data.items() if k.startswith("a:")}}

@@ -6,22 +6,20 @@ frozen CPG or plant), update the trainable elements, enforce bounds.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from motorblocks.diagrams import Diagram
 from motorblocks.core.errors import SolverError
+from motorblocks.diagrams import Diagram
 
 from . import checkpoint as ckpt
 from . import plots, runs
 from .integrate import Trajectory, simulate
-from .optimizers import make_optimizer
+from .learners.gradient import Gradient
 from .losses import sample_weights
-from .rollout import Rollout
+from .loop import Loop
 
 
 @dataclass
@@ -89,77 +87,78 @@ def convergence_epoch(E: np.ndarray, smoothing: int, threshold: float) -> int | 
     return int(hit[0]) + 1 if hit.size else None
 
 
+def _key(diagram: Diagram, epochs: int, seed: int, params) -> str:
+    s, exp, tr = diagram.system, diagram.experiment, diagram.training
+    return ckpt.fingerprint(s.describe(), vars(exp), repr(tr), epochs, seed, params is None or params.tobytes())
+
+
+def _settings(diagram: Diagram):
+    if diagram.training is None:
+        raise SolverError(f"{diagram.path}: no [training] section; add one with targets, optimizer and epochs")
+    return diagram.system, diagram.experiment, diagram.training
+
+
 def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = None,
           params: np.ndarray | None = None, progress: bool = True, compile: bool = True,
           checkpoint: Path | None = None, checkpoint_every: float = 60.0, resume: bool = False) -> TrainResult:
     """Train ``diagram`` per its [training] section; returns the result.
 
     With ``checkpoint``, the state is saved there (atomically) every
-    ``checkpoint_every`` seconds and removed when training ends normally;
-    ``resume`` continues exactly from it.  Nothing else is written.
+    ``checkpoint_every`` seconds; ``resume`` continues exactly from it.
+    Nothing else is written (see ``write_run``).
     """
-    s, exp, tr = diagram.system, diagram.experiment, diagram.training
-    if tr is None:
-        raise SolverError(f"{diagram.path}: no [training] section; add one with targets, optimizer and epochs")
+    s, exp, tr = _settings(diagram)
     epochs = tr.epochs if epochs is None else epochs
     seed = tr.seed if seed is None else seed
     rng = np.random.default_rng(seed)
     p = s.initial_params(rng) if params is None else np.array(params, dtype=float)
-    initial = p.copy()
-    mask = s.trainable_mask()
-    if not mask.any():
+    learner = Gradient(s, exp, tr, compile=compile)
+    if not learner.mask.any():
         raise SolverError(f"{diagram.path}: every parameter is frozen or sampled; nothing to train")
-    lower = s.lower_bounds()[mask]
-    rollout = Rollout(s, exp, tr.targets, times=tr.times, hold=tr.hold, gradient=tr.gradient, compile=compile)
-    opt = make_optimizer(tr.optimizer, s.groups()[mask])
-    x0 = s.x0()
-    history = np.empty(epochs)
-    sampled = s.sampled()
-    samples = {v.name: np.empty(epochs) for v in sampled if v.size == 1}
-    key = ckpt.fingerprint(s.describe(), vars(exp), repr(tr), epochs, seed, params is None or params.tobytes())
-    start, before = 0, 0.0
-    if resume:
-        if checkpoint is None:
-            raise SolverError("resume needs a checkpoint path")
-        c = ckpt.load(checkpoint, key)
-        start, before, p, initial = c["epoch"], c["seconds"], c["p"], c["initial"]
-        history[:start] = c["history"]
-        for name, v in c["samples"].items():
-            samples[name][:start] = v
-        rng.bit_generator.state = c["rng"]
-        opt.restore(c["opt"])
-    _ = rollout.loss_grad  # build (and compile) before the clock and the bar start
-    t0 = last_save = time.perf_counter()
+    loop = Loop([learner], epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,
+                checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)
+    res = loop.run(p[:, None], [rng])
+    return _result(diagram, res, 0, seed)
 
-    def save(k_done: int) -> None:
-        ckpt.save(checkpoint, key=key, epoch=k_done, p=p, initial=initial, history=history, samples=samples, rng=rng,
-                  opt_state=opt.state(), seconds=before + time.perf_counter() - t0)
 
-    bar = tqdm(range(start, epochs), desc=f"train {s.name}", unit="epoch", disable=not progress, mininterval=0.5,
-               dynamic_ncols=True, leave=False, initial=start, total=epochs)
-    for k in bar:
-        if checkpoint is not None and time.perf_counter() - last_save >= checkpoint_every:
-            save(k)
-            last_save = time.perf_counter()
-        for name, val in s.resample(p, rng).items():
-            if name in samples:
-                samples[name][k] = val
-        E, g = rollout(p, x0)
-        if not np.isfinite(E) or E > tr.diverge_above or not np.all(np.isfinite(g)):
-            bar.close()
-            raise SolverError(f"training {s.name} diverged at epoch {k + 1}: E = {E:.4g} (limit {tr.diverge_above:g}); "
-                              f"lower the learning rates in [training].optimizer or raise diverge_above")
-        history[k] = E
-        theta = opt.step(p[mask], g[mask], E)
-        p[mask] = np.maximum(theta, lower)
-        if k % 50 == 0:
-            bar.set_postfix(E=f"{E:.4g}", refresh=False)
-    bar.close()
-    seconds = before + time.perf_counter() - t0
+def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None, progress: bool = True,
+                compile: bool = True, threads: int | None = None) -> list[TrainResult]:
+    """Train one net per seed, all K = len(seeds) in one compiled call per epoch.
+
+    Column j starts from the parameters seed j draws and draws its task inputs
+    from its own generator, so each result equals ``train(diagram, seed=seeds[j])``
+    (to the last bit, up to the order of floating-point sums in the threads).
+    A column that diverges is stopped and reported in its result's ``extra``;
+    the others go on.
+    """
+    s, exp, tr = _settings(diagram)
+    if not seeds:
+        raise SolverError("train_batch: expected at least one seed")
+    epochs = tr.epochs if epochs is None else epochs
+    rngs = [np.random.default_rng(sd) for sd in seeds]
+    P = np.column_stack([s.initial_params(r) for r in rngs])
+    learner = Gradient(s, exp, tr, compile=compile, threads=threads)
+    loop = Loop([learner], epochs, key="batch", desc=f"train {s.name} x{len(seeds)}", progress=progress)
+    res = loop.run(P, rngs)
+    out = []
+    for j, sd in enumerate(seeds):
+        r = _result(diagram, res, j, sd)
+        if j in res.diverged:
+            r.extra["diverged"] = res.diverged[j]
+        out.append(r)
+    return out
+
+
+def _result(diagram: Diagram, res, j: int, seed: int) -> TrainResult:
+    s, tr = diagram.system, diagram.training
+    history = res.history["E"][:, j]
+    samples = {v.name: res.history[v.name][:, j] for v in s.sampled() if v.size == 1 and v.name in res.history}
+    p = res.P[:, j].copy()
     evaluations = evaluate(diagram, p)
     E_flat = flat_error(diagram, evaluations)
     threshold = tr.threshold if tr.threshold is not None else E_flat / 4
-    return TrainResult(diagram, p, initial, history, samples, seed, seconds, E_flat, threshold,
+    seconds = res.seconds / res.P.shape[1]
+    return TrainResult(diagram, p, res.initial[:, j].copy(), history, samples, seed, seconds, E_flat, threshold,
                        convergence_epoch(history, tr.smoothing, threshold), evaluations=evaluations)
 
 

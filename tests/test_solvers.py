@@ -224,11 +224,11 @@ def test_checkpoint_resume_continues_exactly(tmp_path, monkeypatch):
     calls = {"n": 0}
     real = R.__call__
 
-    def flaky(self, p, x0=None):
+    def flaky(self, *args, **kw):
         calls["n"] += 1
         if calls["n"] == 26:
             raise KeyboardInterrupt
-        return real(self, p, x0)
+        return real(self, *args, **kw)
 
     monkeypatch.setattr(R, "__call__", flaky)
     with pytest.raises(KeyboardInterrupt):

@@ -6,6 +6,8 @@ defaults and hints are read from: a new rule is one file here (a subclass of
 """
 from __future__ import annotations
 
+import numpy as np
+
 from motorblocks.core.registry import Registry
 
 OPTIMIZERS = Registry("optimizer")
@@ -19,10 +21,14 @@ from .delta_bar_delta import DeltaBarDelta  # noqa: E402
 from .sgd import SGD  # noqa: E402
 
 
-def make_optimizer(spec, groups) -> Optimizer:
-    """The optimiser a [training].optimizer spec names, over elements of ``groups``."""
+def make_optimizer(spec, groups, columns: int | None = None) -> Optimizer:
+    """The optimiser a [training].optimizer spec names, over elements of ``groups``;
+    with ``columns``, over a matrix (elements, columns) of K independent parameter vectors."""
     cls = OPTIMIZERS.get_class(spec.type, "training.optimizer.type")
-    return cls(rate_vector(spec.lr, groups), **spec.options)
+    eta = rate_vector(spec.lr, groups)
+    if columns is not None:
+        eta = np.repeat(eta[:, None], columns, axis=1)
+    return cls(eta, **spec.options)
 
 
 __all__ = ["OPTIMIZERS", "Optimizer", "rate_vector", "make_optimizer", "SGD", "DeltaBarDelta", "Adam"]

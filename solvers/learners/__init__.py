@@ -1,0 +1,16 @@
+"""Learners, one class per file, registered by name ([training] learner).
+
+A learner owns which parameter elements it updates and one step of the
+loop (``solvers/loop.py``): gradient descent on a rollout's loss (batched
+over K parameter columns), system identification of a plant model, and,
+later, the genetic algorithm and the SRV agent.
+"""
+from motorblocks.core.registry import Registry
+
+LEARNERS = Registry("learner")
+
+from motorblocks.core.discover import import_all  # noqa: E402
+
+import_all(__name__, __path__)  # every module here registers its learner
+
+__all__ = ["LEARNERS"]

@@ -1,0 +1,14 @@
+"""Shared by the learners: parameter bounds and masks."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def clamp(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Bounds enforced after every update (time constants >= 0.1, GA ranges, joint limits)."""
+    return np.minimum(np.maximum(theta, lower), upper)
+
+
+def bounds(system, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of the masked elements, as columns (broadcast over K)."""
+    return system.lower_bounds()[mask][:, None], system.upper_bounds()[mask][:, None]
