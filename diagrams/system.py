@@ -69,6 +69,8 @@ class ParamVar(Var):
     value: tuple[float, ...] | None = None
     #: where the value came from, for the run's metadata ("init", "loaded from ...", "diagram")
     origin: str = "init"
+    #: upper bound enforced after every update (None: none)
+    upper: float | None = None
 
     @property
     def trainable(self) -> bool:
@@ -216,6 +218,13 @@ class System:
             if v.lower is not None:
                 lb[v.slice] = v.lower
         return lb
+
+    def upper_bounds(self) -> np.ndarray:
+        ub = np.full(self.np, np.inf)
+        for v in self.params:
+            if v.upper is not None:
+                ub[v.slice] = v.upper
+        return ub
 
     def groups(self) -> np.ndarray:
         g = np.empty(self.np, dtype=object)
