@@ -2,7 +2,8 @@
 which is the ``type`` a diagram file names."""
 from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, State, register, sigmoid
 from ._initialisers import Initialiser, parse_initialiser
-from . import neural, signals, sources  # noqa: F401  (registers the blocks)
+from . import arms, neural, signals, sources  # noqa: F401  (registers the blocks)
+from .arms import PlanarArm
 from .neural import CTRNN, MLP
 from .signals import Demux, Gain, Mux, Saturation, Selector, Sum
 from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTask, Sine, Step
@@ -10,7 +11,7 @@ from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTa
 __all__ = [
     "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "State", "register", "sigmoid",
     "Initialiser", "parse_initialiser",
-    "CTRNN", "MLP",
+    "CTRNN", "MLP", "PlanarArm",
     "Demux", "Gain", "Mux", "Saturation", "Selector", "Sum",
     "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "Sine", "Step",
 ]
