@@ -56,6 +56,9 @@ class Learner:
         """True when the learner has finished before the epoch budget (e.g. its error stopped falling)."""
         return False
 
+    def finish(self, P: np.ndarray) -> None:
+        """Called once after the last epoch (e.g. to restore the best parameters seen)."""
+
     def state(self) -> dict[str, np.ndarray]:
         return {}
 
@@ -99,6 +102,9 @@ class Loop:
             raise SolverError(f"epochs: expected an integer >= 1, found {epochs}")
         check_disjoint(learners)
         self.learners, self.epochs, self.key, self.desc = list(learners), epochs, key, desc
+        names = [ln.name for ln in self.learners]
+        #: history prefix of each learner ("" for a single one; the name, made unique, for several)
+        self.labels = [""] if len(names) == 1 else [f"{n}." if names.count(n) == 1 else f"{n}{i}." for i, n in enumerate(names)]
         self.progress, self.checkpoint, self.every, self.resume = progress, checkpoint, checkpoint_every, resume
         if resume and checkpoint is None:
             raise SolverError("resume needs a checkpoint path")
@@ -132,16 +138,17 @@ class Loop:
                     break
         finally:
             bar.close()
+        for ln in self.learners:
+            ln.finish(P)
         hist = {n: np.array(v).reshape(-1, K) if v else np.zeros((0, K)) for n, v in history.items()}
         return LoopResult(P, initial, hist, done, before + time.perf_counter() - t0, diverged)
 
     def _one_epoch(self, k, P, rngs, alive, diverged) -> dict[str, np.ndarray]:
         out: dict[str, np.ndarray] = {}
-        for ln in self.learners:
+        for ln, prefix in zip(self.learners, self.labels):
             m = ln.step(k, P, rngs, alive)
             if ln.objective is not None:
                 self._watch(k, ln, np.asarray(m[ln.objective], dtype=float), alive, diverged)
-            prefix = f"{ln.name}." if len(self.learners) > 1 else ""
             out.update({prefix + n: v for n, v in m.items()})
         return out
 
