@@ -9,9 +9,9 @@ with a paired t-test (scipy.stats.ttest_rel, df = N - 1) as the thesis does.
 The CPG method is charged its CPG's epochs too ("CPG cost included").
 A run that never converges counts as its epoch budget (censored; reported).
 
-    python experiments/ch4_shaping_vs_single.py --pairs 10
-    python experiments/ch4_shaping_vs_single.py --pairs 20 --optimizer thesis
-    python experiments/ch4_shaping_vs_single.py --pairs 20 --task phase
+    motorblocks reproduce 4.7-vs-4.5 --pairs 10
+    motorblocks reproduce 4.7-vs-4.5 --pairs 20 --optimizer thesis
+    python -m motorblocks.experiments.ch4_shaping_vs_single --pairs 20 --task phase
 
 Thesis figures to set beside: 4328 (CPG, cost included) vs 6265 (single net)
 for frequency, 4283 vs 4440 for phase.
@@ -20,16 +20,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
-from motorblocks.pipelines import train_pair
-from motorblocks.solvers import plots
+from . import add_executor_arguments, executor_for
+from .ch4_shaping import train_pair
 
 OPTIMISERS = {
     # the shipped diagrams' choices (see their comments)
@@ -40,9 +37,31 @@ OPTIMISERS = {
 
 
 TASKS = {"frequency": ("vf_cpg", "vf_single"), "phase": ("phase_cpg", "phase_single")}
+#: the thesis's mean epochs to convergence (4.7, CPG cost included; 4.5)
+THESIS = {"frequency": {"cpg_method": 4328, "single": 6265}, "phase": {"cpg_method": 4283, "single": 4440}}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--pairs", type=int, default=10, help="number of seeds (default 10; the thesis: 20)")
+    p.add_argument("--optimizer", choices=list(OPTIMISERS), default="chosen",
+                   help="chosen: the shipped diagrams' optimisers; thesis: plain gradient descent at 0.2 / 0.1")
+    p.add_argument("--task", choices=list(TASKS), default="frequency", help="variable frequency (4.5 T1) or phase (T2)")
+    p.add_argument("--cpg-epochs", type=int, default=10_000, help="epochs of each CPG (default 10 000)")
+    p.add_argument("--epochs", type=int, default=20_000, help="epochs of each controller and each single net (default 20 000)")
+    add_executor_arguments(p)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m motorblocks.experiments.ch4_shaping_vs_single``: the same as ``motorblocks reproduce 4.7-vs-4.5``."""
+    ap = argparse.ArgumentParser(prog="python -m motorblocks.experiments.ch4_shaping_vs_single",
+                                 description=__doc__.split("\n\n")[0])
+    add_arguments(ap)
+    ap.add_argument("--runs", default="runs", metavar="DIR", help="runs directory (default: ./runs)")
+    return run(ap.parse_args(argv))
 
 
 def single(seed: int, epochs: int, runs_dir: str, sets: tuple[str, ...], diagram: str = "vf_single") -> dict:
+    """One single net trained on the task (one job of an executor)."""
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train, write_run
 
@@ -53,25 +72,43 @@ def single(seed: int, epochs: int, runs_dir: str, sets: tuple[str, ...], diagram
             "threshold": r.threshold, "E_flat": r.E_flat}
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pairs", type=int, default=10, help="number of seeds (the thesis: 20)")
-    ap.add_argument("--optimizer", choices=list(OPTIMISERS), default="chosen")
-    ap.add_argument("--task", choices=list(TASKS), default="frequency", help="variable frequency (4.5 T1) or phase (T2)")
-    ap.add_argument("--cpg-epochs", type=int, default=10_000)
-    ap.add_argument("--epochs", type=int, default=20_000, help="epochs of each controller and each single net")
-    ap.add_argument("--runs", default="runs")
-    args = ap.parse_args()
+def _call(fn, args: tuple):
+    """One job of either kind (CPG + controller pair, or single net), so both share the executor."""
+    return fn(*args)
+
+
+def _train_all(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
+    """Every pair and every single net, as jobs of one executor; (pairs, single nets) in seed order."""
     sets = OPTIMISERS[args.optimizer]
     ctrl_diagram, single_diagram = TASKS[args.task]
+    n = args.pairs
+    with executor_for(args, 2 * n) as ex:
+        runs_dir = str(Path(args.runs).resolve()) if ex.kind == "dask" else str(args.runs)
+        jobs = [(train_pair, (k, k, args.cpg_epochs, args.epochs, runs_dir, False, sets["cpg"], sets["ctrl"], ctrl_diagram))
+                for k in range(n)]
+        jobs += [(single, (k, args.epochs, runs_dir, sets["single"], single_diagram)) for k in range(n)]
+        labels = [f"CPG + controller, seed {k}" for k in range(n)] + [f"single net, seed {k}" for k in range(n)]
+        print(f"4.7 against 4.5 ({args.task} task): {n} CPG + controller pair(s) and {n} single net(s) "
+              f"on {ex.describe()}; runs under {runs_dir}/")
+        done = []
+
+        def report(i: int, r: dict) -> None:
+            done.append(i)
+            conv = (r["ctrl"] if i < n else r)["convergence_epoch"]
+            print(f"  [{len(done)}/{2 * n}] {labels[i]}: {'converged at epoch ' + str(conv) if conv else 'did not converge'}")
+
+        results = ex.map(_call, jobs, labels=labels, on_done=report)
+    return results[:n], results[n:]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train both methods on every seed, compare the epochs to convergence, write the summary."""
+    from scipy import stats
+
+    from motorblocks.solvers import plots
+
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max(1, min(2 * args.pairs, os.cpu_count() or 1))) as pool:
-        cpg_jobs = [pool.submit(train_pair, k, k, args.cpg_epochs, args.epochs, args.runs, False, sets["cpg"], sets["ctrl"],
-                                ctrl_diagram) for k in range(args.pairs)]
-        single_jobs = [pool.submit(single, k, args.epochs, args.runs, sets["single"], single_diagram)
-                       for k in range(args.pairs)]
-        cpg = [j.result() for j in cpg_jobs]
-        one = [j.result() for j in single_jobs]
+    cpg, one = _train_all(args)
 
     def cost(epoch, budget):
         return budget if epoch is None else epoch
@@ -88,30 +125,41 @@ def main() -> int:
     plots.learning_curve(out / "single_nets.png", [r["history"] for r in one],
                          title=f"4.5 ({args.task}): single 9-unit nets", smoothing=300, threshold=one[0]["threshold"])
     summary = {
-        "task": args.task, "optimizer": args.optimizer, "overrides": sets, "pairs": args.pairs, "cpg_epochs": args.cpg_epochs,
-        "epochs": args.epochs, "threshold": one[0]["threshold"], "E_flat": one[0]["E_flat"],
+        "task": args.task, "optimizer": args.optimizer, "overrides": OPTIMISERS[args.optimizer], "pairs": args.pairs,
+        "cpg_epochs": args.cpg_epochs, "epochs": args.epochs, "threshold": one[0]["threshold"], "E_flat": one[0]["E_flat"],
         "cpg_method_epochs_including_cpg": a.tolist(), "controller_epochs": a_ctrl.tolist(), "single_net_epochs": b.tolist(),
         "censored": {"cpg": sum(r["cpg"]["convergence_epoch"] is None for r in cpg),
                      "controller": sum(r["ctrl"]["convergence_epoch"] is None for r in cpg),
                      "single": sum(r["convergence_epoch"] is None for r in one)},
         "mean": {"cpg_method": a.mean(), "controller_only": a_ctrl.mean(), "single": b.mean()},
         "paired_t": None if test is None else {"t": float(test.statistic), "p": float(test.pvalue), "df": args.pairs - 1},
-        "thesis": {"frequency": {"cpg_method": 4328, "single": 6265}, "phase": {"cpg_method": 4283, "single": 4440}}[args.task],
+        "thesis": THESIS[args.task],
         "runs": {"cpg": [[r["cpg_run"], r["ctrl_run"]] for r in cpg], "single": [r["run"] for r in one]},
         "wall_seconds": time.perf_counter() - t0,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"{args.task} task, {args.pairs} seeds, optimiser '{args.optimizer}', threshold {summary['threshold']:.3g} (E_flat/4)")
+    _print(summary, test, out)
+    return 0
+
+
+def _print(summary: dict, test, out: Path) -> None:
+    a, a_ctrl, b = (np.array(summary[k]) for k in ("cpg_method_epochs_including_cpg", "controller_epochs", "single_net_epochs"))
+    print(f"{summary['task']} task, {summary['pairs']} seeds, optimiser '{summary['optimizer']}', "
+          f"threshold {summary['threshold']:.3g} (E_flat/4)")
     print(f"  CPG method (CPG + controller epochs): mean {a.mean():.0f}  {a.astype(int).tolist()}")
     print(f"  controller only:                      mean {a_ctrl.mean():.0f}  {a_ctrl.astype(int).tolist()}")
     print(f"  single 9-unit net:                    mean {b.mean():.0f}  {b.astype(int).tolist()}")
     print(f"  censored (did not converge): {summary['censored']}")
     if test is not None:
-        print(f"  paired t-test, CPG method vs single: t = {test.statistic:.3f}, p = {test.pvalue:.4g}, df = {args.pairs - 1}")
+        print(f"  paired t-test, CPG method vs single: t = {test.statistic:.3f}, p = {test.pvalue:.4g}, df = {summary['pairs'] - 1}")
     th = summary["thesis"]
-    print(f"  thesis: {th['cpg_method']} (CPG, cost included) vs {th['single']} (single net); wrote {out}  ({summary['wall_seconds']:.0f} s)")
-    return 0
+    print(f"  thesis: {th['cpg_method']} (CPG, cost included) vs {th['single']} (single net); wrote {out}  "
+          f"({summary['wall_seconds']:.0f} s)")
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # run the package's module, not this __main__ copy, so that jobs pickle as
+    # motorblocks.experiments.ch4_shaping_vs_single.* for the workers
+    from motorblocks.experiments.ch4_shaping_vs_single import main as _main
+
+    raise SystemExit(_main())

@@ -68,16 +68,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output directory (default: beside the FMU)")
     p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
 
-    p = sub.add_parser("reproduce", help="run a thesis experiment pipeline end to end")
-    p.add_argument("experiment", choices=["4.7"], help="4.7: train the mean-task CPG, then the variable-frequency controller through it, export and co-simulate")
-    p.add_argument("--full", action="store_true", help="the thesis's full experiment: 20 controllers, each on a fresh CPG")
-    p.add_argument("--pairs", type=int, help="number of CPG + controller pairs (default 10, about 5 minutes on 2 cores; --full: 20)")
-    p.add_argument("--cpg-epochs", type=int, help="epochs of each CPG (default 10 000)")
-    p.add_argument("--ctrl-epochs", type=int, help="epochs of each controller (default 20 000, the thesis's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first pair (pair k uses seed + k)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    _common(p, diagram=False)
+    _reproduce(sub)
     return ap
+
+
+def _reproduce(sub) -> None:
+    """``reproduce NAME [its options]``, one sub-command per entry of the experiments registry."""
+    from motorblocks.experiments import EXPERIMENTS
+
+    p = sub.add_parser("reproduce", help="run a thesis experiment end to end (--list shows them)",
+                       description="Run a thesis experiment end to end; 'motorblocks reproduce NAME --help' shows its options.")
+    p.add_argument("--list", action="store_true", help="list the experiments")
+    p.set_defaults(experiment=None, debug=False)
+    names = p.add_subparsers(dest="experiment", metavar="NAME", title="experiments")
+    for name, summary in EXPERIMENTS.table():
+        e = names.add_parser(name, help=summary, description=f"{name}: {summary}")
+        EXPERIMENTS[name].add_arguments(e)
+        _common(e, diagram=False)
 
 
 def _methods() -> list[str]:

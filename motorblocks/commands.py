@@ -6,52 +6,13 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
+from motorblocks.solvers.runs import params_from, run_params_path
 
 
 def _load(args):
     from motorblocks.solvers import load_diagram
 
     return load_diagram(args.diagram, overrides=args.overrides, runs_dir=args.runs)
-
-
-def run_params_path(spec: str, runs_dir: str) -> Path:
-    """A run directory, a params.npz, or run:NAME[/ID] -> the params.npz path."""
-    from motorblocks.diagrams.load import resolve_params_file
-
-    try:
-        if spec.startswith("run:"):
-            path = resolve_params_file(spec, Path("."), Path(runs_dir))
-        else:
-            path = Path(spec)
-            if path.is_dir():
-                path = path / "params.npz"
-    except FileNotFoundError as e:
-        raise MotorblocksError(str(e)) from None
-    if not path.exists():
-        raise MotorblocksError(f"{spec}: no params file at {path}; expected a run directory, a params.npz or run:NAME")
-    return path
-
-
-def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = None, require_all: bool = False) -> np.ndarray:
-    """``system``'s flat parameters from a params.npz (keys ``prefix.name``); the rest from ``base``."""
-    from motorblocks.diagrams import read_params
-
-    try:
-        values = read_params(path)
-    except (FileNotFoundError, ValueError) as e:
-        raise MotorblocksError(str(e)) from None
-    pre = f"{prefix}." if prefix else ""
-    mine = {k[len(pre):]: v for k, v in values.items() if k.startswith(pre) and k[len(pre):] in {p.name for p in system.params}}
-    if not mine:
-        raise MotorblocksError(f"{path}: holds no parameter of {system.name} (looked for {pre}{system.params[0].name} and the like)")
-    missing = [v.name for v in system.params if v.name not in mine and v.sample is None]
-    if require_all and missing:
-        raise MotorblocksError(f"{path}: has no values for {[pre + m for m in missing]}; export the run of the diagram that trained them")
-    base = base if base is not None else system.initial_params(np.random.default_rng(0))
-    for k, v in mine.items():
-        if v.size != system.param(k).size:
-            raise MotorblocksError(f"{path}: {pre}{k} has shape {v.shape}, {system.name} needs {system.param(k).shape}")
-    return system.pack(mine, base)
 
 
 def cmd_check(args) -> int:
@@ -210,6 +171,13 @@ def cmd_cosim(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from motorblocks import pipelines
+    from motorblocks.experiments import EXPERIMENTS
 
-    return pipelines.cpg_shaping(args)
+    if args.list or not args.experiment:
+        if not args.list:
+            raise MotorblocksError("name an experiment to reproduce, or pass --list to see them")
+        width = max(map(len, EXPERIMENTS))
+        for name, summary in EXPERIMENTS.table():
+            print(f"{name:<{width}}  {summary}")
+        return 0
+    return EXPERIMENTS.get_class(args.experiment, "reproduce").run(args)

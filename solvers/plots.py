@@ -4,11 +4,16 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+def _figure(width: float, height: float) -> Figure:
+    """A figure drawn by Agg, detached from pyplot (no global backend, nothing to close)."""
+    fig = Figure(figsize=(width, height), dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
@@ -20,7 +25,8 @@ def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothing: int, threshold: float | None = None) -> None:
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    fig = _figure(7, 4)
+    ax = fig.subplots()
     for E in curves:
         ax.plot(np.arange(1, len(E) + 1), E, lw=0.6, alpha=0.35, color="C0")
         ax.plot(np.arange(1, len(E) + 1), moving_mean(E, smoothing), lw=1.2, color="C1")
@@ -33,12 +39,12 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
     ax.set_title(textwrap.fill(title + f"  (orange: mean over {smoothing} epochs)", 80), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]]) -> None:
     """One panel per case; each with (label, output, target) lines."""
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 * len(panels)), dpi=110, sharex=True, squeeze=False)
+    fig = _figure(8, 2.2 * len(panels))
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, (title, lines) in zip(axes[:, 0], panels):
         for k, (label, out, target) in enumerate(lines):
             ax.plot(t, out, color=f"C{k}", lw=1.2, label=f"{label}")
@@ -49,12 +55,12 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
     axes[-1, 0].set_xlabel("t")
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max_lines: int = 9) -> None:
     """One panel per signal (name, values (steps+1, size)), one line per element."""
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.7 * len(panels) + 0.6), dpi=110, sharex=True, squeeze=False)
+    fig = _figure(8, 1.7 * len(panels) + 0.6)
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, (name, values) in zip(axes[:, 0], panels):
         values = values.reshape(len(t), -1)
         for j in range(min(values.shape[1], max_lines)):
@@ -66,4 +72,3 @@ def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max
     axes[-1, 0].set_xlabel("t")
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

@@ -106,6 +106,41 @@ def test_reproduce_4_7_pipeline_on_tiny_epochs(tmp_path, capsys):
     assert not list(runs.rglob(".partial-*"))
 
 
+def test_reproduce_lists_the_experiments_of_the_registry(capsys):
+    from motorblocks.experiments import EXPERIMENTS
+
+    assert main(["reproduce", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == EXPERIMENTS.names() and {"4.7", "4.7-vs-4.5"} <= set(EXPERIMENTS)
+    assert all(line.split(None, 1)[1] == summary for line, (_, summary) in zip(lines, EXPERIMENTS.table()))
+    assert main(["reproduce"]) == 2
+    assert "name an experiment to reproduce, or pass --list to see them" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "4.8"])
+    assert e.value.code == 2 and "invalid choice: '4.8' (choose from '4.7', '4.7-vs-4.5')" in capsys.readouterr().err
+    assert main(["reproduce", "4.7", "--scheduler", "nowhere"]) == 2
+    assert "--scheduler 'nowhere': expected a Dask scheduler address such as tcp://HOST:8786" in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # scipy's t-test on identical (all censored) epochs
+def test_reproduce_shaping_vs_single_on_tiny_epochs(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["reproduce", "4.7-vs-4.5", "--pairs", "2", "--cpg-epochs", "5", "--epochs", "5", "--workers", "1",
+                 "--runs", str(runs)]) == 0
+    out = capsys.readouterr().out
+    assert "on this process (inline)" in out and "[4/4]" in out and "paired t-test" in out
+    (summary,) = list((runs / "experiments").glob("ch4_shaping_vs_single-*/summary.json"))
+    s = json.loads(summary.read_text())
+    assert s["single_net_epochs"] == [5, 5] and s["censored"]["single"] == 2 and len(s["runs"]["cpg"]) == 2
+
+
+def test_an_experiment_module_runs_without_the_cli():
+    r = subprocess.run([sys.executable, "-m", "motorblocks.experiments.ch4_shaping_vs_single", "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert "usage: python -m motorblocks.experiments.ch4_shaping_vs_single" in r.stdout and "--scheduler ADDRESS" in r.stdout
+
+
 def test_simulate_writes_signals_and_is_no_run_to_load(tmp_path, capsys):
     runs = tmp_path / "runs"
     assert main(["simulate", "vf_single", "--runs", str(runs), "--input", "task.I=0.25", "--steps", "200"]) == 0

@@ -1,16 +1,17 @@
-"""Thesis pipelines that chain several diagrams: ``motorblocks reproduce``.
+"""Thesis 4.7 (structural shaping), end to end: ``motorblocks reproduce 4.7``.
 
-4.7 (structural shaping): for each pair k, train a fresh 6-unit CPG on the
-mean pattern (cpg_mean), then a 3-unit controller on the variable-frequency
-task through that frozen CPG (vf_cpg, its CPG loaded from the pair's CPG
-run); export the first pair's trained controller+CPG (the ``net``
-sub-diagram) as an FMU with input I and outputs y1, y2; simulate it with fmpy
-at I = 0, 0.5, 1 and compare with the native simulation.
+For each pair k, train a fresh 6-unit CPG on the mean pattern (cpg_mean),
+then a 3-unit controller on the variable-frequency task through that frozen
+CPG (vf_cpg, its CPG loaded from the pair's CPG run); the pairs are
+independent jobs on an executor.  Export the first pair's trained
+controller+CPG (the ``net`` sub-diagram) as an FMU with input I and outputs
+y1, y2; simulate it with fmpy at I = 0, 0.5, 1 and compare with the native
+simulation, beside the task's targets from a native simulation of vf_cpg.
 """
 from __future__ import annotations
 
+import argparse
 import json
-import os
 import shutil
 import tempfile
 import time
@@ -18,15 +19,31 @@ from pathlib import Path
 
 import numpy as np
 
+from motorblocks.core.errors import MotorblocksError
+
+from . import add_executor_arguments, executor_for
+
 DEFAULT_PAIRS = 10  # about 5 minutes on 2 cores
 THESIS_PAIRS = 20
 CPG_EPOCHS = 10_000  # the thesis gives none for the CPG step; 4.4's count
 CTRL_EPOCHS = 20_000  # thesis 4.7
+COSIM_INPUTS = (0.0, 0.5, 1.0)
+FMU_NAME = "cpg_controller.fmu"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--full", action="store_true", help="the thesis's full experiment: 20 controllers, each on a fresh CPG")
+    p.add_argument("--pairs", type=int, help="number of CPG + controller pairs (default 10, about 5 minutes on 2 cores; --full: 20)")
+    p.add_argument("--cpg-epochs", type=int, help="epochs of each CPG (default 10 000)")
+    p.add_argument("--ctrl-epochs", type=int, help="epochs of each controller (default 20 000, the thesis's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first pair (pair k uses seed + k)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_executor_arguments(p)
 
 
 def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
                cpg_sets: tuple[str, ...] = (), ctrl_sets: tuple[str, ...] = (), controller: str = "vf_cpg") -> dict:
-    """One CPG + controller pair; returns what the summary needs (runs in a worker process).
+    """One CPG + controller pair; returns what the summary needs (one job of an executor).
 
     ``controller`` is the diagram trained through the CPG (vf_cpg or phase_cpg);
     ``cpg_sets`` / ``ctrl_sets`` are ``--set`` overrides of cpg_mean / it."""
@@ -63,55 +80,21 @@ def _say(name: str, b: dict, run: str) -> str:
             f"(mean of last 100); threshold {b['threshold']:.3g} (E_flat/4): {conv}; {run}")
 
 
-def cpg_shaping(args) -> int:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from tqdm import tqdm
-
-    from motorblocks.commands import params_from
-    from motorblocks.solvers import load_diagram
-    from motorblocks.fmus import export_fmu
+def run(args: argparse.Namespace) -> int:
+    """``motorblocks reproduce 4.7``: train the pairs, plot them, export and co-simulate the first."""
     from motorblocks.solvers import plots
 
     pairs = THESIS_PAIRS if args.full else (args.pairs or DEFAULT_PAIRS)
     cpg_epochs = args.cpg_epochs or CPG_EPOCHS
     ctrl_epochs = args.ctrl_epochs or CTRL_EPOCHS
-    runs_dir = str(args.runs)
-    workers = max(1, min(pairs, os.cpu_count() or 1))
     t_start = time.perf_counter()
-    print(f"thesis 4.7: {pairs} CPG + controller pair(s) on {workers} process(es); each CPG {cpg_epochs} epochs on "
-          f"the mean pattern, each controller {ctrl_epochs} epochs on the variable-frequency task; runs under {runs_dir}/")
-    results = []
-    jobs = [(k, args.seed + k, cpg_epochs, ctrl_epochs, runs_dir, False) for k in range(pairs)]
-    bar = tqdm(total=pairs, desc="4.7 pairs", unit="pair", disable=args.no_progress, leave=False)
-    if workers == 1:
-        for job in jobs:
-            results.append(train_pair(*job[:-1], progress=not args.no_progress))
-            _report(results[-1], pairs, bar)
-    else:
-        with ProcessPoolExecutor(workers) as pool:
-            for fut in as_completed([pool.submit(train_pair, *job) for job in jobs]):
-                results.append(fut.result())
-                _report(results[-1], pairs, bar)
-    bar.close()
-    results.sort(key=lambda r: r["k"])
-
+    results = _train_pairs(args, pairs, cpg_epochs, ctrl_epochs)
     first = results[0]
     run2 = Path(first["ctrl_run"])
     plots.learning_curve(run2 / "learning_curves_all_pairs.png", [r["ctrl_history"] for r in results],
                          title=f"4.7 vf_cpg: {pairs} controllers, each on a fresh CPG", smoothing=first["smoothing"],
                          threshold=first["threshold"])
-
-    # export the first pair's controller + CPG and co-simulate it
-    vf = load_diagram("vf_cpg", overrides=[first["pin"]], runs_dir=runs_dir)
-    net = vf.system.subsystems["net"]
-    p = params_from(net, run2 / "params.npz", "net", require_all=True)
-    exp = vf.experiment
-    fmu_path = run2 / "cpg_controller.fmu"
-    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps)
-    print(report)
-    table = _cosim_compare(net, p, fmu_path, exp, run2)
-
+    report, table = _export_and_cosim(first["pin"], run2, str(args.runs))
     conv = [r["ctrl"]["convergence_epoch"] for r in results]
     summary = {
         "pairs": pairs, "cpg_epochs": cpg_epochs, "ctrl_epochs": ctrl_epochs,
@@ -119,7 +102,7 @@ def cpg_shaping(args) -> int:
         "ctrl_convergence_epochs": conv,
         "ctrl_final_E_smoothed": [r["ctrl_final_E_smoothed"] for r in results],
         "threshold": first["threshold"], "E_flat": first["E_flat"],
-        "fmu": str(fmu_path), "fmu_euler_deviation_check": report.euler_deviation,
+        "fmu": str(run2 / FMU_NAME), "fmu_euler_deviation_check": report.euler_deviation,
         "fmu_cvode_deviation_check": report.cvode_deviation, "cosim": table,
         "runs": [[r["cpg_run"], r["ctrl_run"]] for r in results], "wall_seconds": time.perf_counter() - t_start,
     }
@@ -130,6 +113,25 @@ def cpg_shaping(args) -> int:
     return 0
 
 
+def _train_pairs(args: argparse.Namespace, pairs: int, cpg_epochs: int, ctrl_epochs: int) -> list[dict]:
+    """Every pair, as jobs of the executor --scheduler / --workers choose; in pair order."""
+    from tqdm import tqdm
+
+    with executor_for(args, pairs) as ex:
+        runs_dir = str(Path(args.runs).resolve()) if ex.kind == "dask" else str(args.runs)
+        print(f"thesis 4.7: {pairs} CPG + controller pair(s) on {ex.describe()}; each CPG {cpg_epochs} epochs on "
+              f"the mean pattern, each controller {ctrl_epochs} epochs on the variable-frequency task; "
+              f"runs under {runs_dir}/")
+        inner = ex.kind == "inline" and not args.no_progress  # a job's own bars only where they can show
+        jobs = [(k, args.seed + k, cpg_epochs, ctrl_epochs, runs_dir, inner) for k in range(pairs)]
+        labels = [f"pair {k + 1}/{pairs} (seed {args.seed + k})" for k in range(pairs)]
+        bar = tqdm(total=pairs, desc="4.7 pairs", unit="pair", disable=args.no_progress, leave=False)
+        try:
+            return ex.map(train_pair, jobs, labels=labels, on_done=lambda i, r: _report(r, pairs, bar))
+        finally:
+            bar.close()
+
+
 def _report(r: dict, pairs: int, bar) -> None:
     bar.write(f"[pair {r['k'] + 1}/{pairs}, seed {r['seed']}]")
     bar.write(_say("CPG", r["cpg"], r["cpg_run"]))
@@ -137,26 +139,63 @@ def _report(r: dict, pairs: int, bar) -> None:
     bar.update(1)
 
 
-def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path) -> list[dict]:
-    """fmpy Euler at I = 0, 0.5, 1 against the native Euler rollout; one PNG of all three."""
+def _export_and_cosim(pin: str, run2: Path, runs_dir: str):
+    """Export the pair's controller + CPG (``net``) as an FMU and co-simulate it; (report, table)."""
+    from motorblocks.solvers import load_diagram
+    from motorblocks.fmus import export_fmu
+    from motorblocks.solvers.runs import params_from
+
+    vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
+    net = vf.system.subsystems["net"]
+    p = params_from(net, run2 / "params.npz", "net", require_all=True)
+    exp = vf.experiment
+    fmu_path = run2 / FMU_NAME
+    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps)
+    print(report)
+    p_vf = params_from(vf.system, run2 / "params.npz", require_all=True)
+    return report, _cosim_compare(net, p, fmu_path, exp, run2, lambda I: _targets(vf, p_vf, I))
+
+
+def _targets(vf, p: np.ndarray, I: float) -> dict[str, np.ndarray]:
+    """The targets of ``net``'s outputs at task input ``I``, by output name, from
+    a native simulation of the whole diagram (its training targets ``net.y1 ~ task.y1``)."""
+    from motorblocks.solvers import simulate
+
+    s, exp = vf.system, vf.experiment
+    sampled = s.sampled()
+    if len(sampled) != 1:
+        raise MotorblocksError(f"{vf.path}: expected one sampled task input to set to I, found "
+                               f"{[v.name for v in sampled] or 'none'}")
+    p = p.copy()
+    p[sampled[0].slice] = I  # a task input is a sampled parameter, as `simulate --input` sets it
+    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method="euler")
+    out = {}
+    for t in vf.training.targets:
+        if t.signal.startswith("net."):
+            values = traj.signal(s, t.target).reshape(len(traj.t), -1)
+            out[t.signal[len("net."):]] = values[:, t.target_index[0]]
+    return out
+
+
+def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path, targets) -> list[dict]:
+    """fmpy Euler at each of COSIM_INPUTS against the native Euler rollout; one PNG of them all."""
     from motorblocks.fmus import cosim
     from motorblocks.solvers import plots, simulate
 
     tmp = Path(tempfile.mkdtemp(prefix=".partial-cosim-", dir=run_dir))
     rows, panels = [], []
     try:
-        for I in (0.0, 0.5, 1.0):
+        for I in COSIM_INPUTS:
             res = cosim(fmu_path, inputs={"I": I}, stop_time=exp.stop_time, step=exp.dt, solver="Euler",
                         out_dir=tmp / f"I={I:g}")
             nat = simulate(system, p, dt=exp.dt, steps=exp.steps, method="euler", u=[I])
+            target = targets(I)
             dev = 0.0
             lines = []
-            w = (1 + I) * 2 * np.pi / 10 * nat.t
-            targets = {"y1": 0.5 + 0.45 * np.sin(w), "y2": 0.5 + 0.45 * np.cos(w)}
             for v in system.outputs:
                 fm = np.interp(nat.t, res.t, res[v.name])
                 dev = max(dev, float(np.max(np.abs(fm - nat.y[:, v.offset]))))
-                lines.append((f"{v.name} (FMU)", fm, targets.get(v.name, np.full_like(nat.t, np.nan))))
+                lines.append((f"{v.name} (FMU)", fm, target.get(v.name, np.full_like(nat.t, np.nan))))
             rows.append({"I": I, "max_abs_deviation": dev})
             print(f"  fmpy Euler vs native at I = {I:g}: max |deviation| of y1, y2 = {dev:.3g}")
             panels.append((f"FMU co-simulation with fmpy, I = {I:g} (dotted: targets); |FMU - native| <= {dev:.2g}", lines))

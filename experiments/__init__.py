@@ -1,0 +1,91 @@
+"""The thesis experiments: ``motorblocks reproduce NAME`` (``--list`` shows them).
+
+Each experiment is one entry of ``EXPERIMENTS``: a name ("4.7"), a one-line
+summary, and the module of this package that does the work.  That module
+defines ``add_arguments(parser)`` (its own options) and ``run(args) -> int``
+(``args`` parsed by those options, plus ``--runs``), and keeps its heavy
+imports inside its functions, since the CLI reads every experiment's options
+to build its parser.  Its independent jobs (pairs, seeds) go through
+``executor_for(args, jobs)``, so ``--scheduler`` and ``--workers`` work the
+same everywhere.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+
+from motorblocks.core.errors import MotorblocksError
+from motorblocks.core.registry import Registry
+
+EXPERIMENTS = Registry("experiment")
+
+
+class Experiment:
+    """One entry of EXPERIMENTS; subclasses set name, summary and module."""
+
+    name = ""
+    summary = ""
+    #: the module of motorblocks.experiments that defines add_arguments and run
+    module = ""
+
+    @classmethod
+    def implementation(cls):
+        return importlib.import_module(f"{__name__}.{cls.module}")
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        cls.implementation().add_arguments(parser)
+
+    @classmethod
+    def run(cls, args: argparse.Namespace) -> int:
+        return cls.implementation().run(args)
+
+
+@EXPERIMENTS.register
+class StructuralShaping(Experiment):
+    name = "4.7"
+    summary = ("train the mean-task CPG, then the variable-frequency controller through it; "
+               "export and co-simulate the first pair")
+    module = "ch4_shaping"
+
+
+@EXPERIMENTS.register
+class ShapingVsSingle(Experiment):
+    name = "4.7-vs-4.5"
+    summary = "epochs to convergence through a CPG built by shaping (4.7) against a single net (4.5); paired t-test"
+    module = "ch4_shaping_vs_single"
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """--scheduler and --workers: where the experiment's independent jobs run."""
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the jobs on the Dask cluster whose scheduler is at ADDRESS, e.g. tcp://HOST:8786 "
+                        "(pip install 'motorblocks[cluster]'); its workers write under --runs, which must then be "
+                        "a directory they share with this machine (default: local processes)")
+    p.add_argument("--workers", type=_positive, metavar="N",
+                   help="local processes (default: one per CPU, at most one per job; 1 runs the jobs here, one "
+                        "after another); with --scheduler, the most jobs in flight at once (default: all)")
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, found {text!r}")
+    return n
+
+
+def executor_for(args: argparse.Namespace, jobs: int):
+    """The executor ``--scheduler``/``--workers`` ask for, for ``jobs`` independent jobs."""
+    from motorblocks.solvers.executor import is_scheduler_address, make_executor
+
+    if args.scheduler:
+        if not is_scheduler_address(args.scheduler):
+            raise MotorblocksError(f"--scheduler {args.scheduler!r}: expected a Dask scheduler address such as "
+                                   f"tcp://HOST:8786")
+        return make_executor(args.scheduler, args.workers)
+    n = min(args.workers or os.cpu_count() or 1, max(jobs, 1))
+    return make_executor("inline" if n == 1 else "process", n)
