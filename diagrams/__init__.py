@@ -1,6 +1,8 @@
 """The diagram language: TOML files -> validated, composed System."""
 from .compose import DiagramBlock, compose
-from .load import LIBRARY, Diagram, find_diagram, library_names, load_diagram, read_params
+from motorblocks.core.rundir import read_params
+
+from .load import LIBRARY, Diagram, find_diagram, library_names, load_diagram
 from .refs import Ref, parse_ref
 from .sections import SectionContext, SectionReader
 from .system import ParamVar, StateVar, System, Var

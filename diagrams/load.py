@@ -8,7 +8,6 @@ Nothing in a file is run as code.
 from __future__ import annotations
 
 import tomllib
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -16,6 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from motorblocks.blocks import REGISTRY, parse_initialiser
+from motorblocks.core.rundir import read_params, resolve_params_file
 from motorblocks.blocks._core import BlockErrors
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
@@ -106,36 +106,6 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
         else:
             node[parts[-1]] = value
     return errors
-
-
-def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
-    """'run:NAME' (latest run of diagram NAME), 'run:NAME/ID', or a path relative to ``base``."""
-    if spec.startswith("run:"):
-        ref = spec[4:].strip("/")
-        name, _, rid = ref.partition("/")
-        root = runs_dir / name
-        if rid:
-            return root / rid / "params.npz"
-        runs = sorted(d for d in root.glob("*") if (d / "params.npz").exists()) if root.is_dir() else []
-        if not runs:
-            raise FileNotFoundError(f"no run of {name!r} under {runs_dir}/ (train it first: motorblocks train {name}; "
-                                    f"or point load at a params.npz file)")
-        return runs[-1] / "params.npz"
-    p = Path(spec)
-    if p.is_absolute():
-        return p
-    # relative to the diagram file; a path given on the command line (--set) is relative to where it was typed
-    return base / p if (base / p).exists() or not p.exists() else p
-
-
-def read_params(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k], dtype=float) for k in z.files}
-    except FileNotFoundError:
-        raise FileNotFoundError(f"no such params file {path}") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-        raise ValueError(f"cannot read params file {path}: not a valid .npz of parameter arrays ({type(e).__name__}: {e})") from None
 
 
 class _Loader:

@@ -143,7 +143,7 @@ def _export_and_cosim(pin: str, run2: Path, runs_dir: str):
     """Export the pair's controller + CPG (``net``) as an FMU and co-simulate it; (report, table)."""
     from motorblocks.solvers import load_diagram
     from motorblocks.fmus import export_fmu
-    from motorblocks.solvers.runs import params_from
+    from motorblocks.core.rundir import params_from
 
     vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
     net = vf.system.subsystems["net"]

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
-from motorblocks.solvers.runs import params_from, run_params_path
+from motorblocks.core.rundir import params_from, run_params_path
 
 
 def _load(args):
@@ -60,7 +60,8 @@ def _sample_inputs(system, p: np.ndarray, items: list[str]) -> tuple[np.ndarray,
 
 def cmd_simulate(args) -> int:
     from motorblocks.solvers import simulate
-    from motorblocks.solvers import plots, runs
+    from motorblocks.core import rundir as runs
+    from motorblocks.solvers import plots
 
     d = _load(args)
     s, exp = d.system, d.experiment
@@ -90,7 +91,7 @@ def cmd_train(args) -> int:
     d = _load(args)
     if d.training is None:
         raise MotorblocksError(f"{d.path}: no [training] section; add targets, optimizer and epochs (see docs in README)")
-    from motorblocks.solvers.checkpoint import checkpoint_path
+    from motorblocks.core.rundir import checkpoint_path
 
     seed = d.training.seed if args.seed is None else args.seed
     ck = checkpoint_path(args.runs, d.name, seed)

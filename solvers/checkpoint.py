@@ -22,10 +22,6 @@ def fingerprint(*parts) -> str:
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
 
 
-def checkpoint_path(runs_dir: str | Path, name: str, seed: int) -> Path:
-    return Path(runs_dir) / name / f".checkpoint-s{seed}.npz"
-
-
 def save(path: Path, *, key: str, epoch: int, seconds: float, rngs: Sequence[np.random.Generator],
          arrays: dict[str, np.ndarray]) -> None:
     """Write the checkpoint beside ``path`` and rename it into place (atomic on POSIX)."""

@@ -15,7 +15,9 @@ from motorblocks.core.errors import SolverError
 from motorblocks.diagrams import Diagram
 
 from . import checkpoint as ckpt
-from . import plots, runs
+from motorblocks.core import rundir as runs
+
+from . import plots
 from .integrate import Trajectory, simulate
 from .learners.gradient import Gradient
 from .losses import sample_weights

@@ -248,7 +248,7 @@ def test_checkpoint_resume_continues_exactly(tmp_path, monkeypatch):
 
 def test_cli_refuses_to_overwrite_an_unfinished_training(tmp_path, capsys):
     from motorblocks.cli import main
-    from motorblocks.solvers.checkpoint import checkpoint_path
+    from motorblocks.core.rundir import checkpoint_path
 
     ck = checkpoint_path(tmp_path, "single_oscillation", 0)
     ck.parent.mkdir(parents=True)

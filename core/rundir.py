@@ -1,8 +1,15 @@
-"""Run directories: written whole or not at all.
+"""The run directory: its layout, written whole or not at all, and read back.
 
-A run is assembled in a hidden temporary directory beside its final place
-and renamed into ``runs/<diagram>/<stamp>-s<seed>`` only when everything in
-it has been written; on any failure the temporary directory is removed.
+This module is the one owner of what lies under the runs directory::
+
+    runs/<diagram>/<stamp>-s<seed>[-<kind>]/   one run (PARAMS, HISTORY, METADATA, ...)
+    runs/<diagram>/.checkpoint-s<seed>.npz     an unfinished training
+    runs/<diagram>/.partial-*/                 a run being written (renamed into place when whole)
+
+and of ``run:NAME`` references (the latest run of diagram NAME that holds
+parameters; ``run:NAME/ID`` one run).  A run is assembled in a hidden
+temporary directory beside its final place and renamed only when everything
+in it has been written; on any failure the temporary directory is removed.
 """
 from __future__ import annotations
 
@@ -13,29 +20,38 @@ import shutil
 import sys
 import tempfile
 import time
+import zipfile
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-from motorblocks.core.errors import MotorblocksError
+from .errors import MotorblocksError
+
+#: the files of a run directory
+PARAMS = "params.npz"  # trained parameters by qualified name: what run:NAME and --params read
+PARAMS_INIT = "params_init.npz"
+PARAMS_USED = "params_used.npz"  # of a simulation (not a run to load from)
+HISTORY = "history.csv"
+METADATA = "metadata.json"
+SYSTEM = "system.txt"
+DIAGRAM = "diagram"  # the diagram files the run read, and overrides.txt
 
 
 def versions() -> dict[str, str]:
-    import casadi
-    import matplotlib
-    import scipy
-
-    from motorblocks import __version__
-
-    out = {"motorblocks": __version__, "python": platform.python_version(), "casadi": casadi.__version__,
-           "numpy": np.__version__, "scipy": scipy.__version__, "matplotlib": matplotlib.__version__}
-    try:
-        import fmpy
-
-        out["fmpy"] = fmpy.__version__
-    except ImportError:
-        pass
+    """Versions of Python and of the packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for pkg in ("motorblocks", "casadi", "numpy", "scipy", "matplotlib", "fmpy"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
     return out
+
+
+def checkpoint_path(runs_dir: str | Path, name: str, seed: int) -> Path:
+    """Where the checkpoint of an unfinished training of ``name`` with ``seed`` lives."""
+    return Path(runs_dir) / name / f".checkpoint-s{seed}.npz"
 
 
 class NewRun:
@@ -102,17 +118,46 @@ def command_line() -> str:
     return " ".join([Path(sys.argv[0]).name] + sys.argv[1:])
 
 
-def run_params_path(spec: str, runs_dir: str) -> Path:
-    """A run directory, a params.npz, or run:NAME[/ID] -> the params.npz path."""
-    from motorblocks.diagrams.load import resolve_params_file
+def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
+    """'run:NAME' (latest run of diagram NAME), 'run:NAME/ID', or a path relative to ``base``."""
+    if spec.startswith("run:"):
+        ref = spec[4:].strip("/")
+        name, _, rid = ref.partition("/")
+        root = runs_dir / name
+        if rid:
+            return root / rid / PARAMS
+        runs = sorted(d for d in root.glob("*") if (d / PARAMS).exists()) if root.is_dir() else []
+        if not runs:
+            raise FileNotFoundError(f"no run of {name!r} under {runs_dir}/ (train it first: motorblocks train {name}; "
+                                    f"or point load at a params.npz file)")
+        return runs[-1] / PARAMS
+    p = Path(spec)
+    if p.is_absolute():
+        return p
+    # relative to the diagram file; a path given on the command line (--set) is relative to where it was typed
+    return base / p if (base / p).exists() or not p.exists() else p
 
+
+def read_params(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k], dtype=float) for k in z.files}
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no such params file {path}") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise ValueError(f"cannot read params file {path}: not a valid .npz of parameter arrays ({type(e).__name__}: {e})") from None
+
+
+
+def run_params_path(spec: str, runs_dir: str | Path) -> Path:
+    """A run directory, a params.npz, or run:NAME[/ID] -> the params.npz path."""
     try:
         if spec.startswith("run:"):
             path = resolve_params_file(spec, Path("."), Path(runs_dir))
         else:
             path = Path(spec)
             if path.is_dir():
-                path = path / "params.npz"
+                path = path / PARAMS
     except FileNotFoundError as e:
         raise MotorblocksError(str(e)) from None
     if not path.exists():
@@ -122,8 +167,6 @@ def run_params_path(spec: str, runs_dir: str) -> Path:
 
 def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = None, require_all: bool = False) -> np.ndarray:
     """``system``'s flat parameters from a params.npz (keys ``prefix.name``); the rest from ``base``."""
-    from motorblocks.diagrams import read_params
-
     try:
         values = read_params(path)
     except (FileNotFoundError, ValueError) as e:
