@@ -1,9 +1,11 @@
 """Composition: block instances + connections -> one System.
 
 Flattens every block (a sub-diagram is a block whose equations are its own
-composed System), checks every port size at every connection, reads direct
-feedthrough off the equations (``casadi.depends_on``), refuses algebraic
-loops with the chain of ports, and stacks the equations into one CasADi ODE
+composed System), holds every block's equations to its declarations
+(``blocks.equations``), checks every port size at every connection
+(``_wiring``), reads direct feedthrough off the equations
+(``casadi.depends_on``), refuses algebraic loops with the chain of ports and
+orders the outputs (``graph``), and stacks the equations into one CasADi ODE
 with qualified names.
 """
 from __future__ import annotations
@@ -14,10 +16,13 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from motorblocks.blocks import Block, Initialiser, Param, State
-from motorblocks.core.errors import BlockError, valid_hint
+from motorblocks.blocks import Block, Initialiser, Param, Port, State
+from motorblocks.blocks._core import equations
+from motorblocks.core.errors import BlockError, DiagramError, Problem
 
-from .refs import Ref, RefError
+from ._wiring import Inbound, Source, Wiring
+from .graph import AlgebraicLoop, Node, build_graph, evaluation_order
+from .refs import Ref
 from .system import ParamVar, StateVar, System, Var
 
 
@@ -59,10 +64,11 @@ class DiagramBlock(Block):
     def __init__(self, system: System):
         super().__init__()
         self.system = system
+        # ports as the System declares them (no declare_* checks: its names come from a diagram file)
         for v in system.inputs:
-            self.declare_input(v.name, v.size, v.doc)
+            self.inputs[v.name] = Port(v.name, v.size, v.doc)
         for v in system.outputs:
-            self.declare_output(v.name, v.size, v.doc)
+            self.outputs[v.name] = Port(v.name, v.size, v.doc)
         for v in system.states:
             self.states[v.name] = State(v.name, v.size, v.start, v.doc)
         for v in system.params:
@@ -95,274 +101,223 @@ def compose(
     connections: list[Connection],
     inputs: dict[str, int],
     outputs: dict[str, tuple[Ref, int | None]],
-    report: Report,
+    report: Report | None = None,
     source: dict | None = None,
 ) -> System | None:
-    """Build the System, or report every problem and return None."""
-    n_problems = [0]
+    """Build the System.  Every problem goes to ``report(keys, message, line)``
+    and the result is None; without ``report``, a block that breaks its
+    contract raises its BlockError, and other problems raise one DiagramError."""
+    problems = _Problems(name, report)
+    flat = _Flat.build(instances, inputs)
+    eqs = _equations(instances, flat, problems)
+    wiring = Wiring(instances, inputs, problems)
+    inbound = wiring.connect(connections)
+    out_src = wiring.outputs(outputs)
+    if problems.count:
+        return problems.finish()
+    edges = [(link.src.node, (blk, iname)) for blk, ports in inbound.items()
+             for iname, links in ports.items() for link in links if link.src.block]
+    try:
+        order = evaluation_order(build_graph({n: e.feed for n, e in eqs.items()}, edges))
+    except AlgebraicLoop as e:
+        problems(("diagram", "connect"), f"algebraic loop (outputs that depend directly on each other's inputs): {e.text}; "
+                                         "break it with a block that has state (e.g. a CTRNN) or remove a connection", None)
+        return problems.finish()
+    sig = _Signals(instances, flat, eqs, inbound)
+    sig.resolve(order)
+    return sig.system(name, doc, out_src, source or {})
 
-    def bad(keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
-        n_problems[0] += 1
-        report(keys, msg, line)
 
-    by_name = {i.name: i for i in instances}
-    t = ca.SX.sym("t")
+class _Problems:
+    """Counts the problems of one composition and hands them on: to ``report``,
+    or, without one, into a DiagramError (a block's BlockError is raised as it is)."""
 
-    # -- flat vectors ---------------------------------------------------------
-    states: list[StateVar] = []
-    params: list[ParamVar] = []
-    nx = npar = 0
-    for inst in instances:
-        for s in inst.block.states.values():
-            start = tuple(s.start) if isinstance(s.start, tuple) else (float(s.start),) * s.size
-            states.append(StateVar(f"{inst.name}.{s.name}", (s.size, 1), nx, s.doc, tuple(start)))
-            nx += s.size
-        for pname, par in inst.block.params.items():
-            st = inst.settings.get(pname, ParamSetting())
-            value = None if st.value is None else tuple(np.asarray(st.value, float).reshape(par.shape).flatten(order="F"))
-            params.append(ParamVar(
-                f"{inst.name}.{pname}", par.shape, npar, par.doc, par.group, par.lower,
-                st.init or par.init, par.sample, st.frozen, value, st.origin,
-            ))
-            npar += par.size
-    nu = sum(inputs.values())
-    x, u, p = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", npar)
-    u_off, k = {}, 0
-    for iname, size in inputs.items():
-        u_off[iname] = (k, size)
-        k += size
+    def __init__(self, name: str, report: Report | None):
+        self.name, self.report = name, report
+        self.count = 0
+        self.found: list[Problem] = []
 
-    # -- per-block symbols and equations with free input symbols ---------------
-    xb, pb, ub, outs, odes, feed = {}, {}, {}, {}, {}, {}
-    sv, pv = iter(states), iter(params)
-    for inst in instances:
-        b = inst.block
-        xb[inst.name] = {sname: x[next(sv).slice] for sname in b.states}
-        pb[inst.name] = {}
-        for pname, par in b.params.items():
-            v = next(pv)
-            pb[inst.name][pname] = ca.reshape(p[v.slice], *par.shape)
-        ub[inst.name] = {iname: ca.SX.sym(f"{inst.name}.{iname}", port.size) for iname, port in b.inputs.items()}
-        try:
-            o = b.output(t, xb[inst.name], ub[inst.name], pb[inst.name])
-            d = b.ode(t, xb[inst.name], ub[inst.name], pb[inst.name])
-        except BlockError as e:
-            bad(("blocks", inst.name, e.key), e.message, inst.line)
-            continue
-        for oname, port in b.outputs.items():
-            o[oname] = ca.SX(ca.DM(o[oname])) if not isinstance(o[oname], ca.SX) else o[oname]
-            if o[oname].numel() != port.size:
-                raise AssertionError(f"{type(b).__name__}.{oname} returned size {o[oname].numel()}, declared {port.size}")
-        outs[inst.name], odes[inst.name] = o, d
-        feed[inst.name] = {
-            oname: [iname for iname in b.inputs if ca.depends_on(o[oname], ub[inst.name][iname])]
-            for oname in b.outputs
-        }
-
-    # -- resolve references -----------------------------------------------------
-    def source_of(ref: Ref, keys: tuple[str, ...], line) -> tuple[str, str, list[int]] | None:
-        """(block or '', port, indices) of a signal source, or None after reporting."""
-        if len(ref.path) == 1:
-            port = ref.path[0]
-            if port not in inputs:
-                valid = list(inputs) + [f"{i.name}.<port>" for i in instances]
-                bad(keys, f"unknown diagram input {port!r}; {valid_hint(port, list(inputs)) if inputs else 'this diagram declares no inputs; sources are block.port, e.g. ' + repr(valid[0] if valid else 'task.y')}", line)
-                return None
-            size = inputs[port]
-            blk = ""
-        elif len(ref.path) == 2:
-            blk, port = ref.path
-            if blk not in by_name:
-                bad(keys, f"unknown block {blk!r}; {valid_hint(blk, list(by_name))}", line)
-                return None
-            b = by_name[blk].block
-            if port not in b.outputs:
-                what = f"{blk} ({type(b).__name__}) has no output port {port!r}"
-                hint = "it is an input port; a source must be an output" if port in b.inputs else valid_hint(port, list(b.outputs))
-                bad(keys, f"{what}; {hint}", line)
-                return None
-            size = b.outputs[port].size
+    def __call__(self, keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
+        self.count += 1
+        if self.report is not None:
+            self.report(keys, msg, line)
         else:
-            bad(keys, f"{ref.name!r}: a connection reaches only ports of blocks in this diagram (block.port); "
-                      f"to use an inner signal of a sub-diagram, declare it in that diagram's [diagram].outputs", line)
-            return None
-        try:
-            return blk, port, ref.indices(size)
-        except RefError as e:
-            bad(keys, str(e), line)
-            return None
+            self.found.append(Problem(f"<diagram {self.name}>", line, ".".join(keys), msg))
 
-    # inbound[block][port] = list of (dst indices, (src block, src port, src indices), text)
-    inbound: dict[str, dict[str, list]] = {i.name: {} for i in instances}
-    rejected: set[tuple[str, str]] = set()  # input ports whose connection was refused (reported once, there)
-    for c in connections:
-        keys = ("diagram", "connect")
-        src = source_of(c.src, keys, c.line)
-        if len(c.dst.path) != 2:
-            bad(keys, f"destination {str(c.dst)!r} must be an input port 'block.port' of this diagram", c.line)
-            continue
-        dblk, dport = c.dst.path
-        if dblk not in by_name:
-            bad(keys, f"unknown block {dblk!r} in {c.text!r}; {valid_hint(dblk, list(by_name))}", c.line)
-            continue
-        b = by_name[dblk].block
-        if dport not in b.inputs:
-            hint = "it is an output port; a destination must be an input" if dport in b.outputs else valid_hint(dport, list(b.inputs))
-            bad(keys, f"{dblk} ({type(b).__name__}) has no input port {dport!r}; {hint}", c.line)
-            continue
-        try:
-            didx = c.dst.indices(b.inputs[dport].size)
-        except RefError as e:
-            bad(keys, str(e), c.line)
-            rejected.add((dblk, dport))
-            continue
-        if src is None:
-            rejected.add((dblk, dport))
-            continue
-        if len(src[2]) != len(didx):
-            sname = f"{src[0]}.{src[1]}" if src[0] else f"diagram input {src[1]}"
-            bad(keys, f"mismatched sizes connecting {sname}{'' if not c.src.sliced else str(c.src)[len(c.src.name):]} "
-                      f"(size {len(src[2])}) to input port {dport} of block {dblk}{'' if not c.dst.sliced else str(c.dst)[len(c.dst.name):]} "
-                      f"(size {len(didx)}) in {c.text!r}; slice one side so the sizes agree", c.line)
-            rejected.add((dblk, dport))
-            continue
-        inbound[dblk].setdefault(dport, []).append((didx, src, c.text, c.line))
+    def block(self, inst: Instance, e: BlockError) -> None:
+        if self.report is None:
+            raise e
+        self(("blocks", inst.name, e.key), e.message, inst.line)
 
-    # overlapping or missing inputs
-    for inst in instances:
-        for iname, port in inst.block.inputs.items():
-            covered: dict[int, str] = {}
-            for didx, _, text, line in inbound[inst.name].get(iname, []):
-                for d in didx:
-                    if d in covered:
-                        bad(("diagram", "connect"), f"{inst.name}.{iname}[{d}] is driven twice: by {covered[d]!r} and {text!r}", line)
-                    covered[d] = text
-            if not port.optional and len(covered) < port.size and (inst.name, iname) not in rejected:
-                missing = [d for d in range(port.size) if d not in covered]
-                bad(("blocks", inst.name), f"input port {iname} (size {port.size}) of {inst.name} ({type(inst.block).__name__}) "
-                    f"is not connected at elements {missing}; add a connection like 'source.port -> {inst.name}.{iname}'", inst.line)
-
-    outs_ok = {}
-    for oname, (ref, line) in outputs.items():
-        src = source_of(ref, ("diagram", "outputs", oname), line)
-        if src is not None:
-            outs_ok[oname] = src
-    if n_problems[0]:
+    def finish(self) -> None:
+        if self.found:
+            raise DiagramError(self.found)
         return None
 
-    # -- algebraic loops: edges between output ports through feedthrough ------
-    def feeds(node):  # node = (block, out port); yields upstream output nodes
-        blk, oport = node
-        for iname in feed[blk][oport]:
-            for _, (sblk, sport, _), _, _ in inbound[blk].get(iname, []):
-                if sblk:
-                    yield (sblk, sport), f"{blk}.{iname}"
 
-    resolved: dict[tuple[str, str], ca.SX] = {}
-    state_of: dict[tuple[str, str], int] = {}
+@dataclass
+class _Flat:
+    """The flat vectors t, x, u, p of the System and where each declaration sits in them."""
 
-    def resolve(node, chain):
-        if node in resolved:
-            return resolved[node]
-        if state_of.get(node) == 1:
-            i = next(k for k, (n, _) in enumerate(chain) if n == node)
-            loop = chain[i:] + [(node, None)]
-            text = " -> ".join(f"{n[0]}.{n[1]}" + (f" -> {via}" if via else "") for n, via in loop)
-            raise _Loop(text)
-        state_of[node] = 1
-        blk, oport = node
-        subs_from, subs_to = [], []
-        for iname in feed[blk][oport]:
-            subs_from.append(ub[blk][iname])
-            subs_to.append(assemble(blk, iname, chain + [(node, f"{blk}.{iname}")]))
-        expr = outs[blk][oport]
-        if subs_from:
-            expr = ca.substitute([expr], subs_from, subs_to)[0]
-        resolved[node] = expr
-        state_of[node] = 2
-        return expr
+    t: ca.SX
+    x: ca.SX
+    u: ca.SX
+    p: ca.SX
+    states: list[StateVar]
+    params: list[ParamVar]
+    #: diagram input -> its slice of u
+    inputs: dict[str, slice]
 
-    def assemble(blk, iname, chain):
-        size = by_name[blk].block.inputs[iname].size
+    @classmethod
+    def build(cls, instances: list[Instance], inputs: dict[str, int]) -> _Flat:
+        states: list[StateVar] = []
+        params: list[ParamVar] = []
+        nx = npar = 0
+        for inst in instances:
+            for s in inst.block.states.values():
+                start = tuple(s.start) if isinstance(s.start, tuple) else (float(s.start),) * s.size
+                states.append(StateVar(f"{inst.name}.{s.name}", (s.size, 1), nx, s.doc, tuple(start)))
+                nx += s.size
+            for pname, par in inst.block.params.items():
+                st = inst.settings.get(pname, ParamSetting())
+                value = None if st.value is None else tuple(np.asarray(st.value, float).reshape(par.shape).flatten(order="F"))
+                params.append(ParamVar(
+                    f"{inst.name}.{pname}", par.shape, npar, par.doc, par.group, par.lower,
+                    st.init or par.init, par.sample, st.frozen, value, st.origin,
+                ))
+                npar += par.size
+        u_of, k = {}, 0
+        for iname, size in inputs.items():
+            u_of[iname] = slice(k, k + size)
+            k += size
+        return cls(ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", k), ca.SX.sym("p", npar), states, params, u_of)
+
+
+@dataclass
+class _Equations:
+    """One instance's symbols (input ports as free symbols) and checked equations."""
+
+    x: dict[str, ca.SX]
+    u: dict[str, ca.SX]
+    p: dict[str, ca.SX]
+    outputs: dict[str, ca.SX] = field(default_factory=dict)
+    odes: dict[str, ca.SX] = field(default_factory=dict)
+    #: output port -> the block's own input ports it depends on directly
+    feed: dict[str, list[str]] = field(default_factory=dict)
+
+
+def _equations(instances: list[Instance], flat: _Flat, problems: _Problems) -> dict[str, _Equations]:
+    """Every instance's equations on its slices of x and p; a broken block contract reported."""
+    eqs = {}
+    sv, pv = iter(flat.states), iter(flat.params)
+    for inst in instances:
+        b = inst.block
+        e = _Equations(
+            x={sname: flat.x[next(sv).slice] for sname in b.states},
+            u={iname: ca.SX.sym(f"{inst.name}.{iname}", port.size) for iname, port in b.inputs.items()},
+            p={pname: ca.reshape(flat.p[next(pv).slice], *par.shape) for pname, par in b.params.items()},
+        )
+        eqs[inst.name] = e
+        try:
+            e.outputs, e.odes = equations(b, inst.name, flat.t, e.x, e.u, e.p)
+        except BlockError as err:
+            problems.block(inst, err)
+            continue
+        e.feed = {oname: [iname for iname in b.inputs if ca.depends_on(o, e.u[iname])] for oname, o in e.outputs.items()}
+    return eqs
+
+
+class _Signals:
+    """Input ports assembled from their sources, outputs resolved in evaluation
+    order, and everything stacked into the System."""
+
+    def __init__(self, instances: list[Instance], flat: _Flat, eqs: dict[str, _Equations], inbound: Inbound):
+        self.instances, self.flat, self.eqs, self.inbound = instances, flat, eqs, inbound
+        #: every output as an expression of t, x, u, p (no free input symbols left)
+        self.resolved: dict[Node, ca.SX] = {}
+
+    def assemble(self, blk: str, iname: str) -> ca.SX:
+        """Input port ``blk.iname`` from the resolved outputs and diagram inputs driving it (0 where nothing does)."""
+        size = self.eqs[blk].u[iname].numel()
         elems = [ca.SX(0)] * size
-        for didx, (sblk, sport, sidx), _, _ in inbound[blk].get(iname, []):
-            if sblk:
-                sexpr = resolve((sblk, sport), chain)
-            else:
-                o, _ = u_off[sport]
-                sexpr = u[o : o + inputs[sport]]
-            for d, s in zip(didx, sidx):
+        for link in self.inbound[blk].get(iname, []):
+            sexpr = self._source(link.src)
+            for d, s in zip(link.dst, link.src.indices):
                 elems[d] = sexpr[s]
         return ca.vertcat(*elems)
 
-    try:
-        for inst in instances:
-            for oport in inst.block.outputs:
-                resolve((inst.name, oport), [])
-    except _Loop as e:
-        bad(("diagram", "connect"), f"algebraic loop (outputs that depend directly on each other's inputs): {e}; "
-                                    "break it with a block that has state (e.g. a CTRNN) or remove a connection", None)
-        return None
+    def _source(self, src: Source) -> ca.SX:
+        return self.resolved[src.node] if src.block else self.flat.u[self.flat.inputs[src.port]]
 
-    # -- stack everything -----------------------------------------------------
-    xdots, sig_exprs, signals = [], [], []
-    so = 0
-    for iname, size in inputs.items():
-        o, _ = u_off[iname]
-        signals.append(Var(iname, (size, 1), so))
-        sig_exprs.append(u[o : o + size])
-        so += size
-    for inst in instances:
-        b = inst.block
-        u_res = {iname: assemble(inst.name, iname, []) for iname in b.inputs}
-        frm, to = list(ub[inst.name].values()), list(u_res.values())
-        for sname in b.states:
-            e = odes[inst.name][sname]
-            xdots.append(ca.substitute([e], frm, to)[0] if frm else e)
-        for oport, port in b.outputs.items():
-            signals.append(Var(f"{inst.name}.{oport}", (port.size, 1), so, port.doc))
-            sig_exprs.append(resolved[(inst.name, oport)])
-            so += port.size
-        if isinstance(b, DiagramBlock):
-            inner = b.inner_signals(t, xb[inst.name], u_res, pb[inst.name])
-            for v in b.system.signals:
-                signals.append(Var(f"{inst.name}.{v.name}", v.shape, so, v.doc))
-                sig_exprs.append(inner[v.name])
-                so += v.size
+    def resolve(self, order: list[Node]) -> None:
+        """Substitute every output's direct inputs, each output after those it depends on."""
+        for blk, oport in order:
+            e = self.eqs[blk]
+            expr, feeds = e.outputs[oport], e.feed[oport]
+            if feeds:
+                expr = ca.substitute([expr], [e.u[i] for i in feeds], [self.assemble(blk, i) for i in feeds])[0]
+            self.resolved[(blk, oport)] = expr
 
-    sig_index = {v.name: v for v in signals}
+    def system(self, name: str, doc: str, out_src: dict[str, Source], source: dict) -> System:
+        """The System: derivatives, signals and declared outputs stacked in order."""
+        f = self.flat
+        xdots, sig_exprs, signals = self._stack()
+        sig_index = {v.name: k for k, v in enumerate(signals)}
+        y_exprs, out_vars, yo = [], [], 0
+        for oname, src in out_src.items():
+            e = sig_exprs[sig_index[f"{src.block}.{src.port}" if src.block else src.port]]
+            y = ca.vertcat(*[e[i] for i in src.indices])
+            out_vars.append(Var(oname, (y.numel(), 1), yo))
+            y_exprs.append(y)
+            yo += y.numel()
+        return System(
+            name=name, doc=doc, t=f.t, x=f.x, u=f.u, p=f.p,
+            xdot=_vstack(xdots), y=_vstack(y_exprs), s=_vstack(sig_exprs),
+            states=tuple(f.states), inputs=tuple(Var(n, (s.stop - s.start, 1), s.start) for n, s in f.inputs.items()),
+            outputs=tuple(out_vars), params=tuple(f.params), signals=tuple(signals),
+            subsystems=_subsystems(self.instances), source=source,
+        )
 
-    def expr_of(src):
-        blk, port, idx = src
-        v = sig_index[f"{blk}.{port}" if blk else port]
-        e = sig_exprs[signals.index(v)]
-        return ca.vertcat(*[e[i] for i in idx])
+    def _stack(self) -> tuple[list[ca.SX], list[ca.SX], list[Var]]:
+        """Derivatives of every state; every signal (diagram inputs, block outputs, inner signals of sub-diagrams)."""
+        f = self.flat
+        xdots: list[ca.SX] = []
+        sig_exprs: list[ca.SX] = []
+        signals: list[Var] = []
 
-    y_exprs, out_vars, yo = [], [], 0
-    for oname, src in outs_ok.items():
-        e = expr_of(src)
-        out_vars.append(Var(oname, (e.numel(), 1), yo))
-        y_exprs.append(e)
-        yo += e.numel()
+        def add(vname: str, expr: ca.SX, shape: tuple[int, int], vdoc: str = "") -> None:
+            offset = signals[-1].offset + signals[-1].size if signals else 0
+            signals.append(Var(vname, shape, offset, vdoc))
+            sig_exprs.append(expr)
 
-    def stack(items):
-        return ca.vertcat(*items) if items else ca.SX(0, 1)
+        for iname, sl in f.inputs.items():
+            add(iname, f.u[sl], (sl.stop - sl.start, 1))
+        for inst in self.instances:
+            b, e = inst.block, self.eqs[inst.name]
+            u_res = {iname: self.assemble(inst.name, iname) for iname in b.inputs}
+            frm, to = list(e.u.values()), list(u_res.values())
+            for sname in b.states:
+                d = e.odes[sname]
+                xdots.append(ca.substitute([d], frm, to)[0] if frm else d)
+            for oport, port in b.outputs.items():
+                add(f"{inst.name}.{oport}", self.resolved[(inst.name, oport)], (port.size, 1), port.doc)
+            if isinstance(b, DiagramBlock):
+                inner = b.inner_signals(f.t, e.x, u_res, e.p)
+                for v in b.system.signals:
+                    add(f"{inst.name}.{v.name}", inner[v.name], v.shape, v.doc)
+        return xdots, sig_exprs, signals
 
-    subsystems = {}
+
+def _vstack(items: list[ca.SX]) -> ca.SX:
+    return ca.vertcat(*items) if items else ca.SX(0, 1)
+
+
+def _subsystems(instances: list[Instance]) -> dict[str, System]:
+    """Every composed sub-diagram by instance path ("net", "net.inner")."""
+    out = {}
     for inst in instances:
         if isinstance(inst.block, DiagramBlock):
-            subsystems[inst.name] = inst.block.system
-            for k2, v2 in inst.block.system.subsystems.items():
-                subsystems[f"{inst.name}.{k2}"] = v2
-
-    return System(
-        name=name, doc=doc, t=t, x=x, u=u, p=p,
-        xdot=stack(xdots), y=stack(y_exprs), s=stack(sig_exprs),
-        states=tuple(states), inputs=tuple(Var(n, (s, 1), u_off[n][0]) for n, s in inputs.items()),
-        outputs=tuple(out_vars), params=tuple(params), signals=tuple(signals),
-        subsystems=subsystems, source=source or {},
-    )
-
-
-class _Loop(Exception):
-    pass
+            out[inst.name] = inst.block.system
+            for k, v in inst.block.system.subsystems.items():
+                out[f"{inst.name}.{k}"] = v
+    return out

@@ -10,14 +10,12 @@ from motorblocks.solvers import step_function
 
 
 def wrap(block, name: str = "b"):
-    """A System of one block whose inputs are diagram inputs named like the ports."""
+    """A System of one block whose inputs are diagram inputs named like the ports
+    (a block that breaks its contract raises its BlockError)."""
     inputs = {n: port.size for n, port in block.inputs.items()}
     conns = [Connection(parse_ref(n), parse_ref(f"{name}.{n}"), f"{n} -> {name}.{n}") for n in inputs]
     outputs = {n: (parse_ref(f"{name}.{n}"), None) for n in block.outputs}
-    problems = []
-    sys_ = compose("t", "", [Instance(name, block)], conns, inputs, outputs, lambda k, m, l: problems.append((k, m)))
-    assert not problems, problems
-    return sys_
+    return compose("t", "", [Instance(name, block)], conns, inputs, outputs)
 
 
 def rollout_loss(system, steps: int = 200, dt: float = 0.01, method: str = "euler") -> ca.Function:
