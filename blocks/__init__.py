@@ -1,17 +1,17 @@
 """The component library.  Every block type registers itself by class name,
 which is the ``type`` a diagram file names."""
-from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, State, register, sigmoid
+from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, RandomInput, StartParam, State, register, sigmoid
 from ._initialisers import Initialiser, parse_initialiser
 from . import arms, neural, signals, sources  # noqa: F401  (registers the blocks)
 from .arms import PlanarArm
 from .neural import CTRNN, MLP
-from .signals import Demux, Gain, Mux, Saturation, Selector, Sum
-from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTask, Sine, Step
+from .signals import Demux, Gain, Mux, Saturation, Selector, Sum, ZeroOrderHold
+from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTask, RandomSource, Sine, Step
 
 __all__ = [
-    "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "State", "register", "sigmoid",
+    "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "RandomInput", "StartParam", "State", "register", "sigmoid",
     "Initialiser", "parse_initialiser",
     "CTRNN", "MLP", "PlanarArm",
-    "Demux", "Gain", "Mux", "Saturation", "Selector", "Sum",
-    "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "Sine", "Step",
+    "Demux", "Gain", "Mux", "Saturation", "Selector", "Sum", "ZeroOrderHold",
+    "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "RandomSource", "Sine", "Step",
 ]

@@ -1,15 +1,22 @@
 """The block contract.
 
-A block *declares* its ports, states and parameters in its constructor and
-*computes* in two pure functions of CasADi symbols:
+A block *declares* its ports, states, parameters and random inputs in its
+constructor and *computes* in pure functions of CasADi symbols:
 
-    ode(t, x, u, p)    -> {state name: dx/dt}
+    ode(t, x, u, p)    -> {continuous state name: dx/dt}
     output(t, x, u, p) -> {output port name: value}
+    update(t, x, u, p) -> {discrete state name: value after the sample}  (blocks with discrete states)
 
 ``x``, ``u`` and ``p`` are dicts of CasADi SX symbols keyed by the declared
 names (column vectors for ports and states, the declared shape for
-parameters).  A block holds no numeric state and runs nothing.  Direct
-feedthrough is not declared: composition reads it off the equations.
+parameters).  ``u`` holds the input ports and the block's random inputs, which
+the simulator draws (per episode or per step, from a seeded generator), so
+the equations stay pure.  A state starts at a number, an array, a random draw
+per episode (an initialiser), or the value of a parameter (so a learner can
+own it).  A discrete state holds its value between samples every ``period``
+time units, where ``update`` gives its next value.  A block holds no numeric
+state and runs nothing.  Direct feedthrough is not declared: composition
+reads it off the equations.
 
 Composition calls the two through ``equations()``, which holds them to the
 declarations: a value for every declared port and state and nothing else,
@@ -21,7 +28,7 @@ from __future__ import annotations
 
 import numbers
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, ClassVar, Iterable, Mapping
 
 import casadi as ca
@@ -46,14 +53,26 @@ class Port:
 
 
 @dataclass(frozen=True)
+class StartParam:
+    """A state start given by a parameter of the same block (``param``, of the state's size)."""
+
+    param: str
+
+
+Start = float | tuple[float, ...] | Initialiser | StartParam
+
+
+@dataclass(frozen=True)
 class State:
-    """A named continuous state vector and its initial value."""
+    """A named state vector: its start, and for a discrete state its sample period."""
 
     name: str
     size: int
-    #: one value for every element, or one per element
-    start: float | tuple[float, ...] = 0.0
+    #: one value for every element, one per element, a random draw per episode, or a parameter
+    start: Start = 0.0
     doc: str = ""
+    #: None: continuous (``ode``); a number: discrete, updated every ``period`` time units (``update``)
+    period: float | None = None
 
 
 @dataclass(frozen=True)
@@ -61,9 +80,8 @@ class Param:
     """A named parameter array.
 
     ``init`` fills it when nothing else gives it a value; ``group`` selects
-    its learning rate; ``lower`` is a bound enforced after every update;
-    ``sample``, when set, means the value is drawn afresh every epoch (a task
-    input) and never trained.
+    its learning rate; ``lower`` and ``upper`` are bounds enforced after every
+    update.
     """
 
     name: str
@@ -72,11 +90,25 @@ class Param:
     group: str = "weight"
     lower: float | None = None
     doc: str = ""
-    sample: Initialiser | None = None
+    upper: float | None = None
 
     @property
     def size(self) -> int:
         return self.shape[0] * self.shape[1]
+
+
+RANDOM_PER = ("episode", "step")
+
+
+@dataclass(frozen=True)
+class RandomInput:
+    """An input the simulator draws from ``dist``, once per episode or afresh every step."""
+
+    name: str
+    size: int
+    dist: Initialiser
+    per: str = "episode"
+    doc: str = ""
 
 
 class Block:
@@ -97,6 +129,7 @@ class Block:
         self.outputs: dict[str, Port] = {}
         self.states: dict[str, State] = {}
         self.params: dict[str, Param] = {}
+        self.randoms: dict[str, RandomInput] = {}
 
     # -- declaration -------------------------------------------------------
     @classmethod
@@ -108,13 +141,77 @@ class Block:
             raise BlockErrors([BlockError(e.key, e.message) for e in es.errors]) from None
 
     def declare_input(self, name: str, size: int, doc: str = "", optional: bool = False) -> None:
+        self._not_in_u("inputs", name)
         self.inputs[name] = Port(self._new_name("inputs", name), self._size("inputs", name, size), doc, optional)
+
+    def declare_random(self, name: str, size: int, dist: str | float | Initialiser, per: str = "episode",
+                       doc: str = "") -> None:
+        """A random input ``u[name]``, drawn from ``dist`` once per episode or every step."""
+        self._not_in_u("randoms", name)
+        name, size = self._new_name("randoms", name), self._size("randoms", name, size)
+        if per not in RANDOM_PER:
+            raise ContractError(f"randoms.{name}", f"{type(self).__name__}: random input {name!r} per {per!r}; "
+                                                   f"expected one of {', '.join(RANDOM_PER)}")
+        d = dist if isinstance(dist, Initialiser) else parse_initialiser(dist, f"{name}.dist")
+        self.randoms[name] = RandomInput(name, size, d, per, doc)
+
+    def _not_in_u(self, kind: str, name: str) -> None:
+        other = "randoms" if kind == "inputs" else "inputs"
+        if name in getattr(self, other):
+            raise ContractError(f"{kind}.{name}", f"{type(self).__name__}: {name!r} is already a{'n input port' if other == 'inputs' else ' random input'}; "
+                                                  "input ports and random inputs share u and need distinct names")
 
     def declare_output(self, name: str, size: int, doc: str = "") -> None:
         self.outputs[name] = Port(self._new_name("outputs", name), self._size("outputs", name, size), doc)
 
-    def declare_state(self, name: str, size: int, start: float = 0.0, doc: str = "") -> None:
-        self.states[name] = State(self._new_name("states", name), self._size("states", name, size), float(start), doc)
+    def declare_state(self, name: str, size: int, start: Any = 0.0, doc: str = "", period: float | None = None) -> None:
+        """A state that starts at ``start``: a number, a list (one per element), an
+        initialiser string (``"uniform(0, 1)"``, drawn per episode) or a StartParam."""
+        name, size = self._new_name("states", name), self._size("states", name, size)
+        if period is not None and not (isinstance(period, numbers.Real) and 0 < period < float("inf")):
+            raise ContractError(f"states.{name}", f"{type(self).__name__}: discrete state {name!r} declared with period "
+                                                  f"{period!r}; expected a positive number")
+        self.states[name] = State(name, size, self._start(name, size, start), doc,
+                                  None if period is None else float(period))
+
+    def declare_discrete(self, name: str, size: int, period: float, start: Any = 0.0, doc: str = "") -> None:
+        """A discrete state, set by ``update()`` every ``period`` time units (from t = 0) and held between."""
+        self.declare_state(name, size, start, doc, period)
+
+    def _start(self, name: str, size: int, start: Any) -> Start:
+        if isinstance(start, (Initialiser, StartParam)):
+            return start
+        if isinstance(start, str):
+            init = parse_initialiser(start, f"start.{name}")
+            return init.args[0] if init.kind == "constant" else init
+        if isinstance(start, (list, tuple, np.ndarray)):
+            vals = tuple(float(v) for v in np.asarray(start, dtype=float).ravel())
+            if len(vals) != size:
+                raise ContractError(f"states.{name}", f"{type(self).__name__}: state {name!r} (size {size}) given "
+                                                      f"{len(vals)} start values; expected {size} or one number")
+            return vals
+        if isinstance(start, numbers.Real) and not isinstance(start, bool):
+            return float(start)
+        raise ContractError(f"states.{name}", f"{type(self).__name__}: state {name!r} start {start!r}; expected a number, "
+                                              "a list, an initialiser such as 'uniform(0, 1)', or a parameter")
+
+    def set_start(self, name: str, start: Any) -> tuple[float, ...] | None:
+        """Give state ``name`` a new start (the diagram's ``start = { name = ... }``).
+
+        ``"param"`` makes the start a parameter ``<name>0`` of this block (group
+        ``initial_state``) that a learner can own; it starts from the old start
+        (returned when that was one value per element, for the caller to set)."""
+        st = self.states[name]
+        if isinstance(start, str) and start == "param":
+            if isinstance(st.start, StartParam):
+                return None
+            pname = f"{name}0"
+            init = st.start if isinstance(st.start, (Initialiser, float)) else "zeros"
+            self.declare_param(pname, st.size, init, "initial_state", doc=f"start of state {name}")
+            self.states[name] = replace(st, start=StartParam(pname))
+            return st.start if isinstance(st.start, tuple) else None
+        self.states[name] = replace(st, start=self._start(name, st.size, start))
+        return None
 
     def declare_param(
         self,
@@ -124,22 +221,19 @@ class Block:
         group: str = "weight",
         lower: float | None = None,
         doc: str = "",
-        sample: str | None = None,
+        upper: float | None = None,
     ) -> None:
         self._new_name("params", name)
         dims = (shape, 1) if _is_int(shape) else shape
         if not (isinstance(dims, (tuple, list)) and len(dims) == 2 and all(_is_int(n) and n >= 1 for n in dims)):
             raise ContractError(f"params.{name}", f"{type(self).__name__}: parameter {name!r} declared with shape {shape!r}; "
                                                   "expected an integer >= 1 or a pair (rows, columns) of them")
-        self.params[name] = Param(
-            name,
-            (int(dims[0]), int(dims[1])),
-            parse_initialiser(init, f"{name}.init"),
-            group,
-            lower,
-            doc,
-            None if sample is None else parse_initialiser(sample, f"{name}.sample"),
-        )
+        if lower is not None and upper is not None and not lower <= upper:
+            raise ContractError(f"params.{name}", f"{type(self).__name__}: parameter {name!r} bounds must be consistent, "
+                                                  f"but upper (={upper:g}) < lower (={lower:g})")
+        self.params[name] = Param(name, (int(dims[0]), int(dims[1])),
+                                  init if isinstance(init, Initialiser) else parse_initialiser(init, f"{name}.init"),
+                                  group, lower, doc, upper)
 
     def _new_name(self, kind: str, name: Any) -> str:
         """``name`` if it is an identifier not yet declared as one of ``kind``; ContractError otherwise."""
@@ -167,12 +261,22 @@ class Block:
     def output(self, t: ca.SX, x: dict, u: dict, p: dict) -> dict[str, ca.SX]:
         raise NotImplementedError
 
+    def update(self, t: ca.SX, x: dict, u: dict, p: dict) -> dict[str, ca.SX]:
+        """Values of the discrete states after a sample at ``t`` (blocks with discrete states)."""
+        return {}
+
+    def continuous(self) -> dict[str, State]:
+        return {n: s for n, s in self.states.items() if s.period is None}
+
+    def discrete(self) -> dict[str, State]:
+        return {n: s for n, s in self.states.items() if s.period is not None}
+
     # -- symbolic helpers used by composition and by tests -----------------
     def symbols(self, prefix: str = "") -> tuple[ca.SX, dict, dict, dict]:
         """Fresh symbols ``t, x, u, p`` for this block's declarations."""
         t = ca.SX.sym("t")
         x = {n: ca.SX.sym(f"{prefix}{n}", s.size) for n, s in self.states.items()}
-        u = {n: ca.SX.sym(f"{prefix}{n}", s.size) for n, s in self.inputs.items()}
+        u = {n: ca.SX.sym(f"{prefix}{n}", s.size) for n, s in {**self.inputs, **self.randoms}.items()}
         p = {n: ca.SX.sym(f"{prefix}{n}", *s.shape) for n, s in self.params.items()}
         return t, x, u, p
 
@@ -190,7 +294,8 @@ class ContractError(BlockError):
         return self.message
 
 
-_KINDS = {"inputs": "input port", "outputs": "output port", "states": "state", "params": "parameter"}
+_KINDS = {"inputs": "input port", "outputs": "output port", "states": "state", "params": "parameter",
+          "randoms": "random input"}
 
 
 def _is_int(v: Any) -> bool:
@@ -219,23 +324,28 @@ class UndeclaredName(KeyError):
 
 
 #: per equation method: the declarations it answers, and what one of them is called
-_DECLARED = {"output": "outputs", "ode": "states"}
-_WHAT = {"output": "output port", "ode": "state"}
+_DECLARED = {"output": "outputs", "ode": "continuous", "update": "discrete"}
+_WHAT = {"output": "output port", "ode": "state", "update": "discrete state"}
 
 
-def equations(block: Block, name: str, t: ca.SX, x: Mapping, u: Mapping, p: Mapping) -> tuple[dict[str, ca.SX], dict[str, ca.SX]]:
-    """``block.output`` and ``block.ode`` of instance ``name`` on the symbols
-    ``t, x, u, p``, checked against the declarations: one SX column per
-    output port and per state.  A mistake in the block's code is a
-    ContractError naming the type, ``name``, the port or state and the sizes."""
+def equations(block: Block, name: str, t: ca.SX, x: Mapping, u: Mapping, p: Mapping
+              ) -> tuple[dict[str, ca.SX], dict[str, ca.SX], dict[str, ca.SX]]:
+    """``block.output``, ``block.ode`` and ``block.update`` of instance ``name`` on
+    the symbols ``t, x, u, p``, checked against the declarations: one SX column
+    per output port, per continuous state (ode) and per discrete state (update).
+    A mistake in the block's code is a ContractError naming the type, ``name``,
+    the port or state and the sizes."""
     x, u, p = Declared("state", x), Declared("input", u), Declared("parameter", p)
     own = [t, *x.values(), *u.values(), *(ca.vec(v) for v in p.values())]
     found = []
-    for method, declared in (("output", block.outputs), ("ode", block.states)):
+    for method, declared in (("output", block.outputs), ("ode", block.continuous()), ("update", block.discrete())):
+        if method == "update" and not declared:
+            found.append({})
+            continue
         result = _call(block, name, method, t, x, u, p)
         found.append(_columns(block, name, method, result, declared))
         _own_symbols(block, name, method, found[-1], own)
-    return found[0], found[1]
+    return found[0], found[1], found[2]
 
 
 def _where(block: Block, name: str) -> str:

@@ -134,3 +134,31 @@ class Saturation(Block):
 
     def output(self, t, x, u, p):
         return {"y": ca.fmin(ca.fmax(u["u"], self.config["lower"]), self.config["upper"])}
+
+
+@register
+class ZeroOrderHold(Block):
+    """y = u sampled every ``period`` time units (from t = 0) and held in between.
+
+    A discrete state: the hold breaks algebraic loops (y does not depend on
+    u directly) and makes any controller behind it a sampled one."""
+
+    summary = "sample u every period and hold it (discrete state)"
+    options = {
+        "size": Option("int", 1, "size of u and y", minimum=1),
+        "period": Option("float", required=True, above=0.0, doc="sample period (a multiple of the experiment's dt)"),
+        "start": Option("float", 0.0, "held value before the first sample"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        c = self.config
+        self.declare_input("u", c["size"])
+        self.declare_output("y", c["size"])
+        self.declare_discrete("h", c["size"], c["period"], c["start"], "the held sample")
+
+    def update(self, t, x, u, p):
+        return {"h": u["u"]}
+
+    def output(self, t, x, u, p):
+        return {"y": x["h"]}

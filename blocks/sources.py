@@ -1,8 +1,9 @@
 """Sources: constants, steps, sines, and the chapter-4 task inputs and targets.
 
-A task samples its input I afresh every epoch (the trainer draws the
-parameter ``I`` from its ``sample`` distribution) and outputs I together
-with the target signals the loss compares against.
+A task declares its input I as a random input drawn once per episode (the
+simulator draws it from the ``sample`` distribution) and outputs I together
+with the target signals the loss compares against.  ``RandomSource`` outputs
+random draws (random configurations for system identification, noise).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import math
 
 import casadi as ca
 
-from ._core import Block, Option, register
+from ._core import RANDOM_PER, Block, Option, register
 from ._initialisers import parse_initialiser
 
 OMEGA = 2 * math.pi / 10  # SPEC: chosen base angular frequency (three periods in 30 time units)
@@ -81,14 +82,14 @@ _WAVE = {
 
 
 class _Task(Block):
-    """A task whose input I is drawn each epoch; outputs I, y1, y2."""
+    """A task whose input I is drawn each episode; outputs I, y1, y2."""
 
-    options = {**_WAVE, "sample": Option("str", "uniform(0, 1)", "distribution of I per epoch; 'choice(0, 1)' for the discrete variant")}
+    options = {**_WAVE, "sample": Option("str", "uniform(0, 1)", "distribution of I per episode; 'choice(0, 1)' for the discrete variant")}
 
     def __init__(self, **config):
         super().__init__(**config)
-        parse_initialiser(self.config["sample"], "sample")  # a bad distribution is the 'sample' option's problem
-        self.declare_param("I", 1, 0.5, group="task", sample=self.config["sample"], doc="task input, drawn each epoch")
+        dist = parse_initialiser(self.config["sample"], "sample")  # a bad distribution is the 'sample' option's problem
+        self.declare_random("I", 1, dist, "episode", doc="task input, drawn each episode")
         self.declare_output("I", 1, "the task input")
         self.declare_output("y1", 1, "first target")
         self.declare_output("y2", 1, "second target")
@@ -104,8 +105,8 @@ class FrequencyTask(_Task):
     summary = "variable-frequency task (thesis 4.5, task 1)"
 
     def output(self, t, x, u, p):
-        w = (1 + p["I"]) * self.config["omega"] * t
-        return {"I": p["I"], "y1": self.wave(w), "y2": self.wave(w + math.pi / 2)}
+        w = (1 + u["I"]) * self.config["omega"] * t
+        return {"I": u["I"], "y1": self.wave(w), "y2": self.wave(w + math.pi / 2)}
 
 
 @register
@@ -116,7 +117,7 @@ class PhaseTask(_Task):
 
     def output(self, t, x, u, p):
         w = self.config["omega"] * t
-        return {"I": p["I"], "y1": self.wave(w), "y2": self.wave(math.pi * p["I"] + w)}
+        return {"I": u["I"], "y1": self.wave(w), "y2": self.wave(math.pi * u["I"] + w)}
 
 
 @register
@@ -157,3 +158,24 @@ class MeanTask(Block):
         c = self.config
         w = c["frequency"] * c["omega"] * t
         return {"y1": c["offset"] + c["amplitude"] * ca.sin(w), "y2": c["offset"] + c["amplitude"] * ca.sin(w + c["phase"])}
+
+
+@register
+class RandomSource(Block):
+    """y = a random draw: once per episode (a random configuration) or every step (noise)."""
+
+    summary = "random values: drawn per episode or per step"
+    options = {
+        "size": Option("int", 1, "size of y", minimum=1),
+        "dist": Option("str", "uniform(0, 1)", "distribution of every element: normal(m, sd), uniform(a, b), choice(...)"),
+        "per": Option("str", "episode", "draw once per episode or afresh every step", choices=RANDOM_PER),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        dist = parse_initialiser(self.config["dist"], "dist")
+        self.declare_random("r", self.config["size"], dist, self.config["per"], "the draw")
+        self.declare_output("y", self.config["size"], "the draw")
+
+    def output(self, t, x, u, p):
+        return {"y": u["r"]}

@@ -175,7 +175,7 @@ def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = 
     mine = {k[len(pre):]: v for k, v in values.items() if k.startswith(pre) and k[len(pre):] in {p.name for p in system.params}}
     if not mine:
         raise MotorblocksError(f"{path}: holds no parameter of {system.name} (looked for {pre}{system.params[0].name} and the like)")
-    missing = [v.name for v in system.params if v.name not in mine and v.sample is None]
+    missing = [v.name for v in system.params if v.name not in mine]
     if require_all and missing:
         raise MotorblocksError(f"{path}: has no values for {[pre + m for m in missing]}; export the run of the diagram that trained them")
     base = base if base is not None else system.initial_params(np.random.default_rng(0))

@@ -17,13 +17,13 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.blocks import Block, Initialiser, Param, Port, State
-from motorblocks.blocks._core import equations
+from motorblocks.blocks._core import RandomInput, StartParam, equations
 from motorblocks.core.errors import BlockError, DiagramError, Problem
 
 from ._wiring import Inbound, Source, Wiring
 from .graph import AlgebraicLoop, Node, build_graph, evaluation_order
 from .refs import Ref
-from .system import ParamVar, StateVar, System, Var
+from .system import ParamVar, RandomVar, StateVar, System, Var
 
 
 @dataclass
@@ -70,20 +70,27 @@ class DiagramBlock(Block):
         for v in system.outputs:
             self.outputs[v.name] = Port(v.name, v.size, v.doc)
         for v in system.states:
-            self.states[v.name] = State(v.name, v.size, v.start, v.doc)
+            start = StartParam(v.param) if v.param else v.init if v.init is not None else v.start
+            self.states[v.name] = State(v.name, v.size, start, v.doc, v.period)
         for v in system.params:
-            self.params[v.name] = Param(v.name, v.shape, v.init, v.group, v.lower, v.doc, v.sample)
+            self.params[v.name] = Param(v.name, v.shape, v.init, v.group, v.lower, v.doc, v.upper)
+        for v in system.randoms:
+            self.randoms[v.name] = RandomInput(v.name, v.size, v.dist, v.per, v.doc)
 
     def _stack(self, x, u, p):
         s = self.system
         xs = ca.vertcat(*[x[v.name] for v in s.states]) if s.states else ca.SX(0, 1)
-        us = ca.vertcat(*[u[v.name] for v in s.inputs]) if s.inputs else ca.SX(0, 1)
+        us = ca.vertcat(*[u[v.name] for v in s.u_vars]) if s.u_vars else ca.SX(0, 1)
         ps = ca.vertcat(*[ca.vec(p[v.name]) for v in s.params]) if s.params else ca.SX(0, 1)
         return xs, us, ps
 
     def ode(self, t, x, u, p):
         xdot = self.system.ode(t, *self._stack(x, u, p))
-        return {v.name: xdot[v.slice] for v in self.system.states}
+        return {v.name: xdot[v.slice] for v in self.system.states if v.period is None}
+
+    def update(self, t, x, u, p):
+        xp = self.system.update(t, *self._stack(x, u, p))
+        return {v.name: xp[v.slice] for v in self.system.discrete}
 
     def output(self, t, x, u, p):
         y = self.system.out(t, *self._stack(x, u, p))
@@ -167,6 +174,8 @@ class _Flat:
     params: list[ParamVar]
     #: diagram input -> its slice of u
     inputs: dict[str, slice]
+    #: random inputs of every instance ("task.I"), after the diagram inputs in u
+    randoms: list[RandomVar] = field(default_factory=list)
 
     @classmethod
     def build(cls, instances: list[Instance], inputs: dict[str, int]) -> _Flat:
@@ -175,22 +184,39 @@ class _Flat:
         nx = npar = 0
         for inst in instances:
             for s in inst.block.states.values():
-                start = tuple(s.start) if isinstance(s.start, tuple) else (float(s.start),) * s.size
-                states.append(StateVar(f"{inst.name}.{s.name}", (s.size, 1), nx, s.doc, tuple(start)))
+                states.append(_state_var(inst.name, s, nx))
                 nx += s.size
             for pname, par in inst.block.params.items():
                 st = inst.settings.get(pname, ParamSetting())
                 value = None if st.value is None else tuple(np.asarray(st.value, float).reshape(par.shape).flatten(order="F"))
                 params.append(ParamVar(
-                    f"{inst.name}.{pname}", par.shape, npar, par.doc, par.group, par.lower,
-                    st.init or par.init, par.sample, st.frozen, value, st.origin,
+                    f"{inst.name}.{pname}", par.shape, npar, par.doc, group=par.group, lower=par.lower,
+                    init=st.init or par.init, frozen=st.frozen, value=value, origin=st.origin, upper=par.upper,
                 ))
                 npar += par.size
         u_of, k = {}, 0
         for iname, size in inputs.items():
             u_of[iname] = slice(k, k + size)
             k += size
-        return cls(ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", k), ca.SX.sym("p", npar), states, params, u_of)
+        randoms = []
+        for inst in instances:
+            for r in inst.block.randoms.values():
+                randoms.append(RandomVar(f"{inst.name}.{r.name}", (r.size, 1), k, r.doc, dist=r.dist, per=r.per))
+                k += r.size
+        return cls(ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", k), ca.SX.sym("p", npar), states, params, u_of,
+                   randoms)
+
+
+def _state_var(inst: str, s: State, offset: int) -> StateVar:
+    """The flat declaration of state ``s`` of instance ``inst``; ``start`` holds fixed values or a mean."""
+    start, init, param = s.start, None, None
+    if isinstance(start, StartParam):
+        param, start = f"{inst}.{start.param}", (0.0,) * s.size
+    elif isinstance(start, Initialiser):
+        init, start = start, (start.mean(),) * s.size
+    elif not isinstance(start, tuple):
+        start = (float(start),) * s.size
+    return StateVar(f"{inst}.{s.name}", (s.size, 1), offset, s.doc, tuple(start), init, param, s.period)
 
 
 @dataclass
@@ -202,6 +228,7 @@ class _Equations:
     p: dict[str, ca.SX]
     outputs: dict[str, ca.SX] = field(default_factory=dict)
     odes: dict[str, ca.SX] = field(default_factory=dict)
+    updates: dict[str, ca.SX] = field(default_factory=dict)
     #: output port -> the block's own input ports it depends on directly
     feed: dict[str, list[str]] = field(default_factory=dict)
 
@@ -209,7 +236,7 @@ class _Equations:
 def _equations(instances: list[Instance], flat: _Flat, problems: _Problems) -> dict[str, _Equations]:
     """Every instance's equations on its slices of x and p; a broken block contract reported."""
     eqs = {}
-    sv, pv = iter(flat.states), iter(flat.params)
+    sv, pv, rv = iter(flat.states), iter(flat.params), iter(flat.randoms)
     for inst in instances:
         b = inst.block
         e = _Equations(
@@ -217,9 +244,10 @@ def _equations(instances: list[Instance], flat: _Flat, problems: _Problems) -> d
             u={iname: ca.SX.sym(f"{inst.name}.{iname}", port.size) for iname, port in b.inputs.items()},
             p={pname: ca.reshape(flat.p[next(pv).slice], *par.shape) for pname, par in b.params.items()},
         )
+        e.u.update({rname: flat.u[next(rv).slice] for rname in b.randoms})  # drawn by the simulator: parts of u
         eqs[inst.name] = e
         try:
-            e.outputs, e.odes = equations(b, inst.name, flat.t, e.x, e.u, e.p)
+            e.outputs, e.odes, e.updates = equations(b, inst.name, flat.t, e.x, e.u, e.p)
         except BlockError as err:
             problems.block(inst, err)
             continue
@@ -261,7 +289,7 @@ class _Signals:
     def system(self, name: str, doc: str, out_src: dict[str, Source], source: dict) -> System:
         """The System: derivatives, signals and declared outputs stacked in order."""
         f = self.flat
-        xdots, sig_exprs, signals = self._stack()
+        xdots, sig_exprs, signals, xplus = self._stack()
         sig_index = {v.name: k for k, v in enumerate(signals)}
         y_exprs, out_vars, yo = [], [], 0
         for oname, src in out_src.items():
@@ -275,13 +303,16 @@ class _Signals:
             xdot=_vstack(xdots), y=_vstack(y_exprs), s=_vstack(sig_exprs),
             states=tuple(f.states), inputs=tuple(Var(n, (s.stop - s.start, 1), s.start) for n, s in f.inputs.items()),
             outputs=tuple(out_vars), params=tuple(f.params), signals=tuple(signals),
-            subsystems=_subsystems(self.instances), source=source,
+            subsystems=_subsystems(self.instances), source=source, randoms=tuple(f.randoms),
+            xplus=_vstack(xplus) if any(v.period is not None for v in f.states) else None,
         )
 
-    def _stack(self) -> tuple[list[ca.SX], list[ca.SX], list[Var]]:
-        """Derivatives of every state; every signal (diagram inputs, block outputs, inner signals of sub-diagrams)."""
+    def _stack(self) -> tuple[list[ca.SX], list[ca.SX], list[Var], list[ca.SX]]:
+        """Derivatives of every state (0 for discrete ones); every signal (diagram inputs, block
+        outputs, inner signals of sub-diagrams); every state after a sample (discrete ones updated)."""
         f = self.flat
         xdots: list[ca.SX] = []
+        xplus: list[ca.SX] = []
         sig_exprs: list[ca.SX] = []
         signals: list[Var] = []
 
@@ -295,17 +326,24 @@ class _Signals:
         for inst in self.instances:
             b, e = inst.block, self.eqs[inst.name]
             u_res = {iname: self.assemble(inst.name, iname) for iname in b.inputs}
-            frm, to = list(e.u.values()), list(u_res.values())
-            for sname in b.states:
-                d = e.odes[sname]
-                xdots.append(ca.substitute([d], frm, to)[0] if frm else d)
+            frm, to = [e.u[i] for i in b.inputs], list(u_res.values())
+            for sname, st in b.states.items():
+                if st.period is None:
+                    d = e.odes[sname]
+                    xdots.append(ca.substitute([d], frm, to)[0] if frm else d)
+                    xplus.append(e.x[sname])
+                else:
+                    xdots.append(ca.SX.zeros(st.size, 1))
+                    up = e.updates[sname]
+                    xplus.append(ca.substitute([up], frm, to)[0] if frm else up)
+            u_res.update({r: e.u[r] for r in b.randoms})
             for oport, port in b.outputs.items():
                 add(f"{inst.name}.{oport}", self.resolved[(inst.name, oport)], (port.size, 1), port.doc)
             if isinstance(b, DiagramBlock):
                 inner = b.inner_signals(f.t, e.x, u_res, e.p)
                 for v in b.system.signals:
                     add(f"{inst.name}.{v.name}", inner[v.name], v.shape, v.doc)
-        return xdots, sig_exprs, signals
+        return xdots, sig_exprs, signals, xplus
 
 
 def _vstack(items: list[ca.SX]) -> ca.SX:

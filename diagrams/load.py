@@ -28,7 +28,7 @@ from .system import System
 LIBRARY = Path(__file__).parent / "library"
 TOP_KEYS = ("diagram", "blocks")
 DIAGRAM_KEYS = ("name", "doc", "inputs", "outputs", "connect")
-RESERVED = ("type", "diagram", "init", "values", "freeze", "load", "doc")
+RESERVED = ("type", "diagram", "init", "values", "freeze", "load", "start", "doc")
 
 
 @dataclass(frozen=True)
@@ -263,8 +263,38 @@ class _Loader:
         else:
             self.add(src, keys, "expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
             return None
+        given = self.starts(src, bname, bdata.get("start"), block)
         settings = self.settings(src, bname, bdata, block)
+        for pname, value in given.items():
+            settings.setdefault(pname, ParamSetting()).value = np.asarray(value).reshape(-1, 1)
         return Instance(bname, block, settings, line)
+
+    def starts(self, src: Source, bname: str, start: Any, block) -> dict[str, tuple[float, ...]]:
+        """Apply ``start = { state = number | [numbers] | "initialiser" | "param" }``; return the
+        values of start parameters made from per-element starts."""
+        keys = ("blocks", bname, "start")
+        if start is None:
+            return {}
+        if not isinstance(start, dict):
+            self.add(src, keys, 'expected a table of state = start, e.g. { x = 0.5 }, { x = "uniform(0, 1)" } or { x = "param" }')
+            return {}
+        given = {}
+        for sname, value in start.items():
+            if sname not in block.states:
+                self.add(src, keys + (sname,), f"{bname} has no state {sname!r}; {valid_hint(sname, list(block.states))}")
+                continue
+            if value == "param" and isinstance(block, DiagramBlock):
+                self.add(src, keys + (sname,), "a sub-diagram's state start can be a number, a list or an initialiser here; "
+                                               "make it a parameter with start = { ... = \"param\" } in the sub-diagram's own file")
+                continue
+            try:
+                values = block.set_start(sname, value)
+            except BlockError as e:
+                self.add(src, keys + (sname,), e.message)
+                continue
+            if values is not None:
+                given[f"{sname}0"] = values
+        return given
 
     def include(self, src, bname, file, options, stack, load=None) -> DiagramBlock | None:
         keys = ("blocks", bname, "diagram")
@@ -326,7 +356,7 @@ class _Loader:
         if isinstance(init, str):  # one initialiser for every parameter of the block
             try:
                 parse_initialiser(init, "init")
-                init = {n: init for n in block.params if block.params[n].sample is None}
+                init = {n: init for n in block.params}
             except BlockError as e:
                 self.add(src, keys + ("init",), e.message)
                 init = {}

@@ -6,8 +6,11 @@ are frozen or loaded); parameter values, initial states and inputs are passed
 to the functions it exposes:
 
     ode(t, x, u, p) -> xdot       out(t, x, u, p) -> y       sig(t, x, u, p) -> s
+    update(t, x, u, p) -> x after the samples due at t (discrete states; the rest unchanged)
 
-``x``, ``u``, ``p`` are flat column vectors.  Matrix parameters are stored
+``x``, ``u``, ``p`` are flat column vectors.  ``u`` is the diagram's
+exogenous inputs (``inputs``) followed by every block's random inputs
+(``randoms``), which the simulator draws from a seeded generator.  Matrix parameters are stored
 column-major (CasADi's ``vec``); ``pack``/``unpack`` convert to and from
 dicts of numpy arrays in their declared shapes.
 """
@@ -53,7 +56,22 @@ class Var:
 
 @dataclass(frozen=True)
 class StateVar(Var):
+    """A state and where its start comes from: ``start`` (fixed values), ``init``
+    (drawn per episode; ``start`` holds its mean) or ``param`` (a parameter's value)."""
+
     start: tuple[float, ...] = ()
+    init: Initialiser | None = None
+    param: str | None = None
+    #: None: continuous; else discrete, updated every ``period`` time units
+    period: float | None = None
+
+
+@dataclass(frozen=True)
+class RandomVar(Var):
+    """A random input: its slice of u, its distribution, and how often it is drawn."""
+
+    dist: Initialiser | None = None
+    per: str = "episode"
 
 
 @dataclass(frozen=True)
@@ -63,7 +81,6 @@ class ParamVar(Var):
     group: str = "weight"
     lower: float | None = None
     init: Initialiser | None = None
-    sample: Initialiser | None = None
     frozen: bool = False
     #: a value given in the diagram or loaded from an earlier run (None: draw from ``init``)
     value: tuple[float, ...] | None = None
@@ -74,7 +91,7 @@ class ParamVar(Var):
 
     @property
     def trainable(self) -> bool:
-        return not self.frozen and self.sample is None
+        return not self.frozen
 
 
 @dataclass(frozen=True)
@@ -99,6 +116,10 @@ class System:
     subsystems: Mapping[str, "System"] = field(default_factory=dict)
     #: the resolved diagram (plain data), written into run directories
     source: Mapping = field(default_factory=dict)
+    #: random inputs: their slices of u follow the exogenous inputs
+    randoms: tuple[RandomVar, ...] = ()
+    #: x after the samples due at t (None: no discrete states, x itself)
+    xplus: ca.SX | None = None
 
     # -- sizes and functions -------------------------------------------------
     @property
@@ -117,6 +138,20 @@ class System:
     def np(self) -> int:
         return self.p.numel()
 
+    @property
+    def n_in(self) -> int:
+        """Size of the exogenous inputs (the first part of u; random inputs follow)."""
+        return sum(v.size for v in self.inputs)
+
+    @property
+    def u_vars(self) -> tuple[Var, ...]:
+        """Every part of u in order: the exogenous inputs, then the random inputs."""
+        return tuple(self.inputs) + tuple(self.randoms)
+
+    @property
+    def discrete(self) -> tuple[StateVar, ...]:
+        return tuple(v for v in self.states if v.period is not None)
+
     def _fn(self, name: str, out: ca.SX, out_name: str) -> ca.Function:
         return ca.Function(name, [self.t, self.x, self.u, self.p], [out], ["t", "x", "u", "p"], [out_name])
 
@@ -131,6 +166,10 @@ class System:
     @cached_property
     def sig(self) -> ca.Function:
         return self._fn("sig", self.s, "s")
+
+    @cached_property
+    def update(self) -> ca.Function:
+        return self._fn("update", self.x if self.xplus is None else self.xplus, "x_plus")
 
     # -- names -----------------------------------------------------------------
     @staticmethod
@@ -155,15 +194,65 @@ class System:
     def output(self, name: str) -> Var:
         return self._find(self.outputs, name, "output")
 
+    def random(self, name: str) -> RandomVar:
+        return self._find(self.randoms, name, "random input")  # type: ignore[return-value]
+
     def state_names(self) -> list[str]:
         return [n for v in self.states for n in v.scalar_names()]
 
     # -- values ----------------------------------------------------------------
-    def x0(self) -> np.ndarray:
+    def x0(self, p: np.ndarray | None = None, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The start state: fixed starts; random starts drawn from ``rng`` (their means
+        without one); parameter starts from ``p`` (their given or mean values without it)."""
         out = np.zeros(self.nx)
         for v in self.states:
-            out[v.slice] = v.start
+            if v.param is not None:
+                pv = self.param(v.param)
+                out[v.slice] = (p[pv.slice] if p is not None else
+                                pv.value if pv.value is not None else pv.init.mean())
+            elif v.init is not None:
+                out[v.slice] = v.init.draw(rng, (v.size,)) if rng is not None else v.init.mean()
+            else:
+                out[v.slice] = v.start
         return out
+
+    def start_params(self) -> list[tuple[slice, slice]]:
+        """(state slice, parameter slice) of every state whose start is a parameter."""
+        return [(v.slice, self.param(v.param).slice) for v in self.states if v.param is not None]
+
+    def draw_randoms(self, rng: np.random.Generator | None, steps: int,
+                     fixed: Mapping[str, float] | None = None) -> tuple[np.ndarray, dict[str, float]]:
+        """Random inputs on a grid of ``steps`` + 1 times: (n_random, steps + 1), and the
+        per-episode scalars drawn, by name.  ``fixed`` pins inputs to values (nothing drawn
+        for them); without ``rng`` the others are at their means."""
+        fixed = fixed or {}
+        n0 = self.n_in
+        R = np.zeros((self.nu - n0, steps + 1))
+        drawn = {}
+        for v in self.randoms:
+            rows = slice(v.offset - n0, v.offset - n0 + v.size)
+            if v.name in fixed:
+                R[rows] = np.asarray(fixed[v.name], dtype=float).reshape(-1, 1)
+            elif rng is None:
+                R[rows] = v.dist.mean()
+            elif v.per == "episode":
+                R[rows] = v.dist.draw(rng, (v.size,))[:, None]
+            else:
+                R[rows] = v.dist.draw(rng, (steps + 1, v.size)).T
+            if v.size == 1 and v.per == "episode":
+                drawn[v.name] = float(R[rows][0, 0])
+        return R, drawn
+
+    def episode(self, rng: np.random.Generator | None, steps: int, exo: np.ndarray | None = None,
+                p: np.ndarray | None = None, fixed: Mapping[str, float] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        """One episode's start state, inputs U (nu, steps + 1) and drawn task values.
+
+        ``exo`` are the exogenous inputs (n_in, steps + 1) (zeros when None);
+        random inputs are drawn first, then random starts, from ``rng``."""
+        R, drawn = self.draw_randoms(rng, steps, fixed)
+        E = np.zeros((self.n_in, steps + 1)) if exo is None else np.asarray(exo, dtype=float)
+        return self.x0(p, rng), np.vstack([E, R]), drawn
 
     def pack(self, values: Mapping[str, np.ndarray], base: np.ndarray | None = None) -> np.ndarray:
         """Flat parameter vector from ``{qualified name: array}``; names not
@@ -194,18 +283,6 @@ class System:
                 out[v.slice] = v.init.draw(rng, (v.size,))
         return out
 
-    def resample(self, pvec: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
-        """Draw every sampled parameter (task inputs) afresh, in place; return them."""
-        drawn = {}
-        for v in self.params:
-            if v.sample is not None:
-                pvec[v.slice] = v.sample.draw(rng, (v.size,))
-                drawn[v.name] = float(pvec[v.offset]) if v.size == 1 else pvec[v.slice].copy()
-        return drawn
-
-    def sampled(self) -> list[ParamVar]:
-        return [v for v in self.params if v.sample is not None]
-
     def trainable_mask(self) -> np.ndarray:
         m = np.zeros(self.np, dtype=bool)
         for v in self.params:
@@ -235,19 +312,35 @@ class System:
     def describe(self) -> str:
         """A short human-readable summary of the System."""
         lines = [f"system {self.name}: {self.nx} states, {self.nu} inputs, {self.ny} outputs, {self.np} parameters"]
-        for title, vars_ in (("inputs", self.inputs), ("outputs", self.outputs), ("states", self.states)):
+        for title, vars_ in (("inputs", self.inputs), ("outputs", self.outputs)):
             if vars_:
                 lines.append(f"  {title}: " + ", ".join(f"{v.name}[{v.size}]" for v in vars_))
+        if self.randoms:
+            lines.append("  random inputs: " + ", ".join(f"{v.name}[{v.size}] ~ {v.dist} per {v.per}" for v in self.randoms))
+        if self.states:
+            lines.append("  states: " + ", ".join(f"{v.name}[{v.size}]{_start_text(v)}" for v in self.states))
         if self.params:
             lines.append("  parameters:")
             for v in self.params:
                 flags = [v.group]
                 if v.frozen:
                     flags.append("frozen")
-                if v.sample is not None:
-                    flags.append(f"sampled {v.sample} per epoch")
                 if v.lower is not None:
                     flags.append(f">= {v.lower:g}")
+                if v.upper is not None:
+                    flags.append(f"<= {v.upper:g}")
                 flags.append(v.origin if v.value is not None else f"init {v.init}")
                 lines.append(f"    {v.name} {v.shape[0]}x{v.shape[1]}: " + ", ".join(flags))
         return "\n".join(lines)
+
+
+def _start_text(v: StateVar) -> str:
+    """' from uniform(0, 1)', ' from param a.x0', ' every 0.05' (nothing for fixed starts)."""
+    out = ""
+    if v.init is not None:
+        out += f" from {v.init}"
+    elif v.param is not None:
+        out += f" from parameter {v.param}"
+    if v.period is not None:
+        out += f" (discrete, every {v.period:g})"
+    return out

@@ -162,13 +162,11 @@ def _targets(vf, p: np.ndarray, I: float) -> dict[str, np.ndarray]:
     from motorblocks.solvers import simulate
 
     s, exp = vf.system, vf.experiment
-    sampled = s.sampled()
-    if len(sampled) != 1:
-        raise MotorblocksError(f"{vf.path}: expected one sampled task input to set to I, found "
-                               f"{[v.name for v in sampled] or 'none'}")
-    p = p.copy()
-    p[sampled[0].slice] = I  # a task input is a sampled parameter, as `simulate --input` sets it
-    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method="euler")
+    tasks = [v for v in s.randoms if v.per == "episode"]
+    if len(tasks) != 1:
+        raise MotorblocksError(f"{vf.path}: expected one random task input to set to I, found "
+                               f"{[v.name for v in tasks] or 'none'}")
+    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method="euler", fixed={tasks[0].name: I})
     out = {}
     for t in vf.training.targets:
         if t.signal.startswith("net."):

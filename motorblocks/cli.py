@@ -39,7 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=_methods(), help="integrator (default: the diagram's)")
     p.add_argument("--steps", type=int, help="number of steps (default: the diagram's)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE",
-                   help="value of a sampled task input (e.g. task.I=0.25; default: its mean) or a diagram input")
+                   help="value of a random (task) input (e.g. task.I=0.25; default: its mean) or a diagram input")
+    p.add_argument("--inputs", dest="input_file", metavar="CSV",
+                   help="the diagram's inputs over time: a CSV with header time,NAME,... (default: [experiment] inputs, else 0)")
 
     p = sub.add_parser("train", help="train a diagram and write a run directory")
     _common(p)

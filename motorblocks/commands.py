@@ -37,50 +37,65 @@ def cmd_check(args) -> int:
     return 0
 
 
-def _sample_inputs(system, p: np.ndarray, items: list[str]) -> tuple[np.ndarray, np.ndarray | None]:
-    """Apply NAME=VALUE to sampled parameters (task inputs) or diagram inputs."""
-    u = np.zeros(system.nu) if system.nu else None
-    for item in items:
-        name, _, val = item.partition("=")
-        try:
-            value = float(val)
-        except ValueError:
-            raise MotorblocksError(f"--input {item!r}: expected NAME=NUMBER") from None
-        names = [v.name for v in system.sampled()] + [v.name for v in system.inputs]
+def _named_inputs(system, items: list[str]) -> tuple[dict[str, float], dict[str, float]]:
+    """NAME=VALUE items -> (random inputs to pin, diagram inputs held constant)."""
+    pinned, given = {}, {}
+    for name, value in _named_values(items, "--input").items():
         if name in [v.name for v in system.inputs]:
-            u[system.input(name).slice] = value
-        elif name in [v.name for v in system.sampled()]:
-            p[system.param(name).slice] = value
+            given[name] = value
+        elif name in [v.name for v in system.randoms]:
+            pinned[name] = value
         else:
             from motorblocks.core.errors import valid_hint
 
-            raise MotorblocksError(f"--input {name!r}: not a sampled task input or diagram input; {valid_hint(name, names)}")
-    return p, u
+            names = [v.name for v in system.randoms] + [v.name for v in system.inputs]
+            raise MotorblocksError(f"--input {name!r}: not a random (task) input or a diagram input of {system.name}; "
+                                   f"{valid_hint(name, names) if names else 'it has none'}")
+    return pinned, given
+
+
+def _exogenous(args, d) -> np.ndarray | None:
+    """The diagram inputs on the grid: --inputs CSV, else [experiment] inputs, else 0; --input NAME=VALUE holds one."""
+    from motorblocks.solvers.inputs import read_csv
+
+    s, exp = d.system, d.experiment
+    steps = args.steps or exp.steps
+    if not s.inputs:
+        return None
+    grid = exp.dt * np.arange(steps + 1)
+    if args.input_file:
+        return read_csv(args.input_file).on_grid(s, grid)
+    if exp.inputs is not None:
+        return exp.inputs.on_grid(s, grid)
+    return np.zeros((s.n_in, steps + 1))
 
 
 def cmd_simulate(args) -> int:
-    from motorblocks.solvers import simulate
     from motorblocks.core import rundir as runs
-    from motorblocks.solvers import plots
+    from motorblocks.solvers import plots, simulate
 
     d = _load(args)
     s, exp = d.system, d.experiment
     p = s.initial_params(np.random.default_rng(args.seed))
     if args.params:
         p = params_from(s, run_params_path(args.params, args.runs), base=p)
-    for v in s.sampled():  # task inputs at their mean unless --input says otherwise
-        p[v.slice] = v.sample.mean()
-    p, u = _sample_inputs(s, p, args.inputs)
+    pinned, given = _named_inputs(s, args.inputs)
+    U = _exogenous(args, d)
+    for name, value in given.items():
+        U[s.input(name).slice] = value
     method, steps = args.method or exp.method, args.steps or exp.steps
-    traj = simulate(s, p, dt=exp.dt, steps=steps, method=method, u=u, rtol=exp.rtol, atol=exp.atol)
+    # random inputs at their means (task inputs: the middle of their range) unless --input pins them
+    traj = simulate(s, p, dt=exp.dt, steps=steps, method=method, u=None if U is None else U.T, rtol=exp.rtol,
+                    atol=exp.atol, fixed=pinned)
     with runs.NewRun(args.runs, s.name, args.seed, kind="sim") as run:
         names = [n for v in s.signals for n in v.scalar_names()]
         data = np.column_stack([traj.t, traj.s])
         np.savetxt(run.path / "signals.csv", data, delimiter=",", header=",".join(["t"] + names), comments="", fmt="%.10g")
         plots.signals(run.path / "signals.png", traj.t, [(v.name, traj.s[:, v.slice]) for v in s.signals])
-        runs.save_params(run.path / "params_used.npz", s.unpack(p))  # not params.npz: a simulation is no run to load from
-        runs.save_json(run.path / "metadata.json", {"diagram": s.name, "method": method, "steps": steps, "dt": exp.dt,
-                                                    "command": runs.command_line(), "versions": runs.versions()})
+        runs.save_params(run.path / runs.PARAMS_USED, s.unpack(p))  # not params.npz: a simulation is no run to load from
+        runs.save_json(run.path / runs.METADATA, {"diagram": s.name, "method": method, "steps": steps, "dt": exp.dt,
+                                                  "inputs": {**pinned, **given}, "command": runs.command_line(),
+                                                  "versions": runs.versions()})
     print(f"simulated {s.name}: {steps} steps of {exp.dt:g} ({method}); wrote {run.final}")
     return 0
 

@@ -17,15 +17,43 @@ from motorblocks.diagrams.system import System
 from .integrators import INTEGRATORS, fixed_step_methods, integrator
 
 
+def check_periods(system: System, dt: float) -> None:
+    """Every discrete state's period must be a whole number of steps dt."""
+    for v in system.discrete:
+        m = v.period / dt
+        if m < 1 - 1e-9 or abs(m - round(m)) > 1e-9 * max(1.0, m):
+            raise SolverError(f"discrete state {v.name} has period {v.period:g}, which is not a whole number of steps "
+                              f"dt = {dt:g}; choose dt dividing {v.period:g} (or a period that is a multiple of dt)")
+
+
+def sampled_update(system: System, dt: float) -> ca.Function | None:
+    """(x, t, u, p) -> x with the discrete states that are due at t (t = k dt) updated; None without any."""
+    if not system.discrete:
+        return None
+    check_periods(system, dt)
+    t, x, u, p = system.t, system.x, system.u, system.p
+    due = ca.SX.zeros(system.nx, 1)
+    for v in system.discrete:  # t = k dt is a sample time when k is a multiple of period / dt
+        hit = ca.if_else(ca.fmod(t + dt / 2, v.period) < dt, 1, 0)
+        for i in range(v.offset, v.offset + v.size):
+            due[i] = hit
+    x_post = x + due * (system.update(t, x, u, p) - x)
+    return ca.Function("sampled", [x, t, u, p], [x_post], ["x", "t", "u", "p"], ["x_post"])
+
+
 def step_function(system: System, method: str, dt: float) -> ca.Function:
     """One step of ``method`` with step ``dt``: (x, t, u, p) -> x_next.
 
-    The state comes first so that ``mapaccum`` folds over it."""
+    The discrete states due at t are updated first, then the continuous ones
+    integrated over the step.  The state comes first so that ``mapaccum``
+    folds over it."""
     m = integrator(method, "integration")
     if not m.fixed_step:
         raise SolverError(f"no fixed-step method {method!r}; valid: {', '.join(fixed_step_methods())}")
     t, x, u, p = system.t, system.x, system.u, system.p
-    nxt = m.step(system.ode, t, x, u, p, dt)
+    upd = sampled_update(system, dt)
+    xs = upd(x, t, u, p) if upd is not None else x
+    nxt = m.step(system.ode, t, xs, u, p, dt)
     return ca.Function("step", [x, t, u, p], [nxt], ["x", "t", "u", "p"], ["x_next"])
 
 
@@ -43,18 +71,33 @@ class Trajectory:
         return self.s[:, v.slice]
 
 
-def _inputs(system: System, u, steps: int) -> np.ndarray:
-    """Inputs as an array (nu, steps+1)."""
-    if u is None:
-        return np.zeros((system.nu, steps + 1))
-    a = np.asarray(u, dtype=float)
-    if a.ndim == 1 or a.shape == (1, system.nu):
+def inputs_on_grid(system: System, u, steps: int, rng: np.random.Generator | None = None,
+                   fixed: dict[str, float] | None = None) -> np.ndarray:
+    """u on the grid, (nu, steps+1): ``u`` is None (exogenous inputs 0), the exogenous
+    inputs (n_in values, or a table (steps+1, n_in)), or the whole of u (nu values or
+    (steps+1, nu), random inputs included).  Random inputs not given are drawn from
+    ``rng`` (their means without one), or pinned by ``fixed``."""
+    n_in, nu = system.n_in, system.nu
+    if u is not None:
+        a = np.asarray(u, dtype=float)
+        width = a.size if a.ndim <= 1 or a.shape[0] == 1 else a.shape[1]
+        if width == nu and (a.ndim <= 1 or a.shape[0] in (1, steps + 1)):
+            return _table(a, nu, steps, [v.name for v in system.u_vars])
+        exo = _table(a, n_in, steps, [v.name for v in system.inputs])
+    else:
+        exo = np.zeros((n_in, steps + 1))
+    R, _ = system.draw_randoms(rng, steps, fixed)
+    return np.vstack([exo, R])
+
+
+def _table(a: np.ndarray, n: int, steps: int, names: list[str]) -> np.ndarray:
+    if a.ndim == 1 or a.shape == (1, n):
         a = a.reshape(-1)
-        if a.size != system.nu:
-            raise SolverError(f"inputs: expected {system.nu} values ({[v.name for v in system.inputs]}), found {a.size}")
+        if a.size != n:
+            raise SolverError(f"inputs: expected {n} values ({names}), found {a.size}")
         return np.tile(a[:, None], (1, steps + 1))
-    if a.shape != (steps + 1, system.nu):
-        raise SolverError(f"inputs: expected shape ({steps + 1}, {system.nu}) (one row per grid time), found {a.shape}")
+    if a.shape != (steps + 1, n):
+        raise SolverError(f"inputs: expected shape ({steps + 1}, {n}) (one row per grid time), found {a.shape}")
     return a.T
 
 
@@ -69,27 +112,34 @@ def simulate(
     u=None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
+    rng: np.random.Generator | None = None,
+    fixed: dict[str, float] | None = None,
 ) -> Trajectory:
     """Simulate ``system`` with parameters ``p`` (flat vector) on ``steps`` steps of ``dt``.
 
-    ``u`` is None (zeros), a constant vector, or an array (steps+1, nu)
-    held constant over each step.
+    ``u``: see ``inputs_on_grid`` (held constant over each step).  Random
+    inputs and random starts are drawn from ``rng`` (their means without
+    one); ``fixed`` pins random inputs by name.  The states reported at t_k
+    are those in effect from t_k on (discrete states already sampled there).
     """
     p = np.asarray(p, dtype=float).ravel()
     if p.size != system.np:
         raise SolverError(f"parameters: expected {system.np} values, found {p.size}")
-    x0 = system.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
-    if x0.size != system.nx:
-        raise SolverError(f"initial state: expected {system.nx} values ({system.state_names()[:6]}...), found {x0.size}")
     if method not in INTEGRATORS:
         raise SolverError(f"unknown method {method!r}; {INTEGRATORS.hint(str(method))}")
-    U = _inputs(system, u, steps)
+    U = inputs_on_grid(system, u, steps, rng, fixed)
+    x0 = system.x0(p, rng) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if x0.size != system.nx:
+        raise SolverError(f"initial state: expected {system.nx} values ({system.state_names()[:6]}...), found {x0.size}")
     tgrid = dt * np.arange(steps + 1)
     X = integrator(method).solve(system, p, x0, U, tgrid, rtol, atol)
     if not np.all(np.isfinite(X)):
         k = int(np.argmax(~np.isfinite(X).all(axis=0)))
         raise SolverError(f"simulation of {system.name} diverged at t = {tgrid[k]:g} (step {k}, method {method}); "
                           f"try a smaller dt or method = 'cvodes'")
+    upd = sampled_update(system, dt)
+    if upd is not None:
+        X = np.asarray(upd.map(steps + 1)(X, tgrid[None, :], U, p))
     sig = system.sig.map(steps + 1)
     out = system.out.map(steps + 1)
     S = np.asarray(sig(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)

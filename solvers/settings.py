@@ -8,11 +8,15 @@ return is plain data that rollouts, optimisers and the loop consume.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
-from motorblocks.core.errors import OptionError, OptionErrors, valid_hint
+import numpy as np
+
+from motorblocks.core.errors import OptionError, OptionErrors, SolverError, valid_hint
 from motorblocks.core.options import Option, read_options
 
+from .inputs import INTERPOLATIONS, InputTable, read_csv, table
 from .integrators import INTEGRATORS
 from .losses import LOSSES, Target
 from .optimizers import OPTIMIZERS
@@ -20,17 +24,38 @@ from .optimizers import OPTIMIZERS
 
 @dataclass(frozen=True)
 class Experiment:
-    """The time grid and integrator: ``steps`` steps of ``dt`` from t = 0."""
+    """The time grid, the integrator and the exogenous inputs: ``steps`` steps of ``dt`` from t = 0."""
 
     method: str = "euler"
     dt: float = 0.01
     steps: int = 3000
     rtol: float = 1e-8
     atol: float = 1e-10
+    #: what drives the diagram's input ports (None: nothing)
+    inputs: InputTable | None = None
 
     @property
     def stop_time(self) -> float:
         return self.dt * self.steps
+
+    def grid(self) -> np.ndarray:
+        return self.dt * np.arange(self.steps + 1)
+
+    def exogenous(self, system, required: bool = True) -> np.ndarray | None:
+        """The diagram's inputs on the grid (n_in, steps + 1); None when it has none.
+
+        Without [experiment] inputs they are 0 for a simulation (``required``
+        False) and an error for a training."""
+        if not system.inputs:
+            return None
+        if self.inputs is None:
+            if required:
+                names = [v.name for v in system.inputs]
+                raise SolverError(f"{system.name} has inputs {names} and nothing drives them; give [experiment] "
+                                  f"inputs = {{ time = [...], {names[0]} = [...] }} or inputs = \"file.csv\", "
+                                  "or connect them to a block (e.g. a task)")
+            return np.zeros((system.n_in, self.steps + 1))
+        return self.inputs.on_grid(system, self.grid())
 
 
 @dataclass(frozen=True)
@@ -74,6 +99,10 @@ def experiment_schema() -> dict[str, Option]:
         "steps": Option("int", 3000, "number of steps of dt", minimum=1, expect="a positive integer"),
         "rtol": Option("float", 1e-8, "relative tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
         "atol": Option("float", 1e-10, "absolute tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
+        "inputs": Option("any", None, "what drives the diagram's inputs: a table { time = [...], NAME = [...] } "
+                                      "or a CSV file (header time,NAME,...), relative to the diagram file"),
+        "interp": Option("str", "linear", "between the rows of inputs: linear or hold", choices=INTERPOLATIONS,
+                         noun="interpolation"),
     }
 
 
@@ -120,7 +149,23 @@ class ExperimentSection:
         if not isinstance(data, dict):
             ctx.problem(("experiment",), "expected a table [experiment]", ctx.line("experiment"))
             return Experiment()
-        return Experiment(**_checked(ctx, ("experiment",), experiment_schema(), data))
+        kw = _checked(ctx, ("experiment",), experiment_schema(), data)
+        interp = kw.pop("interp", "linear")
+        if kw.get("inputs") is not None:
+            kw["inputs"] = _input_table(kw["inputs"], interp, ctx)
+        return Experiment(**kw)
+
+
+def _input_table(raw: Any, interp: str, ctx) -> InputTable | None:
+    keys = ("experiment", "inputs")
+    try:
+        if isinstance(raw, str):
+            path = ctx.source.path.parent / raw
+            return read_csv(path if path.exists() or not Path(raw).exists() else Path(raw), interp)
+        return table(raw, "experiment.inputs", interp)
+    except SolverError as e:
+        ctx.problem(keys, str(e), ctx.line(*keys))
+        return None
 
 
 class TrainingSection:
@@ -183,7 +228,7 @@ def _check_groups(lr, ctx, keys) -> None:
     system = ctx.system
     if system is None or not ctx.whole:
         return  # some blocks are broken: the groups are unknown
-    known = sorted({v.group for v in system.params if v.sample is None})
+    known = sorted({v.group for v in system.params})
     groups = sorted({v.group for v in system.params if v.trainable})
     line = ctx.line(*keys)
     if isinstance(lr, dict):

@@ -45,14 +45,21 @@ class TrainResult:
 
 
 def evaluate(diagram: Diagram, params: np.ndarray) -> list[tuple[str, Trajectory]]:
-    """Simulations at every value of ``eval_inputs`` (one, for a task without sampled inputs)."""
+    """Simulations at every value of ``eval_inputs`` given to the per-episode random
+    inputs (task inputs); one, at the random inputs' means, for a task without them."""
     s, exp = diagram.system, diagram.experiment
     out = []
     for value in _eval_values(diagram):
-        traj = simulate(s, _with_samples(diagram, params, value), dt=exp.dt, steps=exp.steps,
-                        method=exp.method if exp.method != "cvodes" else "rk4")
+        fixed = None if value is None else {v.name: value for v in _task_inputs(s)}
+        traj = simulate(s, params, dt=exp.dt, steps=exp.steps, method=exp.method if exp.method != "cvodes" else "rk4",
+                        u=exp.exogenous(s, required=False), fixed=fixed)
         out.append(("fixed task" if value is None else f"I = {value:g}", traj))
     return out
+
+
+def _task_inputs(system) -> list:
+    """The random inputs drawn once per episode (task inputs such as I)."""
+    return [v for v in system.randoms if v.per == "episode"]
 
 
 def flat_error(diagram: Diagram, evaluations: list[tuple[str, Trajectory]]) -> float:
@@ -70,16 +77,8 @@ def flat_error(diagram: Diagram, evaluations: list[tuple[str, Trajectory]]) -> f
     return float(np.mean(vals))
 
 
-def _eval_values(diagram: Diagram) -> tuple[float, ...]:
-    return diagram.training.eval_inputs if diagram.system.sampled() else (None,)
-
-
-def _with_samples(diagram: Diagram, params: np.ndarray, value: float | None) -> np.ndarray:
-    p = params.copy()
-    if value is not None:
-        for v in diagram.system.sampled():
-            p[v.slice] = value
-    return p
+def _eval_values(diagram: Diagram) -> tuple[float | None, ...]:
+    return diagram.training.eval_inputs if _task_inputs(diagram.system) else (None,)
 
 
 def convergence_epoch(E: np.ndarray, smoothing: int, threshold: float) -> int | None:
@@ -116,7 +115,7 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
     p = s.initial_params(rng) if params is None else np.array(params, dtype=float)
     learner = Gradient(s, exp, tr, compile=compile)
     if not learner.mask.any():
-        raise SolverError(f"{diagram.path}: every parameter is frozen or sampled; nothing to train")
+        raise SolverError(f"{diagram.path}: every parameter is frozen; nothing to train")
     loop = Loop([learner], epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,
                 checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)
     res = loop.run(p[:, None], [rng])
@@ -154,7 +153,7 @@ def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None
 def _result(diagram: Diagram, res, j: int, seed: int) -> TrainResult:
     s, tr = diagram.system, diagram.training
     history = res.history["E"][:, j]
-    samples = {v.name: res.history[v.name][:, j] for v in s.sampled() if v.size == 1 and v.name in res.history}
+    samples = {v.name: res.history[v.name][:, j] for v in _task_inputs(s) if v.size == 1 and v.name in res.history}
     p = res.P[:, j].copy()
     evaluations = evaluate(diagram, p)
     E_flat = flat_error(diagram, evaluations)

@@ -151,7 +151,7 @@ def test_tasks_targets(cls, expected):
     s = wrap(cls())
     assert [v.name for v in s.outputs] == ["I", "y1", "y2"]
     for t, I in [(0.0, 0.0), (3.7, 0.25), (12.0, 1.0)]:
-        y = np.asarray(s.out(t, [], [], [I])).ravel()
+        y = np.asarray(s.out(t, [], [I], [])).ravel()
         assert y[0] == I
         np.testing.assert_allclose(y[1:], expected(t, I), rtol=1e-14)
 
@@ -169,15 +169,17 @@ def test_mean_and_oscillation_tasks():
     ("uniform(0, 1)", lambda v: 0 <= v.min() and v.max() <= 1 and len(np.unique(v)) > 900),
     ("choice(0, 1)", lambda v: set(np.unique(v)) == {0.0, 1.0}),
 ])
-def test_task_input_is_sampled_per_epoch(sample, check):
+def test_task_input_is_a_random_input_drawn_per_episode(sample, check):
     s = wrap(blocks.FrequencyTask(sample=sample))
-    (v,) = s.sampled()
-    assert not v.trainable
+    (v,) = s.randoms
+    assert (v.name, v.per, str(v.dist)) == ("b.I", "episode", sample) and s.np == 0
     rng = np.random.default_rng(0)
-    p = s.initial_params(rng)
-    draws = np.array([s.resample(p, rng)["b.I"] for _ in range(1000)])
+    episodes = [s.episode(rng, 4) for _ in range(1000)]
+    draws = np.array([drawn["b.I"] for _, _, drawn in episodes])
     assert check(draws)
     assert 0.4 < draws.mean() < 0.6
+    U = episodes[0][1]
+    assert U.shape == (1, 5) and np.all(U == draws[0])  # held over the whole episode
 
 
 def test_step_and_sine_sources():

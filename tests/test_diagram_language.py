@@ -42,8 +42,9 @@ def test_two_level_nesting_has_qualified_names(nested_and_flat):
     d, _ = nested_and_flat
     s = d.system
     assert [v.name for v in s.states] == ["net.ctrl.x", "net.cpg.osc.x"]
-    assert [v.name for v in s.params] == ["task.I", "net.ctrl.V_fb", "net.ctrl.W", "net.ctrl.T",
+    assert [v.name for v in s.params] == ["net.ctrl.V_fb", "net.ctrl.W", "net.ctrl.T",
                                           "net.cpg.osc.V_u", "net.cpg.osc.W", "net.cpg.osc.T"]
+    assert [v.name for v in s.randoms] == ["task.I"]
     assert s.param("net.ctrl.W").shape == (2, 2) and s.param("net.cpg.osc.V_u").shape == (4, 2)
     names = [v.name for v in s.signals]
     for n in ("net.y1", "net.y2", "net.ctrl.x", "net.cpg.x", "net.cpg.y", "net.cpg.osc.x"):
@@ -52,7 +53,7 @@ def test_two_level_nesting_has_qualified_names(nested_and_flat):
     assert list(s.subsystems) == ["net", "net.cpg"]
     assert [v.name for v in s.subsystems["net"].states] == ["ctrl.x", "cpg.osc.x"]
     assert [p.name for p in d.files] == ["top.toml", "mid.toml", "leaf.toml"]
-    assert s.param("task.I").sample is not None and not s.param("task.I").trainable
+    assert s.random("task.I").per == "episode" and "task.I" not in [v.name for v in s.params]
 
 
 def test_nested_has_the_flat_structure(nested_and_flat):
@@ -68,11 +69,10 @@ def test_nested_has_the_flat_structure(nested_and_flat):
 def test_nested_simulates_like_flat(nested_and_flat, method):
     d, f = nested_and_flat
     pf = f.system.initial_params(np.random.default_rng(3))
-    pf[f.system.param("task.I").slice] = 0.7
     values = f.system.unpack(pf)
     pn = d.system.pack({v.name: values[flat_name(v.name)] for v in d.system.params})
-    tn = simulate(d.system, pn, dt=0.01, steps=300, method=method)
-    tf = simulate(f.system, pf, dt=0.01, steps=300, method=method)
+    tn = simulate(d.system, pn, dt=0.01, steps=300, method=method, fixed={"task.I": 0.7})
+    tf = simulate(f.system, pf, dt=0.01, steps=300, method=method, fixed={"task.I": 0.7})
     assert np.abs(tn.x).max() > 0.1  # something happens
     for v in d.system.states:
         np.testing.assert_allclose(tn.x[:, v.slice], tf.x[:, f.system.state(flat_name(v.name)).slice], rtol=0, atol=1e-12)
@@ -208,7 +208,7 @@ def test_set_overrides(tmp_path):
                                                     "blocks.task.sample=choice(0, 1)"], runs_dir=tmp_path)
     assert d.training.epochs == 5
     assert (d.experiment.method, d.experiment.steps) == ("rk4", 50)
-    assert str(d.system.param("task.I").sample) == "choice(0, 1)"
+    assert str(d.system.random("task.I").dist) == "choice(0, 1)"
     assert load_diagram(GOOD / "flat.toml", runs_dir=tmp_path).training.epochs == 100  # the file is untouched
 
 

@@ -22,15 +22,21 @@ class Cvodes(Integrator):
     def solve(self, system, p, x0, U, tgrid, rtol, atol):
         dae = {"x": system.x, "p": ca.vertcat(system.p, system.u), "t": system.t, "ode": system.xdot}
         opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
+        upd = None
+        if system.discrete:
+            from motorblocks.solvers.integrate import sampled_update
+
+            upd = sampled_update(system, float(tgrid[1] - tgrid[0]))
         try:
-            if np.allclose(U, U[:, :1]):
+            if upd is None and np.allclose(U, U[:, :1]):
                 F = ca.integrator("F", "cvodes", dae, float(tgrid[0]), tgrid[1:], opts)
                 X = np.asarray(F(x0=x0, p=np.concatenate([p, U[:, 0]]))["xf"])
                 return np.hstack([x0[:, None], X.reshape(system.nx, -1)])
             X = [x0]
-            for k in range(len(tgrid) - 1):  # zero-order hold on the inputs
+            for k in range(len(tgrid) - 1):  # zero-order hold on the inputs; samples of discrete states first
+                xk = X[-1] if upd is None else np.asarray(upd(X[-1], tgrid[k], U[:, k], p)).ravel()
                 F = ca.integrator("F", "cvodes", dae, float(tgrid[k]), float(tgrid[k + 1]), opts)
-                X.append(np.asarray(F(x0=X[-1], p=np.concatenate([p, U[:, k]]))["xf"]).ravel())
+                X.append(np.asarray(F(x0=xk, p=np.concatenate([p, U[:, k]]))["xf"]).ravel())
             return np.array(X).T
         except RuntimeError as e:
             raise SolverError(f"CVODES failed on {system.name}: {str(e).splitlines()[-1]}") from None

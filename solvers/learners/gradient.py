@@ -31,25 +31,24 @@ class Gradient(Learner):
         self.rollout = Rollout(system, exp, training.targets, times=training.times, hold=training.hold,
                                gradient=training.gradient, compile=compile)
         self.opt = None
-        self._sampled = [v for v in system.sampled() if v.size == 1]
+        self.exo = exp.exogenous(system) if hasattr(exp, "exogenous") else None
 
     def setup(self, P):
         K = P.shape[1]
         self.opt = make_optimizer(self.training.optimizer, self.system.groups()[self.mask], columns=K)
         self.lower, self.upper = bounds(self.system, self.mask)
-        self.x0 = self.system.x0()
         _ = self.rollout.loss_grad  # build (and compile) before the clock starts
         self._many = self.rollout.loss_grad.map(K, "thread", min(self.threads, K)) if K > 1 else None
 
     def step(self, k, P, rngs, alive):
-        drawn = {v.name: np.zeros(P.shape[1]) for v in self._sampled}
-        for j, rng in enumerate(rngs):
-            col = P[:, j]
-            for name, val in self.system.resample(col, rng).items():
-                if name in drawn:
-                    drawn[name][j] = val
-            P[:, j] = col
-        E, G = self._evaluate(P)
+        K, steps = P.shape[1], self.exp.steps
+        X0, U, drawn = np.zeros((self.system.nx, K)), [], {}
+        for j, rng in enumerate(rngs):  # each column its own episode: task inputs, random starts
+            X0[:, j], Uj, d = self.system.episode(rng, steps, self.exo, P[:, j])
+            U.append(Uj)
+            for name, val in d.items():
+                drawn.setdefault(name, np.zeros(K))[j] = val
+        E, G = self._evaluate(X0, U, P)
         ok = alive & np.isfinite(E) & np.all(np.isfinite(G), axis=0) & (E <= self.limit)
         E_used, G_used = np.where(ok, E, 0.0), np.where(ok[None, :], G, 0.0)
         theta = self.opt.step(P[self.mask], G_used[self.mask], E_used)
@@ -58,11 +57,11 @@ class Gradient(Learner):
         E = np.where(np.isfinite(G).all(axis=0), E, np.nan)  # a non-finite gradient counts as divergence
         return {"E": E, **drawn}
 
-    def _evaluate(self, P):
+    def _evaluate(self, X0, U, P):
         if self._many is None:
-            E, g = self.rollout(P[:, 0], self.x0)
+            E, g = self.rollout(P[:, 0], X0[:, 0], U[0])
             return np.array([E]), g[:, None]
-        E, G = self._many(np.repeat(self.x0[:, None], P.shape[1], axis=1), P)
+        E, G = self._many(X0, np.hstack(U), P)
         return np.asarray(E).ravel(), np.asarray(G)
 
     def state(self):
