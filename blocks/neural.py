@@ -25,7 +25,8 @@ class CTRNN(Block):
         "drive": Option("bool", True, "add the optional additive drive port I (size n)"),
         "bias": Option("bool", False, "add a trainable bias b inside the sigmoid"),
         "x0": Option("float", 0.5, "initial value of every unit"),
-        "T_min": Option("float", 0.1, "lower bound on time constants, enforced after each update"),
+        "T_min": Option("float", 0.1, "lower bound on time constants, enforced after each update", above=0.0),
+        "T_max": Option("float", None, "upper bound on time constants (default: none), enforced after each update", above=0.0),
     }
 
     def __init__(self, **config):
@@ -42,7 +43,7 @@ class CTRNN(Block):
         self.declare_state("x", n, c["x0"], "unit activations")
         self.declare_output("x", n, "unit activations")
         self.declare_param("W", (n, n), "normal(0, 1)", "weight", doc="recurrent weights, W[i, j] from unit j to unit i")
-        self.declare_param("T", n, "normal(1, 0.1)", "time_constant", lower=c["T_min"], doc="time constants")
+        self.declare_param("T", n, "normal(1, 0.1)", "time_constant", lower=c["T_min"], upper=c["T_max"], doc="time constants")
         if c["bias"]:
             self.declare_param("b", n, "normal(0, 1)", "bias", doc="biases inside the sigmoid")
 

@@ -198,7 +198,7 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
     if not (dt > 0 and steps >= 1):
         raise ExportError(f"{where}: expected dt > 0 and steps >= 1 for the check runs, found dt={dt}, steps={steps}")
     p = _params(system, pvec)
-    x_start = system.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
+    x_start = system.x0(p) if x0 is None else np.asarray(x0, dtype=float).ravel()
     if x_start.size != system.nx:
         raise ExportError(f"{where}: expected {system.nx} initial states, found {x_start.size}")
     name = model_name or system.name

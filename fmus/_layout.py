@@ -70,7 +70,7 @@ def _names(vars_: tuple[Var, ...]) -> list[str]:
 
 def _check_names(system: System) -> None:
     bad = []
-    for title, vars_ in (("state", system.states), ("input", system.inputs), ("output", system.outputs),
+    for title, vars_ in (("state", system.states), ("input", system.u_vars), ("output", system.outputs),
                          ("parameter", system.params)):
         bad += [f"{title} {v.name!r}" for v in vars_ if not _STRUCTURED.fullmatch(v.name)]
     if bad:
@@ -125,7 +125,12 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     vr_u = vr_dx + nx
     vr_y = vr_u + nu
     vr_p = vr_y + ny
-    xn, un, yn, pn = _names(system.states), _names(system.inputs), _names(system.outputs), _names(system.params)
+    if system.discrete:
+        raise ExportError(f"system {system.name}: cannot export the discrete states "
+                          f"{[v.name for v in system.discrete]} yet (FMI clocks and events come with FMU depth); "
+                          "export a sub-diagram without them")
+    # random inputs (task inputs, noise) become FMU inputs like the diagram's own: the importer drives them
+    xn, un, yn, pn = _names(system.states), _names(system.u_vars), _names(system.outputs), _names(system.params)
     _finite(system, "parameters", pn, pvec)
     _finite(system, "initial states", xn, x0)
 
@@ -138,7 +143,7 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i)
                   for i, n in enumerate(xn)]
     variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, 0.0, description=d)
-                  for i, (n, d) in enumerate(zip(un, docs(system.inputs)))]
+                  for i, (n, d) in enumerate(zip(un, docs(system.u_vars)))]
     variables += [FmuVariable(n, vr_y + i, "output", "continuous", "calculated", description=d)
                   for i, (n, d) in enumerate(zip(yn, docs(system.outputs)))]
     variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d)

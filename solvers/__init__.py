@@ -12,7 +12,7 @@ from typing import Sequence
 from motorblocks.diagrams import Diagram
 from motorblocks.diagrams import load_diagram as _load_structure
 
-from .integrate import Trajectory, simulate, step_function
+from .integrate import Trajectory, simulate, simulate_batch, step_function
 from .integrators import INTEGRATORS
 from .losses import LOSSES
 from .optimizers import OPTIMIZERS
@@ -25,5 +25,5 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
     return _load_structure(name, overrides, runs_dir, sections=SECTIONS)
 
 
-__all__ = ["Trajectory", "simulate", "step_function", "Rollout", "load_diagram", "Experiment", "Optimizer",
+__all__ = ["Trajectory", "simulate", "simulate_batch", "step_function", "Rollout", "load_diagram", "Experiment", "Optimizer",
            "Training", "SECTIONS", "INTEGRATORS", "LOSSES", "OPTIMIZERS"]

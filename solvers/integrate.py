@@ -145,3 +145,37 @@ def simulate(
     S = np.asarray(sig(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     Y = np.asarray(out(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     return Trajectory(tgrid, X.T, Y.T, S.T)
+
+
+def simulate_batch(system: System, P, X0, U=None, *, dt: float, steps: int, method: str = "euler",
+                   threads: int | None = None) -> np.ndarray:
+    """States of K runs of a fixed-step method in one call: parameter columns ``P``
+    (np, K) or one vector, start states ``X0`` (nx, K), inputs ``U`` (nu, steps+1) for
+    all or (K, nu, steps+1) one per run (None: exogenous 0, random inputs at their
+    means).  Returns X (K, steps+1, nx), the states in effect at each grid time."""
+    import os
+
+    X0 = np.asarray(X0, dtype=float).reshape(system.nx, -1)
+    K = X0.shape[1]
+    P = np.asarray(P, dtype=float)
+    P = np.tile(P.reshape(-1, 1), (1, K)) if P.ndim == 1 else P
+    if P.shape != (system.np, K):
+        raise SolverError(f"simulate_batch: expected parameters ({system.np},) or ({system.np}, {K}), found {P.shape}")
+    if U is None:
+        U = system.episode(None, steps)[1]
+    U = np.asarray(U, dtype=float)
+    U = np.repeat(U[None], K, axis=0) if U.ndim == 2 else U
+    if U.shape != (K, system.nu, steps + 1):
+        raise SolverError(f"simulate_batch: expected inputs ({system.nu}, {steps + 1}) or ({K}, {system.nu}, {steps + 1}), "
+                          f"found {U.shape}")
+    tgrid = dt * np.arange(steps + 1)
+    x0, Us, p = ca.MX.sym("x0", system.nx), ca.MX.sym("U", system.nu, steps + 1), ca.MX.sym("p", system.np)
+    roll = step_function(system, method, dt).mapaccum("roll", steps)
+    X = ca.horzcat(x0, roll(x0, ca.DM(tgrid[None, :-1]), Us[:, :-1], p))
+    upd = sampled_update(system, dt)
+    if upd is not None:
+        X = upd.map(steps + 1)(X, ca.DM(tgrid[None, :]), Us, p)
+    one = ca.Function("run", [x0, Us, p], [X])
+    many = one.map(K, "thread", threads or os.cpu_count() or 1)
+    out = np.asarray(many(X0, np.hstack(list(U)), P)).reshape(system.nx, K, steps + 1)
+    return out.transpose(1, 2, 0)

@@ -51,8 +51,9 @@ def evaluate(diagram: Diagram, params: np.ndarray) -> list[tuple[str, Trajectory
     out = []
     for value in _eval_values(diagram):
         fixed = None if value is None else {v.name: value for v in _task_inputs(s)}
+        exo = exp.exogenous(s, required=False)
         traj = simulate(s, params, dt=exp.dt, steps=exp.steps, method=exp.method if exp.method != "cvodes" else "rk4",
-                        u=exp.exogenous(s, required=False), fixed=fixed)
+                        u=None if exo is None else exo.T, fixed=fixed)
         out.append(("fixed task" if value is None else f"I = {value:g}", traj))
     return out
 
