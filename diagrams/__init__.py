@@ -5,10 +5,11 @@ from motorblocks.core.rundir import read_params
 from .load import LIBRARY, Diagram, find_diagram, library_names, load_diagram
 from .refs import Ref, parse_ref
 from .sections import SectionContext, SectionReader
+from .spec import DiagramSpec
 from .system import ParamVar, StateVar, System, Var
 
 __all__ = [
     "DiagramBlock", "compose", "LIBRARY", "Diagram", "find_diagram", "library_names", "load_diagram",
     "read_params", "Ref", "parse_ref", "SectionContext", "SectionReader",
-    "ParamVar", "StateVar", "System", "Var",
+    "ParamVar", "StateVar", "System", "Var", "DiagramSpec",
 ]

@@ -9,6 +9,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from motorblocks.core.errors import Problem
 
@@ -83,10 +84,10 @@ def scan_lines(text: str) -> dict[str, int]:
     return out
 
 
-def read_source(path: Path) -> tuple[Source | None, Problem | None]:
-    """Read and parse ``path``; a problem (not an exception) when it cannot be."""
+def read_source(path: Path, read: Callable[[Path], bytes] = Path.read_bytes) -> tuple[Source | None, Problem | None]:
+    """Read (with ``read``: from disk, or a store) and parse ``path``; a problem (not an exception) when it cannot be."""
     try:
-        raw = path.read_bytes()
+        raw = read(path)
     except FileNotFoundError:
         return None, Problem(str(path), None, "file", "no such file")
     except IsADirectoryError:

@@ -15,17 +15,17 @@ from typing import Any, Sequence
 import numpy as np
 
 from motorblocks.blocks import REGISTRY, parse_initialiser
-from motorblocks.core.rundir import read_params, resolve_params_file
 from motorblocks.blocks._core import BlockErrors
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
 from ._source import Source, read_source
+from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
 from .compose import Connection, DiagramBlock, Instance, ParamSetting, compose
 from .refs import RefError, parse_connection, parse_ref
 from .sections import SectionContext, SectionReader
 from .system import System
 
-LIBRARY = Path(__file__).parent / "library"
+__all__ = ["LIBRARY", "Diagram", "find_diagram", "library_names", "apply_overrides", "load_diagram"]
 TOP_KEYS = ("diagram", "blocks")
 DIAGRAM_KEYS = ("name", "doc", "inputs", "outputs", "connect")
 RESERVED = ("type", "diagram", "init", "values", "freeze", "load", "start", "doc")
@@ -57,32 +57,6 @@ class Diagram:
         return self.settings.get("training")
 
 
-def library_names() -> list[str]:
-    """Names of the shipped diagrams ('ch4/vf_cpg' and so on)."""
-    return sorted(str(p.relative_to(LIBRARY).with_suffix("")) for p in LIBRARY.rglob("*.toml"))
-
-
-def find_diagram(name: str | Path) -> Path:
-    """A diagram file by path, or a shipped diagram by name ('vf_cpg' or 'ch4/vf_cpg')."""
-    p = Path(name)
-    if p.exists():
-        return p
-    names = library_names()
-    stems = {}
-    for n in names:
-        stems.setdefault(Path(n).name, []).append(n)
-    key = str(name).removesuffix(".toml")
-    if key in names:
-        return LIBRARY / f"{key}.toml"
-    if key in stems and len(stems[key]) == 1:
-        return LIBRARY / f"{stems[key][0]}.toml"
-    if key in stems:
-        raise DiagramError([Problem(str(name), None, "diagram", f"ambiguous name; say one of {stems[key]}")])
-    hint = valid_hint(Path(key).name, list(stems))
-    raise DiagramError([Problem(str(name), None, "file", f"no such file, and no shipped diagram of that name; {hint} "
-                                                          f"(see 'motorblocks check --list')")])
-
-
 def apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
     """Apply ``key.path=value`` settings (value in TOML syntax, else a string); return errors."""
     errors = []
@@ -109,8 +83,9 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
 
 
 class _Loader:
-    def __init__(self, runs_dir: Path, section_names: tuple[str, ...] | None = None):
-        self.runs_dir = runs_dir
+    def __init__(self, store: Store, section_names: tuple[str, ...] | None = None):
+        #: where every file and params file is read (disk, or a DiagramSpec)
+        self.store = store
         #: the top-level tables besides [diagram] and [blocks]; None: any (kept unread)
         self.section_names = section_names
         self.problems: list[Problem] = []
@@ -124,7 +99,7 @@ class _Loader:
 
     # -- one file ----------------------------------------------------------------
     def system(self, path: Path, stack: tuple[Path, ...], overrides: Sequence[str] = ()) -> tuple[System | None, Source | None]:
-        src, prob = read_source(path)
+        src, prob = read_source(path, self.store.read)
         if prob:
             self.problems.append(prob)
             return None, None
@@ -175,7 +150,7 @@ class _Loader:
         if not stack:
             self.broken = broken
         for bname, bdata in blocks.items():
-            inst = self.instance(src, bname, bdata, stack + (path.resolve(),))
+            inst = self.instance(src, bname, bdata, stack + (self.store.ident(path),))
             if inst is None:
                 broken.add(bname)
             else:
@@ -306,16 +281,16 @@ class _Loader:
             self.add(src, keys, f"expected a file name string, found {file!r}")
             return None
         path = (src.path.parent / file)
-        if not path.exists():
+        if not self.store.exists(path):
             try:
-                path = find_diagram(file) if not Path(file).suffix else path
+                path = self.store.find(file) if not Path(file).suffix else path
             except DiagramError:
                 pass
-        if not path.exists():
+        if not self.store.exists(path):
             self.add(src, keys, f"included diagram {file!r} not found (looked for {path}); paths are relative to this file")
             return None
-        if path.resolve() in stack:
-            chain = " -> ".join(p.name for p in stack + (path.resolve(),))
+        if self.store.ident(path) in stack:
+            chain = " -> ".join(p.name for p in stack + (self.store.ident(path),))
             self.add(src, keys, f"cyclic include: {chain}")
             return None
         before = len(self.problems)
@@ -422,7 +397,7 @@ class _Loader:
         else:
             return set()
         try:
-            values = read_params(resolve_params_file(spec, src.path.parent, self.runs_dir))
+            _, values = self.store.params(spec, src.path)
         except (FileNotFoundError, ValueError):
             return set()
         pre = f"{prefix}." if prefix else ""
@@ -450,8 +425,7 @@ class _Loader:
             self.add(src, keys, f"expected 'run:NAME', a path to params.npz, or {{ from = ..., prefix = ... }}, found {load!r}")
             return
         try:
-            path = resolve_params_file(spec, src.path.parent, self.runs_dir)
-            values = read_params(path)
+            path, values = self.store.params(spec, src.path)
         except (FileNotFoundError, ValueError) as e:
             self.add(src, keys, str(e))
             return
@@ -486,17 +460,19 @@ class _Loader:
 
 
 def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str | Path = "runs",
-                 sections: Sequence[SectionReader] | None = None) -> Diagram:
+                 sections: Sequence[SectionReader] | None = None, *, store: Store | None = None) -> Diagram:
     """Load, validate and compose a diagram file (or a shipped diagram by name).
 
     ``sections`` are the readers of the settings sections (``motorblocks.solvers``
     passes its [experiment] and [training] readers: use
     ``motorblocks.solvers.load_diagram`` for a diagram you mean to run).  Without
     them the file's structure is checked and other top-level tables are kept
-    unread in ``Diagram.data``.
+    unread in ``Diagram.data``.  ``store`` is where files are read (default:
+    the disk, with ``runs_dir`` for ``run:NAME``; a DiagramSpec serves its own).
     """
-    path = find_diagram(name)
-    loader = _Loader(Path(runs_dir), None if sections is None else tuple(r.name for r in sections))
+    store = DiskStore(runs_dir) if store is None else store
+    path = store.find(name)
+    loader = _Loader(store, None if sections is None else tuple(r.name for r in sections))
     system, src = loader.system(path, (), overrides)
     settings: dict[str, Any] = {}
     if src is not None and sections:

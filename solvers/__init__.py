@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from motorblocks.diagrams import Diagram
+from motorblocks.diagrams import Diagram, DiagramSpec
 from motorblocks.diagrams import load_diagram as _load_structure
 
 from .integrate import Trajectory, simulate, simulate_batch, step_function
@@ -25,5 +25,10 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
     return _load_structure(name, overrides, runs_dir, sections=SECTIONS)
 
 
-__all__ = ["Trajectory", "simulate", "simulate_batch", "step_function", "Rollout", "load_diagram", "Experiment", "Optimizer",
+def load_spec(spec: DiagramSpec) -> Diagram:
+    """Rebuild a diagram from its DiagramSpec alone (in a worker: no files needed), with [experiment] and [training] checked."""
+    return spec.load(sections=SECTIONS)
+
+
+__all__ = ["Trajectory", "simulate", "simulate_batch", "step_function", "Rollout", "load_diagram", "load_spec", "Experiment", "Optimizer",
            "Training", "SECTIONS", "INTEGRATORS", "LOSSES", "OPTIMIZERS"]
