@@ -72,3 +72,23 @@ def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max
     axes[-1, 0].set_xlabel("t")
     fig.tight_layout()
     fig.savefig(path)
+
+
+def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str], title: str) -> None:
+    """Predicted against true values, one panel per target element, with the line y = x and the RMS error."""
+    predicted, true = np.atleast_2d(predicted), np.atleast_2d(true)
+    n = predicted.shape[0]
+    labels = names if len(names) == n else [f"target {i}" for i in range(n)]
+    fig = _figure(3.6 * n, 3.6)
+    for i in range(n):
+        ax = fig.add_subplot(1, n, i + 1)
+        lo, hi = float(min(true[i].min(), predicted[i].min())), float(max(true[i].max(), predicted[i].max()))
+        ax.plot([lo, hi], [lo, hi], color="k", lw=0.8, ls=":")
+        ax.scatter(true[i], predicted[i], s=4, alpha=0.5)
+        rms = float(np.sqrt(np.mean((predicted[i] - true[i]) ** 2)))
+        ax.set_title(textwrap.fill(f"{labels[i]}  (RMS error {rms:.3g})", 40), fontsize=8)
+        ax.set_xlabel("true")
+        ax.set_ylabel("predicted")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)

@@ -86,6 +86,9 @@ class Training:
     #: give up when E exceeds this (or is not finite)
     diverge_above: float = 1e6
     loss: str = "squared_error"
+    #: which learner trains (LEARNERS), and its own options
+    learner: str = "gradient"
+    learner_options: dict[str, Any] = field(default_factory=dict)
 
 
 GRADIENTS = ("discrete", "adjoint")
@@ -121,8 +124,16 @@ def training_schema(loss: str) -> dict[str, Option]:
         "eval_inputs": Option("floats", (0.0, 0.5, 1.0), "random task input values shown in the final plots",
                               expect="a non-empty list of numbers"),
         "diverge_above": Option("float", 1e6, "give up when E exceeds this", above=0.0, expect=POSITIVE),
+        "learner": Option("str", "gradient", "what trains: gradient descent on the rollout, system identification, ...",
+                          choices=tuple(_learners()), noun="learner"),
     }
     return {**general, **LOSSES[loss].options} if loss in LOSSES else general
+
+
+def _learners():
+    from .learners import LEARNERS
+
+    return LEARNERS
 
 
 def _checked(ctx, sec: tuple[str, ...], schema: dict[str, Option], data: dict) -> dict[str, Any]:
@@ -182,8 +193,13 @@ class TrainingSection:
         raw_loss = data.get("loss", "squared_error")
         loss = LOSSES[raw_loss] if isinstance(raw_loss, str) and raw_loss in LOSSES else None
         own = loss.options if loss is not None else {}
+        raw_learner = data.get("learner", "gradient")
+        learners = _learners()
+        learner = learners[raw_learner] if isinstance(raw_learner, str) and raw_learner in learners else None
+        lopts = getattr(learner, "options", {}) if learner is not None else {}
         general = {k: o for k, o in training_schema("").items()}
-        kw = _checked(ctx, sec, {**general, **own}, {k: v for k, v in data.items() if k not in own})
+        kw = _checked(ctx, sec, {**general, **own, **lopts}, {k: v for k, v in data.items() if k not in own})
+        kw["learner_options"] = {k: kw.pop(k) for k in list(kw) if k in lopts}
         kw.pop("optimizer", None)
         kw["loss"] = kw.get("loss", "squared_error") if loss is not None else "squared_error"
         if "eval_inputs" in kw:

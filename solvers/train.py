@@ -15,10 +15,9 @@ from motorblocks.core.errors import SolverError
 from motorblocks.diagrams import Diagram
 
 from . import checkpoint as ckpt
-from motorblocks.core import rundir as runs
-
 from . import plots
 from .integrate import Trajectory, simulate
+from .learners import LEARNERS
 from .learners.gradient import Gradient
 from .losses import sample_weights
 from .loop import Loop
@@ -42,6 +41,10 @@ class TrainResult:
     extra: dict = field(default_factory=dict)
     #: simulations of the trained parameters at each evaluation input (for E_flat and the plots)
     evaluations: list = field(default_factory=list)
+    #: the learner's other per-epoch metrics (E_holdout, ...)
+    metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    #: (predicted, true) values of the targets on held-out data, for learners that fit data
+    fit: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def evaluate(diagram: Diagram, params: np.ndarray) -> list[tuple[str, Trajectory]]:
@@ -114,13 +117,20 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
     seed = tr.seed if seed is None else seed
     rng = np.random.default_rng(seed)
     p = s.initial_params(rng) if params is None else np.array(params, dtype=float)
-    learner = Gradient(s, exp, tr, compile=compile)
+    learner = make_learner(diagram, compile=compile)
     if not learner.mask.any():
         raise SolverError(f"{diagram.path}: every parameter is frozen; nothing to train")
     loop = Loop([learner], epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,
                 checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)
     res = loop.run(p[:, None], [rng])
-    return _result(diagram, res, 0, seed)
+    return _result(diagram, res, 0, seed, learner)
+
+
+def make_learner(diagram: Diagram, compile: bool = True, **extra):
+    """The learner [training] learner names, with its options from [training]."""
+    s, exp, tr = _settings(diagram)
+    cls = LEARNERS.get_class(tr.learner, "training.learner")
+    return cls(s, exp, tr, compile=compile, **tr.learner_options, **extra)
 
 
 def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None, progress: bool = True,
@@ -139,84 +149,40 @@ def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None
     epochs = tr.epochs if epochs is None else epochs
     rngs = [np.random.default_rng(sd) for sd in seeds]
     P = np.column_stack([s.initial_params(r) for r in rngs])
+    if tr.learner != "gradient":
+        raise SolverError(f"train_batch trains with the gradient learner; {diagram.path} names {tr.learner!r}")
     learner = Gradient(s, exp, tr, compile=compile, threads=threads)
     loop = Loop([learner], epochs, key="batch", desc=f"train {s.name} x{len(seeds)}", progress=progress)
     res = loop.run(P, rngs)
     out = []
     for j, sd in enumerate(seeds):
-        r = _result(diagram, res, j, sd)
+        r = _result(diagram, res, j, sd, learner)
         if j in res.diverged:
             r.extra["diverged"] = res.diverged[j]
         out.append(r)
     return out
 
 
-def _result(diagram: Diagram, res, j: int, seed: int) -> TrainResult:
+def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
+    """Column ``j`` of a loop's result, evaluated: E_flat, threshold, convergence, plots' data."""
     s, tr = diagram.system, diagram.training
     history = res.history["E"][:, j]
     samples = {v.name: res.history[v.name][:, j] for v in _task_inputs(s) if v.size == 1 and v.name in res.history}
+    metrics = {k: v[:, j] for k, v in res.history.items() if k != "E" and k not in samples}
     p = res.P[:, j].copy()
-    evaluations = evaluate(diagram, p)
-    E_flat = flat_error(diagram, evaluations)
+    fit, evaluations = None, []
+    if hasattr(learner, "fit_data"):  # a learner that fits data: E_flat is the targets' variance
+        fit, E_flat = learner.fit_data(p), learner.flat_error()
+    else:
+        evaluations = evaluate(diagram, p)
+        E_flat = flat_error(diagram, evaluations)
     threshold = tr.threshold if tr.threshold is not None else E_flat / 4
     seconds = res.seconds / res.P.shape[1]
     return TrainResult(diagram, p, res.initial[:, j].copy(), history, samples, seed, seconds, E_flat, threshold,
-                       convergence_epoch(history, tr.smoothing, threshold), evaluations=evaluations)
+                       convergence_epoch(history, tr.smoothing, threshold), evaluations=evaluations,
+                       metrics=metrics, fit=fit)
 
 
-def write_run(result: TrainResult, runs_dir: str | Path, overrides=()) -> Path:
-    """Write the run directory of ``result`` whole (or nothing); return its path."""
-    d = result.diagram
-    s, exp, tr = d.system, d.experiment, d.training
-    with runs.NewRun(runs_dir, s.name, result.seed) as run:
-        out = run.path
-        runs.copy_sources(d.files, out / "diagram")
-        (out / "diagram" / "overrides.txt").write_text("".join(f"{o}\n" for o in overrides))
-        (out / "system.txt").write_text(s.describe() + "\n")
-        runs.save_params(out / "params.npz", s.unpack(result.params))
-        runs.save_params(out / "params_init.npz", s.unpack(result.initial))
-        cols = ["epoch", "E", "E_smooth"] + list(result.samples)
-        sm = plots.moving_mean(result.history, tr.smoothing)
-        rows = [cols] + [[k + 1, result.history[k], sm[k]] + [result.samples[c][k] for c in result.samples]
-                         for k in range(len(result.history))]
-        (out / "history.csv").write_text("\n".join(",".join(_fmt(v) for v in r) for r in rows) + "\n")
-        plots.learning_curve(out / "learning_curve.png", [result.history], title=f"{s.name}: {d.system.doc}",
-                             smoothing=tr.smoothing, threshold=result.threshold)
-        finals = _plot_outputs(d, result.evaluations, out / "outputs.png")
-        runs.save_json(out / "metadata.json", {
-            "diagram": s.name, "file": str(d.path), "command": runs.command_line(), "overrides": list(overrides),
-            "seed": result.seed, "epochs": len(result.history), "wall_seconds": round(result.seconds, 3),
-            "seconds_per_epoch": result.seconds / max(len(result.history), 1),
-            "E_first": float(result.history[0]), "E_final": float(result.history[-1]),
-            "E_final_smoothed": float(sm[-1]), "E_flat": result.E_flat, "threshold": result.threshold,
-            "smoothing": tr.smoothing, "convergence_epoch": result.convergence_epoch,
-            "E_eval": finals, "experiment": vars(exp), "optimizer": vars(tr.optimizer),
-            "gradient": tr.gradient, "versions": runs.versions(),
-            "parameters": {v.name: {"group": v.group, "frozen": v.frozen, "trainable": v.trainable,
-                                    "origin": v.origin} for v in s.params},
-            **result.extra,
-        })
-    result.run_dir = run.final
-    return run.final
 
 
-def _fmt(v) -> str:
-    return f"{v:.10g}" if isinstance(v, (float, np.floating)) else str(v)
-
-
-def _plot_outputs(d: Diagram, evaluations: list[tuple[str, Trajectory]], path: Path) -> dict[str, float]:
-    s, exp, tr = d.system, d.experiment, d.training
-    panels, finals = [], {}
-    w = sample_weights(exp, tr.times, tr.hold)
-    for label, traj in evaluations:
-        lines, E = [], 0.0
-        for tg in tr.targets:
-            a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
-            b = traj.signal(s, tg.target)[:, list(tg.target_index)]
-            E += exp.dt * float((w[:, None] * (a[1:] - b[1:]) ** 2).sum())
-            for j in range(a.shape[1]):
-                lines.append((tg.text.split("~")[0].strip(), a[:, j], b[:, j]))
-        finals[label] = E
-        panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
-    plots.outputs_vs_targets(path, evaluations[0][1].t, panels)
-    return finals
+from .report import write_run  # noqa: E402  (callers import it from here too)

@@ -221,10 +221,12 @@ def test_set_override_on_the_command_line(tmp_path, capsys):
 # -- every shipped diagram loads ------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def runs_with_cpg_mean(tmp_path_factory):
-    """A runs directory holding one run of cpg_mean, parameters of the right shapes."""
+    """A runs directory holding one run of each diagram another one loads from (cpg_mean,
+    arm_sysid), parameters of the right shapes."""
     runs = tmp_path_factory.mktemp("runs")
-    s = load_diagram("ch4/cpg_mean", runs_dir=runs).system
-    save(runs / "cpg_mean" / "20240101-000000-s1" / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(1))))
+    for name in ("cpg_mean", "arm_sysid"):
+        s = load_diagram(name, runs_dir=runs).system
+        save(runs / name / "20240101-000000-s1" / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(1))))
     return runs
 
 
@@ -235,12 +237,33 @@ def test_the_library_is_not_empty():
 @pytest.mark.parametrize("name", library_names())
 def test_shipped_diagram_loads(name, runs_with_cpg_mean):
     d = load_diagram(name, runs_dir=runs_with_cpg_mean)
-    assert d.system.nx > 0 and d.system.np > 0
+    assert (d.system.nx > 0 or d.system.randoms or d.system.inputs) and d.system.np > 0
     if d.training is not None:
         assert d.training.targets and d.system.trainable_mask().any()
     for v in d.system.params:
         if v.origin.startswith("loaded from"):
-            assert "cpg_mean" in v.origin
+            assert "cpg_mean" in v.origin or "arm_sysid" in v.origin
+
+
+@pytest.mark.parametrize("name", library_names())
+def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_mean):
+    """Every shipped diagram runs: a short simulation, and three epochs of its own
+    training (on a shortened window) that move its trainable parameters."""
+    from motorblocks.solvers.train import train
+
+    d = load_diagram(name, overrides=["experiment.steps=40"], runs_dir=runs_with_cpg_mean)
+    s, exp = d.system, d.experiment
+    p = s.initial_params(np.random.default_rng(0))
+    tr = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, rng=np.random.default_rng(0))
+    assert np.all(np.isfinite(tr.s))
+    if d.training is None:
+        return
+    sets = ["training.samples=40"] if d.training.learner == "sysid" else []
+    d = load_diagram(name, overrides=["experiment.steps=40", *sets], runs_dir=runs_with_cpg_mean)
+    res = train(d, epochs=3, seed=0, progress=False)
+    assert len(res.history) == 3 and np.all(np.isfinite(res.history))
+    mask = d.system.trainable_mask()
+    assert not np.array_equal(res.params[mask], res.initial[mask])
 
 
 def test_shipped_diagram_without_its_run_says_how_to_make_it(tmp_path):

@@ -7,6 +7,6 @@ from ._base import Loss  # noqa: E402
 from motorblocks.core.discover import import_all  # noqa: E402
 
 import_all(__name__, __path__)  # every module here registers its loss
-from .squared_error import Target, sample_weights, target_error  # noqa: E402
+from .squared_error import Target, sample_weights, target_error, target_sides  # noqa: E402
 
-__all__ = ["LOSSES", "Loss", "Target", "sample_weights", "target_error"]
+__all__ = ["LOSSES", "Loss", "Target", "sample_weights", "target_error", "target_sides"]

@@ -40,6 +40,17 @@ def target_error(system, targets: tuple[Target, ...]) -> ca.SX:
     return ca.vertcat(*rows)
 
 
+def target_sides(system, targets: tuple[Target, ...]) -> tuple[ca.SX, ca.SX]:
+    """The two sides (signals, targets) of every target element, stacked, as SX of (t, x, u, p)."""
+    a, b = [], []
+    for tg in targets:
+        va, vb = system.signal(tg.signal), system.signal(tg.target)
+        for i, j in zip(tg.signal_index, tg.target_index):
+            a.append(system.s[va.offset + i])
+            b.append(system.s[vb.offset + j])
+    return ca.vertcat(*a), ca.vertcat(*b)
+
+
 def sample_weights(exp, times: tuple[float, ...] | None, hold: float) -> np.ndarray:
     """w_k for the samples t_k = k dt, k = 1..steps."""
     if times is None:

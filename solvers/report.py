@@ -1,0 +1,100 @@
+"""What a training writes into its run directory: parameters, history, plots, metadata.
+
+The layout and the whole-or-nothing writing belong to ``motorblocks.core.rundir``;
+this module fills a run: ``params.npz`` (what ``run:NAME`` loads), the
+initial parameters, ``history.csv`` (E, its moving mean, every other metric of
+the learner and the task inputs drawn per epoch), the learning curve, the
+outputs against their targets (or, for a fit to data, predicted against true
+on held-out data), the resolved diagram files and ``metadata.json``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from motorblocks.core import rundir as runs
+
+from . import plots
+from .losses import sample_weights
+
+if TYPE_CHECKING:
+    from .train import TrainResult
+
+
+def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path:
+    """Write the run directory of ``result`` whole (or nothing); return its path."""
+    d = result.diagram
+    s, tr = d.system, d.training
+    with runs.NewRun(runs_dir, s.name, result.seed) as run:
+        out = run.path
+        runs.copy_sources(d.files, out / runs.DIAGRAM)
+        (out / runs.DIAGRAM / "overrides.txt").write_text("".join(f"{o}\n" for o in overrides))
+        (out / runs.SYSTEM).write_text(s.describe() + "\n")
+        runs.save_params(out / runs.PARAMS, s.unpack(result.params))
+        runs.save_params(out / runs.PARAMS_INIT, s.unpack(result.initial))
+        sm = _history(result, out / runs.HISTORY)
+        plots.learning_curve(out / "learning_curve.png", [result.history], title=f"{s.name}: {d.system.doc}",
+                             smoothing=tr.smoothing, threshold=result.threshold)
+        finals = _plot_outputs(d, result.evaluations, out / "outputs.png") if result.evaluations else {}
+        if result.fit is not None:
+            names = [f"{t.text} [{i}]" if len(t.signal_index) > 1 else t.text for t in tr.targets for i in range(len(t.signal_index))]
+            plots.fit(out / "fit.png", *result.fit, names=names, title=f"{s.name}: held-out data")
+        runs.save_json(out / runs.METADATA, _metadata(result, overrides, sm, finals))
+    result.run_dir = run.final
+    return run.final
+
+
+def _history(result: "TrainResult", path: Path) -> np.ndarray:
+    """history.csv: epoch, E, E smoothed, the learner's other metrics, the task inputs drawn; returns E smoothed."""
+    sm = plots.moving_mean(result.history, result.diagram.training.smoothing)
+    extra = {**result.metrics, **result.samples}
+    cols = ["epoch", "E", "E_smooth"] + list(extra)
+    rows = [cols] + [[k + 1, result.history[k], sm[k]] + [extra[c][k] for c in extra] for k in range(len(result.history))]
+    path.write_text("\n".join(",".join(_fmt(v) for v in r) for r in rows) + "\n")
+    return sm
+
+
+def _metadata(result: "TrainResult", overrides, sm: np.ndarray, finals: dict) -> dict:
+    d = result.diagram
+    s, exp, tr = d.system, d.experiment, d.training
+    n = len(result.history)
+    meta = {
+        "diagram": s.name, "file": str(d.path), "command": runs.command_line(), "overrides": list(overrides),
+        "seed": result.seed, "epochs": n, "wall_seconds": round(result.seconds, 3),
+        "seconds_per_epoch": result.seconds / max(n, 1), "learner": tr.learner, "learner_options": tr.learner_options,
+        "E_first": float(result.history[0]), "E_final": float(result.history[-1]),
+        "E_final_smoothed": float(sm[-1]), "E_flat": result.E_flat, "threshold": result.threshold,
+        "smoothing": tr.smoothing, "convergence_epoch": result.convergence_epoch,
+        "E_eval": finals, "experiment": {k: v for k, v in vars(exp).items() if k != "inputs"},
+        "optimizer": vars(tr.optimizer), "gradient": tr.gradient, "versions": runs.versions(),
+        "parameters": {v.name: {"group": v.group, "frozen": v.frozen, "trainable": v.trainable,
+                                "origin": v.origin} for v in s.params},
+    }
+    for k, v in result.metrics.items():
+        meta[f"{k}_final"] = float(v[-1])
+        meta[f"{k}_best"] = float(np.nanmin(v))
+    return {**meta, **result.extra}
+
+
+def _fmt(v) -> str:
+    return f"{v:.10g}" if isinstance(v, (float, np.floating)) else str(v)
+
+
+def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
+    s, exp, tr = d.system, d.experiment, d.training
+    panels, finals = [], {}
+    w = sample_weights(exp, tr.times, tr.hold)
+    for label, traj in evaluations:
+        lines, E = [], 0.0
+        for tg in tr.targets:
+            a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
+            b = traj.signal(s, tg.target)[:, list(tg.target_index)]
+            E += exp.dt * float((w[:, None] * (a[1:] - b[1:]) ** 2).sum())
+            for j in range(a.shape[1]):
+                lines.append((tg.text.split("~")[0].strip(), a[:, j], b[:, j]))
+        finals[label] = E
+        panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
+    plots.outputs_vs_targets(path, evaluations[0][1].t, panels)
+    return finals
