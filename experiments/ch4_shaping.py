@@ -38,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ctrl-epochs", type=int, help="epochs of each controller (default 20 000, the thesis's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first pair (pair k uses seed + k)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--engine", choices=["pool", "batched"], default="pool",
+                   help="pool: each pair a job of the executor (default: measured faster on 2 cores); "
+                        "batched: all CPGs in one batched training, then all controllers in another")
     add_executor_arguments(p)
 
 
@@ -114,9 +117,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _train_pairs(args: argparse.Namespace, pairs: int, cpg_epochs: int, ctrl_epochs: int) -> list[dict]:
-    """Every pair, as jobs of the executor --scheduler / --workers choose; in pair order."""
+    """Every pair, as jobs of the executor --scheduler / --workers choose (or batched); in pair order."""
     from tqdm import tqdm
 
+    if getattr(args, "engine", "pool") == "batched":
+        print(f"thesis 4.7: {pairs} CPG + controller pair(s), batched; each CPG {cpg_epochs} epochs on the mean pattern, "
+              f"each controller {ctrl_epochs} epochs on the variable-frequency task; runs under {args.runs}/")
+        results = train_pairs_batched([args.seed + k for k in range(pairs)], cpg_epochs, ctrl_epochs, str(args.runs),
+                                      not args.no_progress)
+        for r in results:
+            print(_say("CPG", r["cpg"], r["cpg_run"]))
+            print(_say("controller through the frozen CPG", r["ctrl"], r["ctrl_run"]))
+        return results
     with executor_for(args, pairs) as ex:
         runs_dir = str(Path(args.runs).resolve()) if ex.kind == "dask" else str(args.runs)
         print(f"thesis 4.7: {pairs} CPG + controller pair(s) on {ex.describe()}; each CPG {cpg_epochs} epochs on "
@@ -206,3 +218,30 @@ def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path, targets) -> li
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return rows
+
+
+def train_pairs_batched(seeds: list[int], cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
+                        cpg_sets: tuple[str, ...] = (), ctrl_sets: tuple[str, ...] = (),
+                        controller: str = "vf_cpg") -> list[dict]:
+    """Every pair at once: the K CPGs in one batched training, then the K controllers
+    (each through its own CPG) in another; the same results as ``train_pair`` per seed."""
+    from motorblocks.solvers import load_diagram, plots
+    from motorblocks.solvers.train import train_batch, write_run
+
+    cpg = load_diagram("cpg_mean", overrides=list(cpg_sets), runs_dir=runs_dir)
+    r1s = train_batch(cpg, seeds, epochs=cpg_epochs, progress=progress)
+    runs1 = [write_run(r, runs_dir) for r in r1s]
+    pins = [f'blocks.net.load={{ from = "{(run / "params.npz").resolve().as_posix()}", prefix = "" }}' for run in runs1]
+    vfs = [load_diagram(controller, overrides=[pin, *ctrl_sets], runs_dir=runs_dir) for pin in pins]
+    r2s = train_batch(vfs[0], seeds, epochs=ctrl_epochs, progress=progress, diagrams=vfs)
+    out = []
+    for k, (sd, pin, run1, r1, r2, vf) in enumerate(zip(seeds, pins, runs1, r1s, r2s, vfs)):
+        r2.extra["cpg_run"] = str(run1)
+        run2 = write_run(r2, runs_dir, [pin, *ctrl_sets])
+        out.append({
+            "k": k, "seed": sd, "pin": pin, "cpg_run": str(run1), "ctrl_run": str(run2),
+            "cpg": _brief(r1), "ctrl": _brief(r2), "ctrl_history": r2.history,
+            "ctrl_final_E_smoothed": float(plots.moving_mean(r2.history, vf.training.smoothing)[-1]),
+            "threshold": r2.threshold, "E_flat": r2.E_flat, "smoothing": vf.training.smoothing,
+        })
+    return out

@@ -134,21 +134,24 @@ def make_learner(diagram: Diagram, compile: bool = True, **extra):
 
 
 def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None, progress: bool = True,
-                compile: bool = True, threads: int | None = None) -> list[TrainResult]:
+                compile: bool = True, threads: int | None = None,
+                diagrams: list[Diagram] | None = None) -> list[TrainResult]:
     """Train one net per seed, all K = len(seeds) in one compiled call per epoch.
 
     Column j starts from the parameters seed j draws and draws its task inputs
     from its own generator, so each result equals ``train(diagram, seed=seeds[j])``
-    (to the last bit, up to the order of floating-point sums in the threads).
-    A column that diverges is stopped and reported in its result's ``extra``;
-    the others go on.
+    bit for bit.  ``diagrams`` (one per seed, of ``diagram``'s structure) gives
+    each column its own values of loaded and frozen parameters (a controller
+    per CPG).  A column that diverges is stopped and reported in its result's
+    ``extra``; the others go on.
     """
     s, exp, tr = _settings(diagram)
     if not seeds:
         raise SolverError("train_batch: expected at least one seed")
+    diagrams = _same_structure(diagram, diagrams, len(seeds))
     epochs = tr.epochs if epochs is None else epochs
     rngs = [np.random.default_rng(sd) for sd in seeds]
-    P = np.column_stack([s.initial_params(r) for r in rngs])
+    P = np.column_stack([dj.system.initial_params(r) for dj, r in zip(diagrams, rngs)])
     if tr.learner != "gradient":
         raise SolverError(f"train_batch trains with the gradient learner; {diagram.path} names {tr.learner!r}")
     learner = Gradient(s, exp, tr, compile=compile, threads=threads)
@@ -156,11 +159,31 @@ def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None
     res = loop.run(P, rngs)
     out = []
     for j, sd in enumerate(seeds):
-        r = _result(diagram, res, j, sd, learner)
+        r = _result(diagrams[j], res, j, sd, learner)
         if j in res.diverged:
             r.extra["diverged"] = res.diverged[j]
         out.append(r)
     return out
+
+
+def _same_structure(diagram: Diagram, diagrams: list[Diagram] | None, k: int) -> list[Diagram]:
+    """``diagrams`` checked to share ``diagram``'s System structure (names, shapes, frozen flags, settings)."""
+    if diagrams is None:
+        return [diagram] * k
+    if len(diagrams) != k:
+        raise SolverError(f"train_batch: {len(diagrams)} diagrams for {k} seeds; give one per seed")
+
+    def shape(d: Diagram):
+        s = d.system
+        return ([(v.name, v.shape, v.frozen, v.group) for v in s.params], [(v.name, v.size) for v in s.states],
+                [(v.name, v.size) for v in s.u_vars], repr(d.experiment), repr(d.training))
+
+    ref = shape(diagram)
+    for j, dj in enumerate(diagrams):
+        if shape(dj) != ref:
+            raise SolverError(f"train_batch: diagram {j} ({dj.path}) differs in structure or settings from {diagram.path}; "
+                              "a batch shares one System: only parameter values may differ")
+    return list(diagrams)
 
 
 def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
@@ -185,4 +208,4 @@ def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
 
 
 
-from .report import write_run  # noqa: E402  (callers import it from here too)
+from .report import write_run  # noqa: E402,F401  (callers import it from here too)
