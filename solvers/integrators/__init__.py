@@ -5,12 +5,9 @@ and their "valid: ..." hints are read from: a new method is one file here
 (a subclass of ``Integrator`` with ``name``, ``order`` and ``step``),
 found and imported by ``import_all``.
 """
-from motorblocks.core.registry import Registry
+from motorblocks.core.discover import import_all
 
-INTEGRATORS = Registry("integration method")
-
-from ._base import Integrator  # noqa: E402
-from motorblocks.core.discover import import_all  # noqa: E402
+from ._base import INTEGRATORS, Integrator
 
 import_all(__name__, __path__)  # every module here registers its method
 

@@ -6,6 +6,8 @@ of the System's right-hand side ``f``; rollouts fold that step over the grid
 """
 from __future__ import annotations
 
+from motorblocks.core.registry import Registry
+
 from typing import ClassVar
 
 import casadi as ca
@@ -13,6 +15,10 @@ import numpy as np
 
 from motorblocks.core.options import Schema
 
+
+
+#: every integration method, by name
+INTEGRATORS = Registry("integration method")
 
 class Integrator:
     """Base of every integration method (see ``solvers/integrators/euler.py`` for the smallest)."""

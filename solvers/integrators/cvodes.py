@@ -6,7 +6,7 @@ import numpy as np
 
 from motorblocks.core.errors import SolverError
 
-from . import INTEGRATORS
+from ._base import INTEGRATORS
 from ._base import Integrator
 
 

@@ -1,7 +1,7 @@
 """Explicit Euler: the thesis's method for chapters 4 and 5."""
 from __future__ import annotations
 
-from . import INTEGRATORS
+from ._base import INTEGRATORS
 from ._base import Integrator
 
 

@@ -1,7 +1,7 @@
 """Heun's method (explicit trapezoid, RK2)."""
 from __future__ import annotations
 
-from . import INTEGRATORS
+from ._base import INTEGRATORS
 from ._base import Integrator
 
 

@@ -1,7 +1,7 @@
 """The classical fourth-order Runge-Kutta method: the thesis's chapter 6."""
 from __future__ import annotations
 
-from . import INTEGRATORS
+from ._base import INTEGRATORS
 from ._base import Integrator
 
 

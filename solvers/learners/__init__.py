@@ -5,11 +5,9 @@ loop (``solvers/loop.py``): gradient descent on a rollout's loss (batched
 over K parameter columns), system identification of a plant model, and,
 later, the genetic algorithm and the SRV agent.
 """
-from motorblocks.core.registry import Registry
+from motorblocks.core.discover import import_all
 
-LEARNERS = Registry("learner")
-
-from motorblocks.core.discover import import_all  # noqa: E402
+from ._base import LEARNERS
 
 import_all(__name__, __path__)  # every module here registers its learner
 

@@ -1,8 +1,14 @@
 """Shared by the learners: parameter bounds and masks."""
 from __future__ import annotations
 
+from motorblocks.core.registry import Registry
+
 import numpy as np
 
+
+
+#: every learner, by name
+LEARNERS = Registry("learner")
 
 def clamp(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Bounds enforced after every update (time constants >= 0.1, GA ranges, joint limits)."""

@@ -14,7 +14,7 @@ import numpy as np
 from ..loop import Learner
 from ..optimizers import make_optimizer
 from ..rollout import Rollout
-from . import LEARNERS
+from ._base import LEARNERS
 from ._base import bounds, clamp
 
 

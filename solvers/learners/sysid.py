@@ -24,7 +24,7 @@ from ..compile import compiled
 from ..losses import target_error, target_sides
 from ..loop import Learner
 from ..optimizers import make_optimizer
-from . import LEARNERS
+from ._base import LEARNERS
 from ._base import bounds, clamp
 
 

@@ -7,10 +7,16 @@ squares are summed with sample weights ``w_k`` (``build``).
 """
 from __future__ import annotations
 
+from motorblocks.core.registry import Registry
+
 from typing import Any, ClassVar
 
 from motorblocks.core.options import Schema
 
+
+
+#: every loss, by name
+LOSSES = Registry("loss")
 
 class Loss:
     name: ClassVar[str] = ""

@@ -15,7 +15,7 @@ from motorblocks.core.errors import valid_hint
 from motorblocks.core.options import Option
 from motorblocks.diagrams.refs import RefError, parse_target
 
-from . import LOSSES
+from ._base import LOSSES
 from ._base import Loss
 
 

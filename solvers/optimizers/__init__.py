@@ -8,12 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from motorblocks.core.registry import Registry
+from motorblocks.core.discover import import_all
 
-OPTIMIZERS = Registry("optimizer")
-
-from ._base import Optimizer, rate_vector  # noqa: E402
-from motorblocks.core.discover import import_all  # noqa: E402
+from ._base import OPTIMIZERS, Optimizer, rate_vector
 
 import_all(__name__, __path__)  # every module here registers its rule
 from .adam import Adam  # noqa: E402

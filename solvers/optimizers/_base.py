@@ -7,12 +7,18 @@ checkpoint can save and restore it exactly.  Bounds are the learner's job.
 """
 from __future__ import annotations
 
+from motorblocks.core.registry import Registry
+
 from typing import ClassVar
 
 import numpy as np
 
 from motorblocks.core.errors import SolverError
 from motorblocks.core.options import Option, Schema
+
+
+#: every optimizer, by name
+OPTIMIZERS = Registry("optimizer")
 
 #: the learning-rate option every optimiser has
 LR_DOC = "learning rate: a number, or a table of parameter group = rate"

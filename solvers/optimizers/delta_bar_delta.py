@@ -5,7 +5,7 @@ import numpy as np
 
 from motorblocks.core.options import Option
 
-from . import OPTIMIZERS
+from ._base import OPTIMIZERS
 from ._base import Optimizer, lr_option
 
 
