@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
     p.add_argument("--tolerance", type=float, default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
+    p.add_argument("--check-inputs", metavar="CSV",
+                   help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
+                        "(default: a smooth test signal per input)")
 
     p = sub.add_parser("cosim", help="simulate an exported FMU with fmpy; write a CSV and a plot")
     p.add_argument("fmu", help="the .fmu file")

@@ -151,8 +151,14 @@ def cmd_export(args) -> int:
     ppath = run_params_path(args.run, args.runs)
     p = params_from(system, ppath, args.block or "", require_all=True)
     out = Path(args.out) if args.out else ppath.parent / f"{system.name}.fmu"
-    report = export_fmu(system, p, out, dt=d.experiment.dt, steps=d.experiment.steps,
-                        options=ExportOptions(euler_tol=args.tolerance))
+    exp = d.experiment
+    check = None
+    if args.check_inputs:  # the FMU's inputs over time in the check runs against the native simulation
+        from motorblocks.solvers.inputs import read_csv
+
+        check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
+    report = export_fmu(system, p, out, dt=exp.dt, steps=exp.steps,
+                        options=ExportOptions(euler_tol=args.tolerance, check_inputs=check))
     print(report)
     return 0
 

@@ -33,10 +33,17 @@ class InputTable:
     interp: str = "linear"
     where: str = "inputs"
 
-    def on_grid(self, system, tgrid: np.ndarray) -> np.ndarray:
-        """The exogenous inputs of ``system`` on ``tgrid``: shape (n_inputs, len(tgrid))."""
-        names = {v.name: v for v in system.inputs}
-        out = np.full((sum(v.size for v in system.inputs), len(tgrid)), np.nan)
+    def on_grid(self, system, tgrid: np.ndarray, whole_u: bool = False) -> np.ndarray:
+        """The exogenous inputs of ``system`` on ``tgrid``: shape (n_inputs, len(tgrid)).
+
+        With ``whole_u``, all of u (columns may also name random inputs, which
+        are at their means where no column gives them): shape (nu, len(tgrid))."""
+        vars_ = system.u_vars if whole_u else system.inputs
+        names = {v.name: v for v in vars_}
+        out = np.full((sum(v.size for v in vars_), len(tgrid)), np.nan)
+        if whole_u:
+            R, _ = system.draw_randoms(None, len(tgrid) - 1)
+            out[system.n_in:] = R
         t = np.asarray(self.time)
         for col, values in self.columns.items():
             name, idx = _column_target(col, names, self.where)
@@ -45,7 +52,7 @@ class InputTable:
             rows = range(v.size) if idx is None else [idx]
             for i in rows:
                 out[v.offset + i] = series
-        missing = [f"{v.name}" for v in system.inputs if np.isnan(out[v.slice]).any()]
+        missing = [f"{v.name}" for v in vars_ if np.isnan(out[v.slice]).any()]
         if missing:
             raise SolverError(f"{self.where}: no values for input(s) {missing} of {system.name}; "
                               f"add a column for each (columns: time, {', '.join(_expected(system))})")
