@@ -11,5 +11,6 @@ exported FMU with fmpy and writes a CSV and a plot of its outputs.
 from ._cosim import CosimResult, cosim
 from ._export import ExportOptions, ExportReport, export_fmu
 from ._layout import scalar_names
+from .exporters import EXPORTERS, Exporter
 
-__all__ = ["export_fmu", "ExportOptions", "ExportReport", "cosim", "CosimResult", "scalar_names"]
+__all__ = ["export_fmu", "ExportOptions", "ExportReport", "cosim", "CosimResult", "scalar_names", "EXPORTERS", "Exporter"]

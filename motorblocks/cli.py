@@ -52,12 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
                    help="save a checkpoint (runs/NAME/.checkpoint-sSEED.npz) this often (default 60 s)")
 
-    p = sub.add_parser("export", help="export a diagram (or a sub-diagram) with a run's parameters as an FMI 3.0 FMU")
+    p = sub.add_parser("export", help="export a diagram (or a sub-diagram) with a run's parameters as an FMU (--format)")
     _common(p)
     p.add_argument("--run", required=True, metavar="RUN", help="a run directory, its params.npz, or run:NAME")
     p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
     p.add_argument("--tolerance", type=float, default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
+    p.add_argument("--format", choices=_formats(), default="fmi3-me", help="what to export (default fmi3-me)")
     p.add_argument("--check-inputs", metavar="CSV",
                    help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
                         "(default: a smooth test signal per input)")
@@ -90,6 +91,12 @@ def _reproduce(sub) -> None:
         e = names.add_parser(name, help=summary, description=f"{name}: {summary}")
         EXPERIMENTS[name].add_arguments(e)
         _common(e, diagram=False)
+
+
+def _formats() -> list[str]:
+    from motorblocks.fmus import EXPORTERS
+
+    return EXPORTERS.names()
 
 
 def _methods() -> list[str]:

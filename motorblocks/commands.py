@@ -144,22 +144,21 @@ def subsystem(d, block: str | None):
 
 
 def cmd_export(args) -> int:
-    from motorblocks.fmus import ExportOptions, export_fmu
+    from motorblocks.fmus import EXPORTERS
 
     d = _load(args)
     system = subsystem(d, args.block)
     ppath = run_params_path(args.run, args.runs)
     p = params_from(system, ppath, args.block or "", require_all=True)
-    out = Path(args.out) if args.out else ppath.parent / f"{system.name}.fmu"
+    exporter = EXPORTERS.create(args.format, {"tolerance": args.tolerance})
+    out = Path(args.out) if args.out else ppath.parent / f"{system.name}{exporter.suffix}"
     exp = d.experiment
     check = None
     if args.check_inputs:  # the FMU's inputs over time in the check runs against the native simulation
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    report = export_fmu(system, p, out, dt=exp.dt, steps=exp.steps,
-                        options=ExportOptions(euler_tol=args.tolerance, check_inputs=check))
-    print(report)
+    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check))
     return 0
 
 

@@ -1,0 +1,34 @@
+"""The exporter contract: one class per FMU flavour, its options a schema.
+
+An exporter turns a System with parameter values into a checked artefact at
+a path (written whole or not at all) and returns a report; ``name`` is what
+``motorblocks export --format`` takes.  FMI 2.0 and Co-Simulation arrive as
+new files here, each with its variable-model writer and C front.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from motorblocks.core.options import Schema
+from motorblocks.core.registry import Registry
+
+#: every exporter, by name
+EXPORTERS = Registry("export format")
+
+
+class Exporter:
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    #: the file name ending of what it writes
+    suffix: ClassVar[str] = ".fmu"
+    options: ClassVar[Schema] = {}
+
+    def __init__(self, **options: Any):
+        self.config = options
+
+    def export(self, system, p: np.ndarray, path: Path, *, dt: float, steps: int,
+               check_inputs: np.ndarray | None = None) -> Any:
+        raise NotImplementedError
