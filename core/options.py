@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from .errors import OptionError, OptionErrors, valid_hint
 
@@ -149,7 +149,10 @@ class Option:
             for n in items:
                 self._number(key, float(n), value)
             return [float(n) for n in items]
-        # rates: a number or {group: number}
+        return self._rates(key, value, bad)
+
+    def _rates(self, key: str, value: Any, bad: Callable[[], OptionError]) -> float | dict[str, float]:
+        """A ``rates`` value: a number or {group: number}."""
         if _is_num(value):
             self._number(key, float(value), value)
             return float(value)

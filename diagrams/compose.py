@@ -17,7 +17,8 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.blocks import Block, Initialiser, Param, Port, State
-from motorblocks.blocks._core import RandomInput, StartParam, equations
+from motorblocks.blocks._contract import equations
+from motorblocks.blocks._core import RandomInput, StartParam
 from motorblocks.core.errors import BlockError, DiagramError, Problem
 
 from ._wiring import Inbound, Source, Wiring

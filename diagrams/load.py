@@ -12,15 +12,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-
-from motorblocks.blocks import REGISTRY, parse_initialiser
+from motorblocks.blocks import REGISTRY
 from motorblocks.blocks._core import BlockErrors
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
+from ._params import BlockParams
 from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
-from .compose import Connection, DiagramBlock, Instance, ParamSetting, compose
+from .compose import Connection, DiagramBlock, Instance, compose
 from .refs import RefError, parse_connection, parse_ref
 from .sections import SectionContext, SectionReader
 from .system import System
@@ -93,6 +92,8 @@ class _Loader:
         self.files: list[Path] = []
         #: per included file being loaded: inner parameter names an outer ``load`` will supply
         self.supplied: list[set[str]] = []
+        #: the init/values/freeze/load/start keys of each block table
+        self.params = BlockParams(store, self.add, self.supplied)
 
     def add(self, src: Source, keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
         self.problems.append(src.problem(keys, msg, line))
@@ -106,29 +107,57 @@ class _Loader:
         self.files.append(path)
         for e in apply_overrides(src.data, overrides):
             self.problems.append(Problem(src.name, None, "--set", e))
-        data = src.data
-        if self.section_names is not None:
-            top = TOP_KEYS + self.section_names
-            for key in data:
-                if key not in top:
-                    hint = "connections go in [diagram] as connect = [...]" if key == "connect" else valid_hint(key, top)
-                    self.add(src, (key,), f"unknown section; {hint}")
-        dia = data.get("diagram", {})
+        self.top_keys(src)
+        dia = self.diagram_table(src)
+        name, doc = self.header(src, dia, path.stem)
+        inputs = self.inputs(src, dia)
+        instances, broken = self.blocks(src, inputs, stack + (self.store.ident(path),))
+        if not stack:
+            self.broken = broken
+        connections = self.connections(src, dia, broken)
+        outputs = self.outputs(src, dia, broken)
+
+        def report(keys, msg, line):
+            self.add(src, keys, msg, line)
+
+        system = compose(name, doc, instances, connections, inputs, outputs, report, source=src.data)
+        return system, src
+
+    def top_keys(self, src: Source) -> None:
+        """Report top-level tables other than [diagram], [blocks] and the settings sections."""
+        if self.section_names is None:
+            return
+        top = TOP_KEYS + self.section_names
+        for key in src.data:
+            if key not in top:
+                hint = "connections go in [diagram] as connect = [...]" if key == "connect" else valid_hint(key, top)
+                self.add(src, (key,), f"unknown section; {hint}")
+
+    def diagram_table(self, src: Source) -> dict:
+        """The [diagram] table ({} when it is not a table), its unknown keys reported."""
+        dia = src.data.get("diagram", {})
         if not isinstance(dia, dict):
             self.add(src, ("diagram",), "expected a table [diagram]")
             dia = {}
         for key in dia:
             if key not in DIAGRAM_KEYS:
                 self.add(src, ("diagram", key), f"unknown key; {valid_hint(key, DIAGRAM_KEYS)}")
-        name = dia.get("name", path.stem)
+        return dia
+
+    def header(self, src: Source, dia: dict, stem: str) -> tuple[str, str]:
+        """The diagram's name (default: the file's stem) and doc."""
+        name = dia.get("name", stem)
         if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
             self.add(src, ("diagram", "name"), f"expected a name of letters, digits, '_' and '-', found {name!r}")
-            name = path.stem
+            name = stem
         doc = dia.get("doc", "")
         if not isinstance(doc, str):
             self.add(src, ("diagram", "doc"), f"expected a string, found {doc!r}")
             doc = ""
+        return name, doc
 
+    def inputs(self, src: Source, dia: dict) -> dict[str, int]:
+        """The diagram's inputs = { name = size }, the bad ones reported and left out."""
         inputs: dict[str, int] = {}
         raw_in = dia.get("inputs", {})
         if not isinstance(raw_in, dict):
@@ -141,23 +170,27 @@ class _Loader:
                 self.add(src, ("diagram", "inputs", k), "expected a name of letters, digits and '_'")
             else:
                 inputs[k] = v
+        return inputs
 
-        blocks = data.get("blocks", {})
+    def blocks(self, src: Source, inputs: dict[str, int], stack: tuple[Path, ...]) -> tuple[list[Instance], set[str]]:
+        """The [blocks.NAME] instances, and the names of the blocks that could not be made."""
+        blocks = src.data.get("blocks", {})
         if not isinstance(blocks, dict):
             self.add(src, ("blocks",), "expected tables [blocks.NAME]")
             blocks = {}
         instances, broken = [], set()
-        if not stack:
-            self.broken = broken
         for bname, bdata in blocks.items():
-            inst = self.instance(src, bname, bdata, stack + (self.store.ident(path),))
+            inst = self.instance(src, bname, bdata, stack)
             if inst is None:
                 broken.add(bname)
             else:
                 if bname in inputs:
                     self.add(src, ("blocks", bname), f"name {bname!r} is also a diagram input; rename one")
                 instances.append(inst)
+        return instances, broken
 
+    def connections(self, src: Source, dia: dict, broken: set[str]) -> list[Connection]:
+        """The [diagram] connect list; those of broken blocks left out (already reported)."""
         connections = []
         raw_conn = dia.get("connect", [])
         if not isinstance(raw_conn, list):
@@ -167,7 +200,10 @@ class _Loader:
             if a.path[0] in broken or b.path[0] in broken:
                 continue  # its block is already reported
             connections.append(Connection(a, b, text, line))
+        return connections
 
+    def outputs(self, src: Source, dia: dict, broken: set[str]) -> dict:
+        """The [diagram] outputs = { name = 'block.port[slice]' } as (Ref, line) by name."""
         outputs = {}
         raw_out = dia.get("outputs", {})
         if not isinstance(raw_out, dict):
@@ -182,12 +218,7 @@ class _Loader:
                 continue
             if ref.path[0] not in broken:
                 outputs[k] = (ref, line)
-
-        def report(keys, msg, line):
-            self.add(src, keys, msg, line)
-
-        system = compose(name, doc, instances, connections, inputs, outputs, report, source=data)
-        return system, src
+        return outputs
 
     def pairs(self, src: Source, keys: tuple[str, ...], texts: list, parse):
         """Parse each 'a -> b' / 'a ~ b' string of the list at ``keys``; report the bad ones with their line."""
@@ -238,38 +269,7 @@ class _Loader:
         else:
             self.add(src, keys, "expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
             return None
-        given = self.starts(src, bname, bdata.get("start"), block)
-        settings = self.settings(src, bname, bdata, block)
-        for pname, value in given.items():
-            settings.setdefault(pname, ParamSetting()).value = np.asarray(value).reshape(-1, 1)
-        return Instance(bname, block, settings, line)
-
-    def starts(self, src: Source, bname: str, start: Any, block) -> dict[str, tuple[float, ...]]:
-        """Apply ``start = { state = number | [numbers] | "initialiser" | "param" }``; return the
-        values of start parameters made from per-element starts."""
-        keys = ("blocks", bname, "start")
-        if start is None:
-            return {}
-        if not isinstance(start, dict):
-            self.add(src, keys, 'expected a table of state = start, e.g. { x = 0.5 }, { x = "uniform(0, 1)" } or { x = "param" }')
-            return {}
-        given = {}
-        for sname, value in start.items():
-            if sname not in block.states:
-                self.add(src, keys + (sname,), f"{bname} has no state {sname!r}; {valid_hint(sname, list(block.states))}")
-                continue
-            if value == "param" and isinstance(block, DiagramBlock):
-                self.add(src, keys + (sname,), "a sub-diagram's state start can be a number, a list or an initialiser here; "
-                                               "make it a parameter with start = { ... = \"param\" } in the sub-diagram's own file")
-                continue
-            try:
-                values = block.set_start(sname, value)
-            except BlockError as e:
-                self.add(src, keys + (sname,), e.message)
-                continue
-            if values is not None:
-                given[f"{sname}0"] = values
-        return given
+        return Instance(bname, block, self.params.read(src, bname, bdata, block), line)
 
     def include(self, src, bname, file, options, stack, load=None) -> DiagramBlock | None:
         keys = ("blocks", bname, "diagram")
@@ -296,7 +296,7 @@ class _Loader:
         before = len(self.problems)
         # an outer load replaces the loads inside the sub-diagram for the blocks it covers
         outer = {n[len(bname) + 1:] for n in (self.supplied[-1] if self.supplied else ()) if n.startswith(bname + ".")}
-        self.supplied.append(outer | self.peek(src, bname, load))
+        self.supplied.append(outer | self.params.peek(src, bname, load))
         try:
             inner, _ = self.system(path, stack)
         finally:
@@ -305,149 +305,6 @@ class _Loader:
             self.add(src, keys, f"included diagram {file!r} has problems (listed above)")
             return None
         return DiagramBlock(inner)
-
-    def settings(self, src: Source, bname: str, bdata: dict, block) -> dict[str, ParamSetting]:
-        keys = ("blocks", bname)
-        names = list(block.params)
-        out: dict[str, ParamSetting] = {}
-        if isinstance(block, DiagramBlock):
-            for v in block.system.params:
-                value = None if v.value is None else np.asarray(v.value).reshape(v.shape, order="F")
-                out[v.name] = ParamSetting(v.init, value, v.frozen, v.origin)
-
-        def get(pname):
-            return out.setdefault(pname, ParamSetting())
-
-        def select(pattern: str, key: str) -> list[str]:
-            if pattern in block.params:
-                return [pattern]
-            hits = [n for n in names if n.startswith(pattern + ".")]
-            if hits:
-                return hits
-            self.add(src, keys + (key,), f"{bname} has no parameter {pattern!r}; {valid_hint(pattern, names)}")
-            return []
-
-        init = bdata.get("init", {})
-        if isinstance(init, str):  # one initialiser for every parameter of the block
-            try:
-                parse_initialiser(init, "init")
-                init = {n: init for n in block.params}
-            except BlockError as e:
-                self.add(src, keys + ("init",), e.message)
-                init = {}
-        if not isinstance(init, dict):
-            self.add(src, keys + ("init",), "expected an initialiser for every parameter (\"normal(0, 0.2)\") or a table of parameter = initialiser, e.g. { W = \"normal(0, 1)\" }")
-            init = {}
-        for pat, text in init.items():
-            for pname in select(pat, "init"):
-                try:
-                    get(pname).init = parse_initialiser(text, f"init.{pat}")
-                    get(pname).value, get(pname).origin = None, "init"
-                except BlockError as e:
-                    self.add(src, keys + ("init", pat), e.message)
-
-        load = bdata.get("load")
-        if load is not None:
-            self.load(src, bname, load, block, get)
-
-        values = bdata.get("values", {})
-        if not isinstance(values, dict):
-            self.add(src, keys + ("values",), "expected a table of parameter = number or array")
-            values = {}
-        for pname, val in values.items():
-            if pname not in block.params:
-                self.add(src, keys + ("values",), f"{bname} has no parameter {pname!r}; {valid_hint(pname, names)}")
-                continue
-            shape = block.params[pname].shape
-            try:
-                arr = np.asarray(val, dtype=float)
-            except (TypeError, ValueError):
-                self.add(src, keys + ("values", pname), f"expected numbers (a number, a list, or a list of lists), found {val!r}")
-                continue
-            if arr.size == 1 and arr.ndim == 0:
-                arr = np.full(shape, float(arr))
-            if arr.size != shape[0] * shape[1]:
-                self.add(src, keys + ("values", pname), f"expected shape {shape[0]}x{shape[1]} ({shape[0] * shape[1]} values), found {arr.size} values")
-                continue
-            if not np.all(np.isfinite(arr)):
-                self.add(src, keys + ("values", pname), "expected finite numbers, found inf or nan")
-                continue
-            get(pname).value = arr.reshape(shape) if arr.ndim == 2 else arr.reshape(shape, order="C")
-            get(pname).origin = "diagram"
-
-        freeze = bdata.get("freeze", [])
-        if freeze is True:
-            freeze = names
-        if freeze is False:
-            freeze = []
-        if not isinstance(freeze, list) or not all(isinstance(f, str) for f in freeze):
-            self.add(src, keys + ("freeze",), f"expected true, or a list of parameter names like [\"W\", \"T\"], found {freeze!r}")
-            freeze = []
-        for pat in freeze:
-            for pname in select(pat, "freeze"):
-                get(pname).frozen = True
-        return out
-
-    def peek(self, src, bname, load) -> set[str]:
-        """Parameter names (within the block) that ``load`` would supply; empty when it cannot be read."""
-        if isinstance(load, str):
-            spec, prefix, only = load, bname, None
-        elif isinstance(load, dict) and isinstance(load.get("from"), str):
-            spec, prefix, only = load["from"], load.get("prefix", bname), load.get("only")
-        else:
-            return set()
-        try:
-            _, values = self.store.params(spec, src.path)
-        except (FileNotFoundError, ValueError):
-            return set()
-        pre = f"{prefix}." if prefix else ""
-        names = {k[len(pre):] for k in values if k.startswith(pre)}
-        return names if not isinstance(only, list) else names & set(only)
-
-    def load(self, src, bname, load, block, get) -> None:
-        keys = ("blocks", bname, "load")
-        if self.supplied and any(n.startswith(bname + ".") for n in self.supplied[-1]):
-            return  # the including diagram loads this block's parameters itself
-        if isinstance(load, str):
-            spec, prefix, only = load, bname, None
-        elif isinstance(load, dict):
-            bad = [k for k in load if k not in ("from", "prefix", "only")]
-            for k in bad:
-                self.add(src, keys + (k,), f"unknown key; {valid_hint(k, ['from', 'prefix', 'only'])}")
-            spec, prefix, only = load.get("from"), load.get("prefix", bname), load.get("only")
-            if only is not None and (not isinstance(only, list) or not all(isinstance(n, str) for n in only)):
-                self.add(src, keys + ("only",), f"expected a list of parameter names like [\"W\", \"T\"], found {only!r}")
-                return
-            if not isinstance(spec, str):
-                self.add(src, keys + ("from",), "expected the params file: 'run:NAME' or a path to params.npz")
-                return
-        else:
-            self.add(src, keys, f"expected 'run:NAME', a path to params.npz, or {{ from = ..., prefix = ... }}, found {load!r}")
-            return
-        try:
-            path, values = self.store.params(spec, src.path)
-        except (FileNotFoundError, ValueError) as e:
-            self.add(src, keys, str(e))
-            return
-        hits = 0
-        for pname, par in block.params.items():
-            if only is not None and pname not in only:
-                continue
-            key = f"{prefix}.{pname}" if prefix else pname
-            if key not in values:
-                continue
-            arr = values[key]
-            if arr.size != par.size:
-                self.add(src, keys, f"{key} in {path} has shape {arr.shape}, but {bname}.{pname} needs {par.shape}")
-                hits += 1  # found, though unusable: reported above
-                continue
-            st = get(pname)
-            st.value, st.origin = arr.reshape(par.shape), f"loaded from {path}"
-            hits += 1
-        if hits == 0:
-            prefixes = sorted({k.rsplit(".", 1)[0] for k in values if "." in k})
-            self.add(src, keys, f"no parameter of {bname} found in {path} under prefix {prefix!r}; "
-                                f"the file holds prefixes {prefixes}: set load = {{ from = ..., prefix = ... }}")
 
     # -- settings sections ---------------------------------------------------------------
     def sections(self, src: Source, system: System | None, readers: Sequence[SectionReader]) -> dict[str, Any]:

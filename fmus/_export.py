@@ -176,6 +176,30 @@ def _params(system: System, pvec) -> np.ndarray:
     return p
 
 
+def _assemble(system: System, lay: Layout, p: np.ndarray, x_start: np.ndarray, fmu: Path, *, name: str, ident: str,
+              token: str, platform: str, opts: ExportOptions, dt: float, steps: int, where: str) -> None:
+    """Write and compile the C sources, write the XML descriptions, and zip the FMU to ``fmu``."""
+    prefix = f"mb_{ident}_{token[1:9]}_"
+    with tempfile.TemporaryDirectory(prefix="motorblocks-fmu-") as build:
+        build = Path(build)
+        src_dir, root = build / "src", build / "fmu"
+        src_dir.mkdir()
+        src = _build.write_sources(system, src_dir, identifier=ident, token=token, prefix=prefix, pvec=p, x0=x_start)
+        bindir = root / "binaries" / platform
+        bindir.mkdir(parents=True)
+        try:
+            _build.compile_library(src, bindir / f"{ident}.so", compiler=opts.compiler, flags=opts.cflags)
+        except ExportError as e:
+            raise ExportError(f"{where}: {e}") from None
+        c_files = _build.copy_sources(src, root / "sources")
+        (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
+        (root / "modelDescription.xml").write_text(_xml.model_description(
+            lay, model_name=name, identifier=ident, token=token,
+            description=opts.description or system.doc, version=__version__,
+            start_time=0.0, stop_time=steps * dt, step=dt))
+        _build.pack(root, fmu)
+
+
 def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path: str | os.PathLike, *,
                model_name: str | None = None, x0: np.ndarray | None = None, check: bool = True,
                dt: float = 0.01, steps: int = 200, options: ExportOptions | None = None) -> ExportReport:
@@ -204,7 +228,6 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
     name = model_name or system.name
     ident = _build.c_identifier(name)
     token = "{" + str(uuid.uuid4()) + "}"
-    prefix = f"mb_{ident}_{token[1:9]}_"
     lay = layout(system, p, x_start)
     platform = _build.platform_tuple()
 
@@ -216,24 +239,8 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
             raise ExportError(f"{where}: cannot write into {path.parent or '.'}: {e.strerror}") from None
         os.close(fd)
         tmp_fmu = Path(tmp)
-        with tempfile.TemporaryDirectory(prefix="motorblocks-fmu-") as build:
-            build = Path(build)
-            src_dir, root = build / "src", build / "fmu"
-            src_dir.mkdir()
-            src = _build.write_sources(system, src_dir, identifier=ident, token=token, prefix=prefix, pvec=p, x0=x_start)
-            bindir = root / "binaries" / platform
-            bindir.mkdir(parents=True)
-            try:
-                _build.compile_library(src, bindir / f"{ident}.so", compiler=opts.compiler, flags=opts.cflags)
-            except ExportError as e:
-                raise ExportError(f"{where}: {e}") from None
-            c_files = _build.copy_sources(src, root / "sources")
-            (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
-            (root / "modelDescription.xml").write_text(_xml.model_description(
-                lay, model_name=name, identifier=ident, token=token,
-                description=opts.description or system.doc, version=__version__,
-                start_time=0.0, stop_time=steps * dt, step=dt))
-            _build.pack(root, tmp_fmu)
+        _assemble(system, lay, p, x_start, tmp_fmu, name=name, ident=ident, token=token, platform=platform,
+                  opts=opts, dt=dt, steps=steps, where=where)
         found = _run_checks(system, lay, tmp_fmu, p, x_start, dt=dt, steps=steps, opts=opts, where=where) \
             if check else {}
         os.replace(tmp_fmu, path)
