@@ -8,8 +8,10 @@ E = dt * sum_{k=1..3000} [(x7(t_k) - y1(t_k))^2 + (x8(t_k) - y2(t_k))^2];
 the gradient is dE/dW (9x9) and dE/dT (9).
 
 motorblocks builds it from the shipped diagram ch4/vf_single (diagrams/library/ch4/vf_single.toml)
-through the real library: load_diagram -> Rollout -> loss_grad (CasADi
-reverse-mode AD, code-generated and compiled to C by solvers/compile.py).
+through the real library: load_diagram -> Rollout -> loss_grad(x0, U, p) (CasADi
+reverse-mode AD, code-generated and compiled to C by solvers/compile.py).  I is a
+random input drawn per episode (System.episode) and carried in the input grid U,
+as in training; JAX gets the same I as a scalar.
 JAX (the peer) is float64 jit + lax.scan + value_and_grad, vmap for the batch.
 Both are checked to compute the same E and gradient before anything is timed.
 
@@ -122,7 +124,10 @@ def fmt_ms(row: Row | None) -> str:
 
 # --------------------------------------------------------------------------- motorblocks
 def motorblocks_setup(threads: int):
-    """Load the diagram, build the compiled loss+gradient, draw the 20 parameter sets."""
+    """Load the diagram, build the compiled loss+gradient, draw the 20 nets and their episodes.
+
+    Net k is seed k as a training draws it: W, T from their initialisers, then
+    the first epoch's episode (x0 and the inputs U, with I ~ U[0, 1] in U)."""
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers import Rollout
 
@@ -131,23 +136,28 @@ def motorblocks_setup(threads: int):
     system = d.system
     rollout = Rollout(system, d.experiment, d.training.targets)
     lg = rollout.loss_grad  # code generation + C compiler (fresh cache unless --warm-cache)
-    x0 = system.x0()
-    params = []
+    params, inputs, drives, starts = [], [], [], []
     for seed in range(N_BATCH):  # one network per seed: W, T from their initialisers, I ~ U[0, 1]
         rng = np.random.default_rng(seed)
         p = system.initial_params(rng)
-        system.resample(p, rng)
+        x0k, Uk, drawn = system.episode(rng, d.experiment.steps)
         params.append(p)
+        inputs.append(Uk)
+        starts.append(x0k)
+        drives.append(drawn["task.I"])
+    x0, U0 = starts[0], inputs[0]
     P = np.column_stack(params)
-    X0 = np.tile(x0[:, None], (1, N_BATCH))
-    lg(x0, params[0])
+    X0 = np.column_stack(starts)
+    UB = np.hstack(inputs)  # (nu, N_BATCH * (steps + 1)): the map's inputs, net after net
+    lg(x0, U0, params[0])
     build_single = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     batched = rollout.batched(N_BATCH, threads)
-    batched(X0, P)
+    batched(X0, UB, P)
     build_batched = time.perf_counter() - t0
-    return dict(system=system, rollout=rollout, lg=lg, batched=batched, x0=x0, params=params, P=P, X0=X0,
+    return dict(system=system, rollout=rollout, lg=lg, batched=batched, x0=x0, U0=U0, params=params, inputs=inputs,
+                starts=starts, drives=drives, P=P, X0=X0, UB=UB,
                 build_single=build_single, build_batched=build_batched, exp=d.experiment)
 
 
@@ -158,10 +168,10 @@ def unpack_grad(system, g):
     return g[W.slice].reshape(W.shape, order="F"), g[T.slice]
 
 
-def task_values(system, p):
-    """(W 9x9, T 9, I) of one flat parameter vector."""
+def task_values(system, p, I):
+    """(W 9x9, T 9, I) of one flat parameter vector and the episode's drive I."""
     v = system.unpack(p)
-    return v["net.W"], v["net.T"].ravel(), float(v["task.I"].ravel()[0])
+    return v["net.W"], v["net.T"].ravel(), float(I)
 
 
 # --------------------------------------------------------------------------- JAX
@@ -239,13 +249,13 @@ def run(args, repeats: int, variants: bool) -> int:
     system, exp = mb["system"], mb["exp"]
     print(f"diagram {DIAGRAM}: {system.nx} states, {system.np} parameters, "
           f"{exp.method} dt = {exp.dt} x {exp.steps} steps")
-    lg, batched, x0, params, P, X0 = mb["lg"], mb["batched"], mb["x0"], mb["params"], mb["P"], mb["X0"]
+    lg, batched, x0, U0, params, P, X0, UB = (mb[k] for k in ("lg", "batched", "x0", "U0", "params", "P", "X0", "UB"))
 
-    # ---- reference values: motorblocks single calls, one per net
-    ref = [lg(x0, p) for p in params]
+    # ---- reference values: motorblocks single calls, one per net (each with its own episode)
+    ref = [lg(xk, Uk, p) for xk, Uk, p in zip(mb["starts"], mb["inputs"], params)]
     E_mb = np.array([float(E) for E, _ in ref])
     G_mb = [unpack_grad(system, g) for _, g in ref]
-    Eb, Gb = batched(X0, P)
+    Eb, Gb = batched(X0, UB, P)
     Gb = np.asarray(Gb)
     d_batch = max(rel_diff(np.asarray(Eb).ravel(), E_mb),
                   max(rel_diff(np.concatenate([a.ravel() for a in unpack_grad(system, Gb[:, k])]),
@@ -260,7 +270,7 @@ def run(args, repeats: int, variants: bool) -> int:
             t0 = time.perf_counter()
             jax, jsingle, jbatch, _ = jax_setup(exp, unroll=1)
             import jax.numpy as jnp
-            vals = [task_values(system, p) for p in params]
+            vals = [task_values(system, p, I) for p, I in zip(params, mb["drives"])]
             W1, T1, I1 = (jnp.asarray(v) for v in vals[0])
             jax.block_until_ready(jsingle(W1, T1, I1))
             build_js = time.perf_counter() - t0
@@ -300,12 +310,12 @@ def run(args, repeats: int, variants: bool) -> int:
 
     # ---- timing rows
     def mb_loop():
-        for p in params:
-            lg(x0, p)
+        for xk, Uk, p in zip(mb["starts"], mb["inputs"], params):
+            lg(xk, Uk, p)
 
     rows = {
-        "mb1": Row("motorblocks loss_grad (C, -O2)", lambda: lg(x0, params[0]), mb["build_single"], 1),
-        "mbB": Row(f"motorblocks batched({N_BATCH}) thread map", lambda: batched(X0, P), mb["build_batched"], N_BATCH),
+        "mb1": Row("motorblocks loss_grad (C)", lambda: lg(x0, U0, params[0]), mb["build_single"], 1),
+        "mbB": Row(f"motorblocks batched({N_BATCH}) thread map", lambda: batched(X0, UB, P), mb["build_batched"], N_BATCH),
         "mbL": Row(f"motorblocks serial loop of {N_BATCH}", mb_loop, 0.0, N_BATCH),
     }
     if jx is not None:
@@ -400,40 +410,40 @@ def run_variants(mb, repeats: int, threads: int) -> None:
     from motorblocks.solvers import Rollout
     from motorblocks.solvers.compile import compiled
 
-    rollout, x0, params, P, X0 = mb["rollout"], mb["x0"], mb["params"], mb["P"], mb["X0"]
+    rollout, x0, U0, params, P, X0, UB = (mb[k] for k in ("rollout", "x0", "U0", "params", "P", "X0", "UB"))
     sym = Rollout(rollout.system, rollout.exp, rollout.targets, compile=False).loss_grad  # the same MX Function, uncompiled
-    ref_E, ref_g = (np.asarray(v) for v in mb["lg"](x0, params[0]))
+    ref_E, ref_g = (np.asarray(v) for v in mb["lg"](x0, U0, params[0]))
     print()
     print("== variants (suggestions for solvers/compile.py; nothing in solvers/ is changed) ==")
     rows, notes = [], []
     for flags in (("-O2",), ("-O3",), ("-O3", "-march=native"), ("-O3", "-march=native", "-ffast-math")):
         t0 = time.perf_counter()
         f = compiled(sym, flags)
-        E, g = f(x0, params[0])
+        E, g = f(x0, U0, params[0])
         build = time.perf_counter() - t0
         d = max(rel_diff(E, ref_E), rel_diff(g, ref_g))
         fb = f.map(N_BATCH, "thread", threads)
-        rows.append(Row(f"compiled{flags}", lambda f=f: f(x0, params[0]), build, 1))
-        rows.append(Row(f"  .map({N_BATCH}, 'thread', {threads})", lambda fb=fb: fb(X0, P), 0.0, N_BATCH))
-        notes.append(f"compiled{flags}: rel diff vs -O2 {d:.1e}")
-    # map modes on the default (-O2) library
+        rows.append(Row(f"compiled{flags}", lambda f=f: f(x0, U0, params[0]), build, 1))
+        rows.append(Row(f"  .map({N_BATCH}, 'thread', {threads})", lambda fb=fb: fb(X0, UB, P), 0.0, N_BATCH))
+        notes.append(f"compiled{flags}: rel diff vs the default library {d:.1e}")
+    # map modes on the default library (solvers/compile.py's default flags)
     lg = mb["lg"]
     fs = lg.map(N_BATCH)  # one CasADi call, serial
-    rows.append(Row(f"-O2 .map({N_BATCH}) serial", lambda: fs(X0, P), 0.0, N_BATCH))
+    rows.append(Row(f"default .map({N_BATCH}) serial", lambda: fs(X0, UB, P), 0.0, N_BATCH))
     for th in sorted({1, threads, 2 * threads}):
         ft = lg.map(N_BATCH, "thread", th)
-        rows.append(Row(f"-O2 .map({N_BATCH}, 'thread', {th})", lambda ft=ft: ft(X0, P), 0.0, N_BATCH))
+        rows.append(Row(f"default .map({N_BATCH}, 'thread', {th})", lambda ft=ft: ft(X0, UB, P), 0.0, N_BATCH))
     # the whole batched map generated and compiled as one C function
     t0 = time.perf_counter()
     fc = compiled(sym.map(N_BATCH), ("-O2",))
-    fc(X0, P)
-    rows.append(Row(f"compiled(map({N_BATCH})) -O2: one C call", lambda: fc(X0, P), time.perf_counter() - t0, N_BATCH))
+    fc(X0, UB, P)
+    rows.append(Row(f"compiled(map({N_BATCH})) -O2: one C call", lambda: fc(X0, UB, P), time.perf_counter() - t0, N_BATCH))
     # 'openmp': only where this CasADi build has OpenMP (the PyPI wheel does not: its OmpMap warns
     # "not compiled with WITH_OPENMP=ON" and evaluates serially, also in generated code)
     cflags = ca.CasadiMeta.compiler_flags()
     if "WITH_OPENMP" in cflags or "openmp" in cflags.lower():
         fo = lg.map(N_BATCH, "openmp", threads)
-        rows.append(Row(f"-O2 .map({N_BATCH}, 'openmp', {threads})", lambda: fo(X0, P), 0.0, N_BATCH))
+        rows.append(Row(f"default .map({N_BATCH}, 'openmp', {threads})", lambda: fo(X0, UB, P), 0.0, N_BATCH))
     else:
         notes.append("map(..., 'openmp'): this CasADi build has no OpenMP (serial fallback); not timed")
     timed(rows, max(10, repeats // 2))
