@@ -137,14 +137,32 @@ def simulate(
         k = int(np.argmax(~np.isfinite(X).all(axis=0)))
         raise SolverError(f"simulation of {system.name} diverged at t = {tgrid[k]:g} (step {k}, method {method}); "
                           f"try a smaller dt or method = 'cvodes'")
-    upd = sampled_update(system, dt)
-    if upd is not None:
-        X = np.asarray(upd.map(steps + 1)(X, tgrid[None, :], U, p))
-    sig = system.sig.map(steps + 1)
-    out = system.out.map(steps + 1)
+    post, sig, out = _grid_functions(system, dt, steps)
+    if post is not None:
+        X = np.asarray(post(X, tgrid[None, :], U, p))
     S = np.asarray(sig(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     Y = np.asarray(out(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     return Trajectory(tgrid, X.T, Y.T, S.T)
+
+
+def _cached(system: System, key: tuple, build):
+    """A CasADi Function built once per System and key (a System never changes)."""
+    cache = system.__dict__.setdefault("_functions", {})
+    if key not in cache:
+        cache[key] = build()
+    return cache[key]
+
+
+def _grid_functions(system: System, dt: float, steps: int):
+    """The discrete-state sampling, signals and outputs mapped over a grid of steps + 1 times."""
+    upd = sampled_update(system, dt)
+    return _cached(system, ("grid", dt, steps), lambda: (
+        None if upd is None else upd.map(steps + 1), system.sig.map(steps + 1), system.out.map(steps + 1)))
+
+
+def rolled(system: System, method: str, dt: float, steps: int) -> ca.Function:
+    """``steps`` steps of ``method`` folded (mapaccum), built once per System, method and grid."""
+    return _cached(system, ("roll", method, dt, steps), lambda: step_function(system, method, dt).mapaccum("roll", steps))
 
 
 def simulate_batch(system: System, P, X0, U=None, *, dt: float, steps: int, method: str = "euler",

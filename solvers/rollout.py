@@ -47,6 +47,9 @@ class Rollout:
         self.weights = sample_weights(exp, times, hold)
         self.err = ca.Function("err", [system.t, system.x, system.u, system.p], [target_error(system, targets)])
         self.update = sampled_update(system, exp.dt)
+        #: inputs constant over an episode (task inputs drawn once, no input table): the chunks take u once,
+        #: not a column per step (about 10% faster for the chapter-4 nets)
+        self.constant_u = system.n_in == 0 and all(v.per == "episode" for v in system.randoms)
 
     def _start(self, x0: ca.MX, p: ca.MX) -> ca.MX:
         """x0 with the parameter starts taken from p (so that the gradient reaches them)."""
@@ -76,8 +79,15 @@ class Rollout:
         n, rest = divmod(exp.steps, K)
         xa = ca.vertcat(x_init, 0)
         W = self.weights[: n * K].reshape(n, K).T
+        t0s = ca.DM(exp.dt * K * np.arange(n)).T
+        if self.constant_u:  # u rides with the parameters: one vector, as if the task input were a parameter
+            pu = ca.vertcat(p, U[:, 0])
+            xa = self._chunk(K).fold(n)(xa, t0s, ca.DM(W), pu)
+            if rest:
+                xa = self._chunk(rest)(xa, exp.dt * K * n, ca.DM(self.weights[n * K:]), pu)
+            return x0, U, p, xa[s.nx]
         Ua, Ub = U[:, : exp.steps], U[:, 1:]
-        xa = self._chunk(K).fold(n)(xa, ca.DM(exp.dt * K * np.arange(n)).T, ca.DM(W), Ua[:, : n * K], Ub[:, : n * K], p)
+        xa = self._chunk(K).fold(n)(xa, t0s, ca.DM(W), Ua[:, : n * K], Ub[:, : n * K], p)
         if rest:
             xa = self._chunk(rest)(xa, exp.dt * K * n, ca.DM(self.weights[n * K:]), Ua[:, n * K:], Ub[:, n * K:], p)
         return x0, U, p, xa[s.nx]
@@ -98,15 +108,23 @@ class Rollout:
         s, exp = self.system, self.exp
         step = step_function(s, exp.method, exp.dt)
         xa, t0, w = ca.SX.sym("xa", s.nx + 1), ca.SX.sym("t0"), ca.SX.sym("w", K)
-        Ua, Ub = ca.SX.sym("Ua", s.nu, K), ca.SX.sym("Ub", s.nu, K)
+        p = s.p
+        if self.constant_u:
+            pu = ca.SX.sym("pu", s.np + s.nu)
+            p, u = pu[: s.np], pu[s.np:]
+            Ua = Ub = ca.repmat(u, 1, K)
+            ins, names = [pu], ["pu"]
+        else:
+            Ua, Ub = ca.SX.sym("Ua", s.nu, K), ca.SX.sym("Ub", s.nu, K)
+            ins, names = [Ua, Ub, p], ["Ua", "Ub", "p"]
         x, E = xa[: s.nx], xa[s.nx]
         for j in range(K):
-            x = step(x, t0 + j * exp.dt, Ua[:, j], s.p)
+            x = step(x, t0 + j * exp.dt, Ua[:, j], p)
             tj = t0 + (j + 1) * exp.dt
-            xe = self.update(x, tj, Ub[:, j], s.p) if self.update is not None else x
-            E = E + exp.dt * w[j] * ca.sumsqr(self.err(tj, xe, Ub[:, j], s.p))
-        return ca.Function(f"chunk{K}", [xa, t0, w, Ua, Ub, s.p], [ca.vertcat(x, E)],
-                           ["xa", "t0", "w", "Ua", "Ub", "p"], ["xa_next"])
+            xe = self.update(x, tj, Ub[:, j], p) if self.update is not None else x
+            E = E + exp.dt * w[j] * ca.sumsqr(self.err(tj, xe, Ub[:, j], p))
+        return ca.Function(f"chunk{K}", [xa, t0, w, *ins], [ca.vertcat(x, E)],
+                           ["xa", "t0", "w", *names], ["xa_next"])
 
     @cached_property
     def loss_grad(self) -> ca.Function:

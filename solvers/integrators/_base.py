@@ -39,9 +39,9 @@ class Integrator:
     def solve(self, system, p: np.ndarray, x0: np.ndarray, U: np.ndarray, tgrid: np.ndarray,
               rtol: float, atol: float) -> np.ndarray:
         """States on ``tgrid``, shape (nx, len(tgrid)), inputs ``U`` (nu, len(tgrid)) held per step."""
-        from motorblocks.solvers.integrate import step_function
+        from motorblocks.solvers.integrate import rolled
 
         steps, dt = len(tgrid) - 1, float(tgrid[1] - tgrid[0])
-        roll = step_function(system, self.name, dt).mapaccum("roll", steps)
+        roll = rolled(system, self.name, dt, steps)
         X = np.asarray(roll(x0, tgrid[None, :-1], U[:, :-1], p))
         return np.hstack([x0[:, None], X.reshape(system.nx, steps)])
