@@ -25,7 +25,10 @@ def fingerprint(*parts) -> str:
 def save(path: Path, *, key: str, epoch: int, seconds: float, rngs: Sequence[np.random.Generator],
          arrays: dict[str, np.ndarray]) -> None:
     """Write the checkpoint beside ``path`` and rename it into place (atomic on POSIX)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SolverError(f"cannot write the checkpoint {path}: {e.strerror or e}") from None
     tmp = path.with_name(path.name + f".{os.getpid()}.part")
     states = [r.bit_generator.state for r in rngs]
     data = {f"a:{k}": np.asarray(v) for k, v in arrays.items()}
@@ -38,8 +41,12 @@ def save(path: Path, *, key: str, epoch: int, seconds: float, rngs: Sequence[np.
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            kept = "the previous checkpoint is kept" if path.exists() else "no checkpoint was written"
+            raise SolverError(f"cannot write the checkpoint {path}: {e.strerror or e}; {kept}, nothing partial "
+                              "is left (free some space, or train without --checkpoint-every)") from None
         raise
 
 

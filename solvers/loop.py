@@ -66,6 +66,19 @@ class Learner:
         pass
 
 
+class Diverged(SolverError):
+    """A single-column training diverged.  ``P`` holds the last good parameters
+    (those of the epoch before, whose error was finite and within the limit; None
+    when the first epoch diverged), ``history`` the metrics of the good epochs."""
+
+    def __init__(self, message: str, epoch: int):
+        super().__init__(message)
+        self.epoch = epoch
+        self.P: np.ndarray | None = None
+        self.history: dict[str, np.ndarray] = {}
+        self.initial: np.ndarray | None = None
+
+
 @dataclass
 class LoopResult:
     P: np.ndarray  # (np, K) final parameters
@@ -122,12 +135,21 @@ class Loop:
         bar = tqdm(range(start, self.epochs), desc=self.desc, unit="epoch", disable=not self.progress, mininterval=0.5,
                    dynamic_ncols=True, leave=False, initial=start, total=self.epochs)
         done = start
+        good = P.copy()  # the parameters of the last epoch whose error was good
         try:
             for k in bar:
                 if self.checkpoint is not None and time.perf_counter() - last >= self.every:
                     self._save(k, P, initial, history, rngs, alive, before + time.perf_counter() - t0)
                     last = time.perf_counter()
-                metrics = self._one_epoch(k, P, rngs, alive, diverged)
+                this = P.copy()
+                try:
+                    metrics = self._one_epoch(k, P, rngs, alive, diverged)
+                except Diverged as e:
+                    e.P = good[:, 0].copy() if k > start else None
+                    e.initial = initial[:, 0].copy()
+                    e.history = {n: np.array(v).reshape(-1, P.shape[1]) for n, v in history.items()}
+                    raise
+                good = this
                 for name, v in metrics.items():
                     history.setdefault(name, []).append(np.broadcast_to(np.asarray(v, dtype=float), (K,)).copy())
                 done = k + 1
@@ -158,7 +180,7 @@ class Loop:
             why = (f"diverged at epoch {k + 1}: {ln.objective} = {E[j]:.4g} (limit {ln.limit:g}); "
                    f"lower the learning rates in [training].optimizer or raise diverge_above")
             if alive.size == 1:
-                raise SolverError(f"training {ln.system.name} {why}")
+                raise Diverged(f"training {ln.system.name} {why}", k + 1)
             alive[j] = False
             diverged[int(j)] = why
 

@@ -46,6 +46,37 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
     return run.final
 
 
+#: the file of a diverged run's last good parameters: not PARAMS, so run:NAME never picks a diverged run
+LAST_GOOD = "params_last_good.npz"
+
+
+def write_diverged(diagram, err, seed: int, runs_dir: str | Path, overrides=()) -> Path:
+    """A completed run directory, marked ``-diverged``, of a training that diverged:
+    the last good parameters (``params_last_good.npz``), the good epochs' history
+    and what happened (``metadata.json``).  Returns its path."""
+    s, tr = diagram.system, diagram.training
+    with runs.NewRun(runs_dir, s.name, seed, kind="diverged") as run:
+        out = run.path
+        runs.copy_sources(diagram.files, out / runs.DIAGRAM)
+        (out / runs.DIAGRAM / "overrides.txt").write_text("".join(f"{o}\n" for o in overrides))
+        (out / runs.SYSTEM).write_text(s.describe() + "\n")
+        if err.P is not None:
+            runs.save_params(out / LAST_GOOD, s.unpack(err.P))
+        if err.initial is not None:
+            runs.save_params(out / runs.PARAMS_INIT, s.unpack(err.initial))
+        E = err.history.get("E", np.zeros((0, 1)))[:, 0]
+        rows = ["epoch,E"] + [f"{k + 1},{_fmt(v)}" for k, v in enumerate(E)]
+        (out / runs.HISTORY).write_text("\n".join(rows) + "\n")
+        runs.save_json(out / runs.METADATA, {
+            "diagram": s.name, "file": str(diagram.path), "command": runs.command_line(), "overrides": list(overrides),
+            "seed": seed, "diverged": {"epoch": err.epoch, "message": str(err),
+                                       "last_good_epoch": err.epoch - 1 if err.P is not None else None,
+                                       "last_good_E": float(E[-1]) if len(E) else None},
+            "optimizer": vars(tr.optimizer), "versions": runs.versions(),
+        })
+    return run.final
+
+
 def _history(result: "TrainResult", path: Path) -> np.ndarray:
     """history.csv: epoch, E, E smoothed, the learner's other metrics, the task inputs drawn; returns E smoothed."""
     sm = plots.moving_mean(result.history, result.diagram.training.smoothing)
