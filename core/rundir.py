@@ -66,13 +66,21 @@ class NewRun:
         self.final: Path | None = None
 
     def __enter__(self) -> "NewRun":
-        self.root.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.root))
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            self.path = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.root))
+        except OSError as e:
+            raise MotorblocksError(f"cannot write a run directory under {self.root}: {e.strerror or e}; "
+                                   "nothing was written") from None
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             shutil.rmtree(self.path, ignore_errors=True)
+            if issubclass(exc_type, OSError):  # a full disk, a vanished folder: one message, nothing partial left
+                raise MotorblocksError(f"writing the run directory under {self.root} failed: "
+                                       f"{getattr(exc, 'strerror', None) or exc}; nothing was kept "
+                                       "(free some space or choose another --runs)") from None
             return
         stamp = time.strftime("%Y%m%d-%H%M%S")
         final = self.root / f"{stamp}-s{self.seed}{self.tag}"

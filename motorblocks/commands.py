@@ -101,6 +101,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_train(args) -> int:
+    from motorblocks.solvers.loop import Diverged
     from motorblocks.solvers.train import train, write_run
 
     d = _load(args)
@@ -113,12 +114,41 @@ def cmd_train(args) -> int:
     if ck.exists() and not args.resume:
         raise MotorblocksError(f"a checkpoint of an unfinished training is at {ck}: continue it with --resume, "
                                f"or delete it to start afresh")
-    res = train(d, epochs=args.epochs, seed=seed, progress=not args.no_progress, checkpoint=ck,
-                checkpoint_every=args.checkpoint_every, resume=args.resume)
+    if args.resume and not ck.exists():
+        _nothing_to_resume(args.runs, d.name, seed, ck)
+    try:
+        res = train(d, epochs=args.epochs, seed=seed, progress=not args.no_progress, checkpoint=ck,
+                    checkpoint_every=args.checkpoint_every, resume=args.resume)
+    except Diverged as e:
+        _diverged(d, e, seed, ck, args)
     out = write_run(res, args.runs, args.overrides)
     ck.unlink(missing_ok=True)
     _summary(res, out)
     return 0
+
+
+def _diverged(d, e, seed: int, ck: Path, args) -> None:
+    """Keep the last good parameters as a run marked -diverged, clear the checkpoint, and say where."""
+    from motorblocks.solvers.report import LAST_GOOD, write_diverged
+
+    ck.unlink(missing_ok=True)  # a fresh training can start without deleting anything by hand
+    where = write_diverged(d, e, seed, args.runs, args.overrides)
+    kept = (f"the last good parameters (epoch {e.epoch - 1}) are kept in {where / LAST_GOOD}" if e.P is not None
+            else f"it diverged at its first epoch, so there is nothing to keep (record: {where})")
+    raise MotorblocksError(f"{e}; {kept}") from None
+
+
+def _nothing_to_resume(runs_dir, name: str, seed: int, ck: Path) -> None:
+    """--resume without a checkpoint: say whether the training diverged, and where its record is."""
+    import json
+
+    gone = sorted(Path(runs_dir, name).glob(f"*-s{seed}-diverged*"))
+    if gone:
+        meta = json.loads((gone[-1] / "metadata.json").read_text())
+        raise MotorblocksError(f"nothing to resume at {ck}: the training of {name} with seed {seed} "
+                               f"{meta['diverged']['message'].split(' ', 2)[-1]}; its record is {gone[-1]}. "
+                               "Start afresh (without --resume), e.g. with lower learning rates")
+    raise MotorblocksError(f"nothing to resume: no checkpoint at {ck}; start the training without --resume")
 
 
 def _summary(res, out) -> None:
