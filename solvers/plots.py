@@ -59,6 +59,8 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
 
 def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max_lines: int = 9) -> None:
     """One panel per signal (name, values (steps+1, size)), one line per element."""
+    if not panels:  # a diagram without signals: nothing to draw
+        return
     fig = _figure(8, 1.7 * len(panels) + 0.6)
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, (name, values) in zip(axes[:, 0], panels):
