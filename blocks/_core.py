@@ -185,12 +185,21 @@ class Block:
             init = parse_initialiser(start, f"start.{name}")
             return init.args[0] if init.kind == "constant" else init
         if isinstance(start, (list, tuple, np.ndarray)):
-            vals = tuple(float(v) for v in np.asarray(start, dtype=float).ravel())
+            try:
+                vals = tuple(float(v) for v in np.asarray(start, dtype=float).ravel())
+            except (TypeError, ValueError):
+                vals = (float("nan"),)
+            if not all(np.isfinite(vals)):
+                raise ContractError(f"states.{name}", f"{type(self).__name__}: state {name!r} start {start!r}; "
+                                                      "expected finite numbers")
             if len(vals) != size:
                 raise ContractError(f"states.{name}", f"{type(self).__name__}: state {name!r} (size {size}) given "
                                                       f"{len(vals)} start values; expected {size} or one number")
             return vals
         if isinstance(start, numbers.Real) and not isinstance(start, bool):
+            if not np.isfinite(start):
+                raise ContractError(f"states.{name}", f"{type(self).__name__}: state {name!r} start {start!r}; "
+                                                      "expected a finite number")
             return float(start)
         raise ContractError(f"states.{name}", f"{type(self).__name__}: state {name!r} start {start!r}; expected a number, "
                                               "a list, an initialiser such as 'uniform(0, 1)', or a parameter")

@@ -72,6 +72,8 @@ def parse_initialiser(text: str | float | int, key: str = "init") -> Initialiser
     if isinstance(text, bool):
         raise BlockError(key, f"expected an initialiser string or a number, found {text!r}")
     if isinstance(text, (int, float)):
+        if not np.isfinite(text):
+            raise BlockError(key, f"expected a finite number, found {text!r}")
         return Initialiser("constant", (float(text),))
     if not isinstance(text, str):
         raise BlockError(key, f"expected an initialiser string or a number, found {type(text).__name__}")
@@ -79,7 +81,10 @@ def parse_initialiser(text: str | float | int, key: str = "init") -> Initialiser
     m = _CALL.match(text)
     if not m:
         try:
-            return Initialiser("constant", (float(text),))
+            value = float(text)
+            if not np.isfinite(value):
+                raise ValueError(text)
+            return Initialiser("constant", (value,))
         except ValueError:
             raise BlockError(key, f"cannot read initialiser {text!r}; valid forms: {valid}") from None
     name, argtext = m.group(1), m.group(2)
@@ -88,6 +93,8 @@ def parse_initialiser(text: str | float | int, key: str = "init") -> Initialiser
 
         raise BlockError(key, f"unknown initialiser {name!r} ({valid_hint(name, list(KINDS))}); valid forms: {valid}")
     args = tuple(float(x) for x in argtext.split(",")) if argtext else ()
+    if not all(np.isfinite(a) for a in args):
+        raise BlockError(key, f"{name}(...) needs finite numbers, found {text!r}; expected {KINDS[name][1]}")
     nargs, desc = KINDS[name]
     if (nargs is None and not args) or (nargs is not None and len(args) != nargs):
         raise BlockError(key, f"{name} takes {'one or more' if nargs is None else nargs} argument(s), found {len(args)} in {text!r}; expected {desc}")
