@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from motorblocks.core import limits
 from motorblocks.core.errors import BlockError
 
 from ._core import ACTIVATIONS, Block, Option, register, sigmoid
@@ -20,7 +21,7 @@ class CTRNN(Block):
 
     summary = "continuous-time recurrent net; output x is its state"
     options = {
-        "n": Option("int", required=True, minimum=1, doc="number of units"),
+        "n": Option("int", required=True, minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE", doc="number of units"),
         "inputs": Option("sizes", {}, "weighted input ports, name = size (weights V_<name> train)"),
         "drive": Option("bool", True, "add the optional additive drive port I (size n)"),
         "bias": Option("bool", False, "add a trainable bias b inside the sigmoid"),
@@ -74,8 +75,10 @@ class MLP(Block):
     summary = "static feedforward net with per-layer activations"
     options = {
         "inputs": Option("sizes", required=True, doc="input ports, name = size, stacked in this order"),
-        "layers": Option("ints", required=True, doc="sizes of the hidden layers and the output layer"),
-        "activations": Option("strs", None, "one per layer (default: logistic everywhere)", choices=tuple(ACTIVATIONS)),
+        "layers": Option("ints", required=True, doc="sizes of the hidden layers and the output layer",
+                         maximum=limits.MAX_SIZE, env="MAX_SIZE", max_items=limits.MAX_LAYERS, items_env="MAX_LAYERS"),
+        "activations": Option("strs", None, "one per layer (default: logistic everywhere)", choices=tuple(ACTIVATIONS),
+                              max_items=limits.MAX_LAYERS, items_env="MAX_LAYERS"),
         "bias": Option("bool", True, "biases in every layer"),
     }
 

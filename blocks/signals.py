@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from motorblocks.core import limits
 from motorblocks.core.errors import BlockError
 
 from ._core import Block, Option, register
@@ -14,7 +15,7 @@ class Gain(Block):
 
     summary = "y = k u, elementwise"
     options = {
-        "size": Option("int", 1, "size of u and y", minimum=1),
+        "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "k": Option("floats", [1.0], "gain: one number, or one per element"),
     }
 
@@ -36,7 +37,7 @@ class Sum(Block):
 
     summary = "signed sum of inputs u1, u2, ..."
     options = {
-        "size": Option("int", 1, "size of every input and of y", minimum=1),
+        "size": Option("int", 1, "size of every input and of y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "signs": Option("floats", [1.0, 1.0], "one sign (or weight) per input; their count sets the inputs"),
     }
 
@@ -58,7 +59,7 @@ class Mux(Block):
     """y = [u1; u2; ...] with the given input sizes."""
 
     summary = "stack inputs u1, u2, ... into y"
-    options = {"sizes": Option("ints", required=True, doc="sizes of u1, u2, ...")}
+    options = {"sizes": Option("ints", required=True, doc="sizes of u1, u2, ...", maximum=limits.MAX_SIZE, env="MAX_SIZE")}
 
     def __init__(self, **config):
         super().__init__(**config)
@@ -75,7 +76,7 @@ class Demux(Block):
     """[y1; y2; ...] = u with the given output sizes."""
 
     summary = "split u into y1, y2, ..."
-    options = {"sizes": Option("ints", required=True, doc="sizes of y1, y2, ...")}
+    options = {"sizes": Option("ints", required=True, doc="sizes of y1, y2, ...", maximum=limits.MAX_SIZE, env="MAX_SIZE")}
 
     def __init__(self, **config):
         super().__init__(**config)
@@ -97,7 +98,7 @@ class Selector(Block):
 
     summary = "pick elements of u by index"
     options = {
-        "size": Option("int", required=True, minimum=1, doc="size of u"),
+        "size": Option("int", required=True, minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE", doc="size of u"),
         "indices": Option("ints", required=True, minimum=0, doc="0-based indices into u"),
     }
 
@@ -120,7 +121,7 @@ class Saturation(Block):
 
     summary = "clip u to [lower, upper]"
     options = {
-        "size": Option("int", 1, "size of u and y", minimum=1),
+        "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "lower": Option("float", 0.0, "lower limit"),
         "upper": Option("float", 1.0, "upper limit"),
     }
@@ -145,7 +146,7 @@ class ZeroOrderHold(Block):
 
     summary = "sample u every period and hold it (discrete state)"
     options = {
-        "size": Option("int", 1, "size of u and y", minimum=1),
+        "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "period": Option("float", required=True, above=0.0, doc="sample period (a multiple of the experiment's dt)"),
         "start": Option("float", 0.0, "held value before the first sample"),
     }

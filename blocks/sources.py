@@ -11,6 +11,8 @@ import math
 
 import casadi as ca
 
+from motorblocks.core import limits
+
 from ._core import RANDOM_PER, Block, Option, register
 from ._initialisers import parse_initialiser
 
@@ -166,7 +168,7 @@ class RandomSource(Block):
 
     summary = "random values: drawn per episode or per step"
     options = {
-        "size": Option("int", 1, "size of y", minimum=1),
+        "size": Option("int", 1, "size of y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "dist": Option("str", "uniform(0, 1)", "distribution of every element: normal(m, sd), uniform(a, b), choice(...)"),
         "per": Option("str", "episode", "draw once per episode or afresh every step", choices=RANDOM_PER),
     }

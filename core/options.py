@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
+from . import limits
 from .errors import OptionError, OptionErrors, valid_hint
 
 #: kind -> what a value of that kind looks like (for messages and docs)
@@ -40,13 +41,22 @@ def _is_num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _fmt(v: float) -> str:
+    """A limit as written in TOML: large whole numbers with '_' (10_000_000), others as %g."""
+    return f"{int(v):_}" if float(v).is_integer() and abs(v) >= 10_000 else f"{v:g}"
+
+
 @dataclass(frozen=True)
 class Option:
     """One key a block or a section accepts, with its kind, default and limits.
 
     ``minimum``/``maximum`` are inclusive, ``above``/``below`` exclusive; they
     apply to every number of the value (each element of a list, each rate).
-    Numbers must be finite unless ``finite`` is False.
+    Numbers must be finite unless ``finite`` is False.  A list or a table
+    holds at most ``max_items`` entries (default ``limits.MAX_ITEMS``); a
+    ``sizes`` table's sizes are at most ``maximum`` (default ``limits.MAX_SIZE``).
+    ``env`` and ``items_env`` name the limits (``MAX_STEPS``) that a too-large
+    value and a too-long list are told how to raise.
     """
 
     kind: str
@@ -63,6 +73,10 @@ class Option:
     expect: str | None = None
     #: what a value is called in "unknown <noun> 'x'; did you mean ..." (choices)
     noun: str = "value"
+    max_items: int | None = None
+    #: the limits (core/limits.py, ``MAX_...``) a too-large value / a too-long list is told how to raise
+    env: str | None = None
+    items_env: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -75,13 +89,13 @@ class Option:
         what = KINDS[self.kind]
         limits = []
         if self.minimum is not None:
-            limits.append(f">= {self.minimum:g}")
+            limits.append(f">= {_fmt(self.minimum)}")
         if self.above is not None:
-            limits.append(f"> {self.above:g}")
-        if self.maximum is not None:
-            limits.append(f"<= {self.maximum:g}")
+            limits.append(f"> {_fmt(self.above)}")
+        if self.maximum is not None and self.env is None:  # a resource limit (env) is stated when it is exceeded
+            limits.append(f"<= {_fmt(self.maximum)}")
         if self.below is not None:
-            limits.append(f"< {self.below:g}")
+            limits.append(f"< {_fmt(self.below)}")
         if self.choices:
             limits.append("one of " + ", ".join(repr(c) for c in self.choices))
         return " ".join([what, *limits[:1], *(f"and {x}" for x in limits[1:])])
@@ -90,10 +104,52 @@ class Option:
     def _number(self, key: str, v: float, found: Any) -> None:
         if self.finite and not math.isfinite(v):
             raise OptionError(key, f"expected {self.describe()}, found {found!r} (not finite)")
+        if self.maximum is not None and v > self.maximum:
+            raise OptionError(key, self._too_big(found))
         bad = ((self.minimum is not None and v < self.minimum) or (self.maximum is not None and v > self.maximum)
                or (self.above is not None and v <= self.above) or (self.below is not None and v >= self.below))
         if bad:
             raise OptionError(key, f"expected {self.describe()}, found {found!r}")
+
+    def _too_big(self, found: Any) -> str:
+        """The message for a value above ``maximum``: the limit, and how to raise it."""
+        what = self.describe()
+        if self.expect is not None or self.env is not None:
+            what += f", at most {_fmt(self.maximum)}"
+        hint = f"; {limits.raise_hint(self.env)}" if self.env else ""
+        return f"expected {what}, found {limits.shown(repr(found))}{hint}"
+
+    def _count(self, key: str, value: Any) -> None:
+        """A list or table ``value`` with more than ``max_items`` entries is refused."""
+        cap = limits.MAX_ITEMS if self.max_items is None else self.max_items
+        if len(value) > cap:
+            env = "MAX_ITEMS" if self.max_items is None else self.items_env
+            hint = f"; {limits.raise_hint(env)}" if env else ""
+            raise OptionError(key, f"expected at most {cap:_} entries, found {len(value):_}{hint}")
+
+    def _ints(self, key: str, value: Any) -> list[int]:
+        lo = 1 if self.minimum is None else int(self.minimum)
+        if not isinstance(value, list) or not value or not all(_is_int(n) and n >= lo for n in value):
+            raise OptionError(key, f"expected a non-empty list of integers >= {lo}, found {limits.shown(repr(value))}")
+        self._count(key, value)
+        for n in value:
+            if self.maximum is not None and n > self.maximum:
+                raise OptionError(key, self._too_big(n))
+        return list(value)
+
+    def _sizes(self, key: str, value: Any, bad: Callable[[], OptionError]) -> dict[str, int]:
+        if not isinstance(value, dict) or not all(_is_int(n) and n >= 1 for n in value.values()):
+            raise bad()
+        self._count(key, value)
+        cap = limits.MAX_SIZE if self.maximum is None else self.maximum
+        for name, n in value.items():
+            if limits.name_problem(name):
+                raise OptionError(key, f"expected port names of at most {limits.MAX_NAME} characters, found one of "
+                                       f"{len(name)} ({limits.shown(name, 20)!r}); {limits.raise_hint('MAX_NAME')}")
+            if n > cap:
+                raise OptionError(key, f"expected sizes <= {_fmt(cap)}, found {name} = {n!r}; "
+                                                   f"{limits.raise_hint(self.env or 'MAX_SIZE')}")
+        return dict(value)
 
     def _choice(self, key: str, v: str) -> None:
         if self.choices and v not in self.choices:
@@ -103,7 +159,7 @@ class Option:
         """Return ``value`` converted to the option's kind or raise OptionError."""
 
         def bad() -> OptionError:  # the wrong kind of value: say which kind is right
-            return OptionError(key, f"expected {self.expect or KINDS[self.kind]}, found {value!r}")
+            return OptionError(key, f"expected {self.expect or KINDS[self.kind]}, found {limits.shown(repr(value))}")
 
         k = self.kind
         if k == "any":
@@ -130,22 +186,19 @@ class Option:
         if k == "strs":
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 raise bad()
+            self._count(key, value)
             for v in value:
                 self._choice(key, v)
             return list(value)
         if k == "sizes":
-            if not isinstance(value, dict) or not all(_is_int(n) and n >= 1 for n in value.values()):
-                raise bad()
-            return dict(value)
+            return self._sizes(key, value, bad)
         if k == "ints":
-            lo = 1 if self.minimum is None else int(self.minimum)
-            if not isinstance(value, list) or not value or not all(_is_int(n) and n >= lo for n in value):
-                raise OptionError(key, f"expected a non-empty list of integers >= {lo}, found {value!r}")
-            return list(value)
+            return self._ints(key, value)
         if k == "floats":
             items = [value] if _is_num(value) else value
             if not isinstance(items, list) or not items or not all(_is_num(n) for n in items):
                 raise bad()
+            self._count(key, items)
             for n in items:
                 self._number(key, float(n), value)
             return [float(n) for n in items]
@@ -157,6 +210,7 @@ class Option:
             self._number(key, float(value), value)
             return float(value)
         if isinstance(value, dict) and value:
+            self._count(key, value)
             out = {}
             for g, r in value.items():
                 if not _is_num(r):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import shutil
 import sys
 import tempfile
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from .errors import MotorblocksError
 
 #: the files of a run directory
@@ -126,11 +128,42 @@ def command_line() -> str:
     return " ".join([Path(sys.argv[0]).name] + sys.argv[1:])
 
 
+#: one part of a run reference: a diagram name or a run directory's name (no path separators, no '..')
+_RUN_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
+RUN_REF_FORM = "run:NAME (the latest run of diagram NAME) or run:NAME/ID (one run directory under the runs directory)"
+
+
+def _run_ref(spec: str) -> tuple[str, str]:
+    """'run:NAME' or 'run:NAME/ID' -> (NAME, ID or ''); a ValueError for anything that could leave the runs directory."""
+    ref = spec[4:].rstrip("/")
+    parts = ref.split("/")
+    if len(parts) > 2 or not all(_RUN_PART.fullmatch(p) and ".." not in p for p in parts):
+        raise ValueError(f"{spec!r}: not a valid run reference; expected {RUN_REF_FORM}, where NAME and ID are "
+                         f"names of letters, digits, '_', '-' and '.', with no '..', no other '/' or '\\' and no absolute path")
+    return parts[0], parts[1] if len(parts) == 2 else ""
+
+
+def _real_arrays(path: Path, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``values`` as float arrays; a ValueError naming the file and the array for non-numeric, complex, NaN or infinite ones."""
+    out = {}
+    for k, v in values.items():
+        if v.dtype.kind not in "iuf":
+            raise ValueError(f"params file {path}: array {k!r} holds {v.dtype} values; parameters must be real numbers "
+                             f"(integer or floating point)")
+        a = np.asarray(v, dtype=float)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            first = tuple(int(i) for i in np.argwhere(bad)[0]) if a.ndim else ()
+            raise ValueError(f"params file {path}: array {k!r} holds {int(bad.sum())} NaN or infinite value(s) "
+                             f"(first at index {first}: {a[first]}); parameters must be finite numbers")
+        out[k] = a
+    return out
+
+
 def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
     """'run:NAME' (latest run of diagram NAME), 'run:NAME/ID', or a path relative to ``base``."""
     if spec.startswith("run:"):
-        ref = spec[4:].strip("/")
-        name, _, rid = ref.partition("/")
+        name, rid = _run_ref(spec)
         root = runs_dir / name
         if rid:
             return root / rid / PARAMS
@@ -147,14 +180,54 @@ def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
 
 
 def read_params(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of a params .npz file, as floats.
+
+    Refused without blocking or loading (ValueError with the message): a FIFO,
+    a device or a directory; a file above ``limits.MAX_PARAMS_BYTES``; a member
+    whose header declares more than ``limits.MAX_ELEMENTS`` elements (or more
+    bytes than the file limit), checked on the headers before any data is read."""
     try:
+        limits.check_file(path, limits.MAX_PARAMS_BYTES, "params file", "MAX_PARAMS_BYTES")
+        _check_npz_headers(path)
         with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k], dtype=float) for k in z.files}
+            values = {k: z[k] for k in z.files}  # checked below (outside this try): real, finite numbers
     except FileNotFoundError:
         raise FileNotFoundError(f"no such params file {path}") from None
+    except limits.LimitError as e:
+        raise ValueError(f"cannot read params file {path}: {e}") from None
+    except IsADirectoryError:
+        raise ValueError(f"cannot read params file {path}: expected a .npz file, found a directory") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
         raise ValueError(f"cannot read params file {path}: not a valid .npz of parameter arrays ({type(e).__name__}: {e})") from None
+    return _real_arrays(path, values)
 
+
+def _check_npz_headers(path: Path) -> None:
+    """LimitError when a member of the .npz ``path`` declares too many elements or bytes (headers only)."""
+    from numpy.lib import format as npformat
+
+    total = 0
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            if info.file_size > limits.MAX_PARAMS_BYTES:
+                raise limits.LimitError(f"member {limits.shown(info.filename)!r} unpacks to {info.file_size:_} bytes, above the "
+                                        f"limit of {limits.MAX_PARAMS_BYTES:_}; {limits.raise_hint('MAX_PARAMS_BYTES')}")
+            if not info.filename.endswith(".npy"):
+                continue
+            with zf.open(info) as f:
+                version = npformat.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = npformat.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = npformat.read_array_header_2_0(f)
+                else:  # 3.0 is for utf-8 field names: never an array of numbers
+                    raise ValueError(f"array {info.filename[:-4]!r} is in .npy format {version}, expected 1.0 or 2.0")
+            count = limits.elements(shape)
+            total += count
+            if count * dtype.itemsize > limits.MAX_PARAMS_BYTES or total > limits.MAX_ELEMENTS:
+                raise limits.LimitError(f"array {info.filename[:-4]!r} declares shape {limits.shown(str(shape))} "
+                                        f"({count:_} elements{'' if total == count else f'; {total:_} in the file so far'}), above the limit of "
+                                        f"{limits.MAX_ELEMENTS:_} elements; {limits.raise_hint('MAX_ELEMENTS')}")
 
 
 def run_params_path(spec: str, runs_dir: str | Path) -> Path:
@@ -166,7 +239,7 @@ def run_params_path(spec: str, runs_dir: str | Path) -> Path:
             path = Path(spec)
             if path.is_dir():
                 path = path / PARAMS
-    except FileNotFoundError as e:
+    except (FileNotFoundError, ValueError) as e:
         raise MotorblocksError(str(e)) from None
     if not path.exists():
         raise MotorblocksError(f"{spec}: no params file at {path}; expected a run directory, a params.npz or run:NAME")

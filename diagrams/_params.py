@@ -12,6 +12,7 @@ from typing import Any, Callable
 import numpy as np
 
 from motorblocks.blocks import parse_initialiser
+from motorblocks.core import limits
 from motorblocks.core.errors import BlockError, valid_hint
 
 from ._source import Source
@@ -163,6 +164,8 @@ class BlockParams:
             spec, prefix, only = load["from"], load.get("prefix", bname), load.get("only")
         else:
             return set()
+        if limits.path_problem(spec):
+            return set()
         try:
             _, values = self.store.params(spec, src.path)
         except (FileNotFoundError, ValueError):
@@ -190,6 +193,9 @@ class BlockParams:
                 return
         else:
             self.add(src, keys, f"expected 'run:NAME', a path to params.npz, or {{ from = ..., prefix = ... }}, found {load!r}")
+            return
+        if limits.path_problem(spec):
+            self.add(src, keys, f"cannot be a params file: {limits.path_problem(spec)}")
             return
         try:
             path, values = self.store.params(spec, src.path)

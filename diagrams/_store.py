@@ -15,6 +15,7 @@ from typing import Any, Hashable, Protocol
 
 import numpy as np
 
+from motorblocks.core import limits
 from motorblocks.core.errors import DiagramError, Problem, valid_hint
 from motorblocks.core.rundir import read_params, resolve_params_file
 
@@ -28,8 +29,11 @@ def library_names() -> list[str]:
 
 def find_diagram(name: str | Path) -> Path:
     """A diagram file by path, or a shipped diagram by name ('vf_cpg' or 'ch4/vf_cpg')."""
+    why = limits.path_problem(str(name))
+    if why:
+        raise DiagramError([Problem(limits.shown(str(name)), None, "file", f"cannot be a diagram file: {why}")])
     p = Path(name)
-    if p.exists():
+    if _exists(p):
         return p
     names = library_names()
     stems = {}
@@ -45,6 +49,14 @@ def find_diagram(name: str | Path) -> Path:
     hint = valid_hint(Path(key).name, list(stems))
     raise DiagramError([Problem(str(name), None, "file", f"no such file, and no shipped diagram of that name; {hint} "
                                                           f"(see 'motorblocks check --list')")])
+
+
+def _exists(path: Path) -> bool:
+    """Whether ``path`` is there; False for a name the file system refuses (too long, ...)."""
+    try:
+        return path.exists()
+    except (OSError, ValueError):
+        return False
 
 
 class Store(Protocol):
@@ -81,18 +93,20 @@ class DiskStore:
 
     def find(self, name: str | Path) -> Path:
         path = find_diagram(name)
-        if self.record and not Path(name).exists():
+        if self.record and not _exists(Path(name)):
             self.found[str(name)] = str(path)
         return path
 
     def exists(self, path: Path) -> bool:
-        return path.exists()
+        return _exists(path)
 
     def ident(self, path: Path) -> Any:
         return path.resolve()
 
     def read(self, path: Path) -> bytes:
-        raw = path.read_bytes()
+        """The bytes of the regular file ``path``, at most ``limits.MAX_DIAGRAM_BYTES`` of them
+        (a FIFO, a device or a larger file is refused with LimitError, without blocking)."""
+        raw = limits.read_file(path, limits.MAX_DIAGRAM_BYTES, "diagram file", "MAX_DIAGRAM_BYTES")
         if self.record:
             self.texts.setdefault(str(path), raw)
         return raw

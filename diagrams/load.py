@@ -14,6 +14,7 @@ from typing import Any, Sequence
 
 from motorblocks.blocks import REGISTRY
 from motorblocks.blocks._core import BlockErrors
+from motorblocks.core import limits
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
 from ._params import BlockParams
@@ -81,6 +82,20 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
     return errors
 
 
+def _blame_overrides(problems: Sequence[Problem], top: str, overrides: Sequence[str]) -> list[Problem]:
+    """A problem in the top file at a key a --set gave (or inside it) is located at "--set ITEM", not at file:line."""
+    given = {}
+    for item in overrides:
+        key, sep, _ = item.partition("=")
+        if sep:
+            given[".".join(k.strip() for k in key.split("."))] = item  # a later --set of a key wins
+    out = []
+    for p in problems:
+        item = next((i for k, i in given.items() if p.key == k or p.key.startswith(k + ".")), None) if p.file == top else None
+        out.append(p if item is None else Problem(f"--set {item}", None, p.key, p.message))
+    return out
+
+
 class _Loader:
     def __init__(self, store: Store, section_names: tuple[str, ...] | None = None):
         #: where every file and params file is read (disk, or a DiagramSpec)
@@ -94,9 +109,20 @@ class _Loader:
         self.supplied: list[set[str]] = []
         #: the init/values/freeze/load/start keys of each block table
         self.params = BlockParams(store, self.add, self.supplied)
+        #: what the whole composed diagram holds so far (includes counted), against core/limits.py
+        self.budget = limits.Budget()
+        #: a limit was reached: nothing more is loaded or composed, and nothing else reported
+        self.stopped = False
 
     def add(self, src: Source, keys: tuple[str, ...], msg: str, line: int | None = None) -> None:
         self.problems.append(src.problem(keys, msg, line))
+
+    def over(self, src: Source, keys: tuple[str, ...], msg: str | None, line: int | None = None) -> bool:
+        """Whether a limit was reached (``msg``); if so it is reported and the load stops (no follow-on problems)."""
+        if msg:
+            self.add(src, keys, msg, line)
+            self.stopped = True
+        return self.stopped
 
     # -- one file ----------------------------------------------------------------
     def system(self, path: Path, stack: tuple[Path, ...], overrides: Sequence[str] = ()) -> tuple[System | None, Source | None]:
@@ -105,8 +131,9 @@ class _Loader:
             self.problems.append(prob)
             return None, None
         self.files.append(path)
-        for e in apply_overrides(src.data, overrides):
-            self.problems.append(Problem(src.name, None, "--set", e))
+        for item in overrides:  # the command line is at fault, not the file: the problem is located at "--set ITEM"
+            for e in apply_overrides(src.data, [item]):
+                self.problems.append(Problem(f"--set {item}", None, "--set", e.removeprefix(f"--set {item!r}: ")))
         self.top_keys(src)
         dia = self.diagram_table(src)
         name, doc = self.header(src, dia, path.stem)
@@ -114,6 +141,8 @@ class _Loader:
         instances, broken = self.blocks(src, inputs, stack + (self.store.ident(path),))
         if not stack:
             self.broken = broken
+        if self.stopped:
+            return None, src
         connections = self.connections(src, dia, broken)
         outputs = self.outputs(src, dia, broken)
 
@@ -148,7 +177,9 @@ class _Loader:
         """The diagram's name (default: the file's stem) and doc."""
         name = dia.get("name", stem)
         if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
-            self.add(src, ("diagram", "name"), f"expected a name of letters, digits, '_' and '-', found {name!r}")
+            self.add(src, ("diagram", "name"), f"expected a name of letters, digits, '_' and '-', found {limits.shown(repr(name))}")
+            name = stem
+        elif self.long_name(src, ("diagram", "name"), name, "a name (it names the run directories)"):
             name = stem
         doc = dia.get("doc", "")
         if not isinstance(doc, str):
@@ -165,10 +196,12 @@ class _Loader:
             raw_in = {}
         for k, v in raw_in.items():
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                self.add(src, ("diagram", "inputs", k), f"expected a positive integer size, found {v!r}")
+                self.add(src, ("diagram", "inputs", k), f"expected a positive integer size, found {limits.shown(repr(v))}")
             elif not k.isidentifier():
                 self.add(src, ("diagram", "inputs", k), "expected a name of letters, digits and '_'")
-            else:
+            elif v > limits.MAX_SIZE:
+                self.add(src, ("diagram", "inputs", k), limits.over("the size", v, limits.MAX_SIZE, "MAX_SIZE"))
+            elif not self.long_name(src, ("diagram", "inputs", limits.shown(k, 20)), k, "an input name", src.line("diagram", "inputs")):
                 inputs[k] = v
         return inputs
 
@@ -179,7 +212,11 @@ class _Loader:
             self.add(src, ("blocks",), "expected tables [blocks.NAME]")
             blocks = {}
         instances, broken = [], set()
+        if self.over(src, ("blocks",), self.budget.file(len(blocks)), src.line("blocks", next(iter(blocks), ""))):
+            return [], set(blocks)
         for bname, bdata in blocks.items():
+            if self.stopped:
+                break
             inst = self.instance(src, bname, bdata, stack)
             if inst is None:
                 broken.add(bname)
@@ -211,6 +248,8 @@ class _Loader:
             raw_out = {}
         for k, v in raw_out.items():
             line = src.line("diagram", "outputs", k)
+            if self.long_name(src, ("diagram", "outputs", limits.shown(k, 20)), k, "an output name", line):
+                continue
             try:
                 ref = parse_ref(v)
             except RefError as e:
@@ -239,6 +278,10 @@ class _Loader:
         if not bname.isidentifier():
             self.add(src, keys, "block names are letters, digits and '_' (no dots), starting with a letter")
             return None
+        if self.long_name(src, ("blocks", limits.shown(bname, 20)), bname, "a block name", line):
+            return None
+        if self.over(src, keys, self.budget.instance()):
+            return None
         if not isinstance(bdata, dict):
             self.add(src, keys, f"expected a table [blocks.{bname}], found {type(bdata).__name__}")
             return None
@@ -266,6 +309,8 @@ class _Loader:
             except BlockError as e:
                 self.add(src, keys + (e.key.split(".")[0],), f"{e.key}: {e.message}" if "." in e.key else e.message)
                 return None
+            if self.over(src, keys, self.budget.block(block)):
+                return None
         else:
             self.add(src, keys, "expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
             return None
@@ -278,7 +323,10 @@ class _Loader:
                 self.add(src, ("blocks", bname, k), "a sub-diagram takes no options; change its own file, or use init/values/freeze/load")
             return None
         if not isinstance(file, str):
-            self.add(src, keys, f"expected a file name string, found {file!r}")
+            self.add(src, keys, f"expected a file name string, found {limits.shown(repr(file))}")
+            return None
+        if limits.path_problem(file):
+            self.add(src, keys, f"cannot be an included diagram: {limits.path_problem(file)}")
             return None
         path = (src.path.parent / file)
         if not self.store.exists(path):
@@ -293,6 +341,8 @@ class _Loader:
             chain = " -> ".join(p.name for p in stack + (self.store.ident(path),))
             self.add(src, keys, f"cyclic include: {chain}")
             return None
+        if self.over(src, keys, self.budget.include([getattr(p, "name", str(p)) for p in stack] + [path.name])):
+            return None
         before = len(self.problems)
         # an outer load replaces the loads inside the sub-diagram for the blocks it covers
         outer = {n[len(bname) + 1:] for n in (self.supplied[-1] if self.supplied else ()) if n.startswith(bname + ".")}
@@ -301,10 +351,22 @@ class _Loader:
             inner, _ = self.system(path, stack)
         finally:
             self.supplied.pop()
+        if inner is None and len(self.problems) == before + 1 and self.problems[-1].key == "file":
+            self.add(src, keys, f"included diagram {file!r}: {self.problems.pop().message}")  # unreadable: say so at the include
+            return None
         if inner is None or len(self.problems) > before:
-            self.add(src, keys, f"included diagram {file!r} has problems (listed above)")
+            if not self.stopped:
+                self.add(src, keys, f"included diagram {file!r} has problems (listed above)")
             return None
         return DiagramBlock(inner)
+
+    # -- limits (core/limits.py) --------------------------------------------------------
+    def long_name(self, src: Source, keys: tuple[str, ...], name: str, what: str, line: int | None = None) -> bool:
+        """Whether ``name`` is longer than ``limits.MAX_NAME``; reported when it is."""
+        why = limits.name_problem(name)
+        if why:
+            self.add(src, keys, f"expected {what} of at most {limits.MAX_NAME} characters, found {why}", line)
+        return why is not None
 
     # -- settings sections ---------------------------------------------------------------
     def sections(self, src: Source, system: System | None, readers: Sequence[SectionReader]) -> dict[str, Any]:
@@ -335,5 +397,6 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
     if src is not None and sections:
         settings = loader.sections(src, system, sections)
     if loader.problems or system is None:
-        raise DiagramError(loader.problems or [Problem(str(path), None, "diagram", "could not be composed")])
+        problems = _blame_overrides(loader.problems, str(path), overrides)
+        raise DiagramError(problems or [Problem(str(path), None, "diagram", "could not be composed")])
     return Diagram(path, system, tuple(loader.files), src.data, settings)

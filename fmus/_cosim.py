@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +13,8 @@ import numpy as np
 from motorblocks.core.errors import ExportError, valid_hint
 
 SOLVERS = ("Euler", "CVode")
+#: the most steps (stop time / step) of one co-simulation, unless the caller raises it
+MAX_STEPS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,8 @@ def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarr
         table = np.zeros(2, dtype=[("time", float)] + [(n, float) for n in source])
         table["time"] = [0.0, stop]
         for n, v in source.items():
+            if not math.isfinite(float(v)):
+                raise ExportError(f"{where}: input {n!r}: expected a finite number, found {v!r}")
             table[n] = float(v)
         return table
     path = Path(source)
@@ -53,10 +58,7 @@ def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarr
     for n in header[1:]:
         if n not in inputs:
             raise ExportError(f"{path}:1: column {n!r} is not an input of the FMU; {valid_hint(n, inputs)}")
-    try:
-        data = np.array([[float(c) for c in r] for r in rows[1:] if r], dtype=float)
-    except ValueError as e:
-        raise ExportError(f"{path}: every value must be a number ({e})") from None
+    data = np.array([_row(r, header, path, i) for i, r in enumerate(rows[1:], start=2) if r], dtype=float)
     if data.ndim != 2 or data.shape[0] < 1 or data.shape[1] != len(header):
         raise ExportError(f"{path}: expected rows of {len(header)} numbers under the header {header}")
     if np.any(np.diff(data[:, 0]) < 0):
@@ -65,6 +67,22 @@ def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarr
     for i, n in enumerate(header):
         table[n] = data[:, i]
     return table
+
+
+def _row(r: list[str], header: list[str], path: Path, line: int) -> list[float]:
+    """One row of an input CSV as finite numbers; an ExportError at ``path:line`` otherwise."""
+    if len(r) != len(header):
+        raise ExportError(f"{path}:{line}: expected {len(header)} values (as the header {header}), found {len(r)}")
+    out = []
+    for h, c in zip(header, r):
+        try:
+            x = float(c)
+        except ValueError:
+            raise ExportError(f"{path}:{line}: column {h!r}: expected a number, found {c!r}") from None
+        if not math.isfinite(x):
+            raise ExportError(f"{path}:{line}: column {h!r}: expected a finite number, found {c.strip()!r}")
+        out.append(x)
+    return out
 
 
 def _plot(t: np.ndarray, values: dict[str, np.ndarray], title: str, png: Path) -> None:
@@ -88,7 +106,8 @@ def _plot(t: np.ndarray, values: dict[str, np.ndarray], title: str, png: Path) -
 def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os.PathLike | None = None,
           stop_time: float | None = None, step: float | None = None, solver: str = "Euler",
           out_dir: str | os.PathLike, outputs: list[str] | None = None,
-          start_values: Mapping[str, float] | None = None, rtol: float = 1e-8) -> CosimResult:
+          start_values: Mapping[str, float] | None = None, rtol: float = 1e-8,
+          max_steps: int = MAX_STEPS) -> CosimResult:
     """Simulate the FMU at ``fmu_path`` with fmpy and write ``<model>.csv``
     (a time column, then one column per output) and ``<model>.png`` into ``out_dir``.
 
@@ -97,6 +116,8 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     ``stop_time`` and ``step`` default to the FMU's DefaultExperiment;
     ``step`` is the output interval and, for Euler, the step size.
     ``outputs``: the variables to record (default: every output).
+    ``max_steps``: the most output steps (stop_time / step) accepted, a guard
+    against a run that would fill the disk.
     """
     from fmpy import read_model_description, simulate_fmu
 
@@ -122,8 +143,14 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     exp = md.defaultExperiment
     stop = stop_time if stop_time is not None else (float(exp.stopTime) if exp and exp.stopTime else 1.0)
     dt = step if step is not None else (float(exp.stepSize) if exp and exp.stepSize else stop / 500)
-    if not (stop > 0 and dt > 0):
-        raise ExportError(f"{where}: expected stop_time > 0 and step > 0, found {stop} and {dt}")
+    if not (math.isfinite(stop) and math.isfinite(dt) and stop > 0 and dt > 0):
+        raise ExportError(f"{where}: expected a finite stop_time > 0 and a finite step > 0, found {stop} and {dt}")
+    if stop / dt > max_steps:
+        raise ExportError(f"{where}: stop_time {stop:g} / step {dt:g} is {stop / dt:.3g} steps, more than the "
+                          f"{max_steps} allowed; use a larger step or an earlier stop time, or raise max_steps")
+    for n, v in (start_values or {}).items():
+        if isinstance(v, (int, float)) and not math.isfinite(v):
+            raise ExportError(f"{where}: start value of {n!r}: expected a finite number, found {v!r}")
     table = _read_inputs(inputs, in_names, stop, where)
     kw = dict(step_size=dt) if solver == "Euler" else dict(relative_tolerance=rtol)
     try:

@@ -7,9 +7,44 @@ traceback).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from motorblocks.core.errors import MotorblocksError
+
+
+#: the most steps (--stop / --step) a cosim runs unless --max-steps raises it
+MAX_COSIM_STEPS = 10_000_000
+
+
+def _whole(low: int):
+    """An argparse type: a whole number >= ``low`` (argparse exits 2 with the message otherwise)."""
+    def whole(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            n = None
+        if n is None or n < low:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, found {text!r}")
+        return n
+
+    return whole
+
+
+def _number(low: float, strict: bool = True, infinite: bool = False):
+    """An argparse type: a finite number > ``low`` (>= with ``strict=False``; ``infinite`` also takes inf)."""
+    def number(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            x = math.nan
+        ok = (math.isfinite(x) or (infinite and x == math.inf)) and (x > low if strict else x >= low)
+        if not ok:
+            what = "a number" if infinite else "a finite number"
+            raise argparse.ArgumentTypeError(f"expected {what} {'>' if strict else '>='} {low:g}, found {text!r}")
+        return x
+
+    return number
 
 
 def _common(p: argparse.ArgumentParser, diagram: bool = True) -> None:
@@ -35,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate a diagram and write a CSV and a plot")
     _common(p)
     p.add_argument("--params", metavar="RUN", help="parameters: a run directory, a params.npz, or run:NAME (default: the diagram's own)")
-    p.add_argument("--seed", type=int, default=0, help="seed for parameters drawn from initialisers (default 0)")
+    p.add_argument("--seed", type=_whole(0), default=0, help="seed for parameters drawn from initialisers (default 0)")
     p.add_argument("--method", choices=_methods(), help="integrator (default: the diagram's)")
-    p.add_argument("--steps", type=int, help="number of steps (default: the diagram's)")
+    p.add_argument("--steps", type=_whole(1), help="number of steps (default: the diagram's)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE",
                    help="value of a random (task) input (e.g. task.I=0.25; default: its mean) or a diagram input")
     p.add_argument("--inputs", dest="input_file", metavar="CSV",
@@ -45,19 +80,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train a diagram and write a run directory")
     _common(p)
-    p.add_argument("--epochs", type=int, help="number of epochs (default: the diagram's)")
-    p.add_argument("--seed", type=int, help="random seed (default: the diagram's)")
+    p.add_argument("--epochs", type=_whole(1), help="number of epochs (default: the diagram's)")
+    p.add_argument("--seed", type=_whole(0), help="random seed (default: the diagram's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--resume", action="store_true", help="continue an interrupted training from its checkpoint")
-    p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
-                   help="save a checkpoint (runs/NAME/.checkpoint-sSEED.npz) this often (default 60 s)")
+    p.add_argument("--checkpoint-every", type=_number(0.0, strict=False, infinite=True), default=60.0, metavar="SECONDS",
+                   help="save a checkpoint (runs/NAME/.checkpoint-sSEED.npz) this often (default 60 s; inf: never)")
 
     p = sub.add_parser("export", help="export a diagram (or a sub-diagram) with a run's parameters as an FMU (--format)")
     _common(p)
     p.add_argument("--run", required=True, metavar="RUN", help="a run directory, its params.npz, or run:NAME")
     p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
-    p.add_argument("--tolerance", type=float, default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
+    p.add_argument("--tolerance", type=_number(0.0), default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
     p.add_argument("--format", choices=_formats(), default="fmi3-me", help="what to export (default fmi3-me)")
     p.add_argument("--check-inputs", metavar="CSV",
                    help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
@@ -68,8 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE", help="a constant input value")
     p.add_argument("--csv", metavar="FILE", help="inputs over time: a CSV whose first column is time")
     p.add_argument("--start", dest="starts", action="append", default=[], metavar="NAME=VALUE", help="start value of a parameter or state")
-    p.add_argument("--stop", type=float, default=30.0, help="stop time (default 30)")
-    p.add_argument("--step", type=float, default=0.01, help="step size and output interval (default 0.01)")
+    p.add_argument("--stop", type=_number(0.0), default=30.0, help="stop time (default 30)")
+    p.add_argument("--step", type=_number(0.0), default=0.01, help="step size and output interval (default 0.01)")
+    p.add_argument("--max-steps", type=_whole(1), default=MAX_COSIM_STEPS, metavar="N",
+                   help=f"refuse a run of more than N steps (--stop / --step; default {MAX_COSIM_STEPS:.0e})")
     p.add_argument("--solver", choices=["Euler", "CVode"], default="Euler", help="fmpy solver (default Euler)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: beside the FMU)")
     p.add_argument("--debug", action="store_true", help="show the full traceback on errors")

@@ -1,6 +1,7 @@
 """What each CLI verb does (argument parsing lives in cli.py)."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -200,8 +201,11 @@ def _named_values(items: list[str], flag: str) -> dict[str, float]:
             out[name.strip()] = float(val)
         except ValueError:
             raise MotorblocksError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} I=0.5") from None
-        if not sep:
+        if not sep or not name.strip():
             raise MotorblocksError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} I=0.5")
+        if not math.isfinite(out[name.strip()]):
+            raise MotorblocksError(f"{flag} {item!r}: expected a finite number after '=', found {val.strip()!r} "
+                                   f"(NaN and infinities are not values), e.g. {flag} I=0.5")
     return out
 
 
@@ -213,12 +217,31 @@ def cmd_cosim(args) -> int:
         raise MotorblocksError(f"{fmu}: no such FMU file")
     if args.csv and args.inputs:
         raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
+    if args.stop / args.step > args.max_steps:
+        raise MotorblocksError(f"--stop {args.stop:g} / --step {args.step:g} is {args.stop / args.step:.3g} steps, more than "
+                               f"the {args.max_steps} allowed; use a larger --step or a smaller --stop, or raise the "
+                               f"limit with --max-steps N")
     inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
+    starts = _named_values(args.starts, "--start") or None
     out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
     res = cosim(fmu, inputs=inputs, stop_time=args.stop, step=args.step, solver=args.solver, out_dir=out,
-                start_values=_named_values(args.starts, "--start") or None)
+                start_values=starts, max_steps=args.max_steps)
     print(f"co-simulated {fmu.name} with fmpy ({args.solver}, step {args.step:g}, to t = {args.stop:g}); wrote {res.csv} and {res.png}")
     return 0
+
+
+#: reproduce's options that count something (at least 1), and its seed (at least 0), checked before any work
+_COUNTS = ("pairs", "cpg_epochs", "ctrl_epochs", "epochs", "workers")
+
+
+def _check_counts(args) -> None:
+    for dest in _COUNTS:
+        v = getattr(args, dest, None)
+        if v is not None and v < 1:
+            raise MotorblocksError(f"--{dest.replace('_', '-')} {v}: expected a whole number >= 1")
+    seed = getattr(args, "seed", None)
+    if seed is not None and seed < 0:
+        raise MotorblocksError(f"--seed {seed}: expected a whole number >= 0")
 
 
 def cmd_reproduce(args) -> int:
@@ -231,4 +254,5 @@ def cmd_reproduce(args) -> int:
         for name, summary in EXPERIMENTS.table():
             print(f"{name:<{width}}  {summary}")
         return 0
+    _check_counts(args)
     return EXPERIMENTS.get_class(args.experiment, "reproduce").run(args)

@@ -141,9 +141,12 @@ def read_csv(path: str | Path, interp: str = "linear") -> InputTable:
             raise SolverError(f"{path}:{i}: expected {len(header)} values (as the header), found {len(r)}")
         for h, c in zip(header, r):
             try:
-                data[h].append(float(c))
+                x = float(c)
             except ValueError:
                 raise SolverError(f"{path}:{i}: column {h!r}: expected a number, found {c!r}") from None
+            if not math.isfinite(x):
+                raise SolverError(f"{path}:{i}: column {h!r}: expected a finite number, found {c.strip()!r}")
+            data[h].append(x)
     if not data["time"]:
         raise SolverError(f"{path}: no rows under the header")
     return table(data, str(path), interp)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from motorblocks.core import limits
 from motorblocks.core.errors import OptionError, OptionErrors, SolverError, valid_hint
 from motorblocks.core.options import Option, read_options
 
@@ -99,7 +100,8 @@ def experiment_schema() -> dict[str, Option]:
     return {
         "method": Option("str", "euler", "integration method", choices=tuple(INTEGRATORS), noun="method"),
         "dt": Option("float", 0.01, "step size (fixed-step methods) and output interval", above=0.0, expect=POSITIVE),
-        "steps": Option("int", 3000, "number of steps of dt", minimum=1, expect="a positive integer"),
+        "steps": Option("int", 3000, "number of steps of dt", minimum=1, expect="a positive integer",
+                        maximum=limits.MAX_STEPS, env="MAX_STEPS"),
         "rtol": Option("float", 1e-8, "relative tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
         "atol": Option("float", 1e-10, "absolute tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
         "inputs": Option("any", None, "what drives the diagram's inputs: a table { time = [...], NAME = [...] } "
@@ -114,15 +116,16 @@ def training_schema(loss: str) -> dict[str, Option]:
     general = {
         "loss": Option("str", "squared_error", "the loss", choices=tuple(LOSSES), noun="loss"),
         "optimizer": Option("any", None, "the optimiser: { type = ..., lr = ..., ... }"),
-        "epochs": Option("int", 1000, "number of epochs", minimum=1),
-        "seed": Option("int", 0, "seed of initial parameters and random inputs", minimum=0),
+        "epochs": Option("int", 1000, "number of epochs", minimum=1, maximum=limits.MAX_EPOCHS, env="MAX_EPOCHS"),
+        "seed": Option("int", 0, "seed of initial parameters and random inputs", minimum=0, maximum=limits.MAX_SEED),
         "gradient": Option("str", "discrete", "reverse-mode AD of the rollout, or CVODES adjoints",
                            choices=GRADIENTS, noun="gradient"),
-        "smoothing": Option("int", 300, "moving-mean window (epochs) of the convergence test", minimum=1),
+        "smoothing": Option("int", 300, "moving-mean window (epochs) of the convergence test", minimum=1,
+                            maximum=limits.MAX_EPOCHS, env="MAX_EPOCHS"),
         "threshold": Option("float", None, "E below which a run counts as converged (default E_flat / 4)",
                             minimum=0.0, expect="a non-negative number"),
         "eval_inputs": Option("floats", (0.0, 0.5, 1.0), "random task input values shown in the final plots",
-                              expect="a non-empty list of numbers"),
+                              expect="a non-empty list of numbers", max_items=limits.MAX_PLOTS, items_env="MAX_PLOTS"),
         "diverge_above": Option("float", 1e6, "give up when E exceeds this", above=0.0, expect=POSITIVE),
         "learner": Option("str", "gradient", "what trains: gradient descent on the rollout, system identification, ...",
                           choices=tuple(_learners()), noun="learner"),

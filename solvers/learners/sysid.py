@@ -17,6 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from motorblocks.core import limits
 from motorblocks.core.errors import SolverError
 from motorblocks.core.options import Option
 
@@ -33,9 +34,11 @@ class SysId(Learner):
     name = "sysid"
     summary = "fit a model's parameters to targets at random draws of the random inputs (system identification)"
     options = {
-        "samples": Option("int", 2000, "number of random draws (data points)", minimum=2, maximum=10_000_000),
+        "samples": Option("int", 2000, "number of random draws (data points)", minimum=2,
+                          maximum=limits.MAX_SAMPLES, env="MAX_SAMPLES"),
         "holdout": Option("float", 0.2, "fraction of the draws kept out of the fit", above=0.0, below=1.0),
-        "patience": Option("int", 300, "epochs without improvement of the held-out error before stopping", minimum=1),
+        "patience": Option("int", 300, "epochs without improvement of the held-out error before stopping", minimum=1,
+                           maximum=limits.MAX_EPOCHS, env="MAX_EPOCHS"),
         "min_delta": Option("float", 1e-3, "relative improvement that counts", minimum=0.0),
     }
 
