@@ -22,6 +22,7 @@ from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
 from .compose import Connection, DiagramBlock, Instance, compose
 from .refs import RefError, parse_connection, parse_ref
+from ._names import check_exported_names
 from .sections import SectionContext, SectionReader
 from .system import System
 
@@ -145,6 +146,7 @@ class _Loader:
             return None, src
         connections = self.connections(src, dia, broken)
         outputs = self.outputs(src, dia, broken)
+        check_exported_names(inputs, outputs, lambda keys, msg, line: self.add(src, keys, msg, line), src.line)
 
         def report(keys, msg, line):
             self.add(src, keys, msg, line)

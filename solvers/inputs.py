@@ -10,6 +10,7 @@ grid every input is sampled at the grid times and held over each step.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -123,12 +124,16 @@ def _numbers(v: Any, where: str) -> list[float]:
 
 def read_csv(path: str | Path, interp: str = "linear") -> InputTable:
     """An InputTable from a CSV file whose header is ``time,NAME,...``."""
+    from motorblocks.core import limits
+
     path = Path(path)
     try:
-        if not path.is_file():
+        if not path.exists():
             raise SolverError(f"{path}: no such input file (expected a CSV with a header 'time,NAME,...')")
-        with open(path, newline="") as f:
-            rows = [r for r in csv.reader(f) if r]
+        raw = limits.read_file(path, limits.MAX_PARAMS_BYTES, "input CSV file", "MAX_PARAMS_BYTES")
+        rows = [r for r in csv.reader(io.StringIO(raw.decode("utf-8"), newline="")) if r]
+    except limits.LimitError as e:
+        raise SolverError(f"{path}: {e}") from None
     except (OSError, UnicodeDecodeError, csv.Error) as e:
         raise SolverError(f"{path}: cannot read the input CSV ({type(e).__name__}: {e})") from None
     if not rows or rows[0][0].strip() != "time":

@@ -205,3 +205,19 @@ def test_a_limit_is_raised_from_the_environment(tmp_path):
     assert r.returncode == 2 and r.stderr.count("error:") == 1 and "Traceback" not in r.stderr
     assert "at most 20, found 50; raise it with the environment variable MOTORBLOCKS_MAX_SIZE=N" in r.stderr
     assert load_diagram(top, runs_dir=tmp_path).name == "top"  # within the default limit
+
+
+def test_input_csv_reads_are_bounded(tmp_path):
+    """An input CSV that is a device, a FIFO or a folder is refused without reading it."""
+    from motorblocks.core.errors import SolverError
+    from motorblocks.solvers.inputs import read_csv
+
+    with pytest.raises(SolverError, match="expected a regular input CSV file, found a character device"):
+        read_csv("/dev/zero")
+    if hasattr(os, "mkfifo"):
+        fifo = tmp_path / "in.csv"
+        os.mkfifo(fifo)
+        with pytest.raises(SolverError, match="expected a regular input CSV file, found a named pipe"):
+            read_csv(fifo)
+    with pytest.raises(SolverError, match="is a directory"):
+        read_csv(tmp_path)
