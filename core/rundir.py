@@ -239,9 +239,13 @@ def run_params_path(spec: str, runs_dir: str | Path) -> Path:
             path = Path(spec)
             if path.is_dir():
                 path = path / PARAMS
+        found = path.exists()
     except (FileNotFoundError, ValueError) as e:
         raise MotorblocksError(str(e)) from None
-    if not path.exists():
+    except OSError as e:  # a name too long, a folder that cannot be read
+        raise MotorblocksError(f"{spec[:80]}{'...' if len(spec) > 80 else ''}: cannot use this params path "
+                               f"({e.strerror or e}); expected a run directory, a params.npz or run:NAME") from None
+    if not found:
         raise MotorblocksError(f"{spec}: no params file at {path}; expected a run directory, a params.npz or run:NAME")
     return path
 

@@ -89,11 +89,12 @@ class Wiring:
         valid = list(self.inputs) + [f"{i.name}.<port>" for i in self.instances]
         return "this diagram declares no inputs; sources are block.port, e.g. " + repr(valid[0] if valid else "task.y")
 
-    def connect(self, connections: Sequence[Connection]) -> Inbound:
+    def connect(self, connections: Sequence[Connection], refused: set[tuple[str, str]] = frozenset()) -> Inbound:
         """The accepted links into every input port; every bad connection and
-        every input driven twice or left unconnected reported."""
+        every input driven twice or left unconnected reported.  ``refused`` are
+        ports whose connection the loader already refused (not reported again)."""
         inbound: Inbound = {i.name: {} for i in self.instances}
-        rejected: set[tuple[str, str]] = set()  # input ports whose connection was refused (reported once, there)
+        rejected: set[tuple[str, str]] = set(refused)  # input ports whose connection was refused (reported once, there)
         for c in connections:
             link = self._link(c, rejected)
             if link is not None:

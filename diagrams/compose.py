@@ -111,6 +111,7 @@ def compose(
     outputs: dict[str, tuple[Ref, int | None]],
     report: Report | None = None,
     source: dict | None = None,
+    refused: set[tuple[str, str]] = frozenset(),
 ) -> System | None:
     """Build the System.  Every problem goes to ``report(keys, message, line)``
     and the result is None; without ``report``, a block that breaks its
@@ -119,7 +120,7 @@ def compose(
     flat = _Flat.build(instances, inputs)
     eqs = _equations(instances, flat, problems)
     wiring = Wiring(instances, inputs, problems)
-    inbound = wiring.connect(connections)
+    inbound = wiring.connect(connections, refused)
     out_src = wiring.outputs(outputs)
     if problems.count:
         return problems.finish()

@@ -144,6 +144,7 @@ class _Loader:
             self.broken = broken
         if self.stopped:
             return None, src
+        self.refused: set[tuple[str, ...]] = set()  # this file's ports whose connection was refused in parsing
         connections = self.connections(src, dia, broken)
         outputs = self.outputs(src, dia, broken)
         check_exported_names(inputs, outputs, lambda keys, msg, line: self.add(src, keys, msg, line), src.line)
@@ -151,7 +152,7 @@ class _Loader:
         def report(keys, msg, line):
             self.add(src, keys, msg, line)
 
-        system = compose(name, doc, instances, connections, inputs, outputs, report, source=src.data)
+        system = compose(name, doc, instances, connections, inputs, outputs, report, source=src.data, refused=self.refused)
         return system, src
 
     def top_keys(self, src: Source) -> None:
@@ -237,7 +238,8 @@ class _Loader:
             raw_conn = []
         for a, b, text, line in self.pairs(src, ("diagram", "connect"), raw_conn, parse_connection):
             if a.path[0] in broken or b.path[0] in broken:
-                continue  # its block is already reported
+                self.refused.add(tuple(b.path[:2]))  # its block is already reported: its destination is not "unconnected"
+                continue
             connections.append(Connection(a, b, text, line))
         return connections
 
@@ -270,6 +272,7 @@ class _Loader:
                 a, b = parse(text)
             except RefError as e:
                 self.add(src, keys, str(e), line)
+                self.refused |= _destination(text)
                 continue
             yield a, b, text, line
 
@@ -402,3 +405,15 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
         problems = _blame_overrides(loader.problems, str(path), overrides)
         raise DiagramError(problems or [Problem(str(path), None, "diagram", "could not be composed")])
     return Diagram(path, system, tuple(loader.files), src.data, settings)
+
+
+def _destination(text) -> set[tuple[str, ...]]:
+    """The block.port a connection that did not parse meant to drive, when that much can be read."""
+    if not isinstance(text, str) or "->" not in text:
+        return set()
+    try:
+        ref = parse_ref(text.split("->", 1)[1].strip())
+    except RefError:
+        head = text.split("->", 1)[1].strip().split("[", 1)[0].split(".")
+        return {tuple(head[:2])} if len(head) == 2 else set()
+    return {tuple(ref.path[:2])} if len(ref.path) == 2 else set()

@@ -159,6 +159,12 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"motorblocks {args.verb}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a path the user gave that the system refuses: still one line, exit 2
+        if args.debug:
+            raise
+        where = f"{str(e.filename)[:80]}: " if getattr(e, "filename", None) else ""
+        print(f"motorblocks {args.verb}: error: {where}{e.strerror or e} (use --debug for the traceback)", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         extra = " (a training's last checkpoint is kept: continue it with --resume)" if args.verb == "train" else ""
         print(f"motorblocks {args.verb}: interrupted; no run directory was written{extra}", file=sys.stderr)
