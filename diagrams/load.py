@@ -21,7 +21,7 @@ from ._params import BlockParams
 from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
 from .compose import Connection, DiagramBlock, Instance, compose
-from .refs import RefError, parse_connection, parse_ref
+from .refs import RefError, connection_destination, parse_connection, parse_ref
 from ._names import check_exported_names
 from .sections import SectionContext, SectionReader
 from .system import System
@@ -272,7 +272,7 @@ class _Loader:
                 a, b = parse(text)
             except RefError as e:
                 self.add(src, keys, str(e), line)
-                self.refused |= _destination(text)
+                self.refused |= connection_destination(text)
                 continue
             yield a, b, text, line
 
@@ -406,14 +406,3 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
         raise DiagramError(problems or [Problem(str(path), None, "diagram", "could not be composed")])
     return Diagram(path, system, tuple(loader.files), src.data, settings)
 
-
-def _destination(text) -> set[tuple[str, ...]]:
-    """The block.port a connection that did not parse meant to drive, when that much can be read."""
-    if not isinstance(text, str) or "->" not in text:
-        return set()
-    try:
-        ref = parse_ref(text.split("->", 1)[1].strip())
-    except RefError:
-        head = text.split("->", 1)[1].strip().split("[", 1)[0].split(".")
-        return {tuple(head[:2])} if len(head) == 2 else set()
-    return {tuple(ref.path[:2])} if len(ref.path) == 2 else set()

@@ -94,3 +94,15 @@ def parse_connection(text: str) -> tuple[Ref, Ref]:
 def parse_target(text: str) -> tuple[Ref, Ref]:
     """'signal ~ target', e.g. 'cpg.x[4] ~ task.y1'."""
     return _pair(text, "~", "target", "signal ~ target", "cpg.x[4] ~ task.y1")
+
+
+def connection_destination(text) -> set[tuple[str, ...]]:
+    """The block.port a connection that did not parse meant to drive, when that much can be read."""
+    if not isinstance(text, str) or "->" not in text:
+        return set()
+    try:
+        ref = parse_ref(text.split("->", 1)[1].strip())
+    except RefError:
+        head = text.split("->", 1)[1].strip().split("[", 1)[0].split(".")
+        return {tuple(head[:2])} if len(head) == 2 else set()
+    return {tuple(ref.path[:2])} if len(ref.path) == 2 else set()
