@@ -43,9 +43,17 @@ class Problem:
     key: str
     message: str
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "key", _printable(self.key))  # a newline in a quoted key stays one line
+
     def __str__(self) -> str:
         where = self.file if self.line is None else f"{self.file}:{self.line}"
         return f"{where}: {self.key}: {self.message}"
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters (a newline in a quoted key) escaped, so a problem stays one line."""
+    return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
 
 
 class DiagramError(MotorblocksError):

@@ -26,8 +26,18 @@ _LONG_INT = re.compile(r"[0-9_]{4000,}")
 
 
 def _norm(dotted: str) -> str:
-    parts = [p.strip().strip("\"'") for p in dotted.split(".")]
+    parts = [_unquote(p.strip()) for p in dotted.split(".")]
     return ".".join(parts)
+
+
+def _unquote(part: str) -> str:
+    """A key part as tomllib reads it: quotes removed, a basic string's escapes (\\n, \\u00e9) decoded."""
+    if len(part) >= 2 and part[0] == part[-1] == '"':
+        try:
+            return tomllib.loads(f"k = {part}")["k"]
+        except tomllib.TOMLDecodeError:
+            pass
+    return part.strip("\"'")
 
 
 @dataclass
