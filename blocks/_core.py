@@ -254,6 +254,12 @@ class Block:
         if name in getattr(self, kind):
             raise ContractError(f"{kind}.{name}", f"{type(self).__name__}: {what} {name!r} is declared twice; "
                                                   f"every {what} needs its own name")
+        # states, parameters and random inputs all become variables 'instance.name' of an FMU: one name each
+        for other in _SHARED if kind in _SHARED else ():
+            if other != kind and name in getattr(self, other, {}):
+                raise ContractError(f"{kind}.{name}", f"{type(self).__name__}: {what} {name!r} is also a "
+                                                      f"{_KINDS[other]}; states, parameters and random inputs "
+                                                      "need distinct names (they become variables of one namespace)")
         return name
 
     def _size(self, kind: str, name: str, size: Any) -> int:
@@ -302,6 +308,9 @@ class ContractError(BlockError):
     def __str__(self) -> str:
         return self.message
 
+
+#: the kinds whose names share one namespace (an FMU's variables 'instance.name')
+_SHARED = ("states", "params", "randoms")
 
 _KINDS = {"inputs": "input port", "outputs": "output port", "states": "state", "params": "parameter",
           "randoms": "random input"}

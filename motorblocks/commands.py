@@ -212,9 +212,15 @@ def _named_values(items: list[str], flag: str) -> dict[str, float]:
 def cmd_cosim(args) -> int:
     from motorblocks.fmus import cosim
 
+    from motorblocks.core import limits
+
     fmu = Path(args.fmu)
-    if not fmu.is_file():
+    if not fmu.exists():
         raise MotorblocksError(f"{fmu}: no such FMU file")
+    try:  # a regular file of bounded size (fmpy unzips it itself)
+        limits.check_file(fmu, limits.MAX_PARAMS_BYTES, "FMU file", "MAX_PARAMS_BYTES")
+    except (limits.LimitError, OSError) as e:
+        raise MotorblocksError(f"{fmu}: {getattr(e, 'strerror', None) or e}") from None
     if args.csv and args.inputs:
         raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
     if args.stop / args.step > args.max_steps:
