@@ -122,6 +122,8 @@ class Block:
     options: ClassVar[Mapping[str, Option]] = {}
     #: one line saying what the block is
     summary: ClassVar[str] = ""
+    #: options that make a typical instance, for the block reference (when some options are required)
+    example: ClassVar[Mapping[str, Any]] = {}
 
     def __init__(self, **config: Any):
         self.config = self.read_options(config)

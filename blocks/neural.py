@@ -20,6 +20,7 @@ class CTRNN(Block):
     """
 
     summary = "continuous-time recurrent net; output x is its state"
+    example = {"n": 3, "inputs": {"u": 2}}
     options = {
         "n": Option("int", required=True, minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE", doc="number of units"),
         "inputs": Option("sizes", {}, "weighted input ports, name = size (weights V_<name> train)"),
@@ -73,6 +74,7 @@ class MLP(Block):
     """
 
     summary = "static feedforward net with per-layer activations"
+    example = {"inputs": {"u": 6}, "layers": [40, 2], "activations": ["logistic", "linear"]}
     options = {
         "inputs": Option("sizes", required=True, doc="input ports, name = size, stacked in this order"),
         "layers": Option("ints", required=True, doc="sizes of the hidden layers and the output layer",

@@ -59,6 +59,7 @@ class Mux(Block):
     """y = [u1; u2; ...] with the given input sizes."""
 
     summary = "stack inputs u1, u2, ... into y"
+    example = {"sizes": [2, 1]}
     options = {"sizes": Option("ints", required=True, doc="sizes of u1, u2, ...", maximum=limits.MAX_SIZE, env="MAX_SIZE")}
 
     def __init__(self, **config):
@@ -76,6 +77,7 @@ class Demux(Block):
     """[y1; y2; ...] = u with the given output sizes."""
 
     summary = "split u into y1, y2, ..."
+    example = {"sizes": [2, 1]}
     options = {"sizes": Option("ints", required=True, doc="sizes of y1, y2, ...", maximum=limits.MAX_SIZE, env="MAX_SIZE")}
 
     def __init__(self, **config):
@@ -97,6 +99,7 @@ class Selector(Block):
     """y = u[indices] (0-based)."""
 
     summary = "pick elements of u by index"
+    example = {"size": 4, "indices": [0, 2]}
     options = {
         "size": Option("int", required=True, minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE", doc="size of u"),
         "indices": Option("ints", required=True, minimum=0, doc="0-based indices into u"),
@@ -145,6 +148,7 @@ class ZeroOrderHold(Block):
     u directly) and makes any controller behind it a sampled one."""
 
     summary = "sample u every period and hold it (discrete state)"
+    example = {"period": 0.05}
     options = {
         "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "period": Option("float", required=True, above=0.0, doc="sample period (a multiple of the experiment's dt)"),

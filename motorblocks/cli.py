@@ -1,4 +1,4 @@
-"""The ``motorblocks`` command line: check | simulate | train | export | cosim | reproduce.
+"""The ``motorblocks`` command line: check | blocks | simulate | train | export | cosim | reproduce.
 
 Every verb takes a diagram file or a shipped diagram's name.  Exit 0 on
 success; on bad input exit 2 with a one-line reason (``--debug`` shows the
@@ -66,6 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the shipped diagrams")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a key of the diagram")
     _common(p, diagram=False)
+
+    p = sub.add_parser("blocks", help="the block reference: every block type, its options, ports and parameters")
+    p.add_argument("type", nargs="?", help="one block type (default: a line per type)")
+    p.add_argument("--markdown", action="store_true", help="the whole reference as markdown (docs/blocks.md)")
+    p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
 
     p = sub.add_parser("simulate", help="simulate a diagram and write a CSV and a plot")
     _common(p)

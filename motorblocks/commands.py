@@ -71,6 +71,22 @@ def _exogenous(args, d) -> np.ndarray | None:
     return np.zeros((s.n_in, steps + 1))
 
 
+def cmd_blocks(args) -> int:
+    from motorblocks.blocks import REGISTRY
+    from motorblocks.blocks._reference import block_section, reference, summary_table
+
+    if args.markdown:
+        print(reference(), end="")
+    elif args.type:
+        cls = REGISTRY.get(args.type)
+        if cls is None:
+            raise MotorblocksError(f"no block type {args.type!r}; {REGISTRY.hint(args.type)}")
+        print("\n".join(block_section(args.type, cls)).rstrip())
+    else:
+        print(summary_table())
+    return 0
+
+
 def cmd_simulate(args) -> int:
     from motorblocks.core import rundir as runs
     from motorblocks.solvers import plots, simulate

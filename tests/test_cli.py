@@ -12,7 +12,7 @@ import pytest
 
 from motorblocks.cli import main
 
-VERBS = ["check", "simulate", "train", "export", "cosim", "reproduce"]
+VERBS = ["check", "blocks", "simulate", "train", "export", "cosim", "reproduce"]
 
 
 def console_script() -> str:

@@ -1,0 +1,94 @@
+"""The block reference, generated from the block schemas (``motorblocks blocks``, ``docs/blocks.md``).
+
+Every registered type with its one-line summary, its options (kind, default,
+limits), and, for a typical instance (the defaults, or the class's
+``example`` options where some are required), its ports and sizes, states
+and their starts, random inputs, and parameters with groups, bounds and
+initialisers.  Generated, so it cannot drift from the code.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from ._core import REGISTRY, Block, StartParam
+
+
+def _default(opt) -> str:
+    if opt.required:
+        return "required"
+    return "none" if opt.default is None else f"`{_toml(opt.default)}`"
+
+
+def _toml(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + " }" if v else "{}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return str(v)
+
+
+def _start(s) -> str:
+    st = s.start
+    if isinstance(st, StartParam):
+        return f"parameter `{st.param}`"
+    return f"`{st}`" if not isinstance(st, (float, tuple)) else f"`{_toml(st)}`"
+
+
+def block_section(name: str, cls: type[Block]) -> list[str]:
+    """The reference of one block type, as markdown lines."""
+    out = [f"## {name}", "", cls.summary or (cls.__doc__ or "").strip().split("\n")[0], ""]
+    doc = (cls.__doc__ or "").strip()
+    if doc and doc != cls.summary:
+        out += ["```", *[ln.strip() if i == 0 else ln[4:] if ln.startswith("    ") else ln
+                         for i, ln in enumerate(doc.splitlines())], "```", ""]
+    if cls.options:
+        out += ["| option | valid values | default | what |", "| --- | --- | --- | --- |"]
+        out += [f"| `{k}` | {o.describe()} | {_default(o)} | {o.doc} |" for k, o in cls.options.items()]
+        out.append("")
+    try:
+        block = cls(**cls.example)
+    except Exception as e:  # a block that cannot be made from its example: say so rather than hide it
+        return out + [f"(no typical instance: {type(e).__name__}: {e})", ""]
+    shown = f" (with `{_toml(dict(cls.example))}`)" if cls.example else ""
+    out += [f"Declarations of a typical instance{shown}:", ""]
+    rows = [f"| input | `{p.name}` | {p.size} | {p.doc}{' (optional)' if p.optional else ''} |" for p in block.inputs.values()]
+    rows += [f"| output | `{p.name}` | {p.size} | {p.doc} |" for p in block.outputs.values()]
+    rows += [f"| {'discrete state, every ' + format(s.period, 'g') if s.period else 'state'} | `{s.name}` | {s.size} | "
+             f"starts at {_start(s)}; {s.doc} |" for s in block.states.values()]
+    rows += [f"| random input, per {r.per} | `{r.name}` | {r.size} | `{r.dist}`; {r.doc} |" for r in block.randoms.values()]
+    for p in block.params.values():
+        bounds = ", ".join(b for b in (f">= {p.lower:g}" if p.lower is not None else "",
+                                      f"<= {p.upper:g}" if p.upper is not None else "") if b)
+        rows.append(f"| parameter ({p.group}) | `{p.name}` | {p.shape[0]}x{p.shape[1]} | init `{p.init}`"
+                    f"{'; ' + bounds if bounds else ''}; {p.doc} |")
+    return out + ["| kind | name | size | notes |", "| --- | --- | --- | --- |", *rows, ""]
+
+
+def _names(library_only: bool) -> list[str]:
+    return sorted(n for n, c in REGISTRY.items() if not library_only or c.__module__.startswith("motorblocks.blocks"))
+
+
+def reference(library_only: bool = True) -> str:
+    """The whole block reference, markdown (``library_only``: the shipped block types, not ones registered at run time)."""
+    lines = ["# Block reference", "",
+             "Generated from the block schemas by `motorblocks blocks --markdown` (do not edit by hand).",
+             "A diagram names a block by its type (`type = \"CTRNN\"`); its options are keys of the block's table.",
+             "Sizes of a typical instance follow from its options.", ""]
+    names = _names(library_only)
+    lines += [f"- [{n}](#{n.lower()}): {REGISTRY[n].summary}" for n in names]
+    lines.append("")
+    for name in names:
+        lines += block_section(name, REGISTRY[name])
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def summary_table() -> str:
+    """One line per block type, for the terminal."""
+    width = max(len(n) for n in REGISTRY)
+    return "\n".join(f"{n:<{width}}  {REGISTRY[n].summary}" for n in sorted(REGISTRY))
