@@ -16,6 +16,34 @@ def _load(args):
     return load_diagram(args.diagram, overrides=args.overrides, runs_dir=args.runs)
 
 
+def _load_for_run(args, ppath: Path) -> tuple:
+    """The diagram as the run at ``ppath`` trained it: the run's own --set overrides first (so a
+    resized net exports as trained), then the command's; says which run, and warns if it did not learn."""
+    import json
+
+    from motorblocks.diagrams import find_diagram
+
+    run = ppath.parent
+    notes = [f"using run {run}"]
+    meta_file, ov_file = run / "metadata.json", run / "diagram" / "overrides.txt"
+    meta = {}
+    if meta_file.is_file():
+        try:
+            meta = json.loads(meta_file.read_text())
+        except (OSError, ValueError):
+            meta = {}
+    if meta.get("learned") is False:
+        notes.append(f"warning: run {run} did not learn (final smoothed E {meta.get('E_final_smoothed', float('nan')):.4g} "
+              f">= E_flat {meta.get('E_flat', float('nan')):.4g}, the error of a constant output)")
+    same = meta.get("file") and Path(meta["file"]).name == find_diagram(args.diagram).name
+    if same and ov_file.is_file() and not getattr(args, "no_run_settings", False):
+        theirs = [ln for ln in ov_file.read_text().splitlines() if ln.strip()]
+        if theirs:
+            notes.append(f"with the run's overrides: {' '.join(repr(o) for o in theirs)} (--no-run-settings: without)")
+            args.overrides = theirs + list(args.overrides)
+    return _load(args), notes  # the notes are printed once the run's parameters are read
+
+
 def cmd_check(args) -> int:
     from motorblocks.diagrams import library_names
     from motorblocks.solvers import load_diagram
@@ -91,11 +119,13 @@ def cmd_simulate(args) -> int:
     from motorblocks.core import rundir as runs
     from motorblocks.solvers import plots, simulate
 
-    d = _load(args)
+    ppath = run_params_path(args.params, args.runs) if args.params else None
+    d, notes = (_load(args), []) if ppath is None else _load_for_run(args, ppath)
     s, exp = d.system, d.experiment
     p = s.initial_params(np.random.default_rng(args.seed))
-    if args.params:
-        p = params_from(s, run_params_path(args.params, args.runs), base=p)
+    if ppath is not None:
+        p = params_from(s, ppath, base=p)
+        print("\n".join(notes))
     pinned, given = _named_inputs(s, args.inputs)
     U = _exogenous(args, d)
     for name, value in given.items():
@@ -193,10 +223,11 @@ def subsystem(d, block: str | None):
 def cmd_export(args) -> int:
     from motorblocks.fmus import EXPORTERS
 
-    d = _load(args)
-    system = subsystem(d, args.block)
     ppath = run_params_path(args.run, args.runs)
+    d, notes = _load_for_run(args, ppath)
+    system = subsystem(d, args.block)
     p = params_from(system, ppath, args.block or "", require_all=True)
+    print("\n".join(notes))
     exporter = EXPORTERS.create(args.format, {"tolerance": args.tolerance})
     out = Path(args.out) if args.out else ppath.parent / f"{system.name}{exporter.suffix}"
     exp = d.experiment

@@ -1,0 +1,40 @@
+"""A run carries its settings: export and simulate of a run use the overrides it was trained with."""
+from __future__ import annotations
+
+import json
+
+from motorblocks.cli import main
+
+
+def test_an_override_used_in_training_is_used_by_export_and_simulate(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    sets = ["--set", "blocks.net.n=3", "--set", "experiment.steps=100"]  # a resized net, a short window
+    assert main(["train", "single_oscillation", "--runs", str(runs), "--epochs", "3", "--no-progress", *sets]) == 0
+    (run,) = [p for p in (runs / "single_oscillation").iterdir() if p.is_dir()]
+    assert "learned" in json.loads((run / "metadata.json").read_text())
+    capsys.readouterr()
+    fmu = tmp_path / "m.fmu"
+    # without the run's overrides the 3-unit parameters would not fit the 6-unit diagram
+    assert main(["export", "single_oscillation", "--run", str(run), "--out", str(fmu), "--runs", str(runs)]) == 0
+    out = capsys.readouterr().out
+    assert f"using run {run}" in out and "blocks.net.n=3" in out and fmu.is_file()
+    assert "3 states" in out
+    assert main(["export", "single_oscillation", "--run", str(run), "--out", str(tmp_path / "n.fmu"), "--runs", str(runs),
+                 "--no-run-settings"]) == 2
+    assert "needs" in capsys.readouterr().err and not (tmp_path / "n.fmu").exists()
+    assert main(["simulate", "single_oscillation", "--params", "run:single_oscillation", "--runs", str(runs)]) == 0
+    out = capsys.readouterr().out
+    assert "blocks.net.n=3" in out and "100 steps" in out
+
+
+def test_a_run_that_did_not_learn_is_flagged(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["train", "single_oscillation", "--runs", str(runs), "--epochs", "2", "--no-progress",
+                 "--set", "experiment.steps=100"]) == 0
+    (run,) = [p for p in (runs / "single_oscillation").iterdir() if p.is_dir()]
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["learned"] is (meta["E_final_smoothed"] < meta["E_flat"])
+    capsys.readouterr()
+    assert main(["simulate", "single_oscillation", "--params", str(run), "--runs", str(runs)]) == 0
+    out = capsys.readouterr().out
+    assert ("did not learn" in out) is (not meta["learned"])
