@@ -197,6 +197,10 @@ class BlockParams:
         if limits.path_problem(spec):
             self.add(src, keys, f"cannot be a params file: {limits.path_problem(spec)}")
             return
+        if not isinstance(prefix, str):
+            self.add(src, keys + ("prefix",), f"expected the names' prefix in the file, e.g. \"{bname}\" or \"\", found {prefix!r}")
+            return
+        prefix = prefix.strip().rstrip(".")  # "net.pg." is what a user types for keys net.pg.W
         try:
             path, values = self.store.params(spec, src.path)
         except (FileNotFoundError, ValueError) as e:
@@ -218,9 +222,25 @@ class BlockParams:
             st.value, st.origin = arr.reshape(par.shape), f"loaded from {path}"
             hits += 1
         if hits == 0:
-            prefixes = sorted({k.rsplit(".", 1)[0] for k in values if "." in k})
             self.add(src, keys, f"no parameter of {bname} found in {path} under prefix {prefix!r}; "
-                                f"the file holds prefixes {prefixes}: set load = {{ from = ..., prefix = ... }}")
+                                f"{_prefix_hint(values, block.params, bname)}")
+
+
+def _prefix_hint(values: dict, params: dict, bname: str) -> str:
+    """Which prefixes would make the file's names those of the block's parameters (the most matches first)."""
+    counts: dict[str, int] = {}
+    for key in values:
+        for pname in params:
+            if key == pname or key.endswith("." + pname):
+                pre = key[: -len(pname) - 1] if key != pname else ""
+                counts[pre] = counts.get(pre, 0) + 1
+    if counts:
+        best = sorted(counts, key=lambda c: (-counts[c], c))[:3]
+        return "prefixes that match its parameters: " + ", ".join(repr(b) for b in best) + \
+            " (set load = { from = ..., prefix = ... })"
+    prefixes = sorted({k.rsplit(".", 1)[0] for k in values if "." in k})
+    return (f"the file holds prefixes {prefixes}, and no name in it ends in a parameter of {bname} "
+            f"({', '.join(sorted(params)) or 'none'}): is it the run of another diagram?")
 
 
 def _inherited(block) -> dict[str, ParamSetting]:
