@@ -76,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--params", metavar="RUN", help="parameters: a run directory, a params.npz, or run:NAME (default: the diagram's own)")
     p.add_argument("--no-run-settings", action="store_true", help="ignore the --set overrides the run was trained with")
+    p.add_argument("--block", metavar="PATH", help="simulate this sub-diagram instance (e.g. net), driven through its own inputs")
     p.add_argument("--seed", type=_whole(0), default=0, help="seed for parameters drawn from initialisers (default 0)")
     p.add_argument("--method", choices=_methods(), help="integrator (default: the diagram's)")
     p.add_argument("--steps", type=_whole(1), help="number of steps (default: the diagram's)")

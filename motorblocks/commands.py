@@ -83,18 +83,18 @@ def _named_inputs(system, items: list[str]) -> tuple[dict[str, float], dict[str,
     return pinned, given
 
 
-def _exogenous(args, d) -> np.ndarray | None:
-    """The diagram inputs on the grid: --inputs CSV, else [experiment] inputs, else 0; --input NAME=VALUE holds one."""
+def _exogenous(args, d, s) -> np.ndarray | None:
+    """The inputs of ``s`` on the grid: --inputs CSV, else [experiment] inputs (of the whole diagram), else 0."""
     from motorblocks.solvers.inputs import read_csv
 
-    s, exp = d.system, d.experiment
+    exp = d.experiment
     steps = args.steps or exp.steps
     if not s.inputs:
         return None
     grid = exp.dt * np.arange(steps + 1)
     if args.input_file:
         return read_csv(args.input_file).on_grid(s, grid)
-    if exp.inputs is not None:
+    if exp.inputs is not None and s is d.system:
         return exp.inputs.on_grid(s, grid)
     return np.zeros((s.n_in, steps + 1))
 
@@ -121,13 +121,13 @@ def cmd_simulate(args) -> int:
 
     ppath = run_params_path(args.params, args.runs) if args.params else None
     d, notes = (_load(args), []) if ppath is None else _load_for_run(args, ppath)
-    s, exp = d.system, d.experiment
+    s, exp = subsystem(d, args.block), d.experiment  # --block: one sub-diagram instance, driven through its own inputs
     p = s.initial_params(np.random.default_rng(args.seed))
     if ppath is not None:
-        p = params_from(s, ppath, base=p)
+        p = params_from(s, ppath, args.block or "", base=p)
         print("\n".join(notes))
     pinned, given = _named_inputs(s, args.inputs)
-    U = _exogenous(args, d)
+    U = _exogenous(args, d, s)
     for name, value in given.items():
         U[s.input(name).slice] = value
     method, steps = args.method or exp.method, args.steps or exp.steps

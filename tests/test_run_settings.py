@@ -38,3 +38,22 @@ def test_a_run_that_did_not_learn_is_flagged(tmp_path, capsys):
     assert main(["simulate", "single_oscillation", "--params", str(run), "--runs", str(runs)]) == 0
     out = capsys.readouterr().out
     assert ("did not learn" in out) is (not meta["learned"])
+
+
+def test_simulate_a_sub_diagram_instance_through_its_own_inputs(tmp_path, capsys):
+    """simulate --block net of the 4.7 controller+CPG: its input I set with --input, its signals written."""
+    import numpy as np
+
+    runs = tmp_path / "runs"
+    from motorblocks.solvers import load_diagram
+
+    s = load_diagram("ch4/cpg_mean", runs_dir=runs).system
+    run = runs / "cpg_mean" / "20240101-000000-s0"
+    run.mkdir(parents=True)
+    np.savez(run / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(0))))
+    assert main(["simulate", "vf_cpg", "--block", "net", "--input", "I=0.75", "--steps", "50", "--runs", str(runs)]) == 0
+    (sim,) = (runs / "cpg_controller").glob("*-sim")
+    rows = np.genfromtxt(sim / "signals.csv", delimiter=",", names=True)
+    assert np.all(rows["I"] == 0.75) and "cpgx4" in rows.dtype.names and not np.allclose(rows["cpgx4"], 0.5)
+    assert main(["simulate", "vf_cpg", "--block", "nett", "--runs", str(runs)]) == 2
+    assert "did you mean 'net'" in capsys.readouterr().err
