@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     run2 = Path(first["ctrl_run"])
     plots.learning_curve(run2 / "learning_curves_all_pairs.png", [r["ctrl_history"] for r in results],
                          title=f"4.7 vf_cpg: {pairs} controllers, each on a fresh CPG", smoothing=first["smoothing"],
-                         threshold=first["threshold"])
+                         threshold=first["threshold"], E_flat=first["E_flat"])
     report, table = _export_and_cosim(first["pin"], run2, str(args.runs))
     conv = [r["ctrl"]["convergence_epoch"] for r in results]
     summary = {

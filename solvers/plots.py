@@ -4,6 +4,7 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -24,32 +25,49 @@ def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
     return (c[k] - c[lo]) / (k - lo)
 
 
-def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothing: int, threshold: float | None = None) -> None:
+def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothing: int, threshold: float | None = None,
+                   E_flat: float | None = None, labels: list[str] | None = None) -> None:
+    """E per epoch (faint) and its moving mean over ``smoothing`` epochs, one colour per run (legend up to
+    ten runs, a colour bar beyond), with the threshold and E_flat (the best constant output) marked."""
     fig = _figure(7, 4)
     ax = fig.subplots()
-    for E in curves:
-        ax.plot(np.arange(1, len(E) + 1), E, lw=0.6, alpha=0.35, color="C0")
-        ax.plot(np.arange(1, len(E) + 1), moving_mean(E, smoothing), lw=1.2, color="C1")
+    many = len(curves) > 10
+    cmap = matplotlib.colormaps["viridis"]
+    for k, E in enumerate(curves):
+        colour = cmap(k / max(len(curves) - 1, 1)) if many else f"C{k % 10}"
+        epochs = np.arange(1, len(E) + 1)
+        ax.plot(epochs, E, lw=0.5, alpha=0.25, color=colour)
+        label = None if many else (labels[k] if labels else (f"run {k + 1}" if len(curves) > 1 else "E"))
+        ax.plot(epochs, moving_mean(E, smoothing), lw=1.3, color=colour, label=label)
     if threshold is not None:
         ax.axhline(threshold, color="k", ls=":", lw=1, label=f"threshold {threshold:.3g}")
-        ax.legend(loc="upper right")
+    if E_flat is not None:
+        ax.axhline(E_flat, color="0.5", ls="--", lw=1, label=f"E_flat {E_flat:.3g} (best constant output)")
+    if many:
+        sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(1, len(curves)))
+        fig.colorbar(sm, ax=ax, label="run")
+    ax.legend(loc="upper right", fontsize=7)
     ax.set_yscale("log")
     ax.set_xlabel("epoch")
     ax.set_ylabel("E (integral of squared error)")
-    ax.set_title(textwrap.fill(title + f"  (orange: mean over {smoothing} epochs)", 80), fontsize=9)
+    ax.set_title(textwrap.fill(title + f"  (bold: mean over {smoothing} epochs; faint: each epoch)", 80), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
 
 
-def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]]) -> None:
-    """One panel per case; each with (label, output, target) lines."""
+def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]],
+                       times: tuple[float, ...] | None = None) -> None:
+    """One panel per case; each with (label, output, target) lines; ``times``: where the error counts, marked."""
     fig = _figure(8, 2.2 * len(panels))
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, (title, lines) in zip(axes[:, 0], panels):
         for k, (label, out, target) in enumerate(lines):
             ax.plot(t, out, color=f"C{k}", lw=1.2, label=f"{label}")
             ax.plot(t, target, color=f"C{k}", lw=1.0, ls=":", label="target")
-        ax.set_title(title, fontsize=9)
+        for tk in times or ():
+            ax.axvline(tk, color="0.6", lw=0.8, ls="--")
+        ax.set_title(title + ("  (dashed: the times the error counts)" if times else ""), fontsize=9)
+        ax.set_ylabel("value")
         ax.set_ylim(-0.05, 1.05)
         ax.legend(loc="upper right", fontsize=7, ncol=2 * len(lines))
     axes[-1, 0].set_xlabel("t")

@@ -36,7 +36,7 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
         runs.save_params(out / runs.PARAMS_INIT, s.unpack(result.initial))
         sm = _history(result, out / runs.HISTORY)
         plots.learning_curve(out / "learning_curve.png", [result.history], title=f"{s.name}: {d.system.doc}",
-                             smoothing=tr.smoothing, threshold=result.threshold)
+                             smoothing=tr.smoothing, threshold=result.threshold, E_flat=result.E_flat)
         finals = _plot_outputs(d, result.evaluations, out / "outputs.png") if result.evaluations else {}
         if result.fit is not None:
             names = [f"{t.text} [{i}]" if len(t.signal_index) > 1 else t.text for t in tr.targets for i in range(len(t.signal_index))]
@@ -128,5 +128,5 @@ def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
                 lines.append((tg.text.split("~")[0].strip(), a[:, j], b[:, j]))
         finals[label] = E
         panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
-    plots.outputs_vs_targets(path, evaluations[0][1].t, panels)
+    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times)
     return finals
