@@ -465,6 +465,8 @@ def run(args) -> int:
           f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
     if args.out:
+        from motorblocks.solvers.compile import _cpu_model
+
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         doc = {
@@ -482,15 +484,6 @@ def run(args) -> int:
         print(f"wrote {out}")
     return 0 if ok else 1
 
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ existing diagram means).
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Iterator, Mapping, TypeVar
+from typing import Any, Iterator, Mapping, TypeVar
 
 from .errors import RegistryError, valid_hint
 from .options import Schema, read_options
@@ -90,7 +90,3 @@ class Registry(Mapping[str, type]):
 def _origin(c: type) -> str:
     return f"{c.__module__}.{c.__qualname__}"
 
-
-def registered(registry: Registry) -> Callable[[type[T]], type[T]]:
-    """``@registered(REG)``: the same as ``@REG.register``."""
-    return registry.register

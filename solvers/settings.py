@@ -111,8 +111,8 @@ def experiment_schema() -> dict[str, Option]:
     }
 
 
-def training_schema(loss: str) -> dict[str, Option]:
-    """The general [training] keys, then those of the loss."""
+def training_schema() -> dict[str, Option]:
+    """The general [training] keys (the loss and the learner add their own)."""
     general = {
         "loss": Option("str", "squared_error", "the loss", choices=tuple(LOSSES), noun="loss"),
         "optimizer": Option("any", None, "the optimiser: { type = ..., lr = ..., ... }"),
@@ -130,7 +130,7 @@ def training_schema(loss: str) -> dict[str, Option]:
         "learner": Option("str", "gradient", "what trains: gradient descent on the rollout, system identification, ...",
                           choices=tuple(_learners()), noun="learner"),
     }
-    return {**general, **LOSSES[loss].options} if loss in LOSSES else general
+    return general
 
 
 def _learners():
@@ -200,7 +200,7 @@ class TrainingSection:
         learners = _learners()
         learner = learners[raw_learner] if isinstance(raw_learner, str) and raw_learner in learners else None
         lopts = getattr(learner, "options", {}) if learner is not None else {}
-        general = {k: o for k, o in training_schema("").items()}
+        general = training_schema()
         kw = _checked(ctx, sec, {**general, **own, **lopts}, {k: v for k, v in data.items() if k not in own})
         kw["learner_options"] = {k: kw.pop(k) for k in list(kw) if k in lopts}
         kw.pop("optimizer", None)
