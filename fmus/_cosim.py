@@ -10,7 +10,7 @@ from typing import Mapping
 
 import numpy as np
 
-from motorblocks.core.errors import ExportError, valid_hint
+from motorblocks.core.errors import ExportError, SolverError, valid_hint
 
 SOLVERS = ("Euler", "CVode")
 #: the most steps (stop time / step) of one co-simulation, unless the caller raises it
@@ -45,44 +45,22 @@ def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarr
                 raise ExportError(f"{where}: input {n!r}: expected a finite number, found {v!r}")
             table[n] = float(v)
         return table
+    from motorblocks.solvers.inputs import read_rows
+
     path = Path(source)
     try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as e:
-        raise ExportError(f"{where}: cannot read the input file {path}: {e.strerror}") from None
-    if not rows or not rows[0] or rows[0][0].strip() != "time":
-        raise ExportError(f"{path}:1: the first column of an input CSV must be 'time' "
-                          f"(found {rows[0][0] if rows and rows[0] else 'an empty file'!r})")
-    header = [h.strip() for h in rows[0]]
+        header, data = read_rows(path)
+    except SolverError as e:
+        raise ExportError(f"{where}: {e}" if "no such input file" in str(e) else str(e)) from None
     for n in header[1:]:
         if n not in inputs:
             raise ExportError(f"{path}:1: column {n!r} is not an input of the FMU; {valid_hint(n, inputs)}")
-    data = np.array([_row(r, header, path, i) for i, r in enumerate(rows[1:], start=2) if r], dtype=float)
-    if data.ndim != 2 or data.shape[0] < 1 or data.shape[1] != len(header):
-        raise ExportError(f"{path}: expected rows of {len(header)} numbers under the header {header}")
     if np.any(np.diff(data[:, 0]) < 0):
         raise ExportError(f"{path}: the time column must not decrease")
     table = np.zeros(len(data), dtype=[(n, float) for n in header])
     for i, n in enumerate(header):
         table[n] = data[:, i]
     return table
-
-
-def _row(r: list[str], header: list[str], path: Path, line: int) -> list[float]:
-    """One row of an input CSV as finite numbers; an ExportError at ``path:line`` otherwise."""
-    if len(r) != len(header):
-        raise ExportError(f"{path}:{line}: expected {len(header)} values (as the header {header}), found {len(r)}")
-    out = []
-    for h, c in zip(header, r):
-        try:
-            x = float(c)
-        except ValueError:
-            raise ExportError(f"{path}:{line}: column {h!r}: expected a number, found {c!r}") from None
-        if not math.isfinite(x):
-            raise ExportError(f"{path}:{line}: column {h!r}: expected a finite number, found {c.strip()!r}")
-        out.append(x)
-    return out
 
 
 def _plot(t: np.ndarray, values: dict[str, np.ndarray], title: str, png: Path) -> None:

@@ -122,8 +122,9 @@ def _numbers(v: Any, where: str) -> list[float]:
     return vals
 
 
-def read_csv(path: str | Path, interp: str = "linear") -> InputTable:
-    """An InputTable from a CSV file whose header is ``time,NAME,...``."""
+def read_rows(path: str | Path) -> tuple[list[str], np.ndarray]:
+    """The header (``time``, then names) and the rows (finite numbers, one per column) of a
+    time-table CSV; the read bounded like every file read.  SolverError at file:line otherwise."""
     from motorblocks.core import limits
 
     path = Path(path)
@@ -140,18 +141,29 @@ def read_csv(path: str | Path, interp: str = "linear") -> InputTable:
         raise SolverError(f"{path}:1: the first column of an input CSV must be 'time' "
                           f"(found {rows[0][0] if rows else 'an empty file'!r})")
     header = [h.strip() for h in rows[0]]
-    data: dict[str, list[float]] = {h: [] for h in header}
-    for i, r in enumerate(rows[1:], start=2):
-        if len(r) != len(header):
-            raise SolverError(f"{path}:{i}: expected {len(header)} values (as the header), found {len(r)}")
-        for h, c in zip(header, r):
-            try:
-                x = float(c)
-            except ValueError:
-                raise SolverError(f"{path}:{i}: column {h!r}: expected a number, found {c!r}") from None
-            if not math.isfinite(x):
-                raise SolverError(f"{path}:{i}: column {h!r}: expected a finite number, found {c.strip()!r}")
-            data[h].append(x)
-    if not data["time"]:
+    data = [_row(r, header, path, i) for i, r in enumerate(rows[1:], start=2)]
+    if not data:
         raise SolverError(f"{path}: no rows under the header")
-    return table(data, str(path), interp)
+    return header, np.array(data, dtype=float)
+
+
+def _row(r: list[str], header: list[str], path: Path, line: int) -> list[float]:
+    """One row as finite numbers; a SolverError at ``path:line`` otherwise."""
+    if len(r) != len(header):
+        raise SolverError(f"{path}:{line}: expected {len(header)} values (as the header {header}), found {len(r)}")
+    out = []
+    for h, c in zip(header, r):
+        try:
+            x = float(c)
+        except ValueError:
+            raise SolverError(f"{path}:{line}: column {h!r}: expected a number, found {c!r}") from None
+        if not math.isfinite(x):
+            raise SolverError(f"{path}:{line}: column {h!r}: expected a finite number, found {c.strip()!r}")
+        out.append(x)
+    return out
+
+
+def read_csv(path: str | Path, interp: str = "linear") -> InputTable:
+    """An InputTable from a CSV file whose header is ``time,NAME,...``."""
+    header, data = read_rows(path)
+    return table({h: data[:, i].tolist() for i, h in enumerate(header)}, str(path), interp)
