@@ -35,7 +35,7 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
         runs.save_params(out / runs.PARAMS, s.unpack(result.params))
         runs.save_params(out / runs.PARAMS_INIT, s.unpack(result.initial))
         sm = _history(result, out / runs.HISTORY)
-        plots.learning_curve(out / "learning_curve.png", [result.history], title=f"{s.name}: {d.system.doc}",
+        plots.learning_curve(out / "learning_curve.png", [result.history], title=": ".join(filter(None, (s.name, d.system.doc))),
                              smoothing=tr.smoothing, threshold=result.threshold, E_flat=result.E_flat)
         finals = _plot_outputs(d, result.evaluations, out / "outputs.png") if result.evaluations else {}
         if result.fit is not None:
