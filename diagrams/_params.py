@@ -167,7 +167,7 @@ class BlockParams:
         if limits.path_problem(spec):
             return set()
         try:
-            _, values = self.store.params(spec, src.path)
+            _, values = self.store.params(spec, src.path) or (None, {})
         except (FileNotFoundError, ValueError):
             return set()
         pre = f"{prefix}." if prefix else ""
@@ -202,10 +202,13 @@ class BlockParams:
             return
         prefix = prefix.strip().rstrip(".")  # "net.pg." is what a user types for keys net.pg.W
         try:
-            path, values = self.store.params(spec, src.path)
+            got = self.store.params(spec, src.path)
         except (FileNotFoundError, ValueError) as e:
             self.add(src, keys, str(e))
             return
+        if got is None:
+            return  # a store that reads no params files (StructureStore): the load is left undone
+        path, values = got
         hits = 0
         for pname, par in block.params.items():
             if only is not None and pname not in only:

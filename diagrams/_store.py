@@ -74,9 +74,10 @@ class Store(Protocol):
     def read(self, path: Path) -> bytes:
         """The bytes of ``path``; FileNotFoundError or another OSError when it cannot be read."""
 
-    def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]]:
+    def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]] | None:
         """The params file that ``load = spec`` in diagram ``file`` names, and its arrays
-        (FileNotFoundError or ValueError with the message to report when it cannot be read)."""
+        (FileNotFoundError or ValueError with the message to report when it cannot be read);
+        None from a store that reads no params files (the load is then left undone)."""
 
 
 class DiskStore:
@@ -118,3 +119,12 @@ class DiskStore:
             self.arrays.setdefault(str(path), {k: v.copy() for k, v in values.items()})
             self.links[(str(file), spec)] = str(path)
         return path, values
+
+
+class StructureStore(DiskStore):
+    """The diagram files on disk, but no params file: every ``load = ...`` is checked for its
+    form and left undone (its parameters keep their initialisers), so the structure of a
+    diagram loads, to be drawn, even where the runs it loads from are not there."""
+
+    def params(self, spec: str, file: Path) -> None:
+        return None
