@@ -66,6 +66,19 @@ def cmd_check(args) -> int:
     return 0
 
 
+def cmd_draw(args) -> int:
+    from motorblocks.diagrams import draw
+    from motorblocks.solvers import SECTIONS
+
+    d, note = draw.load_for_drawing(args.diagram, args.overrides, args.runs, SECTIONS)
+    if note:
+        print(f"note: {note}")
+    out, fmt = draw.output_path(args.out, args.format, d.name)
+    size = draw.write(draw.draw(d, args.expand, args.expand_all), out, fmt)
+    print(f"drew {d.name}: wrote {out} ({fmt}, {size} bytes)")
+    return 0
+
+
 def _named_inputs(system, items: list[str]) -> tuple[dict[str, float], dict[str, float]]:
     """NAME=VALUE items -> (random inputs to pin, diagram inputs held constant)."""
     pinned, given = {}, {}
