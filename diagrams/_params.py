@@ -207,7 +207,7 @@ class BlockParams:
             self.add(src, keys, str(e))
             return
         if got is None:
-            return  # a store that reads no params files (StructureStore): the load is left undone
+            return  # the store left this load undone (StructureStore: its params file is not there)
         path, values = got
         hits = 0
         for pname, par in block.params.items():

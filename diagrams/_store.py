@@ -77,7 +77,7 @@ class Store(Protocol):
     def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]] | None:
         """The params file that ``load = spec`` in diagram ``file`` names, and its arrays
         (FileNotFoundError or ValueError with the message to report when it cannot be read);
-        None from a store that reads no params files (the load is then left undone)."""
+        None from a store that leaves the load undone (StructureStore: the file is not there)."""
 
 
 class DiskStore:
@@ -122,9 +122,20 @@ class DiskStore:
 
 
 class StructureStore(DiskStore):
-    """The diagram files on disk, but no params file: every ``load = ...`` is checked for its
-    form and left undone (its parameters keep their initialisers), so the structure of a
-    diagram loads, to be drawn, even where the runs it loads from are not there."""
+    """The files on disk, where a params file that is not there is no problem: a ``load = ...``
+    of a missing run or file is left undone (its parameters keep their initialisers) and its
+    reason kept in ``missing``, so the structure of a diagram loads (to be drawn) before the runs
+    it loads from exist.  A malformed load, or a params file that is there but unusable, is
+    reported as ever."""
 
-    def params(self, spec: str, file: Path) -> None:
-        return None
+    def __init__(self, runs_dir: str | Path = "runs"):
+        super().__init__(runs_dir)
+        #: why each load left undone was (one message per missing file, in order)
+        self.missing: dict[str, None] = {}
+
+    def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]] | None:
+        try:
+            return super().params(spec, file)
+        except FileNotFoundError as e:
+            self.missing[str(e)] = None
+            return None

@@ -22,7 +22,7 @@ from typing import Sequence
 import graphviz
 
 from motorblocks.blocks import REGISTRY
-from motorblocks.core.errors import DiagramError, MotorblocksError, valid_hint
+from motorblocks.core.errors import MotorblocksError, valid_hint
 
 from ._store import StructureStore
 from .load import RESERVED, Diagram, load_diagram
@@ -38,6 +38,7 @@ MISSING_DOT = ("Graphviz's dot program is not installed (not found on PATH), and
                "'conda install graphviz'; --format dot writes the DOT text without it")
 FROZEN, LOADED, UNLOADED, PORT_BG, SUB_BG = "#1f5fbf", "#1b7f3b", "#b35900", "#eef2f7", "#f4f4f4"
 FONT = "Helvetica"
+LEFT = " \u2190 "  # "cpg <- run:cpg_mean": the block inside a sub-diagram that loads
 #: the most parameter names listed on a "frozen:" line before "+N more"
 MAX_NAMES = 6
 
@@ -45,18 +46,12 @@ MAX_NAMES = 6
 # -- loading ------------------------------------------------------------------------------
 def load_for_drawing(name: str | Path, overrides: Sequence[str] = (), runs_dir: str | Path = "runs",
                      sections: Sequence[SectionReader] | None = None) -> tuple[Diagram, str | None]:
-    """The diagram, and None; or, when it loads only without reading its params files (a run
-    it loads from is not there), that structure and a note saying why.  Other problems raise
-    the DiagramError of the full load."""
-    try:
-        return load_diagram(name, overrides, runs_dir, sections), None
-    except DiagramError as full:
-        try:
-            d = load_diagram(name, overrides, runs_dir, sections, store=StructureStore(runs_dir))
-        except DiagramError:
-            raise full from None
-        why = [p.message for p in full.problems if p.key.split(".")[-1] == "load"] or [str(full.problems[0])]
-        return d, f"drawn without reading the params files its loads name: {why[0]}; those loads are marked '(not loaded)'"
+    """The diagram, with every load whose run or params file is not there left undone (drawn
+    "(not loaded)"), and a note saying which, or None; any other problem raises its DiagramError."""
+    store = StructureStore(runs_dir)
+    d = load_diagram(name, overrides, runs_dir, sections, store=store)
+    missing = list(store.missing)
+    return d, (f"{'; '.join(missing)}: drawn with those loads marked '(not loaded)'" if missing else None)
 
 
 # -- the levels of a diagram -----------------------------------------------------------------
@@ -136,7 +131,7 @@ def _marks(mine: list[ParamVar], path: str, inst: _Inst) -> tuple[list[tuple[str
     for where, spec in _loads(inst.data, inst.sub, ""):
         full = f"{pre}{where}." if where else pre
         got = [v.name[len(full):] for v in mine if v.name.startswith(full) and v.origin.startswith("loaded from")]
-        head = f"load: {where + ' <- ' if where else ''}{spec}"
+        head = f"load: {where + LEFT if where else ''}{spec}"
         lines.append((f"{head} ({_names(got)})", LOADED) if got else (f"{head} (not loaded)", UNLOADED))
     return lines, bool(frozen)
 
