@@ -38,7 +38,7 @@ MISSING_DOT = ("Graphviz's dot program is not installed (not found on PATH), and
                "'conda install graphviz'; --format dot writes the DOT text without it")
 FROZEN, LOADED, UNLOADED, PORT_BG, SUB_BG = "#1f5fbf", "#1b7f3b", "#b35900", "#eef2f7", "#f4f4f4"
 FONT = "Helvetica"
-LEFT = " \u2190 "  # "cpg <- run:cpg_mean": the block inside a sub-diagram that loads
+INSIDE = " \u2190 "  # "cpg <- run:cpg_mean": the block inside a sub-diagram that loads
 #: the most parameter names listed on a "frozen:" line before "+N more"
 MAX_NAMES = 6
 
@@ -131,7 +131,7 @@ def _marks(mine: list[ParamVar], path: str, inst: _Inst) -> tuple[list[tuple[str
     for where, spec in _loads(inst.data, inst.sub, ""):
         full = f"{pre}{where}." if where else pre
         got = [v.name[len(full):] for v in mine if v.name.startswith(full) and v.origin.startswith("loaded from")]
-        head = f"load: {where + LEFT if where else ''}{spec}"
+        head = f"load: {where + INSIDE if where else ''}{spec}"
         lines.append((f"{head} ({_names(got)})", LOADED) if got else (f"{head} (not loaded)", UNLOADED))
     return lines, bool(frozen)
 
