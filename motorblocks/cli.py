@@ -72,13 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--markdown", action="store_true", help="the whole reference as markdown (docs/blocks.md)")
     p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
 
-    p = sub.add_parser("draw", help="a picture of a diagram: blocks with their ports, connections with their sizes (SVG, PNG, DOT)")
-    _common(p)
-    p.add_argument("--out", metavar="FILE", help="the file to write (default: NAME.svg here; .svg, .png or .dot picks the format)")
-    p.add_argument("--format", choices=["svg", "png", "dot"], help="svg, png (both need Graphviz's dot program) or dot (the DOT text)")
-    p.add_argument("--expand", action="append", default=[], metavar="PATH",
-                   help="draw the contents of this sub-diagram instance (e.g. net; repeatable; default: top level only)")
-    p.add_argument("--expand-all", action="store_true", help="draw the contents of every sub-diagram instance")
+    _draw(sub)
 
     p = sub.add_parser("simulate", help="simulate a diagram and write a CSV and a plot")
     _common(p)
@@ -129,6 +123,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     _reproduce(sub)
     return ap
+
+
+def _draw(sub) -> None:
+    """``draw DIAGRAM``: a picture of the diagram (commands.cmd_draw, diagrams/draw.py)."""
+    p = sub.add_parser("draw", help="a picture of a diagram: blocks with their ports, connections with their sizes (SVG, PNG, DOT)")
+    _common(p)
+    p.add_argument("--out", metavar="FILE", help="the file to write (default: NAME.svg here; .svg, .png or .dot picks the format)")
+    p.add_argument("--format", choices=["svg", "png", "dot"], help="svg, png (both need Graphviz's dot program) or dot (the DOT text)")
+    p.add_argument("--expand", action="append", default=[], metavar="PATH",
+                   help="draw the contents of this sub-diagram instance (e.g. net; repeatable; default: top level only)")
+    p.add_argument("--expand-all", action="store_true", help="draw the contents of every sub-diagram instance")
 
 
 def _reproduce(sub) -> None:
