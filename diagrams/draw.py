@@ -30,7 +30,7 @@ from .refs import Ref, RefError, parse_connection, parse_ref
 from .sections import SectionReader
 from .system import ParamVar, System
 
-__all__ = ["FORMATS", "MISSING_DOT", "draw", "load_for_drawing", "output_path", "write"]
+__all__ = ["FORMATS", "MISSING_DOT", "draw", "load_for_drawing", "output_path", "render", "write"]
 
 FORMATS = ("svg", "png", "dot")
 MISSING_DOT = ("Graphviz's dot program is not installed (not found on PATH), and svg and png need it: install it "
@@ -365,9 +365,15 @@ def render(graph: graphviz.Digraph, fmt: str) -> bytes:
 def write(graph: graphviz.Digraph, path: Path, fmt: str) -> int:
     """Render and write ``path`` atomically (a temporary file renamed over it): a failed render
     leaves no partial file and keeps what was there.  Returns the bytes written."""
-    data = render(graph, fmt)
     folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".part", dir=folder)
+    if not folder.is_dir() or path.is_dir():
+        why = f"no folder {folder}" if not folder.is_dir() else "it is a folder; name a file"
+        raise MotorblocksError(f"--out {path}: cannot write there: {why}")
+    data = render(graph, fmt)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".part", dir=folder)
+    except OSError as e:  # a folder that cannot be written in (named as the user named the file)
+        raise MotorblocksError(f"--out {path}: cannot write there: {e.strerror or e}") from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)

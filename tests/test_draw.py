@@ -134,6 +134,19 @@ def test_dot_of_vf_cpg_expanded(tmp_path):
     assert g == _graph("ch4/vf_cpg", tmp_path, expand_all=True)
 
 
+def test_expanding_a_nested_instance_expands_the_ones_around_it(tmp_path):
+    (tmp_path / "wrap.toml").write_text('[diagram]\ninputs = { I = 1 }\noutputs = { y = "net.y1" }\n'
+                                        'connect = ["I -> net.I"]\n[blocks.net]\ndiagram = "cpg_controller"\n')
+    (tmp_path / "outer.toml").write_text('[diagram]\noutputs = { y = "w.y" }\nconnect = ["task.I -> w.I"]\n'
+                                         '[blocks.task]\ntype = "FrequencyTask"\n[blocks.w]\ndiagram = "wrap.toml"\nfreeze = true\n')
+    top = _graph(str(tmp_path / "outer.toml"), tmp_path)
+    assert "cluster" not in top and "frozen: all" in top and "load: net.cpg \u2190 run:cpg_mean (not loaded)" in top
+    g = _graph(str(tmp_path / "outer.toml"), tmp_path, expand=["w.net"])
+    assert "subgraph cluster_w {" in g and '"cluster_w.net" {' in g
+    assert re.search(r'"w.out-y" -> "out-y" \[label=<<B>1</B>>\]', g)
+    assert re.search(r'"w.net.out-y1" -> "w.out-y" ', g) and '"w.net.cpg" [label=' in g
+
+
 def test_loaded_parameters_are_marked_with_their_names(runs_with_cpg_mean):
     d, note = draw.load_for_drawing("ch4/vf_cpg", runs_dir=runs_with_cpg_mean, sections=SECTIONS)
     assert note is None
@@ -162,6 +175,8 @@ def test_dot_format_needs_no_graphviz_program(no_dot, tmp_path, capsys):
     (["--expand", "nett"], "--expand 'nett': "),
     (["--out", "g.jpg"], "cannot tell the format from the suffix .jpg"),
     (["--set", "blocks.task.sample=3"], "blocks.task.sample: expected a string"),
+    (["--out", "nowhere/g.svg"], "--out nowhere/g.svg: cannot write there: no folder nowhere"),
+    (["--format", "dot", "--out", "."], "--out .: cannot write there: it is a folder"),
 ])
 def test_bad_options_exit_2(argv, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
