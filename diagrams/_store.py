@@ -74,9 +74,10 @@ class Store(Protocol):
     def read(self, path: Path) -> bytes:
         """The bytes of ``path``; FileNotFoundError or another OSError when it cannot be read."""
 
-    def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]]:
+    def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]] | None:
         """The params file that ``load = spec`` in diagram ``file`` names, and its arrays
-        (FileNotFoundError or ValueError with the message to report when it cannot be read)."""
+        (FileNotFoundError or ValueError with the message to report when it cannot be read);
+        None from a store that leaves the load undone (StructureStore: the file is not there)."""
 
 
 class DiskStore:
@@ -118,3 +119,23 @@ class DiskStore:
             self.arrays.setdefault(str(path), {k: v.copy() for k, v in values.items()})
             self.links[(str(file), spec)] = str(path)
         return path, values
+
+
+class StructureStore(DiskStore):
+    """The files on disk, where a params file that is not there is no problem: a ``load = ...``
+    of a missing run or file is left undone (its parameters keep their initialisers) and its
+    reason kept in ``missing``, so the structure of a diagram loads (to be drawn) before the runs
+    it loads from exist.  A malformed load, or a params file that is there but unusable, is
+    reported as ever."""
+
+    def __init__(self, runs_dir: str | Path = "runs"):
+        super().__init__(runs_dir)
+        #: why each load left undone was (one message per missing file, in order)
+        self.missing: dict[str, None] = {}
+
+    def params(self, spec: str, file: Path) -> tuple[Path, dict[str, np.ndarray]] | None:
+        try:
+            return super().params(spec, file)
+        except FileNotFoundError as e:
+            self.missing[str(e)] = None
+            return None
