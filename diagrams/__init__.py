@@ -6,10 +6,11 @@ from .load import LIBRARY, Diagram, find_diagram, library_names, load_diagram
 from .refs import Ref, parse_ref
 from .sections import SectionContext, SectionReader
 from .spec import DiagramSpec
+from .structure import load_structure
 from .system import ParamVar, StateVar, System, Var
 
 __all__ = [
-    "DiagramBlock", "compose", "LIBRARY", "Diagram", "find_diagram", "library_names", "load_diagram",
+    "DiagramBlock", "compose", "LIBRARY", "Diagram", "find_diagram", "library_names", "load_diagram", "load_structure",
     "read_params", "Ref", "parse_ref", "SectionContext", "SectionReader",
     "ParamVar", "StateVar", "System", "Var", "DiagramSpec",
 ]

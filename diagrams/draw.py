@@ -24,8 +24,8 @@ import graphviz
 from motorblocks.blocks import REGISTRY
 from motorblocks.core.errors import MotorblocksError, valid_hint
 
-from ._store import StructureStore
-from .load import RESERVED, Diagram, load_diagram
+from .structure import load_structure
+from .load import RESERVED, Diagram
 from .refs import Ref, RefError, parse_connection, parse_ref
 from .sections import SectionReader
 from .system import ParamVar, System
@@ -48,9 +48,7 @@ def load_for_drawing(name: str | Path, overrides: Sequence[str] = (), runs_dir: 
                      sections: Sequence[SectionReader] | None = None) -> tuple[Diagram, str | None]:
     """The diagram, with every load whose run or params file is not there left undone (drawn
     "(not loaded)"), and a note saying which, or None; any other problem raises its DiagramError."""
-    store = StructureStore(runs_dir)
-    d = load_diagram(name, overrides, runs_dir, sections, store=store)
-    missing = list(store.missing)
+    d, missing = load_structure(name, overrides, runs_dir, sections)
     return d, (f"{'; '.join(missing)}: drawn with those loads marked '(not loaded)'" if missing else None)
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,8 +46,8 @@ def _load_for_run(args, ppath: Path) -> tuple:
 
 
 def cmd_check(args) -> int:
-    from motorblocks.diagrams import library_names
-    from motorblocks.solvers import load_diagram
+    from motorblocks.diagrams import library_names, load_structure
+    from motorblocks.solvers import SECTIONS
 
     if args.list or not args.diagram:
         if not args.list:
@@ -54,8 +55,8 @@ def cmd_check(args) -> int:
         for name in library_names():
             print(name)
         return 0
-    d = load_diagram(args.diagram, overrides=args.overrides, runs_dir=args.runs)
-    print(f"{d.path}: ok")
+    d, missing = load_structure(args.diagram, args.overrides, args.runs, SECTIONS)
+    print(f"{d.path}: ok" + (" (its structure; a run it loads from is not there yet)" if missing else ""))
     print(d.system.describe())
     e = d.experiment
     print(f"  experiment: {e.method}, dt = {e.dt:g}, {e.steps} steps ({e.stop_time:g} time units)")
@@ -63,6 +64,9 @@ def cmd_check(args) -> int:
         t = d.training
         print(f"  training: {len(t.targets)} target(s) [{'; '.join(x.text for x in t.targets)}], "
               f"{t.optimizer.type} lr {t.optimizer.lr}, {t.epochs} epochs, seed {t.seed}, gradient {t.gradient}")
+    for reason in missing:  # not an error of the diagram: train, simulate and export need the run, check does not
+        print(f"motorblocks check: note: {reason}; until then those parameters show their initialisers, and "
+              f"train, simulate and export refuse the diagram", file=sys.stderr)
     return 0
 
 

@@ -125,11 +125,20 @@ def test_loader_reports_every_problem_located(path, tmp_path):
 
 
 # -- (b), (c) the command line, in-process ----------------------------------------
+#: corpus files whose one problem is a run or params file not made yet: check notes it and passes
+NOT_YET = {"load_missing_file.toml", "load_missing_run.toml"}
+
+
 @pytest.mark.parametrize("path", _cases(CHECK))
 def test_cli_check_exits_2_with_one_message(path, tmp_path, capsys):
     err = _error(path, tmp_path / "runs")
     rc = main(["check", str(path), "--runs", str(tmp_path / "runs")])
     out, errtext = capsys.readouterr()
+    if path.name in NOT_YET:  # train refuses it (test_cli_train_exits_2_and_writes_nothing); check says why
+        assert rc == 0 and out.startswith(f"{path}: ok (its structure; a run it loads from is not there yet)")
+        assert errtext.startswith("motorblocks check: note: ") and errtext.count("\n") == 1
+        assert err.problems[0].message.split(" (")[0] in errtext
+        return
     assert rc == 2
     assert out == ""
     assert errtext == f"motorblocks check: error: {err}\n"
@@ -161,6 +170,11 @@ def test_console_script_exits_2_cleanly(name, verb, tmp_path):
     path = BAD / name
     r = subprocess.run([str(SCRIPT), verb, str(path), "--runs", str(runs)], capture_output=True, text=True,
                        cwd=tmp_path, timeout=120)
+    if (verb, name) == ("check", "load_missing_run.toml"):  # a run not made yet is no error of the diagram's
+        assert r.returncode == 0, r.stderr
+        assert r.stderr.startswith("motorblocks check: note: no run of 'no_such_diagram' under") and "Traceback" not in r.stderr
+        assert "train, simulate and export refuse" in r.stderr and list(runs.rglob("*")) == []
+        return
     assert r.returncode == 2, r.stderr
     assert r.stdout == ""
     assert r.stderr.startswith(f"motorblocks {verb}: error: ") and r.stderr.count("error:") == 1

@@ -1,0 +1,19 @@
+"""A diagram's structure before the runs it loads from exist (for ``check`` and ``draw``)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from ._store import StructureStore
+from .load import Diagram, load_diagram
+from .sections import SectionReader
+
+
+def load_structure(name: str | Path, overrides: Sequence[str] = (), runs_dir: str | Path = "runs",
+                   sections: Sequence[SectionReader] | None = None) -> tuple[Diagram, list[str]]:
+    """The diagram with every ``load`` whose run or params file is not there yet left undone
+    (those parameters keep their initialisers), and one reason per missing file.  Every other
+    problem, a malformed load or an unusable params file included, raises its DiagramError."""
+    store = StructureStore(runs_dir)
+    d = load_diagram(name, overrides, runs_dir, sections, store=store)
+    return d, list(store.missing)
