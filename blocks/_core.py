@@ -34,6 +34,7 @@ from typing import Any, Callable, ClassVar, Mapping
 import casadi as ca
 import numpy as np
 
+from motorblocks.core import units
 from motorblocks.core.errors import BlockError, OptionErrors
 from motorblocks.core.options import Option, read_options
 from motorblocks.core.registry import Registry
@@ -50,6 +51,8 @@ class Port:
     doc: str = ""
     #: inputs only: may elements stay unconnected (they are then 0)?
     optional: bool = False
+    #: FMI/Modelica-style unit ("rad", "m", "1" dimensionless); "" not stated (see ``Block``)
+    unit: str = ""
 
 
 @dataclass(frozen=True)
@@ -73,6 +76,7 @@ class State:
     doc: str = ""
     #: None: continuous (``ode``); a number: discrete, updated every ``period`` time units (``update``)
     period: float | None = None
+    unit: str = ""
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,7 @@ class Param:
     lower: float | None = None
     doc: str = ""
     upper: float | None = None
+    unit: str = ""
 
     @property
     def size(self) -> int:
@@ -109,6 +114,7 @@ class RandomInput:
     dist: Initialiser
     per: str = "episode"
     doc: str = ""
+    unit: str = ""
 
 
 class Block:
@@ -116,7 +122,16 @@ class Block:
     call ``self.declare_*``; then implement ``ode`` and ``output``.
 
     A declaration is refused (ContractError) for a name that is not an
-    identifier or is already declared of its kind, and for a size below 1."""
+    identifier or is already declared of its kind, for a size below 1, and
+    for a ``unit`` that is not one (``motorblocks.core.units``: "rad", "m",
+    "m/s2", "1" for dimensionless; "" for not stated, the default).
+
+    Units: a connection between two ports that state different units is
+    refused.  A block with ``unit_transparent`` (Gain, Sum, Mux, ...) passes
+    units through: each of its ports and states declared without a unit takes
+    the unit its inputs carry when they all carry one (else it states none),
+    so a Gain after a CTRNN outputs "1" and one after an arm outputs "m".
+    A port that states no unit on any other block meets any unit."""
 
     #: the options this block type accepts in a diagram file
     options: ClassVar[Mapping[str, Option]] = {}
@@ -124,6 +139,8 @@ class Block:
     summary: ClassVar[str] = ""
     #: options that make a typical instance, for the block reference (when some options are required)
     example: ClassVar[Mapping[str, Any]] = {}
+    #: ports and states declared without a unit take the unit of the signals at the inputs (see above)
+    unit_transparent: ClassVar[bool] = False
 
     def __init__(self, **config: Any):
         self.config = self.read_options(config)
@@ -142,20 +159,22 @@ class Block:
         except OptionErrors as es:
             raise BlockErrors([BlockError(e.key, e.message) for e in es.errors]) from None
 
-    def declare_input(self, name: str, size: int, doc: str = "", optional: bool = False) -> None:
+    def declare_input(self, name: str, size: int, doc: str = "", optional: bool = False, unit: str = "") -> None:
         self._not_in_u("inputs", name)
-        self.inputs[name] = Port(self._new_name("inputs", name), self._size("inputs", name, size), doc, optional)
+        name, size = self._new_name("inputs", name), self._size("inputs", name, size)
+        self.inputs[name] = Port(name, size, doc, optional, self._unit("inputs", name, unit))
 
     def declare_random(self, name: str, size: int, dist: str | float | Initialiser, per: str = "episode",
-                       doc: str = "") -> None:
+                       doc: str = "", unit: str = "") -> None:
         """A random input ``u[name]``, drawn from ``dist`` once per episode or every step."""
         self._not_in_u("randoms", name)
         name, size = self._new_name("randoms", name), self._size("randoms", name, size)
+        unit = self._unit("randoms", name, unit)
         if per not in RANDOM_PER:
             raise ContractError(f"randoms.{name}", f"{type(self).__name__}: random input {name!r} per {per!r}; "
                                                    f"expected one of {', '.join(RANDOM_PER)}")
         d = dist if isinstance(dist, Initialiser) else parse_initialiser(dist, f"{name}.dist")
-        self.randoms[name] = RandomInput(name, size, d, per, doc)
+        self.randoms[name] = RandomInput(name, size, d, per, doc, unit)
 
     def _not_in_u(self, kind: str, name: str) -> None:
         other = "randoms" if kind == "inputs" else "inputs"
@@ -163,22 +182,26 @@ class Block:
             raise ContractError(f"{kind}.{name}", f"{type(self).__name__}: {name!r} is already a{'n input port' if other == 'inputs' else ' random input'}; "
                                                   "input ports and random inputs share u and need distinct names")
 
-    def declare_output(self, name: str, size: int, doc: str = "") -> None:
-        self.outputs[name] = Port(self._new_name("outputs", name), self._size("outputs", name, size), doc)
+    def declare_output(self, name: str, size: int, doc: str = "", unit: str = "") -> None:
+        name, size = self._new_name("outputs", name), self._size("outputs", name, size)
+        self.outputs[name] = Port(name, size, doc, unit=self._unit("outputs", name, unit))
 
-    def declare_state(self, name: str, size: int, start: Any = 0.0, doc: str = "", period: float | None = None) -> None:
+    def declare_state(self, name: str, size: int, start: Any = 0.0, doc: str = "", period: float | None = None,
+                      unit: str = "") -> None:
         """A state that starts at ``start``: a number, a list (one per element), an
         initialiser string (``"uniform(0, 1)"``, drawn per episode) or a StartParam."""
         name, size = self._new_name("states", name), self._size("states", name, size)
+        unit = self._unit("states", name, unit)
         if period is not None and not (isinstance(period, numbers.Real) and 0 < period < float("inf")):
             raise ContractError(f"states.{name}", f"{type(self).__name__}: discrete state {name!r} declared with period "
                                                   f"{period!r}; expected a positive number")
         self.states[name] = State(name, size, self._start(name, size, start), doc,
-                                  None if period is None else float(period))
+                                  None if period is None else float(period), unit)
 
-    def declare_discrete(self, name: str, size: int, period: float, start: Any = 0.0, doc: str = "") -> None:
+    def declare_discrete(self, name: str, size: int, period: float, start: Any = 0.0, doc: str = "",
+                         unit: str = "") -> None:
         """A discrete state, set by ``update()`` every ``period`` time units (from t = 0) and held between."""
-        self.declare_state(name, size, start, doc, period)
+        self.declare_state(name, size, start, doc, period, unit)
 
     def _start(self, name: str, size: int, start: Any) -> Start:
         if isinstance(start, (Initialiser, StartParam)):
@@ -218,7 +241,7 @@ class Block:
                 return None
             pname = f"{name}0"
             init = st.start if isinstance(st.start, (Initialiser, float)) else "zeros"
-            self.declare_param(pname, st.size, init, "initial_state", doc=f"start of state {name}")
+            self.declare_param(pname, st.size, init, "initial_state", doc=f"start of state {name}", unit=st.unit)
             self.states[name] = replace(st, start=StartParam(pname))
             return st.start if isinstance(st.start, tuple) else None
         self.states[name] = replace(st, start=self._start(name, st.size, start))
@@ -233,8 +256,10 @@ class Block:
         lower: float | None = None,
         doc: str = "",
         upper: float | None = None,
+        unit: str = "",
     ) -> None:
         self._new_name("params", name)
+        unit = self._unit("params", name, unit)
         dims = (shape, 1) if _is_int(shape) else shape
         if not (isinstance(dims, (tuple, list)) and len(dims) == 2 and all(_is_int(n) and n >= 1 for n in dims)):
             raise ContractError(f"params.{name}", f"{type(self).__name__}: parameter {name!r} declared with shape {shape!r}; "
@@ -244,7 +269,7 @@ class Block:
                                                   f"but upper (={upper:g}) < lower (={lower:g})")
         self.params[name] = Param(name, (int(dims[0]), int(dims[1])),
                                   init if isinstance(init, Initialiser) else parse_initialiser(init, f"{name}.init"),
-                                  group, lower, doc, upper)
+                                  group, lower, doc, upper, unit)
 
     def _new_name(self, kind: str, name: Any) -> str:
         """``name`` if it is an identifier not yet declared as one of ``kind``; ContractError otherwise."""
@@ -263,6 +288,13 @@ class Block:
                                                       f"{_KINDS[other]}; states, parameters and random inputs "
                                                       "need distinct names (they become variables of one namespace)")
         return name
+
+    def _unit(self, kind: str, name: str, unit: Any) -> str:
+        """``unit`` in its one spelling if it is a unit (or "", not stated); ContractError otherwise."""
+        why = units.unit_problem(unit)
+        if why:
+            raise ContractError(f"{kind}.{name}", f"{type(self).__name__}: {_KINDS[kind]} {name!r} declared with unit: {why}")
+        return units.canonical(unit)
 
     def _size(self, kind: str, name: str, size: Any) -> int:
         """``size`` as an int if it is an integer >= 1; ContractError otherwise."""

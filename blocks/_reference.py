@@ -4,7 +4,7 @@ Every registered type with its one-line summary, its options (kind, default,
 limits), and, for a typical instance (the defaults, or the class's
 ``example`` options where some are required), its ports and sizes, states
 and their starts, random inputs, and parameters with groups, bounds and
-initialisers.  Generated, so it cannot drift from the code.
+initialisers, each with its unit.  Generated, so it cannot drift from the code.
 """
 from __future__ import annotations
 
@@ -40,6 +40,15 @@ def _start(s) -> str:
     return f"`{st}`" if not isinstance(st, (float, tuple)) else f"`{_toml(st)}`"
 
 
+def _unit(block: Block, unit: str, kind: str) -> str:
+    """The unit column: the unit, or what a port without one does."""
+    if unit:
+        return f"`{unit}`"
+    if block.unit_transparent and kind in ("output", "state"):
+        return "of its inputs"
+    return "any" if kind == "input" else "not stated"
+
+
 def block_section(name: str, cls: type[Block]) -> list[str]:
     """The reference of one block type, as markdown lines."""
     out = [f"## {name}", "", cls.summary or (cls.__doc__ or "").strip().split("\n")[0], ""]
@@ -57,17 +66,19 @@ def block_section(name: str, cls: type[Block]) -> list[str]:
         return out + [f"(no typical instance: {type(e).__name__}: {e})", ""]
     shown = f" (with `{_toml(dict(cls.example))}`)" if cls.example else ""
     out += [f"Declarations of a typical instance{shown}:", ""]
-    rows = [f"| input | `{p.name}` | {p.size} | {p.doc}{' (optional)' if p.optional else ''} |" for p in block.inputs.values()]
-    rows += [f"| output | `{p.name}` | {p.size} | {p.doc} |" for p in block.outputs.values()]
+    rows = [f"| input | `{p.name}` | {p.size} | {_unit(block, p.unit, 'input')} | {p.doc}{' (optional)' if p.optional else ''} |"
+            for p in block.inputs.values()]
+    rows += [f"| output | `{p.name}` | {p.size} | {_unit(block, p.unit, 'output')} | {p.doc} |" for p in block.outputs.values()]
     rows += [f"| {'discrete state, every ' + format(s.period, 'g') if s.period else 'state'} | `{s.name}` | {s.size} | "
-             f"starts at {_start(s)}; {s.doc} |" for s in block.states.values()]
-    rows += [f"| random input, per {r.per} | `{r.name}` | {r.size} | `{r.dist}`; {r.doc} |" for r in block.randoms.values()]
+             f"{_unit(block, s.unit, 'state')} | starts at {_start(s)}; {s.doc} |" for s in block.states.values()]
+    rows += [f"| random input, per {r.per} | `{r.name}` | {r.size} | {_unit(block, r.unit, 'random')} | `{r.dist}`; {r.doc} |"
+             for r in block.randoms.values()]
     for p in block.params.values():
         bounds = ", ".join(b for b in (f">= {p.lower:g}" if p.lower is not None else "",
                                       f"<= {p.upper:g}" if p.upper is not None else "") if b)
-        rows.append(f"| parameter ({p.group}) | `{p.name}` | {p.shape[0]}x{p.shape[1]} | init `{p.init}`"
-                    f"{'; ' + bounds if bounds else ''}; {p.doc} |")
-    return out + ["| kind | name | size | notes |", "| --- | --- | --- | --- |", *rows, ""]
+        rows.append(f"| parameter ({p.group}) | `{p.name}` | {p.shape[0]}x{p.shape[1]} | {_unit(block, p.unit, 'param')} | "
+                    f"init `{p.init}`{'; ' + bounds if bounds else ''}; {p.doc} |")
+    return out + ["| kind | name | size | unit | notes |", "| --- | --- | --- | --- | --- |", *rows, ""]
 
 
 def _names(library_only: bool) -> list[str]:
@@ -79,7 +90,10 @@ def reference(library_only: bool = True) -> str:
     lines = ["# Block reference", "",
              "Generated from the block schemas by `motorblocks blocks --markdown` (do not edit by hand).",
              "A diagram names a block by its type (`type = \"CTRNN\"`); its options are keys of the block's table.",
-             "Sizes of a typical instance follow from its options.", ""]
+             "Sizes of a typical instance follow from its options.",
+             "Units are FMI/Modelica unit strings (`rad`, `m`, `s`, `1` for dimensionless); a connection between ports "
+             "of different units is refused; an input of unit *any* meets every unit; a unit-transparent block's ports "
+             "take the unit *of its inputs*.", ""]
     names = _names(library_only)
     lines += [f"- [{n}](#{n.lower()}): {REGISTRY[n].summary}" for n in names]
     lines.append("")

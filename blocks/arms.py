@@ -27,12 +27,17 @@ class PlanarArm(Block):
     [0, 1]) the input u = (b_x, b_y, q_1 .. q_n) in [0, 1] maps linearly onto
     the base range and the joint range [-joint_limit, joint_limit]; otherwise
     u is taken in those units directly.
+
+    Units: the thesis gives lengths in plain "units"; they are taken as
+    metres here, so ``links``, ``base_range``, ``endpoint`` and ``joints``
+    are in m and joint angles in rad.  A normalised u is dimensionless
+    ("1"); a physical u mixes m and rad and states no unit.
     """
 
     summary = "kinematic planar arm with translating base; outputs endpoint and joint positions"
     options = {
-        "links": Option("floats", [0.16, 0.16, 0.16, 0.16], "link lengths (their count sets the joints)", above=0.0),
-        "base_range": Option("floats", [0.0, 2.0], "base position range [low, high], the same in x and y"),
+        "links": Option("floats", [0.16, 0.16, 0.16, 0.16], "link lengths in m (their count sets the joints)", above=0.0),
+        "base_range": Option("floats", [0.0, 2.0], "base position range [low, high] in m, the same in x and y"),
         "joint_limit": Option("float", math.pi / 2, "joints move within +- this (radians)", above=0.0),
         "normalised": Option("bool", True, "inputs in [0, 1], mapped linearly onto the base and joint ranges"),
     }
@@ -43,9 +48,11 @@ class PlanarArm(Block):
         if len(c["base_range"]) != 2 or not c["base_range"][0] < c["base_range"][1]:
             raise BlockError("base_range", f"expected [low, high] with low < high, found {c['base_range']}")
         n = len(c["links"])
-        self.declare_input("u", 2 + n, "base x, base y, then the joint angles" + (" (each in [0, 1])" if c["normalised"] else ""))
-        self.declare_output("endpoint", 2, "position of the arm's tip")
-        self.declare_output("joints", 2 * (n + 1), "x, y of the base and of every joint and the tip, in order")
+        self.declare_input("u", 2 + n, "base x, base y, then the joint angles" + (" (each in [0, 1])" if c["normalised"] else
+                                                                                  " (m, m, then rad)"),
+                           unit="1" if c["normalised"] else "")
+        self.declare_output("endpoint", 2, "position of the arm's tip", unit="m")
+        self.declare_output("joints", 2 * (n + 1), "x, y of the base and of every joint and the tip, in order", unit="m")
 
     def configuration(self, u):
         """Base position and joint angles in physical units."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 import casadi as ca
 
 from motorblocks.core import limits
+from motorblocks.core.units import TIME_UNIT
 from motorblocks.core.errors import BlockError
 
 from ._core import ACTIVATIONS, Block, Option, register, sigmoid
@@ -17,6 +18,8 @@ class CTRNN(Block):
 
     Input ports named in ``inputs`` are weighted inside the sigmoid by
     trainable matrices ``V_<port>``; ``I`` is an additive drive outside it.
+    Activations, the drive and W are dimensionless ("1"), the time constants
+    T in seconds; a weighted input takes any unit (its weights absorb it).
     """
 
     summary = "continuous-time recurrent net; output x is its state"
@@ -41,13 +44,15 @@ class CTRNN(Block):
             self.declare_input(name, c["inputs"][name], f"weighted input (through V_{name})")
             self.declare_param(f"V_{name}", (n, c["inputs"][name]), "normal(0, 1)", "weight", doc=f"weights from input {name}")
         if c["drive"]:
-            self.declare_input("I", n, "additive external drive", optional=True)
-        self.declare_state("x", n, c["x0"], "unit activations")
-        self.declare_output("x", n, "unit activations")
-        self.declare_param("W", (n, n), "normal(0, 1)", "weight", doc="recurrent weights, W[i, j] from unit j to unit i")
-        self.declare_param("T", n, "normal(1, 0.1)", "time_constant", lower=c["T_min"], upper=c["T_max"], doc="time constants")
+            self.declare_input("I", n, "additive external drive", optional=True, unit="1")
+        self.declare_state("x", n, c["x0"], "unit activations", unit="1")
+        self.declare_output("x", n, "unit activations", unit="1")
+        self.declare_param("W", (n, n), "normal(0, 1)", "weight", doc="recurrent weights, W[i, j] from unit j to unit i",
+                           unit="1")
+        self.declare_param("T", n, "normal(1, 0.1)", "time_constant", lower=c["T_min"], upper=c["T_max"], doc="time constants",
+                           unit=TIME_UNIT)
         if c["bias"]:
-            self.declare_param("b", n, "normal(0, 1)", "bias", doc="biases inside the sigmoid")
+            self.declare_param("b", n, "normal(0, 1)", "bias", doc="biases inside the sigmoid", unit="1")
 
     def net_input(self, x: dict, u: dict, p: dict) -> ca.SX:
         z = ca.mtimes(p["W"], x["x"])
@@ -70,7 +75,10 @@ class MLP(Block):
     """Static feedforward net: y = f_L(W_L ... f_1(W_1 [u_1; u_2; ...] + b_1) ... + b_L).
 
     ``layers`` lists hidden and output sizes; the input size is the sum of
-    the ``inputs`` ports, which are stacked in the order given.
+    the ``inputs`` ports, which are stacked in the order given.  The output
+    is dimensionless ("1") behind a squashing last layer (logistic,
+    symmetric, tanh); behind a linear one it states no unit (it has the unit
+    of whatever it was fitted to).
     """
 
     summary = "static feedforward net with per-layer activations"
@@ -96,7 +104,7 @@ class MLP(Block):
             raise BlockError("inputs.y", "the port name 'y' is the output; choose another")
         for name, size in c["inputs"].items():
             self.declare_input(name, size)
-        self.declare_output("y", layers[-1], "output layer")
+        self.declare_output("y", layers[-1], "output layer", unit="" if acts[-1] == "linear" else "1")
         fan_in = sum(c["inputs"].values())
         for k, size in enumerate(layers, start=1):
             self.declare_param(f"W{k}", (size, fan_in), "normal(0, 1)", "weight", doc=f"layer {k} weights")

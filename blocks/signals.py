@@ -1,10 +1,20 @@
-"""Signal blocks: gain, sum, mux, demux, selector, saturation."""
+"""Signal blocks: gain, sum, mux, demux, selector, saturation, zero-order hold.
+
+All of them are unit-transparent (``Block.unit_transparent``): they declare
+no units, and their outputs (and the held sample) take the unit their
+inputs carry: a Saturation after a CTRNN outputs "1", a Mux of two arm
+endpoints outputs "m".  Where the inputs carry different units (a Mux of
+an angle in rad and a length in m) the output states none.  A Gain may
+state the unit of its output (``unit``): the way to turn, say, a
+dimensionless controller output into an angle in rad.
+"""
 from __future__ import annotations
 
 import casadi as ca
 
 from motorblocks.core import limits
 from motorblocks.core.errors import BlockError
+from motorblocks.core.units import unit_problem
 
 from ._core import Block, Option, register
 
@@ -14,9 +24,11 @@ class Gain(Block):
     """y = k * u (k a number, or one number per element)."""
 
     summary = "y = k u, elementwise"
+    unit_transparent = True
     options = {
         "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "k": Option("floats", [1.0], "gain: one number, or one per element"),
+        "unit": Option("str", "", "unit of y, e.g. \"rad\" (default: that of u)"),
     }
 
     def __init__(self, **config):
@@ -24,8 +36,10 @@ class Gain(Block):
         n, k = self.config["size"], self.config["k"]
         if len(k) not in (1, n):
             raise BlockError("k", f"expected 1 or size = {n} gains, found {len(k)}")
+        if unit_problem(self.config["unit"]):
+            raise BlockError("unit", unit_problem(self.config["unit"]))
         self.declare_input("u", n)
-        self.declare_output("y", n)
+        self.declare_output("y", n, unit=self.config["unit"])
 
     def output(self, t, x, u, p):
         return {"y": ca.DM(self.config["k"]) * u["u"] if len(self.config["k"]) > 1 else self.config["k"][0] * u["u"]}
@@ -36,6 +50,7 @@ class Sum(Block):
     """y = sum_i signs[i] * u<i+1>, inputs u1, u2, ... of equal size."""
 
     summary = "signed sum of inputs u1, u2, ..."
+    unit_transparent = True
     options = {
         "size": Option("int", 1, "size of every input and of y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "signs": Option("floats", [1.0, 1.0], "one sign (or weight) per input; their count sets the inputs"),
@@ -59,6 +74,7 @@ class Mux(Block):
     """y = [u1; u2; ...] with the given input sizes."""
 
     summary = "stack inputs u1, u2, ... into y"
+    unit_transparent = True
     example = {"sizes": [2, 1]}
     options = {"sizes": Option("ints", required=True, doc="sizes of u1, u2, ...", maximum=limits.MAX_SIZE, env="MAX_SIZE")}
 
@@ -77,6 +93,7 @@ class Demux(Block):
     """[y1; y2; ...] = u with the given output sizes."""
 
     summary = "split u into y1, y2, ..."
+    unit_transparent = True
     example = {"sizes": [2, 1]}
     options = {"sizes": Option("ints", required=True, doc="sizes of y1, y2, ...", maximum=limits.MAX_SIZE, env="MAX_SIZE")}
 
@@ -99,6 +116,7 @@ class Selector(Block):
     """y = u[indices] (0-based)."""
 
     summary = "pick elements of u by index"
+    unit_transparent = True
     example = {"size": 4, "indices": [0, 2]}
     options = {
         "size": Option("int", required=True, minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE", doc="size of u"),
@@ -123,6 +141,7 @@ class Saturation(Block):
     """y = min(max(u, lower), upper)."""
 
     summary = "clip u to [lower, upper]"
+    unit_transparent = True
     options = {
         "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "lower": Option("float", 0.0, "lower limit"),
@@ -148,6 +167,7 @@ class ZeroOrderHold(Block):
     u directly) and makes any controller behind it a sampled one."""
 
     summary = "sample u every period and hold it (discrete state)"
+    unit_transparent = True
     example = {"period": 0.05}
     options = {
         "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),

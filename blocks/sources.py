@@ -2,7 +2,9 @@
 
 A task declares its input I as a random input drawn once per episode (the
 simulator draws it from the ``sample`` distribution) and outputs I together
-with the target signals the loss compares against.  ``RandomSource`` outputs
+with the target signals the loss compares against; inputs and targets are
+dimensionless ("1", the activations a net learns them with).  ``Constant``,
+``Step``, ``Sine`` and ``RandomSource`` state no unit: they meet any port.  ``RandomSource`` outputs
 random draws (random configurations for system identification, noise).
 """
 from __future__ import annotations
@@ -91,10 +93,10 @@ class _Task(Block):
     def __init__(self, **config):
         super().__init__(**config)
         dist = parse_initialiser(self.config["sample"], "sample")  # a bad distribution is the 'sample' option's problem
-        self.declare_random("I", 1, dist, "episode", doc="task input, drawn each episode")
-        self.declare_output("I", 1, "the task input")
-        self.declare_output("y1", 1, "first target")
-        self.declare_output("y2", 1, "second target")
+        self.declare_random("I", 1, dist, "episode", doc="task input, drawn each episode", unit="1")
+        self.declare_output("I", 1, "the task input", unit="1")
+        self.declare_output("y1", 1, "first target", unit="1")
+        self.declare_output("y2", 1, "second target", unit="1")
 
     def wave(self, arg):
         return self.config["offset"] + self.config["amplitude"] * ca.sin(arg)
@@ -131,7 +133,7 @@ class OscillationTask(Block):
 
     def __init__(self, **config):
         super().__init__(**config)
-        self.declare_output("y", 1, "target")
+        self.declare_output("y", 1, "target", unit="1")
 
     def output(self, t, x, u, p):
         c = self.config
@@ -153,8 +155,8 @@ class MeanTask(Block):
 
     def __init__(self, **config):
         super().__init__(**config)
-        self.declare_output("y1", 1, "first target")
-        self.declare_output("y2", 1, "second target")
+        self.declare_output("y1", 1, "first target", unit="1")
+        self.declare_output("y2", 1, "second target", unit="1")
 
     def output(self, t, x, u, p):
         c = self.config

@@ -20,8 +20,8 @@ def test_every_library_block_has_a_section_with_a_typical_instance():
     assert len(library) >= 18
     for name in library:
         section = text.split(f"\n## {name}\n", 1)[1].split("\n## ", 1)[0]
-        assert "| kind | name | size | notes |" in section and "no typical instance" not in section, name
-    assert "| parameter (time_constant) | `T` | 3x1 | init `normal(1, 0.1)`; >= 0.1;" in text
+        assert "| kind | name | size | unit | notes |" in section and "no typical instance" not in section, name
+    assert "| parameter (time_constant) | `T` | 3x1 | `s` | init `normal(1, 0.1)`; >= 0.1;" in text
 
 
 def test_cli_blocks_lists_describes_and_refuses(capsys):
