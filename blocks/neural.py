@@ -4,7 +4,7 @@ from __future__ import annotations
 import casadi as ca
 
 from motorblocks.core import limits
-from motorblocks.core.units import TIME_UNIT
+from motorblocks.core.units import TIME_UNIT, unit_problem
 from motorblocks.core.errors import BlockError
 
 from ._core import ACTIVATIONS, Block, Option, register, sigmoid
@@ -78,7 +78,7 @@ class MLP(Block):
     the ``inputs`` ports, which are stacked in the order given.  The output
     is dimensionless ("1") behind a squashing last layer (logistic,
     symmetric, tanh); behind a linear one it states no unit (it has the unit
-    of whatever it was fitted to).
+    of whatever it was fitted to); ``unit`` states it.
     """
 
     summary = "static feedforward net with per-layer activations"
@@ -90,6 +90,7 @@ class MLP(Block):
         "activations": Option("strs", None, "one per layer (default: logistic everywhere)", choices=tuple(ACTIVATIONS),
                               max_items=limits.MAX_LAYERS, items_env="MAX_LAYERS"),
         "bias": Option("bool", True, "biases in every layer"),
+        "unit": Option("str", None, "unit of y (default: 1 behind a squashing last layer, none stated behind a linear one)"),
     }
 
     def __init__(self, **config):
@@ -104,7 +105,10 @@ class MLP(Block):
             raise BlockError("inputs.y", "the port name 'y' is the output; choose another")
         for name, size in c["inputs"].items():
             self.declare_input(name, size)
-        self.declare_output("y", layers[-1], "output layer", unit="" if acts[-1] == "linear" else "1")
+        unit = c["unit"] if c["unit"] is not None else "" if acts[-1] == "linear" else "1"
+        if unit_problem(unit):
+            raise BlockError("unit", unit_problem(unit))
+        self.declare_output("y", layers[-1], "output layer", unit=unit)
         fan_in = sum(c["inputs"].values())
         for k, size in enumerate(layers, start=1):
             self.declare_param(f"W{k}", (size, fan_in), "normal(0, 1)", "weight", doc=f"layer {k} weights")
