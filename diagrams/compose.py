@@ -5,12 +5,12 @@ composed System), holds every block's equations to its declarations
 (``blocks.equations``), checks every port size at every connection
 (``_wiring``), reads direct feedthrough off the equations
 (``casadi.depends_on``), refuses algebraic loops with the chain of ports and
-orders the outputs (``graph``), and stacks the equations into one CasADi ODE
-with qualified names.
+orders the outputs (``graph``), resolves and checks units (``_units``), and
+stacks the equations into one CasADi ODE with qualified names.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import casadi as ca
@@ -21,6 +21,7 @@ from motorblocks.blocks._contract import equations
 from motorblocks.blocks._core import RandomInput, StartParam
 from motorblocks.core.errors import BlockError, DiagramError, Problem
 
+from ._units import StatedUnits, Units, resolve_units
 from ._wiring import Inbound, Source, Wiring
 from .graph import AlgebraicLoop, Node, build_graph, evaluation_order
 from .refs import Ref
@@ -67,16 +68,16 @@ class DiagramBlock(Block):
         self.system = system
         # ports as the System declares them (no declare_* checks: its names come from a diagram file)
         for v in system.inputs:
-            self.inputs[v.name] = Port(v.name, v.size, v.doc)
+            self.inputs[v.name] = Port(v.name, v.size, v.doc, unit=v.unit)
         for v in system.outputs:
-            self.outputs[v.name] = Port(v.name, v.size, v.doc)
+            self.outputs[v.name] = Port(v.name, v.size, v.doc, unit=v.unit)
         for v in system.states:
             start = StartParam(v.param) if v.param else v.init if v.init is not None else v.start
-            self.states[v.name] = State(v.name, v.size, start, v.doc, v.period)
+            self.states[v.name] = State(v.name, v.size, start, v.doc, v.period, v.unit)
         for v in system.params:
-            self.params[v.name] = Param(v.name, v.shape, v.init, v.group, v.lower, v.doc, v.upper)
+            self.params[v.name] = Param(v.name, v.shape, v.init, v.group, v.lower, v.doc, v.upper, v.unit)
         for v in system.randoms:
-            self.randoms[v.name] = RandomInput(v.name, v.size, v.dist, v.per, v.doc)
+            self.randoms[v.name] = RandomInput(v.name, v.size, v.dist, v.per, v.doc, v.unit)
 
     def _stack(self, x, u, p):
         s = self.system
@@ -112,16 +113,19 @@ def compose(
     report: Report | None = None,
     source: dict | None = None,
     refused: set[tuple[str, str]] = frozenset(),
+    units: StatedUnits | None = None,
 ) -> System | None:
     """Build the System.  Every problem goes to ``report(keys, message, line)``
     and the result is None; without ``report``, a block that breaks its
-    contract raises its BlockError, and other problems raise one DiagramError."""
+    contract raises its BlockError, and other problems raise one DiagramError.
+    ``units``: what the diagram states about its own inputs' and outputs' units."""
     problems = _Problems(name, report)
     flat = _Flat.build(instances, inputs)
     eqs = _equations(instances, flat, problems)
     wiring = Wiring(instances, inputs, problems)
     inbound = wiring.connect(connections, refused)
     out_src = wiring.outputs(outputs)
+    found = resolve_units(instances, inputs, inbound, out_src, outputs, units, problems)
     if problems.count:
         return problems.finish()
     edges = [(link.src.node, (blk, iname)) for blk, ports in inbound.items()
@@ -132,7 +136,8 @@ def compose(
         problems(("diagram", "connect"), f"algebraic loop (outputs that depend directly on each other's inputs): {e.text}; "
                                          "break it with a block that has state (e.g. a CTRNN) or remove a connection", None)
         return problems.finish()
-    sig = _Signals(instances, flat, eqs, inbound)
+    flat.states = [replace(v, unit=found.states.get(v.name, v.unit)) for v in flat.states]
+    sig = _Signals(instances, flat, eqs, inbound, found)
     sig.resolve(order)
     return sig.system(name, doc, out_src, source or {})
 
@@ -194,6 +199,7 @@ class _Flat:
                 params.append(ParamVar(
                     f"{inst.name}.{pname}", par.shape, npar, par.doc, group=par.group, lower=par.lower,
                     init=st.init or par.init, frozen=st.frozen, value=value, origin=st.origin, upper=par.upper,
+                    unit=par.unit,
                 ))
                 npar += par.size
         u_of, k = {}, 0
@@ -203,7 +209,8 @@ class _Flat:
         randoms = []
         for inst in instances:
             for r in inst.block.randoms.values():
-                randoms.append(RandomVar(f"{inst.name}.{r.name}", (r.size, 1), k, r.doc, dist=r.dist, per=r.per))
+                randoms.append(RandomVar(f"{inst.name}.{r.name}", (r.size, 1), k, r.doc, dist=r.dist, per=r.per,
+                                         unit=r.unit))
                 k += r.size
         return cls(ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", k), ca.SX.sym("p", npar), states, params, u_of,
                    randoms)
@@ -218,7 +225,7 @@ def _state_var(inst: str, s: State, offset: int) -> StateVar:
         init, start = start, (start.mean(),) * s.size
     elif not isinstance(start, tuple):
         start = (float(start),) * s.size
-    return StateVar(f"{inst}.{s.name}", (s.size, 1), offset, s.doc, tuple(start), init, param, s.period)
+    return StateVar(f"{inst}.{s.name}", (s.size, 1), offset, s.doc, tuple(start), init, param, s.period, unit=s.unit)
 
 
 @dataclass
@@ -261,8 +268,9 @@ class _Signals:
     """Input ports assembled from their sources, outputs resolved in evaluation
     order, and everything stacked into the System."""
 
-    def __init__(self, instances: list[Instance], flat: _Flat, eqs: dict[str, _Equations], inbound: Inbound):
-        self.instances, self.flat, self.eqs, self.inbound = instances, flat, eqs, inbound
+    def __init__(self, instances: list[Instance], flat: _Flat, eqs: dict[str, _Equations], inbound: Inbound,
+                 units: Units):
+        self.instances, self.flat, self.eqs, self.inbound, self.units = instances, flat, eqs, inbound, units
         #: every output as an expression of t, x, u, p (no free input symbols left)
         self.resolved: dict[Node, ca.SX] = {}
 
@@ -297,13 +305,14 @@ class _Signals:
         for oname, src in out_src.items():
             e = sig_exprs[sig_index[f"{src.block}.{src.port}" if src.block else src.port]]
             y = ca.vertcat(*[e[i] for i in src.indices])
-            out_vars.append(Var(oname, (y.numel(), 1), yo))
+            out_vars.append(Var(oname, (y.numel(), 1), yo, unit=self.units.outputs.get(oname, "")))
             y_exprs.append(y)
             yo += y.numel()
         return System(
             name=name, doc=doc, t=f.t, x=f.x, u=f.u, p=f.p,
             xdot=_vstack(xdots), y=_vstack(y_exprs), s=_vstack(sig_exprs),
-            states=tuple(f.states), inputs=tuple(Var(n, (s.stop - s.start, 1), s.start) for n, s in f.inputs.items()),
+            states=tuple(f.states),
+            inputs=tuple(Var(n, (s.stop - s.start, 1), s.start, unit=self.units.inputs[n]) for n, s in f.inputs.items()),
             outputs=tuple(out_vars), params=tuple(f.params), signals=tuple(signals),
             subsystems=_subsystems(self.instances), source=source, randoms=tuple(f.randoms),
             xplus=_vstack(xplus) if any(v.period is not None for v in f.states) else None,
@@ -318,13 +327,13 @@ class _Signals:
         sig_exprs: list[ca.SX] = []
         signals: list[Var] = []
 
-        def add(vname: str, expr: ca.SX, shape: tuple[int, int], vdoc: str = "") -> None:
+        def add(vname: str, expr: ca.SX, shape: tuple[int, int], vdoc: str = "", unit: str = "") -> None:
             offset = signals[-1].offset + signals[-1].size if signals else 0
-            signals.append(Var(vname, shape, offset, vdoc))
+            signals.append(Var(vname, shape, offset, vdoc, unit=unit))
             sig_exprs.append(expr)
 
         for iname, sl in f.inputs.items():
-            add(iname, f.u[sl], (sl.stop - sl.start, 1))
+            add(iname, f.u[sl], (sl.stop - sl.start, 1), unit=self.units.inputs[iname])
         for inst in self.instances:
             b, e = inst.block, self.eqs[inst.name]
             u_res = {iname: self.assemble(inst.name, iname) for iname in b.inputs}
@@ -340,11 +349,12 @@ class _Signals:
                     xplus.append(ca.substitute([up], frm, to)[0] if frm else up)
             u_res.update({r: e.u[r] for r in b.randoms})
             for oport, port in b.outputs.items():
-                add(f"{inst.name}.{oport}", self.resolved[(inst.name, oport)], (port.size, 1), port.doc)
+                add(f"{inst.name}.{oport}", self.resolved[(inst.name, oport)], (port.size, 1), port.doc,
+                    self.units.ports.get((inst.name, oport), ""))
             if isinstance(b, DiagramBlock):
                 inner = b.inner_signals(f.t, e.x, u_res, e.p)
                 for v in b.system.signals:
-                    add(f"{inst.name}.{v.name}", inner[v.name], v.shape, v.doc)
+                    add(f"{inst.name}.{v.name}", inner[v.name], v.shape, v.doc, v.unit)
         return xdots, sig_exprs, signals, xplus
 
 

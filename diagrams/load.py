@@ -18,10 +18,12 @@ from motorblocks.core import limits
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
 from ._params import BlockParams
+from ._ports import read_inputs, read_outputs
 from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
 from .compose import Connection, DiagramBlock, Instance, compose
-from .refs import RefError, connection_destination, parse_connection, parse_ref
+from ._units import StatedUnits
+from .refs import RefError, connection_destination, parse_connection
 from ._names import check_exported_names
 from .sections import SectionContext, SectionReader
 from .system import System
@@ -138,7 +140,7 @@ class _Loader:
         self.top_keys(src)
         dia = self.diagram_table(src)
         name, doc = self.header(src, dia, path.stem)
-        inputs = self.inputs(src, dia)
+        inputs, in_units = self.inputs(src, dia)
         instances, broken = self.blocks(src, inputs, stack + (self.store.ident(path),))
         if not stack:
             self.broken = broken
@@ -146,13 +148,14 @@ class _Loader:
             return None, src
         self.refused: set[tuple[str, ...]] = set()  # this file's ports whose connection was refused in parsing
         connections = self.connections(src, dia, broken)
-        outputs = self.outputs(src, dia, broken)
+        outputs, out_units = self.outputs(src, dia, broken)
         check_exported_names(inputs, outputs, lambda keys, msg, line: self.add(src, keys, msg, line), src.line)
 
         def report(keys, msg, line):
             self.add(src, keys, msg, line)
 
-        system = compose(name, doc, instances, connections, inputs, outputs, report, source=src.data, refused=self.refused)
+        system = compose(name, doc, instances, connections, inputs, outputs, report, source=src.data, refused=self.refused,
+                         units=StatedUnits(in_units, out_units))
         return system, src
 
     def top_keys(self, src: Source) -> None:
@@ -190,23 +193,9 @@ class _Loader:
             doc = ""
         return name, doc
 
-    def inputs(self, src: Source, dia: dict) -> dict[str, int]:
-        """The diagram's inputs = { name = size }, the bad ones reported and left out."""
-        inputs: dict[str, int] = {}
-        raw_in = dia.get("inputs", {})
-        if not isinstance(raw_in, dict):
-            self.add(src, ("diagram", "inputs"), "expected a table of input name = size, e.g. { I = 1 }")
-            raw_in = {}
-        for k, v in raw_in.items():
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                self.add(src, ("diagram", "inputs", k), f"expected a positive integer size, found {limits.shown(repr(v))}")
-            elif not k.isidentifier():
-                self.add(src, ("diagram", "inputs", k), "expected a name of letters, digits and '_'")
-            elif v > limits.MAX_SIZE:
-                self.add(src, ("diagram", "inputs", k), limits.over("the size", v, limits.MAX_SIZE, "MAX_SIZE"))
-            elif not self.long_name(src, ("diagram", "inputs", limits.shown(k, 20)), k, "an input name", src.line("diagram", "inputs")):
-                inputs[k] = v
-        return inputs
+    def inputs(self, src: Source, dia: dict) -> tuple[dict[str, int], dict[str, str]]:
+        """The diagram's inputs = { name = size } (the bad ones reported and left out) and the units they state."""
+        return read_inputs(src, dia, self.add, self.long_name)
 
     def blocks(self, src: Source, inputs: dict[str, int], stack: tuple[Path, ...]) -> tuple[list[Instance], set[str]]:
         """The [blocks.NAME] instances, and the names of the blocks that could not be made."""
@@ -243,25 +232,9 @@ class _Loader:
             connections.append(Connection(a, b, text, line))
         return connections
 
-    def outputs(self, src: Source, dia: dict, broken: set[str]) -> dict:
-        """The [diagram] outputs = { name = 'block.port[slice]' } as (Ref, line) by name."""
-        outputs = {}
-        raw_out = dia.get("outputs", {})
-        if not isinstance(raw_out, dict):
-            self.add(src, ("diagram", "outputs"), "expected a table of output name = 'block.port[slice]'")
-            raw_out = {}
-        for k, v in raw_out.items():
-            line = src.line("diagram", "outputs", k)
-            if self.long_name(src, ("diagram", "outputs", limits.shown(k, 20)), k, "an output name", line):
-                continue
-            try:
-                ref = parse_ref(v)
-            except RefError as e:
-                self.add(src, ("diagram", "outputs", k), str(e), line)
-                continue
-            if ref.path[0] not in broken:
-                outputs[k] = (ref, line)
-        return outputs
+    def outputs(self, src: Source, dia: dict, broken: set[str]) -> tuple[dict, dict[str, str]]:
+        """The [diagram] outputs = { name = 'block.port[slice]' } as (Ref, line) by name, and the units they state."""
+        return read_outputs(src, dia, broken, self.add, self.long_name)
 
     def pairs(self, src: Source, keys: tuple[str, ...], texts: list, parse):
         """Parse each 'a -> b' / 'a ~ b' string of the list at ``keys``; report the bad ones with their line."""

@@ -12,7 +12,8 @@ to the functions it exposes:
 exogenous inputs (``inputs``) followed by every block's random inputs
 (``randoms``), which the simulator draws from a seeded generator.  Matrix parameters are stored
 column-major (CasADi's ``vec``); ``pack``/``unpack`` convert to and from
-dicts of numpy arrays in their declared shapes.
+dicts of numpy arrays in their declared shapes.  Every declaration carries
+its unit (``Var.unit``; ``input_units``, ``output_units``, ... by name).
 """
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ class Var:
     shape: tuple[int, int]
     offset: int
     doc: str = ""
+    #: FMI/Modelica-style unit ("rad", "m", "1"); "" not stated (``motorblocks.core.units``)
+    unit: str = field(default="", kw_only=True)
 
     @property
     def size(self) -> int:
@@ -197,6 +200,29 @@ class System:
     def random(self, name: str) -> RandomVar:
         return self._find(self.randoms, name, "random input")  # type: ignore[return-value]
 
+    # -- units -----------------------------------------------------------------
+    @property
+    def input_units(self) -> dict[str, str]:
+        """The unit of every exogenous input by name ("" where none is stated)."""
+        return {v.name: v.unit for v in self.inputs}
+
+    @property
+    def output_units(self) -> dict[str, str]:
+        return {v.name: v.unit for v in self.outputs}
+
+    @property
+    def state_units(self) -> dict[str, str]:
+        return {v.name: v.unit for v in self.states}
+
+    @property
+    def param_units(self) -> dict[str, str]:
+        return {v.name: v.unit for v in self.params}
+
+    @property
+    def signal_units(self) -> dict[str, str]:
+        """Every signal's unit: diagram inputs, block outputs, inner signals of sub-diagrams."""
+        return {v.name: v.unit for v in self.signals}
+
     def state_names(self) -> list[str]:
         return [n for v in self.states for n in v.scalar_names()]
 
@@ -314,11 +340,12 @@ class System:
         lines = [f"system {self.name}: {self.nx} states, {self.nu} inputs, {self.ny} outputs, {self.np} parameters"]
         for title, vars_ in (("inputs", self.inputs), ("outputs", self.outputs)):
             if vars_:
-                lines.append(f"  {title}: " + ", ".join(f"{v.name}[{v.size}]" for v in vars_))
+                lines.append(f"  {title}: " + ", ".join(f"{v.name}[{v.size}]{_unit_text(v)}" for v in vars_))
         if self.randoms:
-            lines.append("  random inputs: " + ", ".join(f"{v.name}[{v.size}] ~ {v.dist} per {v.per}" for v in self.randoms))
+            lines.append("  random inputs: " + ", ".join(f"{v.name}[{v.size}]{_unit_text(v)} ~ {v.dist} per {v.per}"
+                                                         for v in self.randoms))
         if self.states:
-            lines.append("  states: " + ", ".join(f"{v.name}[{v.size}]{_start_text(v)}" for v in self.states))
+            lines.append("  states: " + ", ".join(f"{v.name}[{v.size}]{_unit_text(v)}{_start_text(v)}" for v in self.states))
         if self.params:
             lines.append("  parameters:")
             for v in self.params:
@@ -329,9 +356,16 @@ class System:
                     flags.append(f">= {v.lower:g}")
                 if v.upper is not None:
                     flags.append(f"<= {v.upper:g}")
+                if v.unit:
+                    flags.append(f"unit {v.unit}")
                 flags.append(v.origin if v.value is not None else f"init {v.init}")
                 lines.append(f"    {v.name} {v.shape[0]}x{v.shape[1]}: " + ", ".join(flags))
         return "\n".join(lines)
+
+
+def _unit_text(v: Var) -> str:
+    """' (unit rad)', or nothing when no unit is stated."""
+    return f" (unit {v.unit})" if v.unit else ""
 
 
 def _start_text(v: StateVar) -> str:

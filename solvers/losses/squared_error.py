@@ -13,6 +13,7 @@ import numpy as np
 
 from motorblocks.core.errors import valid_hint
 from motorblocks.core.options import Option
+from motorblocks.core.units import agree
 from motorblocks.diagrams.refs import RefError, parse_target
 
 from ._base import LOSSES
@@ -124,6 +125,11 @@ class SquaredError(Loss):
             else:
                 if len(idx[0]) != len(idx[1]):
                     ctx.problem(keys, f"sizes differ in {text!r}: {len(idx[0])} against {len(idx[1])}", line)
+                    continue
+                ua, ub = system.signal(a.name).unit, system.signal(b.name).unit
+                if not agree(ua, ub):
+                    ctx.problem(keys, f"units differ in {text!r}: {a.name} is in \"{ua}\", {b.name} in \"{ub}\"; "
+                                      "valid: a signal and a target in one unit (or one that states none)", line)
                     continue
                 targets.append(Target(a.name, idx[0], b.name, idx[1], text))
         return tuple(targets)
