@@ -193,7 +193,7 @@ def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path, targets) -> li
     from motorblocks.solvers import plots, simulate
 
     tmp = Path(tempfile.mkdtemp(prefix=".partial-cosim-", dir=run_dir))
-    rows, panels = [], []
+    rows, panels, units = [], [], {}
     try:
         for I in COSIM_INPUTS:
             res = cosim(fmu_path, inputs={"I": I}, stop_time=exp.stop_time, step=exp.dt, solver="Euler",
@@ -206,10 +206,11 @@ def _cosim_compare(system, p, fmu_path: Path, exp, run_dir: Path, targets) -> li
                 fm = np.interp(nat.t, res.t, res[v.name])
                 dev = max(dev, float(np.max(np.abs(fm - nat.y[:, v.offset]))))
                 lines.append((f"{v.name} (FMU)", fm, target.get(v.name, np.full_like(nat.t, np.nan))))
+                units[f"{v.name} (FMU)"] = v.unit
             rows.append({"I": I, "max_abs_deviation": dev})
             print(f"  fmpy Euler vs native at I = {I:g}: max |deviation| of y1, y2 = {dev:.3g}")
             panels.append((f"FMU co-simulation with fmpy, I = {I:g} (dotted: targets); |FMU - native| <= {dev:.2g}", lines))
-        plots.outputs_vs_targets(tmp / "cosim.png", nat.t, panels)
+        plots.outputs_vs_targets(tmp / "cosim.png", nat.t, panels, units=units)
         final = run_dir / "cosim"
         if final.exists():
             shutil.rmtree(final)

@@ -138,7 +138,7 @@ def cmd_simulate(args) -> int:
         names = [n for v in s.signals for n in v.scalar_names()]
         data = np.column_stack([traj.t, traj.s])
         np.savetxt(run.path / "signals.csv", data, delimiter=",", header=",".join(["t"] + names), comments="", fmt="%.10g")
-        plots.signals(run.path / "signals.png", traj.t, [(v.name, traj.s[:, v.slice]) for v in s.signals])
+        plots.signals(run.path / "signals.png", traj.t, [(v.name, traj.s[:, v.slice]) for v in s.signals], units=s.signal_units)
         runs.save_params(run.path / runs.PARAMS_USED, s.unpack(p))  # not params.npz: a simulation is no run to load from
         runs.save_json(run.path / runs.METADATA, {"diagram": s.name, "method": method, "steps": steps, "dt": exp.dt,
                                                   "inputs": {**pinned, **given}, "command": runs.command_line(),

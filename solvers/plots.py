@@ -1,13 +1,23 @@
-"""PNG plots of a run: learning curves and outputs against targets."""
+"""PNG plots of a run: learning curves and outputs against targets.
+
+Signal axes are labelled with the signals' units (``"net.y1 [1]"``,
+``"arm.endpoint [m]"``; the name alone where none is stated), time axes with
+the unit of time (``"time [s]"``).
+"""
 from __future__ import annotations
 
 import textwrap
 from pathlib import Path
+from typing import Mapping
 
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from motorblocks.core.units import TIME_UNIT, label as unit_label
+
+TIME_LABEL = unit_label("time", TIME_UNIT)
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -55,9 +65,19 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
     fig.savefig(path)
 
 
+def signal_label(names: list[str], units: Mapping[str, str] | None) -> str:
+    """The y label of a panel of signals: ``"y1, y2 [1]"`` when they share a unit, else each with its own."""
+    names = list(dict.fromkeys(names))
+    found = [(units or {}).get(n, "") for n in names]
+    if len(set(found)) == 1:
+        return unit_label(", ".join(names), found[0])
+    return ", ".join(unit_label(n, u) for n, u in zip(names, found))
+
+
 def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]],
-                       times: tuple[float, ...] | None = None) -> None:
-    """One panel per case; each with (label, output, target) lines; ``times``: where the error counts, marked."""
+                       times: tuple[float, ...] | None = None, units: Mapping[str, str] | None = None) -> Figure:
+    """One panel per case; each with (label, output, target) lines; ``times``: where the error counts, marked;
+    ``units``: the unit of each line's signal by label, for the y axes."""
     fig = _figure(8, 2.2 * len(panels))
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, (title, lines) in zip(axes[:, 0], panels):
@@ -67,18 +87,20 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
         for tk in times or ():
             ax.axvline(tk, color="0.6", lw=0.8, ls="--")
         ax.set_title(title + ("  (dashed: the times the error counts)" if times else ""), fontsize=9)
-        ax.set_ylabel("value")
+        ax.set_ylabel(signal_label([ln[0] for ln in lines], units), fontsize=8)
         ax.set_ylim(-0.05, 1.05)
         ax.legend(loc="upper right", fontsize=7, ncol=2 * len(lines))
-    axes[-1, 0].set_xlabel("t")
+    axes[-1, 0].set_xlabel(TIME_LABEL)
     fig.tight_layout()
     fig.savefig(path)
+    return fig
 
 
-def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max_lines: int = 9) -> None:
-    """One panel per signal (name, values (steps+1, size)), one line per element."""
+def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max_lines: int = 9,
+            units: Mapping[str, str] | None = None) -> Figure | None:
+    """One panel per signal (name, values (steps+1, size)), one line per element; ``units``: by signal name."""
     if not panels:  # a diagram without signals: nothing to draw
-        return
+        return None
     fig = _figure(8, 1.7 * len(panels) + 0.6)
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, (name, values) in zip(axes[:, 0], panels):
@@ -87,11 +109,13 @@ def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max
             ax.plot(t, values[:, j], lw=1.1, label=f"[{j}]")
         more = "" if values.shape[1] <= max_lines else f" (first {max_lines} of {values.shape[1]})"
         ax.set_title(name + more, fontsize=9, loc="left")
+        ax.set_ylabel(signal_label([name], units), fontsize=7)
         if 1 < values.shape[1]:
             ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7, frameon=False)
-    axes[-1, 0].set_xlabel("t")
+    axes[-1, 0].set_xlabel(TIME_LABEL)
     fig.tight_layout()
     fig.savefig(path)
+    return fig
 
 
 def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str], title: str) -> None:

@@ -116,7 +116,7 @@ def _fmt(v) -> str:
 
 def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
     s, exp, tr = d.system, d.experiment, d.training
-    panels, finals = [], {}
+    panels, finals, units = [], {}, {}
     w = sample_weights(exp, tr.times, tr.hold)
     for label, traj in evaluations:
         lines, E = [], 0.0
@@ -124,9 +124,11 @@ def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
             a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
             b = traj.signal(s, tg.target)[:, list(tg.target_index)]
             E += exp.dt * float((w[:, None] * (a[1:] - b[1:]) ** 2).sum())
+            name = tg.text.split("~")[0].strip()
+            units[name] = s.signal(tg.signal).unit
             for j in range(a.shape[1]):
-                lines.append((tg.text.split("~")[0].strip(), a[:, j], b[:, j]))
+                lines.append((name, a[:, j], b[:, j]))
         finals[label] = E
         panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
-    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times)
+    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times, units=units)
     return finals
