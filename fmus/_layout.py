@@ -3,6 +3,8 @@
 The value references follow the layout the C wrapper (``c/fmi3_model.c``)
 indexes directly: 0 is time, then states, their derivatives, inputs,
 outputs and parameters, one scalar each, in the System's flat order.
+Every variable carries the unit of its declaration (time in ``TIME_UNIT``,
+a derivative in its state's unit per time); ``_xml`` defines the units used.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ import numpy as np
 
 from motorblocks.diagrams.system import System, Var
 from motorblocks.core.errors import ExportError
+from motorblocks.core.units import TIME_UNIT, per_time
 
 #: one name of the structured naming convention (FMI 3.0 section 2.4.7.5.1), without der()
 _STRUCTURED = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])?)*")
@@ -31,6 +34,7 @@ class FmuVariable:
     start: float | None = None
     derivative: int | None = None  # for der(x): the value reference of x
     description: str = ""
+    unit: str = ""  # "" not stated: no unit attribute
 
 
 @dataclass(frozen=True)
@@ -135,19 +139,19 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     _finite(system, "initial states", xn, x0)
 
     def docs(vars_):
-        return [v.doc for v in vars_ for _ in range(v.size)]
+        return [(v.doc, v.unit) for v in vars_ for _ in range(v.size)]
 
-    variables = [FmuVariable("time", 0, "independent", "continuous", description="simulation time")]
-    variables += [FmuVariable(n, vr_x + i, "local", "continuous", "exact", float(x0[i]), description=d)
-                  for i, (n, d) in enumerate(zip(xn, docs(system.states)))]
-    variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i)
-                  for i, n in enumerate(xn)]
-    variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, 0.0, description=d)
-                  for i, (n, d) in enumerate(zip(un, docs(system.u_vars)))]
-    variables += [FmuVariable(n, vr_y + i, "output", "continuous", "calculated", description=d)
-                  for i, (n, d) in enumerate(zip(yn, docs(system.outputs)))]
-    variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d)
-                  for i, (n, d) in enumerate(zip(pn, docs(system.params)))]
+    variables = [FmuVariable("time", 0, "independent", "continuous", description="simulation time", unit=TIME_UNIT)]
+    variables += [FmuVariable(n, vr_x + i, "local", "continuous", "exact", float(x0[i]), description=d, unit=un_)
+                  for i, (n, (d, un_)) in enumerate(zip(xn, docs(system.states)))]
+    variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i,
+                              unit=per_time(un_)) for i, (n, (_, un_)) in enumerate(zip(xn, docs(system.states)))]
+    variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, 0.0, description=d, unit=un_)
+                  for i, (n, (d, un_)) in enumerate(zip(un, docs(system.u_vars)))]
+    variables += [FmuVariable(n, vr_y + i, "output", "continuous", "calculated", description=d, unit=un_)
+                  for i, (n, (d, un_)) in enumerate(zip(yn, docs(system.outputs)))]
+    variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d, unit=un_)
+                  for i, (n, (d, un_)) in enumerate(zip(pn, docs(system.params)))]
 
     # knowns in Continuous-Time Mode: time, states, inputs; at initialization also the parameters
     t_known = [(0, system.t)] if ca.depends_on(ca.vertcat(system.xdot, system.y), system.t) else []

@@ -4,7 +4,11 @@ from __future__ import annotations
 import datetime
 from xml.sax.saxutils import quoteattr
 
+from motorblocks.core.units import base_unit
 from motorblocks.fmus._layout import Layout, Unknown
+
+#: FMI 3.0 BaseUnit attributes: the SI base units and rad
+_BASE_ATTRS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 def _num(value: float) -> str:
@@ -23,6 +27,31 @@ def _unknown(tag: str, u: Unknown) -> str:
     return f"    <{tag} {_attrs(**attrs)}/>"
 
 
+def unit_definitions(lay: Layout) -> list[str]:
+    """``<UnitDefinitions>`` with every unit a variable uses (none: no element, as FMI 3.0 requires).
+
+    A unit whose SI base is known gets its ``<BaseUnit>`` (exponents of kg, m,
+    s, A, K, mol, cd, rad and a factor; "1" is all exponents 0); a unit of
+    unknown base is declared by name alone (FMI 3.0 makes BaseUnit optional)."""
+    used = list(dict.fromkeys(v.unit for v in lay.variables if v.unit))
+    if not used:
+        return []
+    lines = ["  <UnitDefinitions>"]
+    for name in used:
+        base = base_unit(name)
+        if base is None:
+            lines.append(f"    <Unit {_attrs(name=name)}/>")
+            continue
+        exps, factor = base
+        attrs = {k: exps[k] for k in _BASE_ATTRS if k in exps}
+        if factor != 1.0:
+            attrs["factor"] = _num(factor)
+        base_attrs = _attrs(**attrs)
+        lines += [f"    <Unit {_attrs(name=name)}>", f"      <BaseUnit {base_attrs}/>" if base_attrs else "      <BaseUnit/>",
+                  "    </Unit>"]
+    return lines + ["  </UnitDefinitions>"]
+
+
 def model_description(lay: Layout, *, model_name: str, identifier: str, token: str, description: str,
                       version: str, start_time: float, stop_time: float, step: float) -> str:
     now = datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
@@ -33,12 +62,12 @@ def model_description(lay: Layout, *, model_name: str, identifier: str, token: s
                 canGetAndSetFMUState="false", canSerializeFMUState="false",
                 providesDirectionalDerivatives="true", providesAdjointDerivatives="true")
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', f"<fmiModelDescription {head}>",
-             f"  <ModelExchange {me}/>",
+             f"  <ModelExchange {me}/>", *unit_definitions(lay),
              f"  <DefaultExperiment {_attrs(startTime=_num(start_time), stopTime=_num(stop_time), stepSize=_num(step))}/>",
              "  <ModelVariables>"]
     for v in lay.variables:
         a = _attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality,
-                   variability=v.variability, initial=v.initial,
+                   variability=v.variability, initial=v.initial, unit=v.unit or None,
                    derivative=v.derivative, start=None if v.start is None else _num(v.start))
         lines.append(f"    <Float64 {a}/>")
     lines += ["  </ModelVariables>", "  <ModelStructure>"]
