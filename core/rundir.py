@@ -160,18 +160,71 @@ def _real_arrays(path: Path, values: dict[str, np.ndarray]) -> dict[str, np.ndar
     return out
 
 
+def latest_run(runs_dir: Path, name: str) -> Path | None:
+    """The latest completed run of diagram ``name`` (one that holds parameters), or None."""
+    root = Path(runs_dir) / name
+    runs = sorted(d for d in root.glob("*") if (d / PARAMS).exists()) if root.is_dir() else []
+    return runs[-1] if runs else None
+
+
+def run_dir(spec: str, runs_dir: str | Path) -> Path:
+    """run:NAME (the latest completed run of diagram NAME), run:NAME/ID or a directory -> the run directory;
+    a MotorblocksError saying what is not there."""
+    runs_dir = Path(runs_dir)
+    try:
+        if spec.startswith("run:"):
+            name, rid = _run_ref(spec)
+            path = runs_dir / name / rid if rid else latest_run(runs_dir, name)
+            if path is None:
+                raise MotorblocksError(f"{spec}: no completed run of {name!r} under {runs_dir}/ "
+                                       f"(train it first: motorblocks train {name})")
+        else:
+            path = Path(spec)
+        found = path.is_dir()
+    except ValueError as e:
+        raise MotorblocksError(str(e)) from None
+    except OSError as e:  # a name too long, a folder that cannot be read
+        raise MotorblocksError(f"{spec[:80]}: cannot use this run ({e.strerror or e})") from None
+    if not found:
+        raise MotorblocksError(f"{spec}: no run directory at {path}; expected {RUN_REF_FORM}, or a run directory")
+    return path
+
+
+def read_metadata(run: Path) -> dict:
+    """A run's metadata.json as a dict; {} when it is missing or unreadable (a run from elsewhere, a hand edit)."""
+    try:
+        limits.check_file(run / METADATA, limits.MAX_PARAMS_BYTES, "run metadata", "MAX_PARAMS_BYTES")
+        meta = json.loads((run / METADATA).read_text())
+    except (OSError, ValueError, limits.LimitError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def not_learned(run, meta: dict) -> str | None:
+    """The warning line for a run whose final error is not below that of a constant output (None if it learned)."""
+    if meta.get("learned") is not False:
+        return None
+    E, flat = (meta.get(k) if isinstance(meta.get(k), (int, float)) else float("nan") for k in ("E_final_smoothed", "E_flat"))
+    return (f"warning: run {run} did not learn (final smoothed E {E:.4g} >= E_flat {flat:.4g}, "
+            "the error of a constant output)")
+
+
+def run_fmus(run: Path) -> list[Path]:
+    """The FMUs exported into the run directory ``run`` (by name; never a half-written one)."""
+    return sorted(p for p in run.glob("*.fmu") if p.is_file() and not p.name.startswith("."))
+
+
 def resolve_params_file(spec: str, base: Path, runs_dir: Path) -> Path:
     """'run:NAME' (latest run of diagram NAME), 'run:NAME/ID', or a path relative to ``base``."""
     if spec.startswith("run:"):
         name, rid = _run_ref(spec)
-        root = runs_dir / name
         if rid:
-            return root / rid / PARAMS
-        runs = sorted(d for d in root.glob("*") if (d / PARAMS).exists()) if root.is_dir() else []
-        if not runs:
+            return runs_dir / name / rid / PARAMS
+        latest = latest_run(runs_dir, name)
+        if latest is None:
             raise FileNotFoundError(f"no run of {name!r} under {runs_dir}/ (train it first: motorblocks train {name}; "
                                     f"or point load at a params.npz file)")
-        return runs[-1] / PARAMS
+        return latest / PARAMS
     p = Path(spec)
     if p.is_absolute():
         return p

@@ -6,7 +6,7 @@ import tempfile
 import time
 import uuid
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Mapping
 
 import numpy as np
@@ -38,6 +38,8 @@ class ExportOptions:
     compiler: str = "gcc"
     cflags: tuple[str, ...] = ("-O2",)
     description: str | None = None
+    #: files stored under the FMU's extra/ folder, by path below it (e.g. the motorblocks record, fmus/_record.py)
+    extra: Mapping[str, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -197,7 +199,19 @@ def _assemble(system: System, lay: Layout, p: np.ndarray, x_start: np.ndarray, f
             lay, model_name=name, identifier=ident, token=token,
             description=opts.description or system.doc, version=__version__,
             start_time=0.0, stop_time=steps * dt, step=dt))
+        _write_extra(root, opts.extra or {}, where)
         _build.pack(root, fmu)
+
+
+def _write_extra(root: Path, extra: Mapping[str, str], where: str) -> None:
+    """The files of ``extra`` under ``root/extra`` (FMI 3.0 2.5: tool-specific data, in reverse-domain folders)."""
+    for rel, text in extra.items():
+        parts = PurePosixPath(rel).parts
+        if not parts or PurePosixPath(rel).is_absolute() or ".." in parts or "\\" in rel:
+            raise ExportError(f"{where}: extra file {rel!r}: expected a relative path below extra/ such as 'org.example/x.json'")
+        target = root / "extra" / Path(*parts)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text)
 
 
 def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path: str | os.PathLike, *,

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
-from motorblocks.core.rundir import params_from, run_params_path
+from motorblocks.core.rundir import not_learned, params_from, read_metadata, run_params_path
 
 
 def _load(args):
@@ -19,22 +19,13 @@ def _load(args):
 def _load_for_run(args, ppath: Path) -> tuple:
     """The diagram as the run at ``ppath`` trained it: the run's own --set overrides first (so a
     resized net exports as trained), then the command's; says which run, and warns if it did not learn."""
-    import json
-
     from motorblocks.diagrams import find_diagram
 
     run = ppath.parent
     notes = [f"using run {run}"]
-    meta_file, ov_file = run / "metadata.json", run / "diagram" / "overrides.txt"
-    meta = {}
-    if meta_file.is_file():
-        try:
-            meta = json.loads(meta_file.read_text())
-        except (OSError, ValueError):
-            meta = {}
-    if meta.get("learned") is False:
-        notes.append(f"warning: run {run} did not learn (final smoothed E {meta.get('E_final_smoothed', float('nan')):.4g} "
-              f">= E_flat {meta.get('E_flat', float('nan')):.4g}, the error of a constant output)")
+    ov_file = run / "diagram" / "overrides.txt"
+    meta = read_metadata(run)
+    notes += [w for w in [not_learned(run, meta)] if w]
     same = meta.get("file") and Path(meta["file"]).name == find_diagram(args.diagram).name
     if same and ov_file.is_file() and not getattr(args, "no_run_settings", False):
         theirs = [ln for ln in ov_file.read_text().splitlines() if ln.strip()]
@@ -222,6 +213,7 @@ def subsystem(d, block: str | None):
 
 def cmd_export(args) -> int:
     from motorblocks.fmus import EXPORTERS
+    from motorblocks.fmus._record import RECORD_PATH
 
     ppath = run_params_path(args.run, args.runs)
     d, notes = _load_for_run(args, ppath)
@@ -236,8 +228,25 @@ def cmd_export(args) -> int:
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check))
+    record = _export_record(d, ppath.parent, args.block)
+    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check, record=record))
+    print(f"  record: {RECORD_PATH} (run {record['run']['dir']}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
+
+
+def _export_record(d, run: Path, block: str | None) -> dict:
+    """Where an FMU comes from (fmus/_record.py): the diagram, the run, its grid and evaluation inputs; no path of this machine."""
+    from motorblocks.diagrams import LIBRARY
+    from motorblocks.fmus._record import make
+
+    path = Path(d.path).resolve()
+    shipped = path.is_relative_to(LIBRARY.resolve())
+    file = path.relative_to(LIBRARY.resolve()).as_posix() if shipped else path.name
+    tasks = [v.name for v in d.system.randoms if v.per == "episode"]
+    evals = {"task_inputs": tasks, "values": list(d.training.eval_inputs)} if tasks and d.training else None
+    exp = d.experiment
+    return make(diagram=d.name, file=file, shipped=shipped, run=run, block=block, meta=read_metadata(run),
+                dt=exp.dt, steps=exp.steps, method=exp.method, rtol=exp.rtol, eval_inputs=evals)
 
 
 def _named_values(items: list[str], flag: str) -> dict[str, float]:

@@ -30,5 +30,6 @@ class Exporter:
         self.config = options
 
     def export(self, system, p: np.ndarray, path: Path, *, dt: float, steps: int,
-               check_inputs: np.ndarray | None = None) -> Any:
+               check_inputs: np.ndarray | None = None, record: dict | None = None) -> Any:
+        """``record``: where the artefact came from (``fmus/_record.py``), stored inside it where the format allows."""
         raise NotImplementedError

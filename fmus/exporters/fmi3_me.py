@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from motorblocks.core.options import Option
 
+from .. import _record
 from .._export import ExportOptions, export_fmu
 from ._base import EXPORTERS, Exporter
 
@@ -16,7 +17,7 @@ class Fmi3ModelExchange(Exporter):
         "cvode": Option("bool", True, "also compare fmpy's CVode with native CVODES"),
     }
 
-    def export(self, system, p, path, *, dt, steps, check_inputs=None):
+    def export(self, system, p, path, *, dt, steps, check_inputs=None, record=None):
         opts = ExportOptions(euler_tol=self.config.get("tolerance", 1e-9), cvode=self.config.get("cvode", True),
-                             check_inputs=check_inputs)
+                             check_inputs=check_inputs, extra=None if record is None else _record.files(record))
         return export_fmu(system, p, path, dt=dt, steps=steps, options=opts)

@@ -1,0 +1,150 @@
+"""An exported FMU's record of where it came from: a small JSON file in its ``extra/`` folder.
+
+FMI 3.0 (section 2.5, "Directory Extra") lets an FMU carry additional data
+and meta-data under ``extra/``, in a subdirectory named in reverse domain
+notation, and lets any tool add, change or delete those entries without
+affecting the FMU's validity.  So the record informs and never decides: an
+FMU without one (from elsewhere, or an older motorblocks), or with a
+hand-edited one that no longer reads, simulates as any other FMU.
+motorblocks owns no domain yet; ``RECORD`` is the one place naming the folder.
+
+``export`` writes the record (``make``): the motorblocks version, the
+diagram, the run it was exported from (relative to the runs directory), the
+block, whether the run learned, the experiment's grid and method, and the
+values its task inputs were evaluated at.  ``cosim`` reads it (``read``) to
+co-simulate on the run's grid with the run's method.
+"""
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+#: the record's path below the FMU's extra/ folder, and inside the FMU archive
+RECORD = "org.motorblocks/provenance.json"
+RECORD_PATH = f"extra/{RECORD}"
+FORMAT = 1
+#: a record is a few hundred bytes; anything much larger is not one
+MAX_BYTES = 64 * 1024
+
+
+def make(*, diagram: str, file: str, shipped: bool, run: Path, block: str | None, meta: dict, dt: float,
+         steps: int, method: str, rtol: float, eval_inputs: dict | None) -> dict:
+    """The record of an FMU exported from the run directory ``run`` (``runs/<diagram>/<id>``) with metadata ``meta``."""
+    from motorblocks import __version__
+
+    ref = f"{run.parent.name}/{run.name}"
+    of_run = {"dir": ref, "id": run.name, "ref": f"run:{ref}"}
+    if isinstance(meta.get("learned"), bool):
+        of_run["learned"] = meta["learned"]
+    for key in ("E_final", "E_final_smoothed", "E_flat"):
+        if key in meta:  # a NaN or a string in hand-edited metadata is written as null: the record stays valid JSON
+            of_run[key] = float(meta[key]) if _number(meta[key]) else None
+    record = {"format": FORMAT, "motorblocks": __version__,
+              "diagram": {"name": diagram, "file": file, "shipped": shipped},
+              "run": of_run, "block": block or None,
+              "experiment": {"dt": float(dt), "steps": int(steps), "method": method, "rtol": float(rtol)}}
+    if eval_inputs:
+        record["eval_inputs"] = eval_inputs
+    return record
+
+
+def files(record: dict) -> dict[str, str]:
+    """The files below extra/ that carry ``record`` (what ExportOptions.extra takes)."""
+    return {RECORD: json.dumps(record, indent=2, allow_nan=False) + "\n"}
+
+
+@dataclass(frozen=True)
+class Record:
+    """What cosim uses of a record (the whole JSON is ``data``)."""
+
+    dt: float
+    steps: int
+    method: str
+    rtol: float | None
+    run: str | None  # the run directory relative to the runs directory
+    data: dict
+
+    @property
+    def stop(self) -> float:
+        return self.steps * self.dt
+
+
+class _Malformed(ValueError):
+    pass
+
+
+def read(fmu: Path) -> tuple[Record | None, str | None]:
+    """The record of ``fmu`` and a one-line warning: (None, None) without a record (or when ``fmu``
+    is no zip archive: reading it as an FMU says so), (None, warning) for one that does not read."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            try:
+                info = zf.getinfo(RECORD_PATH)
+            except KeyError:
+                return None, None
+            with zf.open(info) as f:
+                raw = f.read(MAX_BYTES + 1)
+    except (zipfile.BadZipFile, OSError, EOFError):
+        return None, None
+    except (RuntimeError, NotImplementedError, zlib.error) as e:  # encrypted, an unknown compression, corrupt data
+        return None, _ignored(fmu, f"cannot unpack it: {e}")
+    try:
+        if len(raw) > MAX_BYTES:
+            raise _Malformed(f"more than {MAX_BYTES} bytes")
+        try:
+            data = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as e:
+            raise _Malformed(f"not JSON: {e}") from None
+        return _parse(data), None
+    except _Malformed as e:
+        return None, _ignored(fmu, str(e))
+
+
+def _ignored(fmu: Path, why: str) -> str:
+    why = " ".join(why.split())[:200]
+    return (f"warning: {fmu.name}: its motorblocks record {RECORD_PATH} does not read ({why}); "
+            "ignored, as for an FMU from elsewhere")
+
+
+def _parse(data) -> Record:
+    if not isinstance(data, dict):
+        raise _Malformed(f"expected a JSON object, found {type(data).__name__}")
+    exp = data.get("experiment")
+    if not isinstance(exp, dict):
+        raise _Malformed("expected an object 'experiment' with dt, steps and method")
+    dt, steps, method, rtol = exp.get("dt"), exp.get("steps"), exp.get("method"), exp.get("rtol")
+    if not _number(dt) or dt <= 0:
+        raise _Malformed(f"experiment.dt: expected a finite number > 0, found {dt!r}")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise _Malformed(f"experiment.steps: expected a whole number >= 1, found {steps!r}")
+    if not isinstance(method, str) or not method:
+        raise _Malformed(f"experiment.method: expected a method name, found {method!r}")
+    if rtol is not None and (not _number(rtol) or rtol <= 0):
+        raise _Malformed(f"experiment.rtol: expected a finite number > 0, found {rtol!r}")
+    run = data.get("run")
+    if run is not None and not (isinstance(run, dict) and isinstance(run.get("dir", ""), str)):
+        raise _Malformed(f"run: expected an object with a 'dir', found {run!r}")
+    return Record(dt=float(dt), steps=steps, method=method, rtol=None if rtol is None else float(rtol),
+                  run=(run or {}).get("dir") or None, data=data)
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def solver_for(method: str) -> tuple[str, str | None]:
+    """fmpy's Model Exchange solver for a run's integration method, and a note when it is not the same scheme.
+
+    euler is fmpy's Euler at the same step (the export checks them against each other); cvodes is CVode.
+    fmpy has no other fixed-step method, so heun, rk4 and any later one get CVode: an adaptive solver at
+    the run's tolerance lies far closer to a higher-order run's trajectory than Euler at the same dt."""
+    if method == "euler":
+        return "Euler", None
+    if method == "cvodes":
+        return "CVode", None
+    return "CVode", (f"note: fmpy has no {method}; the run's {method} is co-simulated with CVode (adaptive), "
+                     "closer to it than fmpy's Euler at the same step (--solver Euler to compare)")
