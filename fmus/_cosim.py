@@ -1,10 +1,13 @@
-"""cosim: simulate an exported FMU with fmpy; write a CSV of its outputs and a plot."""
+"""cosim: simulate an exported FMU with fmpy; write a CSV of its outputs and a plot of its inputs and outputs."""
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
-from dataclasses import dataclass
+import shutil
+import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -25,6 +28,8 @@ class CosimResult:
     values: dict[str, np.ndarray]  # by FMU variable name, in the order recorded
     csv: Path
     png: Path
+    #: the inputs as the FMU reported them during the run (constant, CSV or start values), by name
+    inputs: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.values[name]
@@ -63,22 +68,83 @@ def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarr
     return table
 
 
-def _plot(t: np.ndarray, values: dict[str, np.ndarray], title: str, png: Path) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _model(fmu_path: Path, solver: str, where: str):
+    """The FMU's model description, refused unless it has Model Exchange (and the solver is fmpy's)."""
+    from fmpy import read_model_description
 
-    fig = Figure(figsize=(8, 4.5))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    for n, v in values.items():
-        ax.plot(t, v, label=n)
-    ax.set_xlabel("time")
-    ax.set_title(title)
-    if values:
-        ax.legend(loc="best", fontsize="small")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    if solver not in SOLVERS:
+        raise ExportError(f"{where}: no solver {solver!r}; valid: {', '.join(SOLVERS)}")
+    try:
+        md = read_model_description(str(fmu_path))
+    except Exception as e:  # fmpy raises bare Exceptions for missing or broken files
+        raise ExportError(f"{where}: cannot read the FMU: {e}") from None
+    if md.modelExchange is None:
+        raise ExportError(f"{where}: the FMU has no Model Exchange interface")
+    return md
+
+
+def _variables(md, outputs: list[str] | None, start_values: Mapping[str, float] | None, where: str):
+    """(input names, names to record): every output unless ``outputs`` names them; start values checked."""
+    names = [v.name for v in md.modelVariables]
+    ins = [v.name for v in md.modelVariables if v.causality == "input"]
+    record = outputs if outputs is not None else [v.name for v in md.modelVariables if v.causality == "output"]
+    for n in record:
+        if n not in names:
+            raise ExportError(f"{where}: no variable {n!r} to record; {valid_hint(n, names)}")
+    for n, v in (start_values or {}).items():
+        if n not in names:
+            raise ExportError(f"{where}: no variable {n!r} to set; {valid_hint(n, names)}")
+        if isinstance(v, (int, float)) and not math.isfinite(v):
+            raise ExportError(f"{where}: start value of {n!r}: expected a finite number, found {v!r}")
+    return ins, list(record)
+
+
+def _grid(md, stop_time: float | None, step: float | None, max_steps: int, where: str) -> tuple[float, float]:
+    """Stop time and step: as given, else the FMU's DefaultExperiment; refused when not finite or too many."""
+    exp = md.defaultExperiment
+    stop = stop_time if stop_time is not None else (float(exp.stopTime) if exp and exp.stopTime else 1.0)
+    dt = step if step is not None else (float(exp.stepSize) if exp and exp.stepSize else stop / 500)
+    if not (math.isfinite(stop) and math.isfinite(dt) and stop > 0 and dt > 0):
+        raise ExportError(f"{where}: expected a finite stop_time > 0 and a finite step > 0, found {stop} and {dt}")
+    if stop / dt > max_steps:
+        raise ExportError(f"{where}: stop_time {stop:g} / step {dt:g} is {stop / dt:.3g} steps, more than the "
+                          f"{max_steps} allowed; use a larger step or an earlier stop time, or raise max_steps")
+    return stop, dt
+
+
+def _units(md) -> dict[str, str | None]:
+    """Each variable's unit, from its own attribute or its declared type (None: the description gives none)."""
+    return {v.name: v.unit or getattr(v.declaredType, "unit", None) for v in md.modelVariables}
+
+
+def _write(out: Path, stem: str, t: np.ndarray, values: dict[str, np.ndarray], plot) -> tuple[Path, Path]:
+    """``<stem>.csv`` and ``<stem>.png`` into ``out``, whole or not at all: both are written into a hidden
+    directory beside ``out`` and moved in only once both are complete; on a failure nothing is left."""
+    if out.exists() and not out.is_dir():
+        raise ExportError(f"cannot write the co-simulation into {out}: it is a file, not a directory")
+    made = [p for p in (out, *out.parents) if not p.exists()][1:]  # the missing parents, deepest first
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".partial-{out.name}-", dir=out.parent))
+    try:
+        with open(tmp / f"{stem}.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time", *values])
+            for k in range(len(t)):
+                w.writerow([repr(float(t[k])), *(repr(float(v[k])) for v in values.values())])
+        plot(tmp / f"{stem}.png")
+        if out.is_dir():
+            for name in (f"{stem}.csv", f"{stem}.png"):
+                os.replace(tmp / name, out / name)
+            tmp.rmdir()
+        else:
+            os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        for p in made:
+            with contextlib.suppress(OSError):
+                p.rmdir()  # only if still empty
+        raise
+    return out / f"{stem}.csv", out / f"{stem}.png"
 
 
 def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os.PathLike | None = None,
@@ -87,7 +153,8 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
           start_values: Mapping[str, float] | None = None, rtol: float = 1e-8,
           max_steps: int = MAX_STEPS) -> CosimResult:
     """Simulate the FMU at ``fmu_path`` with fmpy and write ``<model>.csv``
-    (a time column, then one column per output) and ``<model>.png`` into ``out_dir``.
+    (a time column, then one column per output) and ``<model>.png`` (the
+    inputs fed above the outputs) into ``out_dir``, both or neither.
 
     ``inputs``: None (their start values), constant values by input name, or
     a CSV file whose first column is ``time`` (interpolated linearly).
@@ -97,56 +164,27 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     ``max_steps``: the most output steps (stop_time / step) accepted, a guard
     against a run that would fill the disk.
     """
-    from fmpy import read_model_description, simulate_fmu
+    from fmpy import simulate_fmu
+
+    from motorblocks.fmus import _plot  # matplotlib: only when a plot is drawn
 
     fmu_path = Path(fmu_path)
     where = f"co-simulation of {fmu_path}"
-    if solver not in SOLVERS:
-        raise ExportError(f"{where}: no solver {solver!r}; valid: {', '.join(SOLVERS)}")
-    try:
-        md = read_model_description(str(fmu_path))
-    except Exception as e:  # fmpy raises bare Exceptions for missing or broken files
-        raise ExportError(f"{where}: cannot read the FMU: {e}") from None
-    if md.modelExchange is None:
-        raise ExportError(f"{where}: the FMU has no Model Exchange interface")
-    names = {v.name: v for v in md.modelVariables}
-    in_names = [v.name for v in md.modelVariables if v.causality == "input"]
-    record = outputs if outputs is not None else [v.name for v in md.modelVariables if v.causality == "output"]
-    for n in record:
-        if n not in names:
-            raise ExportError(f"{where}: no variable {n!r} to record; {valid_hint(n, list(names))}")
-    for n in start_values or {}:
-        if n not in names:
-            raise ExportError(f"{where}: no variable {n!r} to set; {valid_hint(n, list(names))}")
-    exp = md.defaultExperiment
-    stop = stop_time if stop_time is not None else (float(exp.stopTime) if exp and exp.stopTime else 1.0)
-    dt = step if step is not None else (float(exp.stepSize) if exp and exp.stepSize else stop / 500)
-    if not (math.isfinite(stop) and math.isfinite(dt) and stop > 0 and dt > 0):
-        raise ExportError(f"{where}: expected a finite stop_time > 0 and a finite step > 0, found {stop} and {dt}")
-    if stop / dt > max_steps:
-        raise ExportError(f"{where}: stop_time {stop:g} / step {dt:g} is {stop / dt:.3g} steps, more than the "
-                          f"{max_steps} allowed; use a larger step or an earlier stop time, or raise max_steps")
-    for n, v in (start_values or {}).items():
-        if isinstance(v, (int, float)) and not math.isfinite(v):
-            raise ExportError(f"{where}: start value of {n!r}: expected a finite number, found {v!r}")
+    md = _model(fmu_path, solver, where)
+    in_names, record = _variables(md, outputs, start_values, where)
+    stop, dt = _grid(md, stop_time, step, max_steps, where)
     table = _read_inputs(inputs, in_names, stop, where)
     kw = dict(step_size=dt) if solver == "Euler" else dict(relative_tolerance=rtol)
-    try:
+    try:  # the inputs are recorded too: the plot shows what the FMU was fed, as it reports it
         res = simulate_fmu(str(fmu_path), fmi_type="ModelExchange", solver=solver, start_time=0.0, stop_time=stop,
-                           output_interval=dt, output=record, input=table, start_values=dict(start_values or {}),
-                           **kw)
+                           output_interval=dt, output=list(dict.fromkeys(record + in_names)), input=table,
+                           start_values=dict(start_values or {}), **kw)
     except Exception as e:  # fmpy raises bare Exceptions (FMICallException, ...)
         raise ExportError(f"{where}: fmpy's {solver} run failed: {e}") from e
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = md.modelExchange.modelIdentifier
-    csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
     t = np.asarray(res["time"], dtype=float)
     values = {n: np.asarray(res[n], dtype=float) for n in record}
-    with open(csv_path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["time", *record])
-        for k in range(len(t)):
-            w.writerow([repr(float(t[k])), *(repr(float(values[n][k])) for n in record)])
-    _plot(t, values, f"{md.modelName} ({solver}, fmpy)", png_path)
-    return CosimResult(t, values, csv_path, png_path)
+    fed = {n: np.asarray(res[n], dtype=float) for n in in_names}
+    title = f"{md.modelName} ({solver}, fmpy)"
+    csv_path, png_path = _write(Path(out_dir), md.modelExchange.modelIdentifier, t, values,
+                                lambda png: _plot.save(png, t, fed, values, _units(md), title))
+    return CosimResult(t, values, csv_path, png_path, fed)
