@@ -118,18 +118,24 @@ def _parse(data) -> Record:
         raise _Malformed("expected an object 'experiment' with dt, steps and method")
     dt, steps, method, rtol = exp.get("dt"), exp.get("steps"), exp.get("method"), exp.get("rtol")
     if not _number(dt) or dt <= 0:
-        raise _Malformed(f"experiment.dt: expected a finite number > 0, found {dt!r}")
+        raise _Malformed(f"experiment.dt: expected a finite number > 0, found {_shown(dt)}")
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
-        raise _Malformed(f"experiment.steps: expected a whole number >= 1, found {steps!r}")
+        raise _Malformed(f"experiment.steps: expected a whole number >= 1, found {_shown(steps)}")
     if not isinstance(method, str) or not method:
-        raise _Malformed(f"experiment.method: expected a method name, found {method!r}")
+        raise _Malformed(f"experiment.method: expected a method name, found {_shown(method)}")
     if rtol is not None and (not _number(rtol) or rtol <= 0):
-        raise _Malformed(f"experiment.rtol: expected a finite number > 0, found {rtol!r}")
+        raise _Malformed(f"experiment.rtol: expected a finite number > 0, found {_shown(rtol)}")
     run = data.get("run")
     if run is not None and not (isinstance(run, dict) and isinstance(run.get("dir", ""), str)):
-        raise _Malformed(f"run: expected an object with a 'dir', found {run!r}")
+        raise _Malformed(f"run: expected an object with a 'dir', found {_shown(run)}")
     return Record(dt=float(dt), steps=steps, method=method, rtol=None if rtol is None else float(rtol),
                   run=(run or {}).get("dir") or None, data=data)
+
+
+def _shown(x) -> str:
+    """A value as the JSON text it was (true, null, "abc"), cut short."""
+    text = json.dumps(x)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _number(x) -> bool:

@@ -15,6 +15,8 @@ from motorblocks.core.errors import MotorblocksError
 
 #: the most steps (--stop / --step) a cosim runs unless --max-steps raises it
 MAX_COSIM_STEPS = 10_000_000
+#: cosim's stop time and step for an FMU without a motorblocks record (with one: the run's grid)
+COSIM_STOP, COSIM_STEP = 30.0, 0.01
 
 
 def _whole(low: int):
@@ -106,18 +108,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
                         "(default: a smooth test signal per input)")
 
-    p = sub.add_parser("cosim", help="simulate an exported FMU with fmpy; write a CSV and a plot")
-    p.add_argument("fmu", help="the .fmu file")
+    p = sub.add_parser("cosim", help="simulate an exported FMU (or a run's) with fmpy; write a CSV and a plot",
+                       description="Simulate an exported FMU with fmpy and write a CSV of its outputs and a plot of "
+                                   "its inputs (top) and outputs. Given a run, it uses the FMU exported into that run "
+                                   "directory. An FMU exported by motorblocks records its run: then --stop, --step and "
+                                   "--solver default to the run's grid and method; an FMU without that record (from "
+                                   f"elsewhere) runs to {COSIM_STOP:g} in steps of {COSIM_STEP:g} with Euler.")
+    p.add_argument("fmu", metavar="FMU|RUN",
+                   help="an .fmu file, or a run whose exported FMU to use: run:NAME (the latest run of diagram NAME), "
+                        "run:NAME/ID or a run directory")
+    p.add_argument("--fmu", dest="pick", metavar="NAME", help="which FMU of the run, when it holds several (its file name, e.g. cpg_controller)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE", help="a constant input value")
     p.add_argument("--csv", metavar="FILE", help="inputs over time: a CSV whose first column is time")
     p.add_argument("--start", dest="starts", action="append", default=[], metavar="NAME=VALUE", help="start value of a parameter or state")
-    p.add_argument("--stop", type=_number(0.0), default=30.0, help="stop time (default 30)")
-    p.add_argument("--step", type=_number(0.0), default=0.01, help="step size and output interval (default 0.01)")
+    p.add_argument("--stop", type=_number(0.0),
+                   help=f"stop time (default: the run's steps x dt, from the FMU's record; without one {COSIM_STOP:g})")
+    p.add_argument("--step", type=_number(0.0),
+                   help=f"step size and output interval (default: the run's dt; without a record {COSIM_STEP:g})")
     p.add_argument("--max-steps", type=_whole(1), default=MAX_COSIM_STEPS, metavar="N",
                    help=f"refuse a run of more than N steps (--stop / --step; default {MAX_COSIM_STEPS:.0e})")
-    p.add_argument("--solver", choices=["Euler", "CVode"], default="Euler", help="fmpy solver (default Euler)")
+    p.add_argument("--solver", choices=["Euler", "CVode"],
+                   help="fmpy solver (default: the run's method: euler -> Euler; cvodes, and heun or rk4, which fmpy "
+                        "lacks -> CVode; without a record Euler)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: beside the FMU)")
-    p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+    _common(p, diagram=False)
 
     _reproduce(sub)
     return ap

@@ -266,30 +266,9 @@ def _named_values(items: list[str], flag: str) -> dict[str, float]:
 
 
 def cmd_cosim(args) -> int:
-    from motorblocks.fmus import cosim
+    from motorblocks.cosim_run import cmd_cosim
 
-    from motorblocks.core import limits
-
-    fmu = Path(args.fmu)
-    if not fmu.exists():
-        raise MotorblocksError(f"{fmu}: no such FMU file")
-    try:  # a regular file of bounded size (fmpy unzips it itself)
-        limits.check_file(fmu, limits.MAX_PARAMS_BYTES, "FMU file", "MAX_PARAMS_BYTES")
-    except (limits.LimitError, OSError) as e:
-        raise MotorblocksError(f"{fmu}: {getattr(e, 'strerror', None) or e}") from None
-    if args.csv and args.inputs:
-        raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
-    if args.stop / args.step > args.max_steps:
-        raise MotorblocksError(f"--stop {args.stop:g} / --step {args.step:g} is {args.stop / args.step:.3g} steps, more than "
-                               f"the {args.max_steps} allowed; use a larger --step or a smaller --stop, or raise the "
-                               f"limit with --max-steps N")
-    inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
-    starts = _named_values(args.starts, "--start") or None
-    out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
-    res = cosim(fmu, inputs=inputs, stop_time=args.stop, step=args.step, solver=args.solver, out_dir=out,
-                start_values=starts, max_steps=args.max_steps)
-    print(f"co-simulated {fmu.name} with fmpy ({args.solver}, step {args.step:g}, to t = {args.stop:g}); wrote {res.csv} and {res.png}")
-    return 0
+    return cmd_cosim(args)
 
 
 #: reproduce's options that count something (at least 1), and its seed (at least 0), checked before any work

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from motorblocks.cli import MAX_COSIM_STEPS, build_parser, main
+from motorblocks.cli import COSIM_STEP, COSIM_STOP, MAX_COSIM_STEPS, build_parser, main
 from motorblocks.core.errors import DiagramError, MotorblocksError, SolverError
 from motorblocks.core.rundir import params_from, read_params, resolve_params_file, run_params_path
 from motorblocks.solvers import load_diagram
@@ -84,8 +84,9 @@ def test_good_numbers_still_parse():
     a = build_parser().parse_args(["train", "d", "--epochs", "1", "--seed", "0", "--checkpoint-every", "0"])
     assert (a.epochs, a.seed, a.checkpoint_every) == (1, 0, 0.0)
     assert build_parser().parse_args(["train", "d", "--checkpoint-every", "inf"]).checkpoint_every == math.inf  # never
-    a = build_parser().parse_args(["cosim", "m.fmu"])
-    assert (a.stop, a.step, a.max_steps) == (30.0, 0.01, MAX_COSIM_STEPS)
+    a = build_parser().parse_args(["cosim", "m.fmu"])  # no --stop/--step: the FMU's record, else 30 and 0.01
+    assert (a.stop, a.step, a.solver, a.max_steps) == (None, None, None, MAX_COSIM_STEPS)
+    assert (COSIM_STOP, COSIM_STEP) == (30.0, 0.01)
     a = build_parser().parse_args(["simulate", "d", "--steps", "1", "--seed", "7"])
     assert (a.steps, a.seed) == (1, 7)
     assert build_parser().parse_args(["export", "d", "--run", "r", "--tolerance", "1e-6"]).tolerance == 1e-6
