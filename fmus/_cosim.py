@@ -113,8 +113,13 @@ def _grid(md, stop_time: float | None, step: float | None, max_steps: int, where
 
 
 def _units(md) -> dict[str, str | None]:
-    """Each variable's unit, from its own attribute or its declared type (None: the description gives none)."""
-    return {v.name: v.unit or getattr(v.declaredType, "unit", None) for v in md.modelVariables}
+    """Each variable's unit, from its own attribute or its declared type (None: the description gives none);
+    the independent variable's also under "time", the name fmpy gives it."""
+    units = {v.name: v.unit or getattr(v.declaredType, "unit", None) for v in md.modelVariables}
+    for v in md.modelVariables:
+        if v.causality == "independent":
+            units["time"] = units[v.name]
+    return units
 
 
 def _write(out: Path, stem: str, t: np.ndarray, values: dict[str, np.ndarray], plot) -> tuple[Path, Path]:

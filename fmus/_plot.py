@@ -42,7 +42,7 @@ def figure(t: np.ndarray, inputs: dict[str, np.ndarray], outputs: dict[str, np.n
         _panel(axes[0], t, inputs, units, "inputs")
     _panel(axes[-1], t, outputs, units, "outputs")
     axes[0].set_title(title, fontsize=10)
-    axes[-1].set_xlabel("time")
+    axes[-1].set_xlabel(axis_label(["time"], units))
     fig.align_ylabels(axes)
     fig.tight_layout()
     return fig

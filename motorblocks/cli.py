@@ -108,6 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
                         "(default: a smooth test signal per input)")
 
+    _cosim(sub)
+    _reproduce(sub)
+    return ap
+
+
+def _cosim(sub) -> None:
+    """``cosim FMU|RUN``: its defaults follow the run the FMU records (fmus/_record.py), else the constants above."""
     p = sub.add_parser("cosim", help="simulate an exported FMU (or a run's) with fmpy; write a CSV and a plot",
                        description="Simulate an exported FMU with fmpy and write a CSV of its outputs and a plot of "
                                    "its inputs (top) and outputs. Given a run, it uses the FMU exported into that run "
@@ -132,9 +139,6 @@ def build_parser() -> argparse.ArgumentParser:
                         "lacks -> CVode; without a record Euler)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: beside the FMU)")
     _common(p, diagram=False)
-
-    _reproduce(sub)
-    return ap
 
 
 def _reproduce(sub) -> None:
