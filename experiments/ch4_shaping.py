@@ -154,7 +154,8 @@ def _report(r: dict, pairs: int, bar) -> None:
 def _export_and_cosim(pin: str, run2: Path, runs_dir: str):
     """Export the pair's controller + CPG (``net``) as an FMU and co-simulate it; (report, table)."""
     from motorblocks.solvers import load_diagram
-    from motorblocks.fmus import export_fmu
+    from motorblocks.fmus import ExportOptions, export_fmu
+    from motorblocks.fmus import _record
     from motorblocks.core.rundir import params_from
 
     vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
@@ -162,7 +163,8 @@ def _export_and_cosim(pin: str, run2: Path, runs_dir: str):
     p = params_from(net, run2 / "params.npz", "net", require_all=True)
     exp = vf.experiment
     fmu_path = run2 / FMU_NAME
-    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps)
+    record = _record.files(_record.for_run(vf, run2, "net"))  # cosim run:vf_cpg follows this run
+    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps, options=ExportOptions(extra=record))
     print(report)
     p_vf = params_from(vf.system, run2 / "params.npz", require_all=True)
     return report, _cosim_compare(net, p, fmu_path, exp, run2, lambda I: _targets(vf, p_vf, I))

@@ -8,7 +8,7 @@ FMU without one (from elsewhere, or an older motorblocks), or with a
 hand-edited one that no longer reads, simulates as any other FMU.
 motorblocks owns no domain yet; ``RECORD`` is the one place naming the folder.
 
-``export`` writes the record (``make``): the motorblocks version, the
+``export`` writes the record (``for_run``): the motorblocks version, the
 diagram, the run it was exported from (relative to the runs directory), the
 block, whether the run learned, the experiment's grid and method, and the
 values its task inputs were evaluated at.  ``cosim`` reads it (``read``) to
@@ -50,6 +50,22 @@ def make(*, diagram: str, file: str, shipped: bool, run: Path, block: str | None
     if eval_inputs:
         record["eval_inputs"] = eval_inputs
     return record
+
+
+def for_run(d, run: Path, block: str | None = None) -> dict:
+    """The record of an FMU of diagram ``d`` (as loaded for the run, with the run's overrides) exported from
+    the run directory ``run``, of its sub-diagram instance ``block`` if given; it names no path of this machine."""
+    from motorblocks.core.rundir import read_metadata
+    from motorblocks.diagrams import LIBRARY
+
+    path, lib = Path(d.path).resolve(), LIBRARY.resolve()
+    shipped = path.is_relative_to(lib)
+    tasks = [v.name for v in d.system.randoms if v.per == "episode"]
+    evals = {"task_inputs": tasks, "values": list(d.training.eval_inputs)} if tasks and d.training else None
+    exp = d.experiment
+    return make(diagram=d.name, file=path.relative_to(lib).as_posix() if shipped else path.name, shipped=shipped,
+                run=run, block=block, meta=read_metadata(run), dt=exp.dt, steps=exp.steps, method=exp.method,
+                rtol=exp.rtol, eval_inputs=evals)
 
 
 def files(record: dict) -> dict[str, str]:

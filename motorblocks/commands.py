@@ -213,7 +213,7 @@ def subsystem(d, block: str | None):
 
 def cmd_export(args) -> int:
     from motorblocks.fmus import EXPORTERS
-    from motorblocks.fmus._record import RECORD_PATH
+    from motorblocks.fmus._record import RECORD_PATH, for_run
 
     ppath = run_params_path(args.run, args.runs)
     d, notes = _load_for_run(args, ppath)
@@ -228,25 +228,10 @@ def cmd_export(args) -> int:
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    record = _export_record(d, ppath.parent, args.block)
+    record = for_run(d, ppath.parent, args.block)
     print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check, record=record))
     print(f"  record: {RECORD_PATH} (run {record['run']['dir']}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
-
-
-def _export_record(d, run: Path, block: str | None) -> dict:
-    """Where an FMU comes from (fmus/_record.py): the diagram, the run, its grid and evaluation inputs; no path of this machine."""
-    from motorblocks.diagrams import LIBRARY
-    from motorblocks.fmus._record import make
-
-    path = Path(d.path).resolve()
-    shipped = path.is_relative_to(LIBRARY.resolve())
-    file = path.relative_to(LIBRARY.resolve()).as_posix() if shipped else path.name
-    tasks = [v.name for v in d.system.randoms if v.per == "episode"]
-    evals = {"task_inputs": tasks, "values": list(d.training.eval_inputs)} if tasks and d.training else None
-    exp = d.experiment
-    return make(diagram=d.name, file=file, shipped=shipped, run=run, block=block, meta=read_metadata(run),
-                dt=exp.dt, steps=exp.steps, method=exp.method, rtol=exp.rtol, eval_inputs=evals)
 
 
 def _named_values(items: list[str], flag: str) -> dict[str, float]:
