@@ -5,8 +5,10 @@ Exchange FMU: CasADi generates the C code of the right-hand side and the
 outputs, a small hand-written wrapper (``c/fmi3_model.c``) implements the FMI
 API around it.  Every export is validated (fmpy's ``validate_fmu``, and
 fmu_manipulation_toolbox's checkers when installed) and simulated with
-fmpy's Euler and CVode against the native simulation.  ``cosim`` runs an
-exported FMU with fmpy and writes a CSV and a plot of its outputs.
+fmpy's Euler and CVode against the native simulation, and carries a record
+of the run it came from (``_record``: the grid and method ``cosim`` then
+follows).  ``cosim`` runs an exported FMU with fmpy and writes a CSV of its
+outputs and a plot of its inputs and outputs.
 """
 from ._cosim import CosimResult, cosim
 from ._export import ExportOptions, ExportReport, export_fmu

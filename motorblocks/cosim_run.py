@@ -6,7 +6,7 @@ import shlex
 from pathlib import Path
 
 from motorblocks.core.errors import MotorblocksError, valid_hint
-from motorblocks.core.rundir import not_learned, read_metadata, run_dir, run_fmus
+from motorblocks.core.rundir import RUN_REF_FORM, not_learned, read_metadata, run_dir, run_fmus
 
 
 def cmd_cosim(args) -> int:
@@ -22,9 +22,9 @@ def cmd_cosim(args) -> int:
     fmu, notes, of_run = _target(args)
     record, warning = _record.read(fmu)
     notes += [warning] if warning else []
-    if record is not None and not of_run:
+    if record is not None and record.run and not of_run:
         notes += [f"{fmu.name}: exported from run {record.run} (its record {_record.RECORD_PATH})"]
-        notes += [w for w in [not_learned(record.run, record.data.get("run") or {})] if w]
+        notes += [w for w in [not_learned(record.run, record.data["run"])] if w]
     stop, step, solver, rtol, how = _settings(args, fmu, record, notes if warning is None else [])
     _check_steps(stop, step, args.max_steps)
     if notes:
@@ -49,6 +49,8 @@ def _target(args) -> tuple[Path, list[str], bool]:
     from motorblocks.core import limits
 
     spec, notes = args.fmu, []
+    if not spec.strip():
+        raise MotorblocksError(f"expected an .fmu file or a run ({RUN_REF_FORM}, or a run directory), found {spec!r}")
     through_run = spec.startswith("run:") or Path(spec).is_dir()
     if through_run:
         run = run_dir(spec, args.runs)

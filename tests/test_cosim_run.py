@@ -157,6 +157,7 @@ def test_a_run_without_fmu_names_the_export_command_that_makes_one(run):
     ("run:nothing", "no completed run of 'nothing'"),
     ("{runs}/tiny/gone", "no such FMU file or run directory"),
     ("run:../x", "not a valid run reference"),
+    ("", "expected an .fmu file or a run"),
 ])
 def test_a_run_that_is_not_there_is_one_line(run, target, says, capsys):
     runs = run.runs
