@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
-from motorblocks.core.rundir import params_from, run_params_path
+from motorblocks.core.rundir import not_learned, params_from, read_metadata, run_params_path
 
 
 def _load(args):
@@ -20,22 +20,13 @@ def _load(args):
 def _load_for_run(args, ppath: Path) -> tuple:
     """The diagram as the run at ``ppath`` trained it: the run's own --set overrides first (so a
     resized net exports as trained), then the command's; says which run, and warns if it did not learn."""
-    import json
-
     from motorblocks.diagrams import find_diagram
 
     run = ppath.parent
     notes = [f"using run {run}"]
-    meta_file, ov_file = run / "metadata.json", run / "diagram" / "overrides.txt"
-    meta = {}
-    if meta_file.is_file():
-        try:
-            meta = json.loads(meta_file.read_text())
-        except (OSError, ValueError):
-            meta = {}
-    if meta.get("learned") is False:
-        notes.append(f"warning: run {run} did not learn (final smoothed E {meta.get('E_final_smoothed', float('nan')):.4g} "
-              f">= E_flat {meta.get('E_flat', float('nan')):.4g}, the error of a constant output)")
+    ov_file = run / "diagram" / "overrides.txt"
+    meta = read_metadata(run)
+    notes += [w for w in [not_learned(run, meta)] if w]
     same = meta.get("file") and Path(meta["file"]).name == find_diagram(args.diagram).name
     if same and ov_file.is_file() and not getattr(args, "no_run_settings", False):
         theirs = [ln for ln in ov_file.read_text().splitlines() if ln.strip()]
@@ -239,6 +230,7 @@ def subsystem(d, block: str | None):
 
 def cmd_export(args) -> int:
     from motorblocks.fmus import EXPORTERS
+    from motorblocks.fmus._record import RECORD_PATH, for_run
 
     ppath = run_params_path(args.run, args.runs)
     d, notes = _load_for_run(args, ppath)
@@ -253,7 +245,9 @@ def cmd_export(args) -> int:
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check))
+    record = for_run(d, ppath.parent, args.block)
+    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check, record=record))
+    print(f"  record: {RECORD_PATH} (run {record['run']['dir']}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
 
 
@@ -274,30 +268,9 @@ def _named_values(items: list[str], flag: str) -> dict[str, float]:
 
 
 def cmd_cosim(args) -> int:
-    from motorblocks.fmus import cosim
+    from motorblocks.cosim_run import cmd_cosim
 
-    from motorblocks.core import limits
-
-    fmu = Path(args.fmu)
-    if not fmu.exists():
-        raise MotorblocksError(f"{fmu}: no such FMU file")
-    try:  # a regular file of bounded size (fmpy unzips it itself)
-        limits.check_file(fmu, limits.MAX_PARAMS_BYTES, "FMU file", "MAX_PARAMS_BYTES")
-    except (limits.LimitError, OSError) as e:
-        raise MotorblocksError(f"{fmu}: {getattr(e, 'strerror', None) or e}") from None
-    if args.csv and args.inputs:
-        raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
-    if args.stop / args.step > args.max_steps:
-        raise MotorblocksError(f"--stop {args.stop:g} / --step {args.step:g} is {args.stop / args.step:.3g} steps, more than "
-                               f"the {args.max_steps} allowed; use a larger --step or a smaller --stop, or raise the "
-                               f"limit with --max-steps N")
-    inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
-    starts = _named_values(args.starts, "--start") or None
-    out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
-    res = cosim(fmu, inputs=inputs, stop_time=args.stop, step=args.step, solver=args.solver, out_dir=out,
-                start_values=starts, max_steps=args.max_steps)
-    print(f"co-simulated {fmu.name} with fmpy ({args.solver}, step {args.step:g}, to t = {args.stop:g}); wrote {res.csv} and {res.png}")
-    return 0
+    return cmd_cosim(args)
 
 
 #: reproduce's options that count something (at least 1), and its seed (at least 0), checked before any work
