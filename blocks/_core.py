@@ -323,7 +323,7 @@ def _is_int(v: Any) -> bool:
 
 
 #: every block type, by the name diagrams give as ``type``
-REGISTRY = Registry("block type")
+REGISTRY = Registry("block type", group="motorblocks.blocks", base=Block, by_class_name=True)
 
 
 def register(cls: type[Block]) -> type[Block]:

@@ -41,8 +41,11 @@ def _start(s) -> str:
 
 
 def block_section(name: str, cls: type[Block]) -> list[str]:
-    """The reference of one block type, as markdown lines."""
+    """The reference of one block type, as markdown lines (a plugin's says which distribution it is from)."""
     out = [f"## {name}", "", cls.summary or (cls.__doc__ or "").strip().split("\n")[0], ""]
+    source = REGISTRY.source(name)
+    if source is not None:
+        out += [f"From the {source.where()}, class `{cls.__module__}.{cls.__qualname__}`.", ""]
     doc = (cls.__doc__ or "").strip()
     if doc and doc != cls.summary:
         out += ["```", *[ln.strip() if i == 0 else ln[4:] if ln.startswith("    ") else ln
@@ -71,7 +74,10 @@ def block_section(name: str, cls: type[Block]) -> list[str]:
 
 
 def _names(library_only: bool) -> list[str]:
-    return sorted(n for n, c in REGISTRY.items() if not library_only or c.__module__.startswith("motorblocks.blocks"))
+    """The shipped block types (without loading plugins), or every registered one."""
+    if library_only:
+        return sorted(n for n, c in REGISTRY.builtins().items() if c.__module__.startswith("motorblocks.blocks"))
+    return sorted(REGISTRY)
 
 
 def reference(library_only: bool = True) -> str:
@@ -89,6 +95,11 @@ def reference(library_only: bool = True) -> str:
 
 
 def summary_table() -> str:
-    """One line per block type, for the terminal."""
+    """One line per block type, for the terminal; a plugin's says which distribution it is from."""
     width = max(len(n) for n in REGISTRY)
-    return "\n".join(f"{n:<{width}}  {REGISTRY[n].summary}" for n in sorted(REGISTRY))
+    return "\n".join(f"{n:<{width}}  {REGISTRY[n].summary}{_from(n)}" for n in sorted(REGISTRY))
+
+
+def _from(name: str) -> str:
+    source = REGISTRY.source(name)
+    return "" if source is None else f" (from {source})"

@@ -141,13 +141,13 @@ def _reproduce(sub) -> None:
 def _formats() -> list[str]:
     from motorblocks.fmus import EXPORTERS
 
-    return EXPORTERS.names()
+    return EXPORTERS.choices()
 
 
 def _methods() -> list[str]:
     from motorblocks.solvers.integrators import INTEGRATORS
 
-    return INTEGRATORS.names()
+    return INTEGRATORS.choices()
 
 
 def _version() -> str:

@@ -15,9 +15,6 @@ import numpy as np
 from motorblocks.core.options import Schema
 from motorblocks.core.registry import Registry
 
-#: every exporter, by name
-EXPORTERS = Registry("export format")
-
 
 class Exporter:
     name: ClassVar[str] = ""
@@ -32,3 +29,7 @@ class Exporter:
     def export(self, system, p: np.ndarray, path: Path, *, dt: float, steps: int,
                check_inputs: np.ndarray | None = None) -> Any:
         raise NotImplementedError
+
+
+#: every exporter, by name (plugins: entry-point group "motorblocks.exporters")
+EXPORTERS = Registry("export format", group="motorblocks.exporters", base=Exporter)

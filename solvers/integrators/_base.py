@@ -16,10 +16,6 @@ import numpy as np
 from motorblocks.core.options import Schema
 
 
-
-#: every integration method, by name
-INTEGRATORS = Registry("integration method")
-
 class Integrator:
     """Base of every integration method (see ``solvers/integrators/euler.py`` for the smallest)."""
 
@@ -45,3 +41,7 @@ class Integrator:
         roll = rolled(system, self.name, dt, steps)
         X = np.asarray(roll(x0, tgrid[None, :-1], U[:, :-1], p))
         return np.hstack([x0[:, None], X.reshape(system.nx, steps)])
+
+
+#: every integration method, by name (plugins: entry-point group "motorblocks.integrators")
+INTEGRATORS = Registry("integration method", group="motorblocks.integrators", base=Integrator)

@@ -5,10 +5,11 @@ from motorblocks.core.registry import Registry
 
 import numpy as np
 
+from ..loop import Learner
 
+#: every learner, by name (plugins: entry-point group "motorblocks.learners")
+LEARNERS = Registry("learner", group="motorblocks.learners", base=Learner)
 
-#: every learner, by name
-LEARNERS = Registry("learner")
 
 def clamp(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Bounds enforced after every update (time constants >= 0.1, GA ranges, joint limits)."""

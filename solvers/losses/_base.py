@@ -14,10 +14,6 @@ from typing import Any, ClassVar
 from motorblocks.core.options import Schema
 
 
-
-#: every loss, by name
-LOSSES = Registry("loss")
-
 class Loss:
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
@@ -30,3 +26,7 @@ class Loss:
     def parse(cls, data: dict, ctx, exp) -> dict[str, Any]:
         """This loss's settings from the [training] table ``data`` (problems go to ``ctx``)."""
         raise NotImplementedError
+
+
+#: every loss, by name (plugins: entry-point group "motorblocks.losses")
+LOSSES = Registry("loss", group="motorblocks.losses", base=Loss)

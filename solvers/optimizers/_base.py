@@ -17,9 +17,6 @@ from motorblocks.core.errors import SolverError
 from motorblocks.core.options import Option, Schema
 
 
-#: every optimizer, by name
-OPTIMIZERS = Registry("optimizer")
-
 #: the learning-rate option every optimiser has
 LR_DOC = "learning rate: a number, or a table of parameter group = rate"
 
@@ -56,3 +53,7 @@ class Optimizer:
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         pass
+
+
+#: every optimizer, by name (plugins: entry-point group "motorblocks.optimizers")
+OPTIMIZERS = Registry("optimizer", group="motorblocks.optimizers", base=Optimizer)
