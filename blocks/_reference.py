@@ -73,11 +73,11 @@ def block_section(name: str, cls: type[Block]) -> list[str]:
     return out + ["| kind | name | size | notes |", "| --- | --- | --- | --- |", *rows, ""]
 
 
-def _names(library_only: bool) -> list[str]:
-    """The shipped block types (without loading plugins), or every registered one."""
+def _types(library_only: bool) -> dict[str, type[Block]]:
+    """The shipped block types (without loading plugins), or every registered one, by name."""
     if library_only:
-        return sorted(n for n, c in REGISTRY.builtins().items() if c.__module__.startswith("motorblocks.blocks"))
-    return sorted(REGISTRY)
+        return {n: c for n, c in sorted(REGISTRY.builtins().items()) if c.__module__.startswith("motorblocks.blocks")}
+    return dict(sorted(REGISTRY.items()))
 
 
 def reference(library_only: bool = True) -> str:
@@ -86,11 +86,11 @@ def reference(library_only: bool = True) -> str:
              "Generated from the block schemas by `motorblocks blocks --markdown` (do not edit by hand).",
              "A diagram names a block by its type (`type = \"CTRNN\"`); its options are keys of the block's table.",
              "Sizes of a typical instance follow from its options.", ""]
-    names = _names(library_only)
-    lines += [f"- [{n}](#{n.lower()}): {REGISTRY[n].summary}" for n in names]
+    types = _types(library_only)
+    lines += [f"- [{n}](#{n.lower()}): {c.summary}" for n, c in types.items()]
     lines.append("")
-    for name in names:
-        lines += block_section(name, REGISTRY[name])
+    for name, cls in types.items():
+        lines += block_section(name, cls)
     return "\n".join(lines).rstrip() + "\n"
 
 
