@@ -253,6 +253,16 @@ def test_a_failed_load_raises_again_and_choices_do_not(tmp_path, monkeypatch):
     assert reg.choices() == []
 
 
+def test_a_module_that_registers_nothing(tmp_path, monkeypatch):
+    distribution(tmp_path, "forgetful", "0.1", {"motorblocks.test-only-3": {"f": "forgetful_blocks"}},
+                 {"forgetful_blocks": "from motorblocks.blocks import Block\n\nclass Undecorated(Block):\n    pass\n"})
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg = Registry("block type", group="motorblocks.test-only-3", base=Block)
+    with pytest.raises(PluginError, match=r"module forgetful_blocks registers no block type; decorate its Block "
+                                          r"subclasses \(@register\), or name one class \('forgetful_blocks:ClassName'\)"):
+        reg.names()
+
+
 # -- the example blocks' equations ---------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def example():
