@@ -115,12 +115,12 @@ def commands(runs: Path) -> dict[str, tuple[str, list[str]]]:
     vf, muscle = str(DIAGRAMS / "hopf_vf.toml"), str(DIAGRAMS / "hopf_muscle.toml")
     r = ["--runs", str(runs)]
     return {
+        "train": ("example", ["train", muscle, "--epochs", "3", "--no-progress", *r]),  # the longest first
+        "simulate": ("example", ["simulate", muscle, "--method", "midpoint", *r]),  # a plugin block, a plugin method
         "blocks": ("example", ["blocks"]),
         "blocks Hopf": ("example", ["blocks", "Hopf"]),
         "markdown": ("example", ["blocks", "--markdown"]),
         "check": ("example", ["check", vf]),
-        "simulate": ("example", ["simulate", muscle, "--method", "midpoint", *r]),  # a plugin block, a plugin method
-        "train": ("example", ["train", muscle, "--epochs", "3", "--no-progress", *r]),
         "broken": ("broken", ["check", vf]),
         "broken help": ("broken", ["--help"]),
         "wrong": ("wrong", ["blocks"]),
