@@ -30,6 +30,7 @@ from .errors import RegistryError
 if TYPE_CHECKING:
     from .registry import Registry
 
+
 class PluginError(RegistryError):
     """A plugin could not be loaded: it failed to import, named the wrong thing, or took a taken name."""
 
@@ -51,6 +52,7 @@ class Source:
 
 
 def source_of(ep: EntryPoint, group: str) -> Source:
+    """The distribution (name, version) and the text of entry point ``ep``."""
     dist = getattr(ep, "dist", None)
     name = (dist.metadata["Name"] if dist is not None else None) or "an unknown distribution"
     version = (dist.version if dist is not None else None) or "?"

@@ -32,6 +32,7 @@ class Registry(Mapping[str, type]):
         self.group = group
         #: what a plugin's class must subclass
         self.base = base
+        #: register classes under their class name (block types), not their ``name`` attribute
         self.by_class_name = by_class_name
         self._items: dict[str, type] = {}
         self._sources: dict[str, Any] = {}  # name -> plugins.Source, for the names a plugin registered
@@ -101,8 +102,10 @@ class Registry(Mapping[str, type]):
     def register(self, cls: type[T] | None = None, *, name: str | None = None) -> Any:
         """Class decorator (``@REG.register`` or ``@REG.register(name="x")``).
 
-        The name is ``name``, else the class attribute ``name``, else the
-        class name.  A second, different class under a taken name is refused.
+        The name is ``name``, else the class attribute ``name`` (not in a
+        registry ``by_class_name``), else the class name.  A second, different
+        class under a taken name is refused, naming both (and the plugin each
+        came from, if any).
         """
 
         def add(c: type[T]) -> type[T]:
