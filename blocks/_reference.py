@@ -50,8 +50,11 @@ def _unit(block: Block, unit: str, kind: str) -> str:
 
 
 def block_section(name: str, cls: type[Block]) -> list[str]:
-    """The reference of one block type, as markdown lines."""
+    """The reference of one block type, as markdown lines (a plugin's says which distribution it is from)."""
     out = [f"## {name}", "", cls.summary or (cls.__doc__ or "").strip().split("\n")[0], ""]
+    source = REGISTRY.source(name)
+    if source is not None:
+        out += [f"From the {source.where()}, class `{cls.__module__}.{cls.__qualname__}`.", ""]
     doc = (cls.__doc__ or "").strip()
     if doc and doc != cls.summary:
         out += ["```", *[ln.strip() if i == 0 else ln[4:] if ln.startswith("    ") else ln
@@ -81,8 +84,11 @@ def block_section(name: str, cls: type[Block]) -> list[str]:
     return out + ["| kind | name | size | unit | notes |", "| --- | --- | --- | --- | --- |", *rows, ""]
 
 
-def _names(library_only: bool) -> list[str]:
-    return sorted(n for n, c in REGISTRY.items() if not library_only or c.__module__.startswith("motorblocks.blocks"))
+def _types(library_only: bool) -> dict[str, type[Block]]:
+    """The shipped block types (without loading plugins), or every registered one, by name."""
+    if library_only:
+        return {n: c for n, c in sorted(REGISTRY.builtins().items()) if c.__module__.startswith("motorblocks.blocks")}
+    return dict(sorted(REGISTRY.items()))
 
 
 def reference(library_only: bool = True) -> str:
@@ -94,15 +100,20 @@ def reference(library_only: bool = True) -> str:
              "Units are FMI/Modelica unit strings (`rad`, `m`, `s`, `1` for dimensionless); a connection between ports "
              "of different units is refused; an input of unit *any* meets every unit; a unit-transparent block's ports "
              "take the unit *of its inputs*.", ""]
-    names = _names(library_only)
-    lines += [f"- [{n}](#{n.lower()}): {REGISTRY[n].summary}" for n in names]
+    types = _types(library_only)
+    lines += [f"- [{n}](#{n.lower()}): {c.summary}" for n, c in types.items()]
     lines.append("")
-    for name in names:
-        lines += block_section(name, REGISTRY[name])
+    for name, cls in types.items():
+        lines += block_section(name, cls)
     return "\n".join(lines).rstrip() + "\n"
 
 
 def summary_table() -> str:
-    """One line per block type, for the terminal."""
+    """One line per block type, for the terminal; a plugin's says which distribution it is from."""
     width = max(len(n) for n in REGISTRY)
-    return "\n".join(f"{n:<{width}}  {REGISTRY[n].summary}" for n in sorted(REGISTRY))
+    return "\n".join(f"{n:<{width}}  {REGISTRY[n].summary}{_from(n)}" for n in sorted(REGISTRY))
+
+
+def _from(name: str) -> str:
+    source = REGISTRY.source(name)
+    return "" if source is None else f" (from {source})"

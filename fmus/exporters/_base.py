@@ -15,9 +15,6 @@ import numpy as np
 from motorblocks.core.options import Schema
 from motorblocks.core.registry import Registry
 
-#: every exporter, by name
-EXPORTERS = Registry("export format")
-
 
 class Exporter:
     name: ClassVar[str] = ""
@@ -33,3 +30,7 @@ class Exporter:
                check_inputs: np.ndarray | None = None, record: dict | None = None) -> Any:
         """``record``: where the artefact came from (``fmus/_record.py``), stored inside it where the format allows."""
         raise NotImplementedError
+
+
+#: every exporter, by name (plugins: entry-point group "motorblocks.exporters")
+EXPORTERS = Registry("export format", group="motorblocks.exporters", base=Exporter)
