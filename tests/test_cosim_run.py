@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 import shlex
 import shutil
 import zipfile
@@ -120,8 +121,8 @@ def test_cosim_of_a_run_runs_on_its_grid_warns_and_plots_the_inputs(run, capsys,
     np.testing.assert_allclose(_grid(rd / "cosim-tiny" / "tiny.csv"), DT * np.arange(STEPS + 1), atol=1e-12)
     (fig,) = figures
     top, bottom = fig.axes
-    assert top.get_ylabel() == "I" and top.get_legend().get_title().get_text() == "inputs"
-    assert bottom.get_ylabel() == "y" and bottom.get_legend().get_title().get_text() == "outputs"
+    assert top.get_ylabel() == "I [1]" and top.get_legend().get_title().get_text() == "inputs"
+    assert bottom.get_ylabel() == "y [1]" and bottom.get_legend().get_title().get_text() == "outputs"
     assert top.get_shared_x_axes().joined(top, bottom)
     np.testing.assert_array_equal(top.get_lines()[0].get_ydata(), 0.5)  # what the FMU was fed
 
@@ -225,9 +226,11 @@ def test_solver_follows_the_method():
 
 
 def test_units_from_the_model_description_label_the_axes(run, tmp_path, monkeypatch):
-    def with_units(xml: str) -> str:
+    def with_units(xml: str) -> str:  # the export states units of its own: make them others, to see them read
+        xml = re.sub(r"<UnitDefinitions>.*?</UnitDefinitions>\s*", "", xml, flags=re.S)
         units = "".join(f'    <Unit name="{u}"/>\n' for u in ("A", "m", "s"))
         xml = xml.replace("  <DefaultExperiment", f"  <UnitDefinitions>\n{units}  </UnitDefinitions>\n  <DefaultExperiment")
+        xml = re.sub(r' unit="[^"]*"', "", xml)
         for name, unit in (("I", "A"), ("y", "m"), ("time", "s")):
             xml = xml.replace(f'name="{name}"', f'name="{name}" unit="{unit}"')
         return xml
