@@ -9,7 +9,7 @@ from motorblocks.core.errors import DiagramError, SolverError
 from motorblocks.solvers import load_diagram
 from motorblocks.solvers.train import train, write_run
 
-FAST = ["training.samples=1500", "training.patience=100", "training.min_delta=0.05", "training.epochs=8000",
+FAST = ["training.samples=400", "training.patience=100", "training.min_delta=0.05", "training.epochs=8000",
         'training.optimizer={ type = "adam", lr = 0.03 }']
 
 CHECK = """
