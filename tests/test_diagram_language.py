@@ -273,7 +273,9 @@ def test_shipped_diagram_without_its_run_says_how_to_make_it(tmp_path):
 
 
 # -- the reference grammar ------------------------------------------------------------------------
-IDENT = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,7}", fullmatch=True)
+# built from characters rather than from_regex (the same strings, about three times faster to draw)
+_FIRST = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz_"
+IDENT = st.tuples(st.sampled_from(_FIRST), st.text(alphabet=_FIRST + "0123456789", max_size=7)).map("".join)  # [A-Za-z_][A-Za-z0-9_]{0,7}
 PATH = st.lists(IDENT, min_size=1, max_size=4).map(tuple)
 N = st.integers(min_value=0, max_value=10**6)
 
@@ -306,11 +308,16 @@ def test_connections_and_targets_parse_both_sides(a, b):
     assert parse_target(f"{a} ~ {b}") == (a, b)
 
 
+WORD = st.characters(categories=["L", "N"], include_characters="_")  # \w, as hypothesis's from_regex reads it
+#: r"[a-z]\w*(\.\w+)*\[[^\]]*\]", built from characters (from_regex of it is about three times slower to draw)
+INDEXED = st.tuples(st.sampled_from("abcdefghijklmnopqrstuvwxyz"), st.text(WORD),
+                    st.lists(st.text(WORD, min_size=1)).map(lambda parts: "".join("." + p for p in parts)),
+                    st.text(st.characters(exclude_characters="]"))).map(lambda t: f"{t[0]}{t[1]}{t[2]}[{t[3]}]")
 TOKENS = st.lists(st.sampled_from(list("abxz_09.[]:-> ~\t\n") + ["é", "٣", "[-1]", "->", "cpg.x", "[4:6]"]), max_size=12).map("".join)
 
 
 @settings(max_examples=500, deadline=None)
-@given(st.one_of(st.text(), TOKENS, st.from_regex(r"[a-z]\w*(\.\w+)*\[[^\]]*\]", fullmatch=True)))
+@given(st.one_of(st.text(), TOKENS, INDEXED))
 def test_parse_ref_raises_only_ref_error(text):
     try:
         ref = parse_ref(text)
