@@ -50,8 +50,9 @@ def _refused(path: Path, runs: Path, seconds: float = 30.0) -> DiagramError:
     return err
 
 
-def _check_exits_2(path: Path, runs: Path, capsys) -> str:
-    err = _refused(path, runs)
+def _check_exits_2(path: Path, runs: Path, capsys, err: DiagramError | None = None) -> str:
+    """``motorblocks check path`` exits 2 with the one message of ``err`` (default: of loading it here)."""
+    err = err or _refused(path, runs)
     rc = main(["check", str(path), "--runs", str(runs)])
     out, text = capsys.readouterr()
     assert rc == 2 and out == ""
@@ -122,7 +123,7 @@ def test_exponential_include_fan_out_stops_quickly(tmp_path, capsys):
     assert time.monotonic() - start < 30
     assert len(err.problems) == 1, str(err)
     assert f"above the limit of {limits.MAX_INCLUDES:_}" in str(err) and "MOTORBLOCKS_MAX_INCLUDES" in str(err)
-    _check_exits_2(tmp_path / "f0.toml", tmp_path / "runs", capsys)
+    _check_exits_2(tmp_path / "f0.toml", tmp_path / "runs", capsys, err)  # 1000 includes: load them once more, not twice
 
 
 def test_include_chain_deeper_than_the_limit(tmp_path, capsys):
