@@ -1,17 +1,26 @@
-"""PNG plots of a run: learning curves and outputs against targets."""
+"""PNG plots of a run: learning curves and outputs against targets.
+
+matplotlib is imported by the functions that draw (about 0.4 s), so that a
+command that does not plot (``motorblocks train`` of a bad diagram, say)
+does not pay for it.
+"""
 from __future__ import annotations
 
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def _figure(width: float, height: float) -> Figure:
     """A figure drawn by Agg, detached from pyplot (no global backend, nothing to close)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), dpi=110)
     FigureCanvasAgg(fig)
     return fig
@@ -29,6 +38,8 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
                    E_flat: float | None = None, labels: list[str] | None = None) -> None:
     """E per epoch (faint) and its moving mean over ``smoothing`` epochs, one colour per run (legend up to
     ten runs, a colour bar beyond), with the threshold and E_flat (the best constant output) marked."""
+    import matplotlib
+
     fig = _figure(7, 4)
     ax = fig.subplots()
     many = len(curves) > 10
