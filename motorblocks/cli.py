@@ -58,7 +58,7 @@ def _common(p: argparse.ArgumentParser, diagram: bool = True) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="motorblocks", description="Block diagrams of neural motor controllers: check, simulate, train, export FMUs, co-simulate.")
-    ap.add_argument("--version", action="version", version=_version())
+    ap.add_argument("--version", action=_Version)
     sub = ap.add_subparsers(dest="verb", metavar="VERB", required=True)
 
     p = sub.add_parser("check", help="validate a diagram and describe the composed System")
@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-run-settings", action="store_true", help="ignore the --set overrides the run was trained with")
     p.add_argument("--block", metavar="PATH", help="simulate this sub-diagram instance (e.g. net), driven through its own inputs")
     p.add_argument("--seed", type=_whole(0), default=0, help="seed for parameters drawn from initialisers (default 0)")
-    p.add_argument("--method", choices=_methods(), help="integrator (default: the diagram's)")
+    p.add_argument("--method", help="integrator (default: the diagram's)").choices = _Choices(_methods)
     p.add_argument("--steps", type=_whole(1), help="number of steps (default: the diagram's)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE",
                    help="value of a random (task) input (e.g. task.I=0.25; default: its mean) or a diagram input")
@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
     p.add_argument("--tolerance", type=_number(0.0), default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
-    p.add_argument("--format", choices=_formats(), default="fmi3-me", help="what to export (default fmi3-me)")
+    p.add_argument("--format", default="fmi3-me", help="what to export (default fmi3-me)").choices = _Choices(_formats)
     p.add_argument("--check-inputs", metavar="CSV",
                    help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
                         "(default: a smooth test signal per input)")
@@ -136,6 +136,34 @@ def _reproduce(sub) -> None:
         e = names.add_parser(name, help=summary, description=f"{name}: {summary}")
         EXPERIMENTS[name].add_arguments(e)
         _common(e, diagram=False)
+
+
+class _Choices:
+    """A registry's names as an argument's choices, read when first needed (to check a value or to show
+    help), so that building the parser imports no registry (and no casadi).  Set on the action after
+    add_argument, which would otherwise read them to check its metavar."""
+
+    def __init__(self, names):
+        self._read, self._names = names, None
+
+    def _get(self) -> list[str]:
+        if self._names is None:
+            self._names = self._read()
+        return self._names
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __contains__(self, name) -> bool:
+        return name in self._get()
+
+
+class _Version(argparse._VersionAction):
+    """--version, with the version looked up only when asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        self.version = _version()
+        super().__call__(parser, namespace, values, option_string)
 
 
 def _formats() -> list[str]:
