@@ -22,7 +22,6 @@ import sys
 import tempfile
 import time
 import zipfile
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +41,8 @@ DIAGRAM = "diagram"  # the diagram files the run read, and overrides.txt
 
 def versions() -> dict[str, str]:
     """Versions of Python and of the packages a run depends on."""
+    from importlib import metadata  # here, not at the top: most commands never ask
+
     out = {"python": platform.python_version()}
     for pkg in ("motorblocks", "casadi", "numpy", "scipy", "matplotlib", "fmpy"):
         try:

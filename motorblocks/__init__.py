@@ -5,14 +5,7 @@ The packages are ``motorblocks.blocks`` (component library),
 ``motorblocks.solvers`` (integration, gradients, optimisers, trainers) and
 ``motorblocks.fmus`` (FMU export and co-simulation).
 """
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("motorblocks")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
-
-from .core.errors import (  # noqa: E402
+from .core.errors import (
     BlockError,
     DiagramError,
     ExportError,
@@ -30,3 +23,17 @@ __all__ = [
     "SolverError",
     "__version__",
 ]
+
+
+def __getattr__(name: str):
+    """``__version__``, looked up when first asked for (importlib.metadata costs a command's start-up 40 ms)."""
+    if name != "__version__":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        value = version("motorblocks")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        value = "0+unknown"
+    globals()["__version__"] = value
+    return value
