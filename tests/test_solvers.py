@@ -75,7 +75,10 @@ def _short(diagram, **exp):
 
 def test_adjoint_and_discrete_gradients_converge_as_dt_shrinks():
     """CVODES adjoint gradient of the continuous E against reverse-mode AD of
-    Euler rollouts of the same window: the gap shrinks like dt."""
+    Euler rollouts of the same window: the gap shrinks like dt.  Each rollout is
+    evaluated once, on CasADi's virtual machine (compile=False: four C compilations
+    on a cold cache, and test_compiled_chunked_rollout_equals_the_plain_casadi_one
+    holds the C to the virtual machine)."""
     d = load_diagram("single_oscillation")
     p = d.system.initial_params(np.random.default_rng(3))
     T = 6.0
@@ -83,7 +86,7 @@ def test_adjoint_and_discrete_gradients_converge_as_dt_shrinks():
     E_c, g_c = adj(p)
     gaps = []
     for dt in (0.02, 0.01, 0.005, 0.0025):
-        r = Rollout(d.system, Experiment("euler", dt, int(round(T / dt))), d.training.targets)
+        r = Rollout(d.system, Experiment("euler", dt, int(round(T / dt))), d.training.targets, compile=False)
         E_d, g_d = r(p)
         gaps.append(np.linalg.norm(g_d - g_c) / np.linalg.norm(g_c))
     gaps = np.array(gaps)
