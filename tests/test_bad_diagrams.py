@@ -148,26 +148,43 @@ def test_cli_train_exits_2_and_writes_nothing(path, tmp_path, capsys):
     assert list(runs.rglob("*")) == [], "a failed train left files in the runs directory"
 
 
-# -- the real console script, for a handful ---------------------------------------
+# -- a handful, each with both verbs in-process and once through the real console script --
 SCRIPT = Path(sys.executable).parent / "motorblocks"
 SUBPROCESS_CASES = ["unknown_block_type.toml", "many_problems.toml", "binary_blob.toml", "load_missing_run.toml"]
+#: each case once through the console script, each verb twice (a start-up costs half a second of CPU)
+SUBPROCESS_RUNS = [("check", "unknown_block_type.toml"), ("train", "many_problems.toml"),
+                   ("train", "binary_blob.toml"), ("check", "load_missing_run.toml")]
+
+
+def _exited_2_cleanly(verb: str, path: Path, tmp_path: Path, runs: Path, rc: int, out: str, err: str) -> None:
+    assert rc == 2, err
+    assert out == ""
+    assert err.startswith(f"motorblocks {verb}: error: ") and err.count("error:") == 1
+    assert "Traceback" not in err
+    assert path.name in err
+    assert list(runs.rglob("*")) == []
+    assert list(tmp_path.iterdir()) == [runs], "the command wrote outside its runs directory"
 
 
 @pytest.mark.parametrize("name", SUBPROCESS_CASES)
 @pytest.mark.parametrize("verb", ["check", "train"])
+def test_cli_exits_2_cleanly_and_writes_nowhere(name, verb, tmp_path, capsys, monkeypatch):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    monkeypatch.chdir(tmp_path)
+    rc = main([verb, str(BAD / name), "--runs", str(runs)])
+    out, err = capsys.readouterr()
+    _exited_2_cleanly(verb, BAD / name, tmp_path, runs, rc, out, err)
+
+
+@pytest.mark.parametrize("verb, name", SUBPROCESS_RUNS)
 def test_console_script_exits_2_cleanly(name, verb, tmp_path):
     runs = tmp_path / "runs"
     runs.mkdir()
     path = BAD / name
     r = subprocess.run([str(SCRIPT), verb, str(path), "--runs", str(runs)], capture_output=True, text=True,
                        cwd=tmp_path, timeout=120)
-    assert r.returncode == 2, r.stderr
-    assert r.stdout == ""
-    assert r.stderr.startswith(f"motorblocks {verb}: error: ") and r.stderr.count("error:") == 1
-    assert "Traceback" not in r.stderr
-    assert path.name in r.stderr
-    assert list(runs.rglob("*")) == []
-    assert list(tmp_path.iterdir()) == [runs], "the command wrote outside its runs directory"
+    _exited_2_cleanly(verb, path, tmp_path, runs, r.returncode, r.stdout, r.stderr)
 
 
 def test_console_script_debug_shows_the_traceback(tmp_path):
