@@ -228,13 +228,14 @@ def test_cli_divergence_exits_2_and_keeps_the_last_good_parameters(tmp_path, cap
 
 def test_checkpoint_resume_continues_exactly(tmp_path, monkeypatch):
     """Interrupt a training mid-way; resuming from its checkpoint gives the
-    same parameters and history as an uninterrupted run, bit for bit."""
+    same parameters and history as an uninterrupted run, bit for bit.  On CasADi's
+    virtual machine (compile=False: as fast here, and no C compilation on a cold cache)."""
     from motorblocks.solvers import checkpoint as ckpt
     from motorblocks.solvers.rollout import Rollout as R
     from motorblocks.solvers.train import train
 
     d = load_diagram("vf_single", overrides=["experiment.steps=300"])
-    whole = train(d, epochs=40, seed=5, progress=False)
+    whole = train(d, epochs=40, seed=5, progress=False, compile=False)
     path = tmp_path / "ck.npz"
     calls = {"n": 0}
     real = R.__call__
@@ -247,15 +248,15 @@ def test_checkpoint_resume_continues_exactly(tmp_path, monkeypatch):
 
     monkeypatch.setattr(R, "__call__", flaky)
     with pytest.raises(KeyboardInterrupt):
-        train(d, epochs=40, seed=5, progress=False, checkpoint=path, checkpoint_every=0.0)
+        train(d, epochs=40, seed=5, progress=False, compile=False, checkpoint=path, checkpoint_every=0.0)
     monkeypatch.setattr(R, "__call__", real)
     assert path.exists() and not list(tmp_path.glob("*.part"))
-    resumed = train(d, epochs=40, seed=5, progress=False, checkpoint=path, resume=True)
+    resumed = train(d, epochs=40, seed=5, progress=False, compile=False, checkpoint=path, resume=True)
     np.testing.assert_array_equal(resumed.params, whole.params)
     np.testing.assert_array_equal(resumed.history, whole.history)
     np.testing.assert_array_equal(resumed.samples["task.I"], whole.samples["task.I"])
     with pytest.raises(SolverError, match="belongs to another training"):
-        train(d, epochs=41, seed=5, progress=False, checkpoint=path, resume=True)
+        train(d, epochs=41, seed=5, progress=False, compile=False, checkpoint=path, resume=True)
     path.write_bytes(b"torn")
     with pytest.raises(SolverError, match="cannot be read"):
         ckpt.load(path, "x")
