@@ -50,9 +50,8 @@ def _refused(path: Path, runs: Path, seconds: float = 30.0) -> DiagramError:
     return err
 
 
-def _check_exits_2(path: Path, runs: Path, capsys, err: DiagramError | None = None) -> str:
-    """``motorblocks check path`` exits 2 with the one message of ``err`` (default: of loading it here)."""
-    err = err or _refused(path, runs)
+def _check_exits_2(path: Path, runs: Path, capsys) -> str:
+    err = _refused(path, runs)
     rc = main(["check", str(path), "--runs", str(runs)])
     out, text = capsys.readouterr()
     assert rc == 2 and out == ""
@@ -113,7 +112,7 @@ def test_diagram_file_above_the_size_limit(tmp_path, capsys):
 
 
 # -- includes that fan out or nest without end ----------------------------------------
-def test_exponential_include_fan_out_stops_quickly(tmp_path, capsys):
+def test_exponential_include_fan_out_stops_quickly(tmp_path, capsys, monkeypatch):
     levels = 25  # 2^25 includes if nothing counted them (within the depth limit)
     for i in range(levels):
         (tmp_path / f"f{i}.toml").write_text(f'[blocks.a]\ndiagram = "f{i + 1}.toml"\n\n[blocks.b]\ndiagram = "f{i + 1}.toml"\n')
@@ -123,7 +122,9 @@ def test_exponential_include_fan_out_stops_quickly(tmp_path, capsys):
     assert time.monotonic() - start < 30
     assert len(err.problems) == 1, str(err)
     assert f"above the limit of {limits.MAX_INCLUDES:_}" in str(err) and "MOTORBLOCKS_MAX_INCLUDES" in str(err)
-    _check_exits_2(tmp_path / "f0.toml", tmp_path / "runs", capsys, err)  # 1000 includes: load them once more, not twice
+    # the command line's refusal of the same fan-out, at a limit of 50 includes (each load of 1000 costs a second)
+    monkeypatch.setattr(limits, "MAX_INCLUDES", 50)
+    assert "above the limit of 50" in _check_exits_2(tmp_path / "f0.toml", tmp_path / "runs", capsys)
 
 
 def test_include_chain_deeper_than_the_limit(tmp_path, capsys):
