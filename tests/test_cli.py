@@ -71,9 +71,13 @@ def test_train_export_cosim_round_trip(tmp_path, capsys):
 
 
 def test_export_refuses_an_unknown_block(tmp_path, capsys):
+    from motorblocks.solvers import load_diagram
+
     runs = tmp_path / "runs"
-    assert main(["train", "single_oscillation", "--epochs", "5", "--runs", str(runs), "--no-progress"]) == 0
-    (run,) = list((runs / "single_oscillation").iterdir())
+    run = runs / "single_oscillation" / "20240101-000000-s0"  # a run's parameters (a training's run: the test above)
+    run.mkdir(parents=True)
+    s = load_diagram("single_oscillation").system
+    np.savez(run / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(0))))
     assert main(["export", "single_oscillation", "--run", str(run), "--block", "nett", "--runs", str(runs)]) == 2
     assert "it has no sub-diagrams" in capsys.readouterr().err
     assert not list(run.glob("*.fmu"))
