@@ -3,7 +3,6 @@ pool and on a Dask LocalCluster; job errors keep their type and message; a
 worker that dies is named; bad backends and a missing dask are explained."""
 from __future__ import annotations
 
-import logging
 import os
 import sys
 
@@ -74,16 +73,6 @@ def assert_same(a, b) -> None:
 def inline_results():
     with make_executor("inline") as ex:
         return ex.map(simulate_seed, JOBS)
-
-
-@pytest.fixture(scope="module")
-def cluster():
-    dask = pytest.importorskip("dask")
-    distributed = pytest.importorskip("distributed")
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, "distributed.admin.tick.limit": "1h"}):
-        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                      silence_logs=logging.CRITICAL) as c:
-            yield c
 
 
 def test_process_pool_gives_the_inline_results(inline_results):

@@ -9,7 +9,6 @@ process pool and on a Dask LocalCluster.
 """
 from __future__ import annotations
 
-import logging
 import os
 import pickle
 import shutil
@@ -380,16 +379,6 @@ def spec_and_inline(tmp_path_factory):
     assert all(len(h) == EPOCHS and np.all(np.isfinite(h)) for h, _ in inline)
     assert not np.array_equal(inline[0][0], inline[1][0])  # the seeds differ
     return jobs, inline
-
-
-@pytest.fixture(scope="module")
-def cluster():
-    dask = pytest.importorskip("dask")
-    distributed = pytest.importorskip("distributed")
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, "distributed.admin.tick.limit": "1h"}):
-        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                      silence_logs=logging.CRITICAL) as c:
-            yield c
 
 
 def assert_same(a, b) -> None:
