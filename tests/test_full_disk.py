@@ -33,7 +33,7 @@ def _leftovers(root):
 def test_a_training_on_a_full_disk_says_so_and_leaves_nothing_partial(tiny, capsys):
     # 24 KiB free: the checkpoint fits, the run's plots do not
     rc = main(["train", "single_oscillation", "--runs", str(tiny), "--epochs", "30", "--no-progress",
-               "--set", "experiment.steps=100", "--checkpoint-every", "0"])
+               "--set", "experiment.steps=40", "--checkpoint-every", "0"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
     assert "No space left on device" in err and ("nothing was kept" in err or "nothing partial" in err), err

@@ -52,7 +52,8 @@ def test_overlapping_learners_are_refused():
 
 
 def test_batched_training_equals_separate_runs():
-    d = load_diagram("vf_single", overrides=["experiment.steps=200"])
+    # the short window of test_shipped_diagram_simulates_and_trains_a_few_epochs: the same compiled code
+    d = load_diagram("vf_single", overrides=["experiment.steps=40"])
     seeds = [3, 4, 5]
     many = train_batch(d, seeds, epochs=15, progress=False)
     for r, sd in zip(many, seeds):

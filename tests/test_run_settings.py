@@ -30,7 +30,7 @@ def test_an_override_used_in_training_is_used_by_export_and_simulate(tmp_path, c
 def test_a_run_that_did_not_learn_is_flagged(tmp_path, capsys):
     runs = tmp_path / "runs"
     assert main(["train", "single_oscillation", "--runs", str(runs), "--epochs", "2", "--no-progress",
-                 "--set", "experiment.steps=100"]) == 0
+                 "--set", "experiment.steps=40"]) == 0
     (run,) = [p for p in (runs / "single_oscillation").iterdir() if p.is_dir()]
     meta = json.loads((run / "metadata.json").read_text())
     assert meta["learned"] is (meta["E_final_smoothed"] < meta["E_flat"])
