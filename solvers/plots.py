@@ -3,17 +3,21 @@
 Signal axes are labelled with the signals' units (``"net.y1 [1]"``,
 ``"arm.endpoint [m]"``; the name alone where none is stated), time axes with
 the unit of time (``"time [s]"``).
+
+matplotlib is imported by the functions that draw (about 0.4 s), so that a
+command that does not plot (``motorblocks train`` of a bad diagram, say)
+does not pay for it.
 """
 from __future__ import annotations
 
 import textwrap
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
-import matplotlib
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 from motorblocks.core.units import TIME_UNIT, label as unit_label
 
@@ -22,6 +26,9 @@ TIME_LABEL = unit_label("time", TIME_UNIT)
 
 def _figure(width: float, height: float) -> Figure:
     """A figure drawn by Agg, detached from pyplot (no global backend, nothing to close)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), dpi=110)
     FigureCanvasAgg(fig)
     return fig
@@ -39,6 +46,8 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
                    E_flat: float | None = None, labels: list[str] | None = None) -> None:
     """E per epoch (faint) and its moving mean over ``smoothing`` epochs, one colour per run (legend up to
     ten runs, a colour bar beyond), with the threshold and E_flat (the best constant output) marked."""
+    import matplotlib
+
     fig = _figure(7, 4)
     ax = fig.subplots()
     many = len(curves) > 10
