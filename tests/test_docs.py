@@ -29,6 +29,8 @@ from pathlib import Path
 
 import pytest
 
+from motorblocks.cli import main
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```([A-Za-z0-9_-]+)([^\n]*)\n(.*?)^```[ \t]*$", re.M | re.S)
@@ -98,10 +100,26 @@ def runnable(doc: Path) -> bool:
     return any(f.lang == "sh" and "setup" not in f.info for f in fences(doc))
 
 
+def run(argv: list[str], cwd: Path, env: dict, capsys) -> tuple[int, str, str]:
+    """A command of a document: ``motorblocks ...`` in-process (the console script itself is tested
+    in test_cli.py and test_bad_diagrams.py; a start-up per command would double this test's time),
+    any other program as a process."""
+    if argv[0] == "motorblocks":
+        capsys.readouterr()
+        rc = main(argv[1:])
+        out, err = capsys.readouterr()
+        return rc, out, err
+    exe = shutil.which(argv[0], path=env["PATH"])
+    assert exe, f"no program {argv[0]!r}"
+    r = subprocess.run([exe, *argv[1:]], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    return r.returncode, r.stdout, r.stderr
+
+
 @pytest.mark.parametrize("doc", [d for d in DOCS if runnable(d)], ids=lambda d: str(d.relative_to(ROOT)))
-def test_the_commands_of_a_document_run(doc, tmp_path):
+def test_the_commands_of_a_document_run(doc, tmp_path, monkeypatch, capsys):
     bindir = Path(sys.executable).parent
     env = dict(os.environ, PATH=f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
+    monkeypatch.chdir(tmp_path)
     for fence in fences(doc):
         if "file" in fence.info:
             (tmp_path / fence.info["file"]).write_text(fence.body)
@@ -113,13 +131,10 @@ def test_the_commands_of_a_document_run(doc, tmp_path):
             argv = tiny(argv)
             if argv[:2] == ["motorblocks", "draw"] and not shutil.which("dot") and "dot" not in argv:
                 continue  # Graphviz is not installed here; tests/test_draw.py says so and checks the message
-            exe = shutil.which(argv[0], path=env["PATH"])
-            assert exe, f"{fence.doc.name}:{line}: no program {argv[0]!r}"
-            r = subprocess.run([exe, *argv[1:]], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
-            assert r.returncode == expected, (f"{fence.doc.name}:{line}: {text}\nexit {r.returncode}, expected "
-                                              f"{expected}\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")
+            rc, out, err = run(argv, tmp_path, env, capsys)
+            assert rc == expected, f"{fence.doc.name}:{line}: {text}\nexit {rc}, expected {expected}\n{out[-2000:]}\n{err[-2000:]}"
             if expected == 2:
-                assert "Traceback" not in r.stderr and r.stderr.count("error:") == 1, r.stderr
+                assert "Traceback" not in err and err.count("error:") == 1, err
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda d: str(d.relative_to(ROOT)))
