@@ -1,0 +1,86 @@
+"""Compile a lane kernel's C with gcc once per machine, cache the library, load it with ctypes.
+
+The shared library lives in ``compile.cache_dir()`` under the hash of its C
+source, the flags, the compiler and the CPU model, so a kernel is compiled
+once per machine and loaded at once by every later run and process.
+
+Flags: ``-O3 -march=native`` and ``-ffp-contract=off`` (no fused
+multiply-adds formed by the compiler: every operation of the pieces is one
+IEEE operation, the same in vector and scalar code, so a net's result does not
+depend on its lane, on how many lanes a block has, or on checkpoints);
+``-fno-math-errno`` (libm's errno is never read; lets gcc vectorise sqrt,
+floor and the like, values unchanged).  No -ffast-math.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import threading
+from functools import lru_cache
+from pathlib import Path
+
+from motorblocks.core.errors import SolverError
+
+from ..compile import _cpu_model, cache_dir
+
+FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-pthread")
+
+#: gcc runs in this process (the tests count them: a new horizon must not add one)
+COMPILES = 0
+_LOADED: dict[str, ctypes.CDLL] = {}
+_LOCK = threading.Lock()
+
+
+def compiler() -> str | None:
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+@lru_cache(maxsize=None)
+def _compiler_version(cc: str) -> str:
+    try:
+        return subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout.split("\n")[0]
+    except (OSError, subprocess.SubprocessError):
+        return cc
+
+
+def library_path(source: str, name: str = "lanes") -> Path:
+    cc = compiler()
+    if cc is None:
+        raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
+    cpu = f"{platform.machine()} {_cpu_model()} {_compiler_version(cc)}"
+    key = hashlib.sha256((source + " ".join(FLAGS) + cpu).encode()).hexdigest()[:20]
+    return cache_dir() / f"{name}-{key}.so"
+
+
+def load(source: str, name: str = "lanes") -> ctypes.CDLL:
+    """The compiled library of ``source`` (compiled now unless cached), loaded once per process."""
+    lib = library_path(source, name)
+    with _LOCK:
+        if str(lib) in _LOADED:
+            return _LOADED[str(lib)]
+        if not lib.exists():
+            _compile(source, lib)
+        dll = ctypes.CDLL(str(lib))
+        _LOADED[str(lib)] = dll
+        return dll
+
+
+def _compile(source: str, lib: Path) -> None:
+    global COMPILES
+    cc = compiler()
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        c = Path(tmp) / (lib.stem + ".c")
+        c.write_text(source)
+        part = lib.with_suffix(f".{os.getpid()}.part")
+        res = subprocess.run([cc, *FLAGS, "-o", str(part), str(c), "-lm"], capture_output=True, text=True)
+        COMPILES += 1
+        if res.returncode != 0:
+            part.unlink(missing_ok=True)
+            raise SolverError(f"compiling the lane kernel {lib.stem} with {cc} failed: {res.stderr.strip()[:500]}")
+        os.replace(part, lib)  # atomic: concurrent processes never see half a library
