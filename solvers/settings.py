@@ -90,9 +90,12 @@ class Training:
     #: which learner trains (LEARNERS), and its own options
     learner: str = "gradient"
     learner_options: dict[str, Any] = field(default_factory=dict)
+    #: what evaluates loss and gradient: "lanes" (solvers/kernels), "casadi" (solvers/rollout.py), "auto"
+    engine: str = "auto"
 
 
 GRADIENTS = ("discrete", "adjoint")
+ENGINES = ("auto", "lanes", "casadi")
 POSITIVE = "a positive number"
 
 
@@ -129,6 +132,9 @@ def training_schema() -> dict[str, Option]:
         "diverge_above": Option("float", 1e6, "give up when E exceeds this", above=0.0, expect=POSITIVE),
         "learner": Option("str", "gradient", "what trains: gradient descent on the rollout, system identification, ...",
                           choices=tuple(_learners()), noun="learner"),
+        "engine": Option("str", "auto", "what evaluates loss and gradient: the lane kernels (K nets side by side in "
+                                        "vector lanes), CasADi's compiled rollout, or auto (the lanes where they apply)",
+                         choices=ENGINES, noun="engine"),
     }
     return general
 

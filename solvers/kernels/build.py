@@ -9,7 +9,9 @@ multiply-adds formed by the compiler: every operation of the pieces is one
 IEEE operation, the same in vector and scalar code, so a net's result does not
 depend on its lane, on how many lanes a block has, or on checkpoints);
 ``-fno-math-errno`` (libm's errno is never read; lets gcc vectorise sqrt,
-floor and the like, values unchanged).  No -ffast-math.
+floor and the like, values unchanged).  No -ffast-math.  The limit on
+alias queries of value numbering keeps gcc's time on the long straight-line
+pieces down (RK4 at 8 lanes: 62 s -> 12 s) at no measured cost in speed.
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ from motorblocks.core.errors import SolverError
 
 from ..compile import _cpu_model, cache_dir
 
-FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-pthread")
+FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "--param=sccvn-max-alias-queries-per-access=50",
+         "-fPIC", "-shared", "-pthread")
 
 #: gcc runs in this process (the tests count them: a new horizon must not add one)
 COMPILES = 0

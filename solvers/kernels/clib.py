@@ -148,6 +148,7 @@ static inline double mb_expm1(double x) {
     /* 2^k expm1(r) + (2^k - 1) while 2^k - 1 is exact; beyond, expm1 = exp to the last bit */
     double y = k > 56 ? ((1.0 + q) * s1) * s2 : MB_FMA(s1 * q, s2, s1 * s2 - 1.0);
     y = x > 709.782712893384 ? INFINITY : y;
+    y = fabs(x) < 0x1p-54 ? x : y;  /* expm1(x) rounds to x there (and keeps the sign of zero) */
     return x < -40.0 ? -1.0 : y;
 }
 

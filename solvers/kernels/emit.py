@@ -26,6 +26,7 @@ import casadi as ca
 from .ops import NEEDS_FIXUP, OPS, literal, unsupported
 
 LOOP = "for (int l = 0; l < L; ++l)"
+_ZEROS = (literal(0.0), literal(-0.0))
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,8 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
         elif a.op == ca.OP_OUTPUT:
             arg, row = outputs[a.o[0]], rows_out[a.o[0]][a.o[1]]
             body, refs = (F, ref_f) if fwd[k] else (R, ref_r)
-            body.lines.append(f"{LOOP} {arg.name}[{row}*L + l] {'+=' if arg.add else '='} {refs[a.i[0]]};")
+            if not (arg.add and refs[a.i[0]] in _ZEROS):  # adding 0 changes nothing
+                body.lines.append(f"{LOOP} {arg.name}[{row}*L + l] {'+=' if arg.add else '='} {refs[a.i[0]]};")
         elif fwd[k]:
             ref_f[a.o[0]] = _operation(F, a, [ref_f[j] for j in a.i], uniform[k])
             if uniform[k]:

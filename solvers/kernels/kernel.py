@@ -27,12 +27,13 @@ from .pieces import Pieces, build_pieces
 
 _D = ctypes.POINTER(ctypes.c_double)
 _L = ctypes.c_long
-#: stored states above this many bytes per block make the kernel checkpoint (``checkpoint=None``)
-STORE_BUDGET = 256 * 2**20
+#: states and tapes above this many bytes per block make the kernel checkpoint (``checkpoint=None``):
+#: measured (9-unit CTRNN, 8 lanes), storing all is the faster up to about this size, recomputing beyond
+STORE_BUDGET = 32 * 2**20
 
 
-def kernel_source(pieces: Pieces, system, lanes: int) -> str:
-    """The whole C text of a kernel: library, the emitted pieces, the driver."""
+def pieces_source(pieces: Pieces, system) -> tuple[str, tuple[int, int]]:
+    """The C of the emitted pieces (mb_step, mb_rstep, mb_err, mb_rerr) and their tape sizes."""
     X, P, U = Arg("x"), Arg("p"), Arg("u")
     T, DT, W, XB = Arg("t", False), Arg("dt", False), Arg("w", False), Arg("xb")
     where = f"the rollout of {system.name}"
@@ -40,43 +41,71 @@ def kernel_source(pieces: Pieces, system, lanes: int) -> str:
                              [Arg("y0"), Arg("y0"), Arg("y1", add=True)], 1, where)
     fe, re, nte = emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, [X, P, U, T, DT, W],
                              [Arg("y0", add=True), Arg("y0", add=True), Arg("y1", add=True)], 1, where)
-    return driver(system.nx, system.nu, system.np, len(pieces.wrt), lanes, (nts, nte), library(), fs + rs + fe + re)
+    return fs + rs + fe + re, (nts, nte)
+
+
+def lanes_for(K: int) -> int:
+    """Lanes per block for K nets: 8 (one 512-bit vector of doubles, the fastest per net measured), 1 for one net."""
+    return 1 if K == 1 else 8
 
 
 class LaneKernel:
-    """``kernel(X0, U, P, dt=, w=)`` -> (E (K,), G (np, K)) for K nets; SolverError if it cannot be built."""
+    """``kernel(X0, U, P, dt=, w=)`` -> (E (K,), G (np, K)) for K nets.
 
-    def __init__(self, system, method: str, targets, *, lanes: int = 8, wrt=None, threads: int | None = None):
+    Built from ``system``, the fixed-step ``method`` and the loss ``targets``; the
+    gradient is taken w.r.t. the parameters in the boolean mask ``wrt`` (all:
+    None; other rows are 0).  Construction emits the C and refuses (SolverError)
+    what the kernels cannot run; the compiler runs on the first call with a
+    number of lanes (``lanes``: fixed, or None for ``lanes_for(K)``)."""
+
+    def __init__(self, system, method: str, targets, *, lanes: int | None = None, wrt=None,
+                 threads: int | None = None):
         self.system, self.method, self.lanes = system, method, lanes
         self.threads = max(1, threads or os.cpu_count() or 1)
         cache = system.__dict__.setdefault("_functions", {})
-        key = ("lanes", method, tuple(targets), lanes, None if wrt is None else tuple(np.flatnonzero(wrt)))
+        key = ("lanes", method, tuple(targets), None if wrt is None else tuple(np.flatnonzero(wrt)))
         if key not in cache:
             pieces = build_pieces(system, method, targets, None if wrt is None else np.flatnonzero(wrt))
-            cache[key] = (pieces.wrt, kernel_source(pieces, system, lanes))
-        self.wrt, self.source = cache[key]
-        self.lib = load(self.source)
-        self.lib.mb_lanes_run.argtypes = [_L, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_D] * 8
-        self.lib.mb_lanes_run_threads.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_D] * 8 + [_L]
-        self.lib.mb_lanes_work.argtypes, self.lib.mb_lanes_work.restype = [_L, _L], _L
+            cache[key] = (pieces.wrt, *pieces_source(pieces, system))
+        self.wrt, self._pieces, self._tapes = cache[key]
+        self._libs: dict[int, ctypes.CDLL] = {}
         self._work: np.ndarray | None = None
         self._lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None
         self._dts: set[float] = set()
 
-    def checkpoint_for(self, steps: int, checkpoint: int | None) -> int:
+    def source(self, lanes: int) -> str:
+        s = self.system
+        return driver(s.nx, s.nu, s.np, len(self.wrt), lanes, self._tapes, library(), self._pieces)
+
+    def library(self, lanes: int) -> ctypes.CDLL:
+        """The compiled kernel for ``lanes`` lanes per block (compiled now unless cached)."""
+        if lanes not in self._libs:
+            lib = load(self.source(lanes))
+            lib.mb_lanes_run.argtypes = [_L, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_D] * 8
+            lib.mb_lanes_run_threads.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_D] * 8 + [_L]
+            lib.mb_lanes_work.argtypes, lib.mb_lanes_work.restype = [_L, _L], _L
+            lib.mb_lanes_math.argtypes = [ctypes.c_int, _L, _D, _D]
+            self._libs[lanes] = lib
+        return self._libs[lanes]
+
+    def lanes_of(self, K: int) -> int:
+        return self.lanes or lanes_for(K)
+
+    def checkpoint_for(self, steps: int, checkpoint: int | None, lanes: int = 8) -> int:
         """The interval used: ``checkpoint`` itself, or (None) every state unless that passes STORE_BUDGET."""
         if checkpoint is not None:
             return max(0, int(checkpoint))
-        if self.lib.mb_lanes_work(steps, 0) * 8 <= STORE_BUDGET:
+        if self.library(lanes).mb_lanes_work(steps, 0) * 8 <= STORE_BUDGET:
             return 0
         return max(1, math.isqrt(steps))
 
     def __call__(self, X0, U, P, *, dt: float, w, checkpoint: int | None = None, grad: bool = True,
                  threads: int | None = None, pthreads: bool = True):
-        s, L = self.system, self.lanes
+        s = self.system
         P = np.asarray(P, dtype=float).reshape(s.np, -1)
         K = P.shape[1]
+        L = self.lanes_of(K)
         w = np.ascontiguousarray(w, dtype=float).ravel()
         steps = w.size
         X0 = np.array(X0, dtype=float).reshape(s.nx, K)
@@ -86,11 +115,11 @@ class LaneKernel:
             check_periods(s, dt)
             self._dts.add(float(dt))
         nb = -(-K // L)
-        c = self.checkpoint_for(steps, checkpoint)
+        c = self.checkpoint_for(steps, checkpoint, L)
         args = _pack(X0, P, _inputs(U, K, s.nu, steps), nb, L)
         E, G, XB = np.empty((nb, L)), np.empty((nb, len(self.wrt) or 1, L)), np.empty((nb, s.nx, L))
         with self._lock:
-            self._run(nb, steps, c, grad, float(dt), w, args, E, G, XB, threads or self.threads, pthreads)
+            self._run(self.library(L), nb, steps, c, grad, float(dt), w, args, E, G, XB, threads or self.threads, pthreads)
         E = E.reshape(-1)[:K].copy()
         if not grad:
             return E, None
@@ -101,23 +130,36 @@ class LaneKernel:
             Gf[ps] += XB[xs]
         return E, Gf
 
-    def _run(self, nb, steps, c, grad, dt, w, args, E, G, XB, threads, pthreads) -> None:
+    def math(self, name: str, x, lanes: int = 8) -> np.ndarray:
+        """The library's ``name`` (exp, expm1, tanh, sin, cos) on the values ``x``, as the kernel computes it."""
+        x = np.asarray(x, dtype=float).ravel()
+        n = -(-x.size // lanes) * lanes
+        a, y = np.zeros(n), np.empty(n)
+        a[: x.size] = x
+        self.library(lanes).mb_lanes_math(MATH.index(name), n, _ptr(a), _ptr(y))
+        return y[: x.size]
+
+    def _run(self, lib, nb, steps, c, grad, dt, w, args, E, G, XB, threads, pthreads) -> None:
         threads = max(1, min(threads, nb))
-        stride = int(self.lib.mb_lanes_work(steps, c))
+        stride = int(lib.mb_lanes_work(steps, c))
         if self._work is None or self._work.size < threads * stride:
             self._work = np.empty(threads * stride)
         ptr = [_ptr(a) for a in (w, *args, E, G, XB, self._work)]
         if threads == 1 or pthreads:
-            self.lib.mb_lanes_run_threads(threads, nb, steps, c, int(grad), dt, *ptr, stride)
+            lib.mb_lanes_run_threads(threads, nb, steps, c, int(grad), dt, *ptr, stride)
             return
         if self._pool is None or self._pool._max_workers != threads:
             self._pool = ThreadPoolExecutor(threads)
         bounds = [nb * i // threads for i in range(threads + 1)]
         work = [_ptr(self._work[i * stride:]) for i in range(threads)]
-        futures = [self._pool.submit(self.lib.mb_lanes_run, bounds[i], bounds[i + 1], steps, c, int(grad), dt,
+        futures = [self._pool.submit(lib.mb_lanes_run, bounds[i], bounds[i + 1], steps, c, int(grad), dt,
                                      *ptr[:-1], work[i]) for i in range(threads)]
         for f in futures:
             f.result()
+
+
+#: the functions of ``mb_lanes_math``, in its order
+MATH = ("exp", "expm1", "tanh", "sin", "cos")
 
 
 def _ptr(a: np.ndarray):

@@ -4,6 +4,11 @@ One epoch: draw each column's random task inputs afresh, evaluate E and
 dE/dp of the rollout of every column in one compiled call (reverse-mode AD
 of the composed step, or CVODES adjoints), update the owned elements with
 the optimiser, enforce the bounds.
+
+[training] engine chooses what evaluates: the lane kernels (``solvers/kernels``:
+the K columns side by side in vector lanes; fixed-step methods, discrete
+gradient), CasADi's compiled rollout (``solvers/rollout.py``), or "auto": the
+lanes where they apply, CasADi otherwise (and always without compilation).
 """
 from __future__ import annotations
 
@@ -11,6 +16,9 @@ import os
 
 import numpy as np
 
+from motorblocks.core.errors import SolverError
+
+from ..kernels import LaneKernel, compiler
 from ..loop import Learner
 from ..optimizers import make_optimizer
 from ..rollout import Rollout
@@ -32,11 +40,32 @@ class Gradient(Learner):
                                gradient=training.gradient, compile=compile)
         self.opt = None
         self.exo = exp.exogenous(system) if hasattr(exp, "exogenous") else None
+        self.kernel = self._lane_kernel(getattr(training, "engine", "auto"))
+
+    def _lane_kernel(self, engine: str) -> LaneKernel | None:
+        """The lane kernel when [training] engine asks for it or ("auto") when it applies; else None (CasADi)."""
+        if engine == "casadi" or (engine == "auto" and not self.compile):
+            return None
+        try:
+            if compiler() is None:
+                raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
+            if self.training.gradient != "discrete":
+                raise SolverError(f"the lane kernels take the discrete gradient; gradient = {self.training.gradient!r}")
+            return LaneKernel(self.system, self.exp.method, self.training.targets, wrt=self.mask, threads=self.threads)
+        except SolverError as e:
+            if engine == "lanes":
+                raise SolverError(f"[training] engine = \"lanes\": {e}; use engine = \"auto\" or \"casadi\"") from None
+            return None
 
     def setup(self, P):
         K = P.shape[1]
         self.opt = make_optimizer(self.training.optimizer, self.system.groups()[self.mask], columns=K)
         self.lower, self.upper = bounds(self.system, self.mask)
+        if self.kernel is not None:  # compile before the clock starts
+            self.kernel.library(self.kernel.lanes_of(K))
+            self.rollout.kernel = self.kernel  # one column: Rollout.__call__ evaluates with the kernel
+            self._many = None
+            return
         _ = self.rollout.loss_grad  # build (and compile) before the clock starts
         self._many = self.rollout.loss_grad.map(K, "thread", min(self.threads, K)) if K > 1 else None
 
@@ -58,6 +87,8 @@ class Gradient(Learner):
         return {"E": E, **drawn}
 
     def _evaluate(self, X0, U, P):
+        if self.kernel is not None and P.shape[1] > 1:
+            return self.kernel(X0, U, P, dt=self.exp.dt, w=self.rollout.weights)
         if self._many is None:
             E, g = self.rollout(P[:, 0], X0[:, 0], U[0])
             return np.array([E]), g[:, None]
