@@ -25,9 +25,9 @@ or trace + XLA) and the peak resident memory of the row run alone in a fresh
 process (VmHWM, less that process's footprint after its imports).  The table
 states the machine, its load and how many cores the script gets.
 
-    .venv/bin/python benchmarks/bench_kernels.py                 # n = 9, about 6 minutes
+    .venv/bin/python benchmarks/bench_kernels.py                 # n = 9, about 4 minutes
     .venv/bin/python benchmarks/bench_kernels.py --quick         # n = 9, Euler, 3000 steps, 1 round
-    .venv/bin/python benchmarks/bench_kernels.py --n 9 32 --rounds 3
+    .venv/bin/python benchmarks/bench_kernels.py --n 9 32 --rounds 3   # the table in benchmarks/README.md
 """
 from __future__ import annotations
 
@@ -238,7 +238,7 @@ def machine() -> str:
 def configurations(args) -> list[tuple]:
     rows = []
     for n in args.n:
-        for method in args.methods:
+        for method in [m for m in args.methods if m != "rk4" or n <= args.rk4_max_n]:
             for steps in args.steps:
                 for K in args.k:
                     rows.append(("lanes", n, method, steps, K))
@@ -288,6 +288,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2, help="timed rounds (at least 2 for a minimum over runs)")
     ap.add_argument("--seconds", type=float, default=0.6, help="time per row and round (at least one call)")
     ap.add_argument("--casadi-all", action="store_true", help="CasADi rows for RK4 and n != 9 too (minutes of gcc)")
+    ap.add_argument("--rk4-max-n", type=int, default=9,
+                    help="RK4 rows only up to this n (default 9: at n = 32 gcc takes minutes on RK4's 8-lane kernel)")
     ap.add_argument("--no-jax", action="store_true")
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--quick", action="store_true", help="n = 9, Euler, 3000 steps, one round, no memory")
