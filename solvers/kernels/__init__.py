@@ -18,13 +18,4 @@ from .build import compiler
 from .kernel import LaneKernel
 
 
-def lane_kernel(rollout, **kw) -> LaneKernel:
-    """The lane kernel of a discrete-gradient ``Rollout`` (its System, method and targets)."""
-    from motorblocks.core.errors import SolverError
-
-    if rollout.gradient != "discrete":
-        raise SolverError(f"the lane kernels differentiate a fixed-step rollout; gradient = {rollout.gradient!r}")
-    return LaneKernel(rollout.system, rollout.exp.method, rollout.targets, **kw)
-
-
-__all__ = ["LaneKernel", "lane_kernel", "compiler"]
+__all__ = ["LaneKernel", "compiler"]
