@@ -38,9 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ctrl-epochs", type=int, help="epochs of each controller (default 20 000, the thesis's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first pair (pair k uses seed + k)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--engine", choices=["pool", "batched"], default="pool",
-                   help="pool: each pair a job of the executor (default: measured faster on 2 cores); "
-                        "batched: all CPGs in one batched training, then all controllers in another")
+    p.add_argument("--engine", choices=["auto", "pool", "batched"], default="auto",
+                   help="batched: all CPGs in one batched training (the nets side by side in the lane kernels), "
+                        "then all controllers in another; pool: each pair a job of the executor; auto (default): "
+                        "pool when --scheduler or --workers is given, else batched (measured 1.6x faster end to end "
+                        "on 2 cores, with the same numbers to the last bit)")
     add_executor_arguments(p)
 
 
@@ -120,7 +122,10 @@ def _train_pairs(args: argparse.Namespace, pairs: int, cpg_epochs: int, ctrl_epo
     """Every pair, as jobs of the executor --scheduler / --workers choose (or batched); in pair order."""
     from tqdm import tqdm
 
-    if getattr(args, "engine", "pool") == "batched":
+    engine = getattr(args, "engine", "auto")
+    if engine == "auto":
+        engine = "pool" if getattr(args, "scheduler", None) or getattr(args, "workers", None) else "batched"
+    if engine == "batched":
         print(f"thesis 4.7: {pairs} CPG + controller pair(s), batched; each CPG {cpg_epochs} epochs on the mean pattern, "
               f"each controller {ctrl_epochs} epochs on the variable-frequency task; runs under {args.runs}/")
         results = train_pairs_batched([args.seed + k for k in range(pairs)], cpg_epochs, ctrl_epochs, str(args.runs),
