@@ -5,12 +5,15 @@ gets, on its PYTHONPATH, the example package (examples/motorblocks-example-block
 or a few modules written here, beside a generated ``*.dist-info``
 (METADATA and entry_points.txt), so ``importlib.metadata`` finds the entry
 points exactly as it finds those of an installed distribution.  The
-subprocesses of this module run side by side, once (the ``ran`` fixture).
+subprocesses of this module run side by side, once (the ``ran`` fixture); the
+example package's commands share one fresh process (its entry points are read
+once there, as in any process), each failure mode has a process of its own.
 The example blocks' equations are checked in process, against finite
 differences and their closed-form behaviour.
 """
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -141,9 +144,40 @@ def ran(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, paths[env_name]))}
         return subprocess.run([MOTORBLOCKS, *args], capture_output=True, text=True, env=env, cwd=tmp, timeout=120)
 
+    def run_in_one(names: list[str]):  # several commands of one environment in one fresh process, one after another
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, paths["example"]))}
+        argvs = [todo[n][1] for n in names]
+        r = subprocess.run([sys.executable, "-c", ONE_PROCESS, json.dumps(argvs)], capture_output=True, text=True,
+                           env=env, cwd=tmp, timeout=240)
+        assert r.returncode == 0, r.stderr
+        return [subprocess.CompletedProcess(todo[n][1], rc, out, err) for n, (rc, out, err) in zip(names, json.loads(r.stdout))]
+
     todo = commands(tmp / "runs")
+    shared = [n for n in todo if todo[n][0] == "example"]  # the example's commands share one start-up
+    alone = [n for n in todo if n not in shared]
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:  # more only contend for the cores
-        return dict(zip(todo, pool.map(run, todo.values())))
+        together = pool.submit(run_in_one, shared)
+        done = dict(zip(alone, pool.map(run, [todo[n] for n in alone])))
+        done.update(zip(shared, together.result()))
+    return {n: done[n] for n in todo}
+
+
+#: runs motorblocks.cli.main on each argument list of argv[1] (JSON), in order, as the console script
+#: would (entry points found through PYTHONPATH); prints [[exit code, stdout, stderr], ...] as JSON
+ONE_PROCESS = textwrap.dedent("""
+    import contextlib, io, json, sys
+    from motorblocks.cli import main
+    results = []
+    for argv in json.loads(sys.argv[1]):
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(argv)
+            except SystemExit as e:
+                rc = e.code if isinstance(e.code, int) else 1
+        results.append([rc, out.getvalue(), err.getvalue()])
+    print(json.dumps(results))
+""")
 
 
 def one_line_error(r: subprocess.CompletedProcess) -> str:
