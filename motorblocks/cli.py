@@ -7,6 +7,7 @@ traceback).
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import sys
 
@@ -215,8 +216,15 @@ def _version() -> str:
     return f"motorblocks {__version__}"
 
 
+@functools.lru_cache(maxsize=1)
+def _parser() -> argparse.ArgumentParser:
+    """The parser, built once per process (parsing does not change it; the choices that registries
+    give are read when first needed, after which a plugin loaded in the same process is no choice)."""
+    return build_parser()
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = _parser().parse_args(argv)
     try:
         from . import commands
 
