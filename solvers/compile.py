@@ -32,9 +32,26 @@ def cache_dir() -> Path:
     return Path(tempfile.gettempdir()) / f"motorblocks-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
 
 
+def c_compiler() -> str | None:
+    """The C compiler: ``$CC``, else gcc, else cc; None when there is none."""
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def build_library(cc: str, args: list[str], lib: Path, what: str) -> None:
+    """``cc args -o LIB``, written beside ``lib`` and moved in atomically, so that concurrent processes
+    never see half a library; a failure is a SolverError naming ``what``."""
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    part = lib.with_suffix(f".{os.getpid()}.part")
+    res = subprocess.run([cc, *args, "-o", str(part)], capture_output=True, text=True)
+    if res.returncode != 0:
+        part.unlink(missing_ok=True)
+        raise SolverError(f"compiling {what} with {cc} failed: {res.stderr.strip()[:500]}")
+    os.replace(part, lib)
+
+
 def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O3", "-march=native")) -> ca.Function:
     """``fn`` as compiled C (cached by the hash of its code); ``fn`` itself when no C compiler works."""
-    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    cc = c_compiler()
     if cc is None:
         return fn
     with tempfile.TemporaryDirectory() as tmp:
@@ -48,14 +65,7 @@ def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O3", "-march=native"))
         key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode() + cpu.encode()).hexdigest()[:20]
         lib = cache_dir() / f"{fn.name()}-{key}.so"
         if not lib.exists():
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            part = lib.with_suffix(f".{os.getpid()}.part")
-            cmd = [cc, "-shared", "-fPIC", *flags, "-o", str(part), str(Path(tmp) / cname), "-lm"]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                part.unlink(missing_ok=True)
-                raise SolverError(f"compiling {fn.name()} with {cc} failed: {res.stderr.strip()[:500]}")
-            os.replace(part, lib)  # atomic: concurrent processes never see half a library
+            build_library(cc, ["-shared", "-fPIC", *flags, str(Path(tmp) / cname), "-lm"], lib, fn.name())
     return ca.external(fn.name(), str(lib))
 
 

@@ -332,7 +332,7 @@ def test_a_rebuilt_system_finds_its_compiled_code_in_the_cache(tmp_path, monkeyp
     the same C for its Rollout, so compile.py's cache (keyed by the hash of the C) is hit."""
     from motorblocks.solvers import compile as comp
 
-    if shutil.which(os.environ.get("CC", "gcc")) is None and shutil.which("cc") is None:
+    if comp.c_compiler() is None:
         pytest.skip("no C compiler")
     cache = tmp_path / "cache"
     monkeypatch.setenv("MOTORBLOCKS_CACHE", str(cache))

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
 import platform
-import shutil
 import subprocess
 import tempfile
 import threading
@@ -28,7 +26,7 @@ from pathlib import Path
 
 from motorblocks.core.errors import SolverError
 
-from ..compile import _cpu_model, cache_dir
+from ..compile import _cpu_model, build_library, c_compiler, cache_dir
 
 FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "--param=sccvn-max-alias-queries-per-access=50",
          "-fPIC", "-shared", "-pthread")
@@ -40,7 +38,7 @@ _LOCK = threading.Lock()
 
 
 def compiler() -> str | None:
-    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    return c_compiler()
 
 
 @lru_cache(maxsize=None)
@@ -76,14 +74,8 @@ def load(source: str, name: str = "lanes") -> ctypes.CDLL:
 def _compile(source: str, lib: Path) -> None:
     global COMPILES
     cc = compiler()
-    lib.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         c = Path(tmp) / (lib.stem + ".c")
         c.write_text(source)
-        part = lib.with_suffix(f".{os.getpid()}.part")
-        res = subprocess.run([cc, *FLAGS, "-o", str(part), str(c), "-lm"], capture_output=True, text=True)
         COMPILES += 1
-        if res.returncode != 0:
-            part.unlink(missing_ok=True)
-            raise SolverError(f"compiling the lane kernel {lib.stem} with {cc} failed: {res.stderr.strip()[:500]}")
-        os.replace(part, lib)  # atomic: concurrent processes never see half a library
+        build_library(cc, [*FLAGS, str(c), "-lm"], lib, f"the lane kernel {lib.stem}")
