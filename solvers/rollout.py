@@ -50,9 +50,6 @@ class Rollout:
         #: inputs constant over an episode (task inputs drawn once, no input table): the chunks take u once,
         #: not a column per step (about 10% faster for the chapter-4 nets)
         self.constant_u = system.n_in == 0 and all(v.per == "episode" for v in system.randoms)
-        #: a lane kernel (solvers/kernels) that ``__call__`` evaluates with instead, when one is attached
-        #: (the gradient learner attaches its own: the gradient then covers the parameters it trains)
-        self.kernel = None
 
     def _start(self, x0: ca.MX, p: ca.MX) -> ca.MX:
         """x0 with the parameter starts taken from p (so that the gradient reaches them)."""
@@ -158,10 +155,6 @@ class Rollout:
 
     def __call__(self, p: np.ndarray, x0: np.ndarray | None = None, U: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         x0 = self.system.x0(p) if x0 is None else x0
-        if self.kernel is not None:
-            E, G = self.kernel(np.reshape(x0, (-1, 1)), [self.inputs(U)], np.reshape(p, (-1, 1)), dt=self.exp.dt,
-                               w=self.weights)
-            return float(E[0]), G[:, 0]
         try:
             E, g = self.loss_grad(x0, self.inputs(U), p)
         except RuntimeError as e:

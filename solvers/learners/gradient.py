@@ -63,7 +63,6 @@ class Gradient(Learner):
         self.lower, self.upper = bounds(self.system, self.mask)
         if self.kernel is not None:  # compile before the clock starts
             self.kernel.library(self.kernel.lanes_of(K))
-            self.rollout.kernel = self.kernel  # one column: Rollout.__call__ evaluates with the kernel
             self._many = None
             return
         _ = self.rollout.loss_grad  # build (and compile) before the clock starts
@@ -87,7 +86,7 @@ class Gradient(Learner):
         return {"E": E, **drawn}
 
     def _evaluate(self, X0, U, P):
-        if self.kernel is not None and P.shape[1] > 1:
+        if self.kernel is not None:  # every column count, one net included (one lane)
             return self.kernel(X0, U, P, dt=self.exp.dt, w=self.rollout.weights)
         if self._many is None:
             E, g = self.rollout(P[:, 0], X0[:, 0], U[0])
