@@ -37,8 +37,12 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 _LOCK = threading.Lock()
 
 
-def compiler() -> str | None:
-    return c_compiler()
+def compiler() -> str:
+    """The C compiler the lane kernels are built with; a SolverError when there is none."""
+    cc = c_compiler()
+    if cc is None:
+        raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
+    return cc
 
 
 @lru_cache(maxsize=None)
@@ -51,8 +55,6 @@ def _compiler_version(cc: str) -> str:
 
 def library_path(source: str, name: str = "lanes") -> Path:
     cc = compiler()
-    if cc is None:
-        raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
     cpu = f"{platform.machine()} {_cpu_model()} {_compiler_version(cc)}"
     key = hashlib.sha256((source + " ".join(FLAGS) + cpu).encode()).hexdigest()[:20]
     return cache_dir() / f"{name}-{key}.so"

@@ -47,8 +47,7 @@ class Gradient(Learner):
         if engine == "casadi" or (engine == "auto" and not self.compile):
             return None
         try:
-            if compiler() is None:
-                raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
+            compiler()  # none: a SolverError, and CasADi unless "lanes" was asked for
             if self.training.gradient != "discrete":
                 raise SolverError(f"the lane kernels take the discrete gradient; gradient = {self.training.gradient!r}")
             return LaneKernel(self.system, self.exp.method, self.training.targets, wrt=self.mask, threads=self.threads)
