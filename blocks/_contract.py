@@ -48,7 +48,7 @@ _WHAT = {"output": "output port", "ode": "state", "update": "discrete state"}
 def equations(block: Block, name: str, t: ca.SX, x: Mapping, u: Mapping, p: Mapping
               ) -> tuple[dict[str, ca.SX], dict[str, ca.SX], dict[str, ca.SX]]:
     """``block.output``, ``block.ode`` and ``block.update`` of instance ``name`` on
-    the symbols ``t, x, u, p``, checked against the declarations: one SX column
+    the symbols ``t, x, u, p`` (SX; MX for a matrix form), checked against the declarations: one column
     per output port, per continuous state (ode) and per discrete state (update).
     A mistake in the block's code is a ContractError naming the type, ``name``,
     the port or state and the sizes."""
@@ -60,8 +60,9 @@ def equations(block: Block, name: str, t: ca.SX, x: Mapping, u: Mapping, p: Mapp
             found.append({})
             continue
         result = _call(block, name, method, t, x, u, p)
-        found.append(_columns(block, name, method, result, declared))
-        _own_symbols(block, name, method, found[-1], own)
+        found.append(_columns(block, name, method, result, declared, type(t)))
+        if not isinstance(t, ca.MX):  # a matrix form re-runs code this check has passed in SX
+            _own_symbols(block, name, method, found[-1], own)
     return found[0], found[1], found[2]
 
 
@@ -99,7 +100,8 @@ def _last_line(e: Exception) -> str:
     return re.sub(r"^\S*\.(?:cpp|hpp|h):\d+:\s*", "", lines[-1]) if lines else repr(e)
 
 
-def _columns(block: Block, name: str, method: str, result: Any, declared: Mapping[str, Port | State]) -> dict[str, ca.SX]:
+def _columns(block: Block, name: str, method: str, result: Any, declared: Mapping[str, Port | State],
+             sym: type = ca.SX) -> dict[str, ca.SX]:
     """``result`` as {declared name: SX column of the declared size}; ContractError where it is not."""
     where, what = f"{_where(block, name)}: {method}()", _WHAT[method]
     if not isinstance(result, Mapping):
@@ -114,24 +116,25 @@ def _columns(block: Block, name: str, method: str, result: Any, declared: Mappin
         if key not in result:
             raise ContractError(key, f"{where} returned nothing for {what} {key!r}, declared size {decl.size}; "
                                      f"it must return a value for every declared {what}: {_names(declared)}")
-        out[key] = _column(f"{where} returned", f"{what} {key!r}", key, result[key], decl.size)
+        out[key] = _column(f"{where} returned", f"{what} {key!r}", key, result[key], decl.size, sym)
     return out
 
 
-def _column(returned: str, what: str, key: str, value: Any, size: int) -> ca.SX:
-    """``value`` as an SX column of ``size`` elements; ContractError (starting
-    with ``returned``, e.g. "CTRNN 'cpg': ode() returned") if it is not one."""
-    if isinstance(value, ca.SX):
+def _column(returned: str, what: str, key: str, value: Any, size: int, sym: type = ca.SX) -> ca.SX:
+    """``value`` as a column of ``size`` elements of the symbol type ``sym`` (SX; MX for a System's
+    matrix form); ContractError (starting with ``returned``, e.g. "CTRNN 'cpg': ode() returned") if it is not one."""
+    if isinstance(value, sym):
         e = value
     elif isinstance(value, ca.DM):
-        e = ca.SX(value)
+        e = sym(value)
     elif (isinstance(value, numbers.Real) and not isinstance(value, bool)) or (
             isinstance(value, np.ndarray) and value.dtype.kind in "iuf" and value.ndim <= 2):
-        e = ca.SX(ca.DM(np.asarray(value, dtype=float)))
+        e = sym(ca.DM(np.asarray(value, dtype=float)))
     else:
-        hint = " (blocks are written in SX: build on the x, u, p given)" if isinstance(value, ca.MX) else ""
+        other = ca.MX if sym is ca.SX else ca.SX
+        hint = f" (blocks are written on the x, u, p given: {sym.__name__} here)" if isinstance(value, other) else ""
         raise ContractError(key, f"{returned} {_a(value)} for {what} (declared size {size}); "
-                                 f"expected a CasADi SX expression or a number/array{hint}")
+                                 f"expected a CasADi {sym.__name__} expression or a number/array{hint}")
     if e.numel() != size:
         raise ContractError(key, f"{returned} size {e.numel()} for {what}, declared {size}")
     if e.shape != (size, 1):

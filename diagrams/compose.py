@@ -79,27 +79,29 @@ class DiagramBlock(Block):
         for v in system.randoms:
             self.randoms[v.name] = RandomInput(v.name, v.size, v.dist, v.per, v.doc, v.unit)
 
-    def _stack(self, x, u, p):
-        s = self.system
-        xs = ca.vertcat(*[x[v.name] for v in s.states]) if s.states else ca.SX(0, 1)
-        us = ca.vertcat(*[u[v.name] for v in s.u_vars]) if s.u_vars else ca.SX(0, 1)
-        ps = ca.vertcat(*[ca.vec(p[v.name]) for v in s.params]) if s.params else ca.SX(0, 1)
-        return xs, us, ps
+    def _call(self, fn: str, t, x, u, p):
+        """The inner System's function ``fn`` on the stacked arguments, inlined (SX, or the MX form on MX)."""
+        s, sym = self.system, type(t)
+        xs = ca.vertcat(*[x[v.name] for v in s.states]) if s.states else sym(0, 1)
+        us = ca.vertcat(*[u[v.name] for v in s.u_vars]) if s.u_vars else sym(0, 1)
+        ps = ca.vertcat(*[ca.vec(p[v.name]) for v in s.params]) if s.params else sym(0, 1)
+        f = getattr(s.mx if sym is ca.MX else s, fn)
+        return f.call([t, xs, us, ps], True, False)[0]
 
     def ode(self, t, x, u, p):
-        xdot = self.system.ode(t, *self._stack(x, u, p))
+        xdot = self._call("ode", t, x, u, p)
         return {v.name: xdot[v.slice] for v in self.system.states if v.period is None}
 
     def update(self, t, x, u, p):
-        xp = self.system.update(t, *self._stack(x, u, p))
+        xp = self._call("update", t, x, u, p)
         return {v.name: xp[v.slice] for v in self.system.discrete}
 
     def output(self, t, x, u, p):
-        y = self.system.out(t, *self._stack(x, u, p))
+        y = self._call("out", t, x, u, p)
         return {v.name: y[v.slice] for v in self.system.outputs}
 
     def inner_signals(self, t, x, u, p):
-        s = self.system.sig(t, *self._stack(x, u, p))
+        s = self._call("sig", t, x, u, p)
         return {v.name: s[v.slice] for v in self.system.signals}
 
 
@@ -114,14 +116,19 @@ def compose(
     source: dict | None = None,
     refused: set[tuple[str, str]] = frozenset(),
     units: StatedUnits | None = None,
+    sym: type = ca.SX,
 ) -> System | None:
     """Build the System.  Every problem goes to ``report(keys, message, line)``
     and the result is None; without ``report``, a block that breaks its
     contract raises its BlockError, and other problems raise one DiagramError.
-    ``units``: what the diagram states about its own inputs' and outputs' units."""
+    ``units``: what the diagram states about its own inputs' and outputs' units.
+
+    ``sym`` is the symbol type: SX (the System everything uses), or MX for the
+    matrix form (``System.mx``: the same equations with matrix products kept
+    whole, composed again on demand from the same blocks)."""
     problems = _Problems(name, report)
-    flat = _Flat.build(instances, inputs)
-    eqs = _equations(instances, flat, problems)
+    flat = _Flat.build(instances, inputs, sym)
+    eqs = _equations(instances, flat, problems, sym)
     wiring = Wiring(instances, inputs, problems)
     inbound = wiring.connect(connections, refused)
     out_src = wiring.outputs(outputs)
@@ -137,9 +144,14 @@ def compose(
                                          "break it with a block that has state (e.g. a CTRNN) or remove a connection", None)
         return problems.finish()
     flat.states = [replace(v, unit=found.states.get(v.name, v.unit)) for v in flat.states]
-    sig = _Signals(instances, flat, eqs, inbound, found)
+    sig = _Signals(instances, flat, eqs, inbound, found, sym)
     sig.resolve(order)
-    return sig.system(name, doc, out_src, source or {})
+
+    def matrix_form() -> System:
+        return compose(name, doc, instances, connections, inputs, outputs, source=source, refused=refused,
+                       units=units, sym=ca.MX)
+
+    return sig.system(name, doc, out_src, source or {}, None if sym is ca.MX else matrix_form)
 
 
 class _Problems:
@@ -185,7 +197,7 @@ class _Flat:
     randoms: list[RandomVar] = field(default_factory=list)
 
     @classmethod
-    def build(cls, instances: list[Instance], inputs: dict[str, int]) -> _Flat:
+    def build(cls, instances: list[Instance], inputs: dict[str, int], sym: type = ca.SX) -> _Flat:
         states: list[StateVar] = []
         params: list[ParamVar] = []
         nx = npar = 0
@@ -212,7 +224,7 @@ class _Flat:
                 randoms.append(RandomVar(f"{inst.name}.{r.name}", (r.size, 1), k, r.doc, dist=r.dist, per=r.per,
                                          unit=r.unit))
                 k += r.size
-        return cls(ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", k), ca.SX.sym("p", npar), states, params, u_of,
+        return cls(sym.sym("t"), sym.sym("x", nx), sym.sym("u", k), sym.sym("p", npar), states, params, u_of,
                    randoms)
 
 
@@ -242,7 +254,7 @@ class _Equations:
     feed: dict[str, list[str]] = field(default_factory=dict)
 
 
-def _equations(instances: list[Instance], flat: _Flat, problems: _Problems) -> dict[str, _Equations]:
+def _equations(instances: list[Instance], flat: _Flat, problems: _Problems, sym: type = ca.SX) -> dict[str, _Equations]:
     """Every instance's equations on its slices of x and p; a broken block contract reported."""
     eqs = {}
     sv, pv, rv = iter(flat.states), iter(flat.params), iter(flat.randoms)
@@ -250,7 +262,7 @@ def _equations(instances: list[Instance], flat: _Flat, problems: _Problems) -> d
         b = inst.block
         e = _Equations(
             x={sname: flat.x[next(sv).slice] for sname in b.states},
-            u={iname: ca.SX.sym(f"{inst.name}.{iname}", port.size) for iname, port in b.inputs.items()},
+            u={iname: sym.sym(f"{inst.name}.{iname}", port.size) for iname, port in b.inputs.items()},
             p={pname: ca.reshape(flat.p[next(pv).slice], *par.shape) for pname, par in b.params.items()},
         )
         e.u.update({rname: flat.u[next(rv).slice] for rname in b.randoms})  # drawn by the simulator: parts of u
@@ -269,20 +281,21 @@ class _Signals:
     order, and everything stacked into the System."""
 
     def __init__(self, instances: list[Instance], flat: _Flat, eqs: dict[str, _Equations], inbound: Inbound,
-                 units: Units):
+                 units: Units, sym: type = ca.SX):
         self.instances, self.flat, self.eqs, self.inbound, self.units = instances, flat, eqs, inbound, units
+        self.sym = sym
         #: every output as an expression of t, x, u, p (no free input symbols left)
         self.resolved: dict[Node, ca.SX] = {}
 
     def assemble(self, blk: str, iname: str) -> ca.SX:
         """Input port ``blk.iname`` from the resolved outputs and diagram inputs driving it (0 where nothing does)."""
         size = self.eqs[blk].u[iname].numel()
-        elems = [ca.SX(0)] * size
+        where: list[tuple[ca.SX, int] | None] = [None] * size  # element d <- (source expression, its index)
         for link in self.inbound[blk].get(iname, []):
             sexpr = self._source(link.src)
             for d, s in zip(link.dst, link.src.indices):
-                elems[d] = sexpr[s]
-        return ca.vertcat(*elems)
+                where[d] = (sexpr, s)
+        return ca.vertcat(*_runs(where, self.sym))
 
     def _source(self, src: Source) -> ca.SX:
         return self.resolved[src.node] if src.block else self.flat.u[self.flat.inputs[src.port]]
@@ -296,7 +309,8 @@ class _Signals:
                 expr = ca.substitute([expr], [e.u[i] for i in feeds], [self.assemble(blk, i) for i in feeds])[0]
             self.resolved[(blk, oport)] = expr
 
-    def system(self, name: str, doc: str, out_src: dict[str, Source], source: dict) -> System:
+    def system(self, name: str, doc: str, out_src: dict[str, Source], source: dict,
+               matrix_form: Callable[[], System] | None) -> System:
         """The System: derivatives, signals and declared outputs stacked in order."""
         f = self.flat
         xdots, sig_exprs, signals, xplus = self._stack()
@@ -304,18 +318,19 @@ class _Signals:
         y_exprs, out_vars, yo = [], [], 0
         for oname, src in out_src.items():
             e = sig_exprs[sig_index[f"{src.block}.{src.port}" if src.block else src.port]]
-            y = ca.vertcat(*[e[i] for i in src.indices])
+            y = ca.vertcat(*_runs([(e, i) for i in src.indices], self.sym))
             out_vars.append(Var(oname, (y.numel(), 1), yo, unit=self.units.outputs.get(oname, "")))
             y_exprs.append(y)
             yo += y.numel()
         return System(
             name=name, doc=doc, t=f.t, x=f.x, u=f.u, p=f.p,
-            xdot=_vstack(xdots), y=_vstack(y_exprs), s=_vstack(sig_exprs),
+            xdot=_vstack(xdots, self.sym), y=_vstack(y_exprs, self.sym), s=_vstack(sig_exprs, self.sym),
             states=tuple(f.states),
             inputs=tuple(Var(n, (s.stop - s.start, 1), s.start, unit=self.units.inputs[n]) for n, s in f.inputs.items()),
             outputs=tuple(out_vars), params=tuple(f.params), signals=tuple(signals),
             subsystems=_subsystems(self.instances), source=source, randoms=tuple(f.randoms),
-            xplus=_vstack(xplus) if any(v.period is not None for v in f.states) else None,
+            xplus=_vstack(xplus, self.sym) if any(v.period is not None for v in f.states) else None,
+            matrix_form=matrix_form,
         )
 
     def _stack(self) -> tuple[list[ca.SX], list[ca.SX], list[Var], list[ca.SX]]:
@@ -344,7 +359,7 @@ class _Signals:
                     xdots.append(ca.substitute([d], frm, to)[0] if frm else d)
                     xplus.append(e.x[sname])
                 else:
-                    xdots.append(ca.SX.zeros(st.size, 1))
+                    xdots.append(self.sym.zeros(st.size, 1))
                     up = e.updates[sname]
                     xplus.append(ca.substitute([up], frm, to)[0] if frm else up)
             u_res.update({r: e.u[r] for r in b.randoms})
@@ -358,8 +373,28 @@ class _Signals:
         return xdots, sig_exprs, signals, xplus
 
 
-def _vstack(items: list[ca.SX]) -> ca.SX:
-    return ca.vertcat(*items) if items else ca.SX(0, 1)
+def _vstack(items: list[ca.SX], sym: type = ca.SX) -> ca.SX:
+    return ca.vertcat(*items) if items else sym(0, 1)
+
+
+def _runs(where: list, sym: type) -> list:
+    """The pieces of a column whose element d is ``where[d]`` = (expression, index) or None (0):
+    consecutive elements of one expression as one slice, so an MX form keeps them one operation."""
+    pieces, d = [], 0
+    while d < len(where):
+        if where[d] is None:
+            e = d
+            while e < len(where) and where[e] is None:
+                e += 1
+            pieces.append(sym.zeros(e - d, 1))
+        else:
+            src, i = where[d]
+            e = d + 1
+            while e < len(where) and where[e] is not None and where[e][0] is src and where[e][1] == i + (e - d):
+                e += 1
+            pieces.append(src[i:i + e - d] if e - d > 1 else src[i])
+        d = e
+    return pieces
 
 
 def _subsystems(instances: list[Instance]) -> dict[str, System]:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Mapping
+from typing import Callable, Mapping
 
 import casadi as ca
 import numpy as np
@@ -123,6 +123,8 @@ class System:
     randoms: tuple[RandomVar, ...] = ()
     #: x after the samples due at t (None: no discrete states, x itself)
     xplus: ca.SX | None = None
+    #: composes the matrix form (``mx``) on demand; None for a System that is itself one
+    matrix_form: Callable[[], "System"] | None = field(default=None, compare=False, repr=False)
 
     # -- sizes and functions -------------------------------------------------
     @property
@@ -157,6 +159,17 @@ class System:
 
     def _fn(self, name: str, out: ca.SX, out_name: str) -> ca.Function:
         return ca.Function(name, [self.t, self.x, self.u, self.p], [out], ["t", "x", "u", "p"], [out_name])
+
+    @cached_property
+    def mx(self) -> "System":
+        """The same System in MX, matrix products kept whole (W x stays one product, not n^2 scalar terms):
+        what the lane kernels emit loops from when the scalar form is large.  Composed again from the
+        same blocks on first use; same layout of x, u, p, y and s.  A System in MX is its own."""
+        if isinstance(self.x, ca.MX):
+            return self
+        if self.matrix_form is None:
+            raise SolverError(f"system {self.name!r} has no matrix form (it was not built by diagrams.compose)")
+        return self.matrix_form()
 
     @cached_property
     def ode(self) -> ca.Function:

@@ -15,14 +15,19 @@ from __future__ import annotations
 
 #: the parameters every emitted piece takes (unused ones are ignored)
 PARAMS = ("const double *restrict x, const double *restrict p, const double *restrict u, double t, double dt, "
-          "double w, double *restrict tape, const double *restrict xb, double *restrict y0, double *restrict y1")
+          "double w, double *restrict tape, const double *restrict xb, double *restrict y0, double *restrict y1, "
+          "double *restrict ws")
 
 
-def driver(nx: int, nu: int, np_: int, nw: int, lanes: int, tapes: tuple[int, int], library: str, pieces: str) -> str:
-    """The C text: ``library``, sizes, the emitted ``pieces`` (mb_step, mb_rstep, mb_err, mb_rerr), the driver."""
+def driver(nx: int, nu: int, np_: int, nw: int, lanes: int, tapes: tuple[int, int], library: str, pieces: str,
+           scratch: int = 0) -> str:
+    """The C text: ``library``, sizes, the emitted ``pieces`` (mb_step, mb_rstep, mb_err, mb_rerr), the driver;
+    ``scratch``: doubles of work space per lane the pieces use (the matrix form's work slots)."""
     head = (f"#define NX {nx}\n#define NU {max(nu, 1)}\n#define NP {np_}\n#define NW {max(nw, 1)}\n"
-            f"#define L {lanes}\n#define NTS {tapes[0]}\n#define NTE {tapes[1]}\n")
+            f"#define L {lanes}\n#define NTS {tapes[0]}\n#define NTE {tapes[1]}\n#define NWS ({scratch}L * L)\n")
     return "#include <pthread.h>\n#include <stdlib.h>\n" + library + head + pieces + _DRIVER
+
+
 
 
 _DRIVER = r"""
@@ -39,7 +44,7 @@ static void mb_copy(double *restrict a, const double *restrict b, long n) { for 
 long mb_lanes_work(long steps, long c) {
     int stored = c <= 0 || c >= steps;
     long len = stored ? steps : c, nseg = stored ? 0 : (steps + c - 1) / c;
-    return nseg * NXL + (len + 1) * NXL + len * (TSL + TEL) + 2 * NXL;
+    return nseg * NXL + (len + 1) * NXL + len * (TSL + TEL) + 2 * NXL + NWS;
 }
 
 long mb_lanes_info(long *out) {
@@ -47,17 +52,17 @@ long mb_lanes_info(long *out) {
     return 7;
 }
 
-struct mb_seg { double *X, *TS, *TE; };
+struct mb_seg { double *X, *TS, *TE, *WS; };
 
 /* steps k0..k1-1 from X[0] (state k0), filling X[1..k1-k0] and the tapes; the error into E */
 static void mb_forward(long k0, long k1, double dt, const double *w, const double *U, const double *p,
                        struct mb_seg g, double *E) {
     for (long k = k0; k < k1; ++k) {
         double *xk = g.X + (k - k0) * NXL;
-        mb_step(xk, p, U + k * NUL, (double)k * dt, dt, 0.0, g.TS + (k - k0) * TSL, NULL, xk + NXL, NULL);
+        mb_step(xk, p, U + k * NUL, (double)k * dt, dt, 0.0, g.TS + (k - k0) * TSL, NULL, xk + NXL, NULL, g.WS);
         if (w[k] != 0.0)
             mb_err(xk + NXL, p, U + (k + 1) * NUL, (double)(k + 1) * dt, dt, w[k], g.TE + (k - k0) * TEL,
-                   NULL, E, NULL);
+                   NULL, E, NULL, g.WS);
     }
 }
 
@@ -68,8 +73,8 @@ static void mb_reverse(long k0, long k1, double dt, const double *w, const doubl
         const double *xk = g.X + (k - k0) * NXL;
         if (w[k] != 0.0)
             mb_rerr(xk + NXL, p, U + (k + 1) * NUL, (double)(k + 1) * dt, dt, w[k], g.TE + (k - k0) * TEL,
-                    NULL, *xb, G);
-        mb_rstep(xk, p, U + k * NUL, (double)k * dt, dt, 0.0, g.TS + (k - k0) * TSL, *xb, *xb2, G);
+                    NULL, *xb, G, g.WS);
+        mb_rstep(xk, p, U + k * NUL, (double)k * dt, dt, 0.0, g.TS + (k - k0) * TSL, *xb, *xb2, G, g.WS);
         double *s = *xb; *xb = *xb2; *xb2 = s;
     }
 }
@@ -84,6 +89,7 @@ static void mb_block(long steps, long c, int grad, double dt, const double *w, c
     g.TS = g.X + (len + 1) * NXL;
     g.TE = g.TS + len * TSL;
     double *xb = g.TE + len * TEL, *xb2 = xb + NXL;
+    g.WS = xb2 + NXL;
     mb_zero(E, L);
     mb_copy(g.X, x0, NXL);
     for (long s = 0; s < nseg; ++s) {

@@ -22,6 +22,7 @@ from ..integrate import check_periods
 from .build import load
 from .clib import library
 from .driver import PARAMS, driver
+from . import emit_mx
 from .emit import Arg, emit_split
 from .pieces import Pieces, build_pieces
 
@@ -32,16 +33,30 @@ _L = ctypes.c_long
 STORE_BUDGET = 32 * 2**20
 
 
-def pieces_source(pieces: Pieces, system) -> tuple[str, tuple[int, int]]:
-    """The C of the emitted pieces (mb_step, mb_rstep, mb_err, mb_rerr) and their tape sizes."""
+def pieces_source(pieces: Pieces, system, form: str = "scalar") -> tuple[str, tuple[int, int], int]:
+    """The C of the emitted pieces (mb_step, mb_rstep, mb_err, mb_rerr), their tape sizes and the work
+    space they use (doubles per lane; 0 for the scalar form)."""
     X, P, U = Arg("x"), Arg("p"), Arg("u")
     T, DT, W, XB = Arg("t", False), Arg("dt", False), Arg("w", False), Arg("xb")
     where = f"the rollout of {system.name}"
-    fs, rs, nts = emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, [X, P, U, T, DT, XB],
-                             [Arg("y0"), Arg("y0"), Arg("y1", add=True)], 1, where)
-    fe, re, nte = emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, [X, P, U, T, DT, W],
-                             [Arg("y0", add=True), Arg("y0", add=True), Arg("y1", add=True)], 1, where)
-    return fs + rs + fe + re, (nts, nte)
+    step_io = ([X, P, U, T, DT, XB], [Arg("y0"), Arg("y0"), Arg("y1", add=True)])
+    err_io = ([X, P, U, T, DT, W], [Arg("y0", add=True), Arg("y0", add=True), Arg("y1", add=True)])
+    if form == "matrix":
+        fs, rs, nts, ws = emit_mx.emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
+        fe, re, nte, we = emit_mx.emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
+        return fs + rs + fe + re, (nts, nte), max(ws, we)
+    fs, rs, nts = emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
+    fe, re, nte = emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
+    return fs + rs + fe + re, (nts, nte), 0
+
+
+#: a System whose scalar ode has more instructions than this is emitted in the matrix form (``form=None``)
+MATRIX_FORM_ABOVE = 2000
+
+
+def form_for(system) -> str:
+    """"matrix" where the scalar form is large (matrix products of about n >= 32), else "scalar"."""
+    return "matrix" if system.ode.n_instructions() > MATRIX_FORM_ABOVE else "scalar"
 
 
 def lanes_for(K: int) -> int:
@@ -59,15 +74,15 @@ class LaneKernel:
     number of lanes (``lanes``: fixed, or None for ``lanes_for(K)``)."""
 
     def __init__(self, system, method: str, targets, *, lanes: int | None = None, wrt=None,
-                 threads: int | None = None):
+                 threads: int | None = None, form: str | None = None):
         self.system, self.method, self.lanes = system, method, lanes
         self.threads = max(1, threads or os.cpu_count() or 1)
         cache = system.__dict__.setdefault("_functions", {})
-        key = ("lanes", method, tuple(targets), None if wrt is None else tuple(np.flatnonzero(wrt)))
+        form = form or form_for(system)
+        key = ("lanes", form, method, tuple(targets), None if wrt is None else tuple(np.flatnonzero(wrt)))
         if key not in cache:
-            pieces = build_pieces(system, method, targets, None if wrt is None else np.flatnonzero(wrt))
-            cache[key] = (pieces.wrt, *pieces_source(pieces, system))
-        self.wrt, self._pieces, self._tapes = cache[key]
+            cache[key] = _emitted(system, method, targets, None if wrt is None else np.flatnonzero(wrt), form)
+        self.form, self.wrt, self._pieces, self._tapes, self._scratch = cache[key]
         self._libs: dict[int, ctypes.CDLL] = {}
         self._work: np.ndarray | None = None
         self._lock = threading.Lock()
@@ -76,7 +91,7 @@ class LaneKernel:
 
     def source(self, lanes: int) -> str:
         s = self.system
-        return driver(s.nx, s.nu, s.np, len(self.wrt), lanes, self._tapes, library(), self._pieces)
+        return driver(s.nx, s.nu, s.np, len(self.wrt), lanes, self._tapes, library(), self._pieces, self._scratch)
 
     def library(self, lanes: int) -> ctypes.CDLL:
         """The compiled kernel for ``lanes`` lanes per block (compiled now unless cached)."""
@@ -156,6 +171,19 @@ class LaneKernel:
                                      *ptr[:-1], work[i]) for i in range(threads)]
         for f in futures:
             f.result()
+
+
+def _emitted(system, method: str, targets, wrt, form: str):
+    """(form, wrt, C of the pieces, tapes, work space): the matrix form where asked and possible, the
+    scalar form otherwise (an operation the matrix form has no loop for falls back to it)."""
+    if form == "matrix":
+        try:
+            pieces = build_pieces(system, method, targets, wrt, form="matrix")
+            return ("matrix", pieces.wrt, *pieces_source(pieces, system, "matrix"))
+        except SolverError:
+            pass
+    pieces = build_pieces(system, method, targets, wrt)
+    return ("scalar", pieces.wrt, *pieces_source(pieces, system))
 
 
 #: the functions of ``mb_lanes_math``, in its order
