@@ -54,6 +54,11 @@ class Ref:
     nnz: int
     #: a region of the work space (``ws``), which later instructions may overwrite
     slot: int | None = None
+    #: spans [q0, q1) of elements known to be 0 and not written yet (``settle`` writes them)
+    zeros: tuple[tuple[int, int], ...] = ()
+    #: a transpose not carried out: (m, n, slot) for this m x n matrix read off the n x m one at ``base``
+    #: (only products read it, see ``_transposes``; ``settle`` carries it out into ``slot``)
+    tr: tuple[int, int, int] | None = None
 
     def at(self, q: str) -> str:
         if self.kind == "lane":
@@ -220,6 +225,7 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     ref_r: dict[int, Ref] = {}
     tape_n = 0
     need_tape = _tape_needs(ins, fwd)
+    virtual = _transposes(ins)
     for k, a in enumerate(ins):
         if a.op == ca.OP_OUTPUT:
             arg, oi = outputs[a.o[0]], a.o[0]
@@ -227,8 +233,7 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
             src = refs[a.i[0]]
             if src.nnz != fn.nnz_out(oi) or not fn.sparsity_out(oi).is_dense():
                 raise unsupported(ca.OP_OUTPUT, where)
-            if not (arg.add and src.kind == "const" and src.base in _ZEROS):  # adding 0 changes nothing
-                em.copy(Ref("lane", arg.name, src.nnz), src, add=arg.add)
+            _output(em, Ref("lane", arg.name, src.nnz), src, arg.add)
         elif a.op == ca.OP_INPUT:
             arg = inputs[a.i[0]]
             if a.mx.nnz() != fn.nnz_in(a.i[0]):
@@ -236,17 +241,18 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
             ref_f[a.o[0]] = ref_r[a.o[0]] = (Ref("lane", arg.name, a.mx.nnz()) if arg.lanes
                                              else Ref("uni", f"(&{arg.name})", 1))
         elif not fwd[k]:
-            ref_r.update(_operation(er, a, ref_r, where))
+            ref_r.update(_operation(er, a, ref_r, where, k in virtual))
         else:
-            outs = _operation(ef, a, ref_f, where)
+            outs = _operation(ef, a, ref_f, where, k in virtual)
             ref_f.update(outs)
             if any(r.slot is not None and r.kind == "uni" for r in outs.values()):
-                ref_r.update(_operation(er, a, ref_r, where))  # uniform: computed again by the reverse part
+                ref_r.update(_operation(er, a, ref_r, where, k in virtual))  # uniform: computed again by the reverse
                 continue
             for s, r in outs.items():
                 if r.slot is None:  # a constant or an argument: as it is
                     ref_r[s] = r
                 elif k in need_tape:  # a lane value the reverse part reads: on the tape
+                    r = ref_f[s] = settle(ef, r)
                     t = Ref("lane", f"({tape} + {tape_n}L*L)", r.nnz)
                     tape_n += r.nnz
                     ef.copy(t, r)
@@ -272,6 +278,48 @@ def _forward_set(ins: list[_Ins], n_forward: int) -> list[bool]:
     return fwd
 
 
+def _transposes(ins: list[_Ins]) -> set[int]:
+    """The transposes whose value only products read (as their x or y): left undone, the products read
+    the matrix transposed."""
+    out = set()
+    for k, a in enumerate(ins):
+        if a.op != ca.OP_TRANSPOSE:
+            continue
+        slot, ok = a.o[0], True
+        for b in ins[k + 1:]:
+            reads = [pos for pos, j in enumerate(b.i[:1] if b.op == ca.OP_OUTPUT else
+                                                 () if b.op in (ca.OP_INPUT, ca.OP_CONST) else b.i[: _arity(b)])
+                     if j == slot]
+            if reads and not (b.op == ca.OP_MTIMES and all(pos in (1, 2) for pos in reads)):
+                ok = False
+                break
+            if b.op != ca.OP_OUTPUT and slot in b.o:
+                break
+        if ok:
+            out.add(k)
+    return out
+
+
+def _output(em: _Emitter, arg: Ref, src: Ref, add: bool) -> None:
+    """arg (+)= src; known zeros of ``src`` add nothing (and are written as zeros when assigning)."""
+    if src.tr is not None:
+        src = settle(em, src)
+    if add and src.kind == "const" and src.base in _ZEROS:
+        return
+    if not src.zeros:
+        em.copy(arg, src, add=add)
+        return
+    zero = np.zeros(src.nnz, dtype=bool)
+    for q0, q1 in src.zeros:
+        zero[q0:q1] = True
+    lane = "for (int l = 0; l < L; ++l) "
+    for q0, q1 in _spans(np.flatnonzero(~zero)):
+        em.line(f"for (int q = {q0}; q < {q1}; ++q) {lane}{arg.at('q')} {'+=' if add else '='} {src.at('q')};")
+    if not add:
+        for q0, q1 in src.zeros:
+            em.line(f"for (int q = {q0}; q < {q1}; ++q) {lane}{arg.at('q')} = 0.0;")
+
+
 def _tape_needs(ins: list[_Ins], fwd: list[bool]) -> set[int]:
     """The forward instructions whose (lane) values the reverse part reads."""
     writer: dict[int, int] = {}
@@ -289,12 +337,39 @@ def _tape_needs(ins: list[_Ins], fwd: list[bool]) -> set[int]:
     return need
 
 
-def _operation(em: _Emitter, a: _Ins, refs: dict[int, Ref], where: str) -> dict[int, Ref]:
-    """Emit instruction ``a``; returns where each of its outputs now is."""
+def settle(em: _Emitter, r: Ref) -> Ref:
+    """``r`` with its deferred work done: known zeros written, a transpose carried out."""
+    if r.tr is not None:
+        m, n, slot = r.tr
+        out = em.region(slot, r.kind, r.nnz)
+        lane = "for (int l = 0; l < L; ++l) " if r.kind == "lane" else ""
+        src = Ref(r.kind, r.base, r.nnz)
+        em.line(f"for (int i = 0; i < {n}; ++i) for (int k = 0; k < {m}; ++k) {lane}{out.at(f'k + i*{m}')} = "
+                f"{src.at(f'i + k*{n}')};")
+        return out
+    if r.zeros:
+        lane = "for (int l = 0; l < L; ++l) " if r.kind == "lane" else ""
+        for q0, q1 in r.zeros:
+            em.line(f"for (int q = {q0}; q < {q1}; ++q) {lane}{r.at('q')} = 0.0;")
+        return Ref(r.kind, r.base, r.nnz, r.slot)
+    return r
+
+
+def _operation(em: _Emitter, a: _Ins, refs: dict[int, Ref], where: str, virtual: bool = False) -> dict[int, Ref]:
+    """Emit instruction ``a``; returns where each of its outputs now is.  ``virtual``: a transpose that
+    only products read (left undone when it can be, see ``Ref.tr``)."""
     if a.op == ca.OP_CONST:
         v = ca.evalf(a.mx)
         return {a.o[0]: em.const(np.asarray(v.nonzeros(), dtype=float))}
+    for pos, j in enumerate(a.i[: _arity(a)]):  # the deferred work of an operand done, unless it is read so
+        r = refs[j]
+        tr_ok = a.op == ca.OP_MTIMES and pos in (1, 2)
+        if (r.tr is not None and not tr_ok) or (r.zeros and a.op not in GATHERS):
+            refs[j] = settle(em, r)
     deps = [refs[j] for j in a.i[: _arity(a)]]
+    if a.op == ca.OP_TRANSPOSE and virtual and deps[0].slot is None and a.sp.is_dense():
+        m, n = a.sp.size1(), a.sp.size2()
+        return {a.o[0]: Ref(deps[0].kind, deps[0].base, a.sp.nnz(), None, tr=(m, n, a.o[0]))}
     if a.op == ca.OP_MTIMES:
         return {a.o[0]: _mtimes(em, a, deps)}
     if a.op == ca.OP_DOT:
@@ -340,12 +415,29 @@ def _mtimes(em: _Emitter, a: _Ins, deps: list[Ref]) -> Ref:
     m, kk, n = xs.size1(), xs.size2(), ys.size2()
     kind = _kind(deps)
     out = em.region(a.o[0], kind, a.sp.nnz())
-    _prepare(em, out, z)
     L = "for (int l = 0; l < L; ++l) " if kind == "lane" else ""
     if xs.is_dense() and ys.is_dense() and a.sp.is_dense():
-        em.line(f"for (int j = 0; j < {n}; ++j) for (int r = 0; r < {kk}; ++r) for (int i = 0; i < {m}; ++i) "
-                f"{L}{out.at(f'i + j*{m}')} += {x.at(f'i + r*{m}')} * {y.at(f'r + j*{kk}')};")
+        X = (lambda i, r: x.at(f"{r} + {i}*{kk}")) if x.tr else (lambda i, r: x.at(f"{i} + {r}*{m}"))
+        Y = (lambda r, j: y.at(f"{j} + {r}*{n}")) if y.tr else (lambda r, j: y.at(f"{r} + {j}*{kk}"))
+        first = 0
+        if x.tr and n == 1 and x.kind == "lane" and y.kind == "lane" and z.kind != "uni":  # W' v: dot products along W's columns
+            _dot_columns(em, out, z, x, y, m, kk)
+            return out
+        if z.kind == "const" and z.base == literal(0.0) and kk > 0:  # z = 0: the first product assigns
+            em.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) "
+                    f"{L}{out.at(f'i + j*{m}')} = {X('i', '0')} * {Y('0', 'j')};")
+            first = 1
+        else:
+            _prepare(em, out, z)
+        if kk > first:
+            em.line(f"for (int j = 0; j < {n}; ++j) for (int r = {first}; r < {kk}; ++r) for (int i = 0; i < {m}; ++i) "
+                    f"{L}{out.at(f'i + j*{m}')} += {X('i', 'r')} * {Y('r', 'j')};")
         return out
+    for pos, r in ((1, x), (2, y)):
+        if r.tr is not None:
+            deps[pos] = settle(em, r)
+    x, y = deps[1], deps[2]
+    _prepare(em, out, z)
     # sparse: every product x[ix] y[iy] into out[iz], in the order of the dense loops
     ix_of = _nz_index(xs)
     iy_of = _nz_index(ys)
@@ -363,6 +455,28 @@ def _mtimes(em: _Emitter, a: _Ins, deps: list[Ref]) -> Ref:
         em.line(f"for (int q = 0; q < {len(triples)}; ++q) {L}{out.at(f'{t}[q]')} += "
                 f"{x.at(f'{t}[{len(triples)} + q]')} * {y.at(f'{t}[{2 * len(triples)} + q]')};")
     return out
+
+
+def _dot_columns(em: _Emitter, out: Ref, z: Ref, x: Ref, y: Ref, m: int, kk: int) -> None:
+    """out = z + A' v for the kk x m matrix A at x.base, as m dot products along A's (contiguous) columns.
+    One lane: each in 8 partial sums (vectorised; a fixed order, so the same bits on every call); more
+    lanes: the lane loop innermost, the sum in order."""
+    zero = z.kind == "const" and z.base == literal(0.0)
+    A, v = Ref("lane", x.base, kk * m), y
+    em.line("if (L == 1) { const int l = 0; (void)l;")
+    em.line(f"  for (int i = 0; i < {m}; ++i) {{ double s[8] = {{0, 0, 0, 0, 0, 0, 0, 0}}; int r = 0;")
+    em.line(f"    for (; r + 8 <= {kk}; r += 8) for (int c = 0; c < 8; ++c) s[c] += {x.base}[r + c + i*{kk}] * {v.base}[r + c];")
+    em.line(f"    for (; r < {kk}; ++r) s[0] += {x.base}[r + i*{kk}] * {v.base}[r];")
+    em.line(f"    {out.at('i')} = {'' if zero else z.at('i') + ' + '}"
+            "(((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))); }")
+    em.line("} else {")
+    if zero:
+        em.line(f"  for (int i = 0; i < {m}; ++i) for (int l = 0; l < L; ++l) {out.at('i')} = 0.0;")
+    elif not (z.slot == out.slot and z.base == out.base):
+        em.line(f"  for (int i = 0; i < {m}; ++i) for (int l = 0; l < L; ++l) {out.at('i')} = {z.at('i')};")
+    em.line(f"  for (int i = 0; i < {m}; ++i) for (int r = 0; r < {kk}; ++r) for (int l = 0; l < L; ++l) "
+            f"{out.at('i')} += {A.at(f'r + i*{kk}')} * {v.at('r')};")
+    em.line("}")
 
 
 def _table(em: _Emitter, cols: np.ndarray) -> str:
@@ -473,7 +587,19 @@ def _gather(em: _Emitter, a: _Ins, deps: list[Ref], where: str) -> dict[int, Ref
         except (ValueError, RuntimeError, KeyError):
             raise unsupported(a.op, where) from None
         n = e.nnz()
-        used = [(d, m) for d, m in zip(deps, maps) if m]
+        # sources that are constant +0 or known-zero elements write nothing: their outputs stay known zeros
+        used = []
+        for d, m in zip(deps, maps):
+            if d.kind == "const" and d.base == literal(0.0):
+                continue
+            if d.zeros:
+                z = np.zeros(d.nnz, dtype=bool)
+                for j0, j1 in d.zeros:
+                    z[j0:j1] = True
+                m = [(q, j) for q, j in m if not z[j]]
+            if m:
+                used.append((d, m))
+        in_place = [(d, m) for d, m in used if d.slot == slot and d.base == f"w{slot}"]
         # one source, every output element once, a run of its elements: those values, in place (an alias,
         # when nothing can overwrite them: arguments, constants, the tape, or the slot itself)
         if len(used) == 1 and len(used[0][1]) == n and n:
@@ -484,17 +610,10 @@ def _gather(em: _Emitter, a: _Ins, deps: list[Ref], where: str) -> dict[int, Ref
                 continue
         kind = _kind([d for d, _ in used]) if used else "uni"
         out = em.region(slot, kind, n)
-        in_place = any(d.slot == slot and d.base == out.base for d, _ in used)
-        target = out
-        if in_place and not all(d.slot != slot or all(q == j for q, j in m) for d, m in used):
+        ident = all(q == j for _, m in in_place for q, j in m) and len(in_place) <= 1
+        target = out if ident else Ref(kind, "mb_tmp", n)
+        if target is not out:
             em.b.tmp = True
-            target = Ref(kind, "mb_tmp", n, None)
-        covered = np.zeros(n, dtype=bool)
-        for d, m in used:
-            for q, _ in m:
-                covered[q] = True
-        if not covered.all():
-            _fill_zero(em, target, ~covered)
         seen = np.zeros(n, dtype=bool)
         for d, m in used:
             if target is out and d.slot == slot and d.base == out.base:  # its identity part: already there
@@ -507,9 +626,14 @@ def _gather(em: _Emitter, a: _Ins, deps: list[Ref], where: str) -> dict[int, Ref
                 seen[q] = True
             _moves(em, a, target, d, assign, add=False, mx=e)
             _moves(em, a, target, d, adds, add=True, mx=e)
+        zeros = tuple(_spans(np.flatnonzero(~seen)))
         if target is not out:
+            for q0, q1 in zeros:
+                em.line(f"for (int q = {q0}; q < {q1}; ++q) {'for (int l = 0; l < L; ++l) ' if kind == 'lane' else ''}"
+                        f"{target.at('q')} = 0.0;")
             em.copy(out, target)
-        result[slot] = out
+            zeros = ()
+        result[slot] = Ref(kind, out.base, n, slot, zeros=zeros)
     return result
 
 
@@ -518,13 +642,6 @@ def _shifted(src: Ref, off: int, n: int) -> Ref:
     if src.kind == "const" or off == 0:
         return Ref(src.kind, src.base, n, src.slot)
     return Ref(src.kind, f"({src.base} + {off}L*L)" if src.kind == "lane" else f"({src.base} + {off})", n, src.slot)
-
-
-def _fill_zero(em: _Emitter, out: Ref, where: np.ndarray) -> None:
-    idx = np.flatnonzero(where)
-    for q0, q1 in _spans(idx):
-        em.line(f"for (int q = {q0}; q < {q1}; ++q) {'for (int l = 0; l < L; ++l) ' if out.kind == 'lane' else ''}"
-                f"{out.at('q')} = 0.0;")
 
 
 def _spans(idx: np.ndarray) -> list[tuple[int, int]]:

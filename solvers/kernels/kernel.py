@@ -105,7 +105,9 @@ class LaneKernel:
         return self._libs[lanes]
 
     def lanes_of(self, K: int) -> int:
-        return self.lanes or lanes_for(K)
+        """Lanes per block: as given, else ``lanes_for(K)``; the matrix form runs one net per block (its
+        loops are vectorised along the matrices' rows, and one net's matrices stay in cache)."""
+        return self.lanes or (1 if self.form == "matrix" else lanes_for(K))
 
     def checkpoint_for(self, steps: int, checkpoint: int | None, lanes: int = 8) -> int:
         """The interval used: ``checkpoint`` itself, or (None) every state unless that passes STORE_BUDGET."""
