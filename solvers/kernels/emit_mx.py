@@ -226,6 +226,7 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     tape_n = 0
     need_tape = _tape_needs(ins, fwd)
     virtual = _transposes(ins)
+    fused = _fusions(ins, fwd, outputs)
     for k, a in enumerate(ins):
         if a.op == ca.OP_OUTPUT:
             arg, oi = outputs[a.o[0]], a.o[0]
@@ -241,9 +242,9 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
             ref_f[a.o[0]] = ref_r[a.o[0]] = (Ref("lane", arg.name, a.mx.nnz()) if arg.lanes
                                              else Ref("uni", f"(&{arg.name})", 1))
         elif not fwd[k]:
-            ref_r.update(_operation(er, a, ref_r, where, k in virtual))
+            ref_r.update(_operation(er, a, ref_r, where, k in virtual, fused.get(k)))
         else:
-            outs = _operation(ef, a, ref_f, where, k in virtual)
+            outs = _operation(ef, a, ref_f, where, k in virtual, fused.get(k))
             ref_f.update(outs)
             if any(r.slot is not None and r.kind == "uni" for r in outs.values()):
                 ref_r.update(_operation(er, a, ref_r, where, k in virtual))  # uniform: computed again by the reverse
@@ -276,6 +277,77 @@ def _forward_set(ins: list[_Ins], n_forward: int) -> list[bool]:
             if a.op not in (ca.OP_INPUT, ca.OP_CONST):
                 needed.update(a.i[: _arity(a)])
     return fwd
+
+
+def _readers(ins: list[_Ins]) -> dict[int, list[tuple[int, int]]]:
+    """Per instruction k: the (instruction, operand position) that read its value before its slot is written again."""
+    live: dict[int, int] = {}  # slot -> the instruction whose value it holds
+    out: dict[int, list[tuple[int, int]]] = {k: [] for k in range(len(ins))}
+    for k, a in enumerate(ins):
+        ops = a.i[:1] if a.op == ca.OP_OUTPUT else () if a.op in (ca.OP_INPUT, ca.OP_CONST) else a.i[: _arity(a)]
+        for pos, j in enumerate(ops):
+            if j in live:
+                out[live[j]].append((k, pos))
+        if a.op != ca.OP_OUTPUT:
+            for s in a.o:
+                if s >= 0:
+                    live[s] = k
+    return out
+
+
+def _writer_before(ins: list[_Ins], k: int, slot: int) -> int | None:
+    for j in range(k - 1, -1, -1):
+        if ins[j].op != ca.OP_OUTPUT and slot in ins[j].o:
+            return j
+    return None
+
+
+def _is_zero_const(a: _Ins) -> bool:
+    return a.op == ca.OP_CONST and not np.any(np.asarray(ca.evalf(a.mx).nonzeros(), dtype=float))
+
+
+def _outer(ins: list[_Ins], k: int) -> bool:
+    """Instruction k is a dense outer product x y' onto a zero z."""
+    a = ins[k]
+    if a.op != ca.OP_MTIMES or not a.sp.is_dense() or a.mx.dep(1).size2() != 1:
+        return False
+    w = _writer_before(ins, k, a.i[0])
+    return w is not None and _is_zero_const(ins[w])
+
+
+def _fusions(ins: list[_Ins], fwd: list[bool], outputs: list[Arg]) -> dict[int, tuple]:
+    """Instructions whose result goes straight where it is summed, instead of through a work slot:
+
+    - ("out", arg): a chain of AddNonzeros into a zero vector read only by the output ``arg`` (added to):
+      each link adds its nonzeros into ``arg`` itself (the gradient, accumulated over the steps);
+    - ("acc", slot): an outer product read only by ``acc + it`` (a sum of outer products, as RK4's
+      reverse sweep makes): accumulated into ``acc`` in place (one rounding, as the sum).
+    The instructions fused away leave the value 0 in their slot, which nothing reads."""
+    readers = _readers(ins)
+    fused: dict[int, tuple] = {}
+    for k, a in enumerate(ins):
+        if a.op != ca.OP_OUTPUT or not outputs[a.o[0]].add:
+            continue
+        chain, v = [], _writer_before(ins, k, a.i[0])
+        while v is not None and ins[v].op == ca.OP_ADDNONZEROS and ins[v].i[0] == ins[v].o[0] and fwd[v] == fwd[k] \
+                and len(readers[v]) == 1:
+            chain.append(v)
+            v = _writer_before(ins, v, ins[v].i[0])
+        if chain and v is not None and _is_zero_const(ins[v]) and len(readers[v]) == 1:
+            for c in chain:
+                fused[c] = ("out", outputs[a.o[0]].name)
+    for k, a in enumerate(ins):
+        if not _outer(ins, k) or len(readers[k]) != 1:
+            continue
+        r, pos = readers[k][0]
+        b = ins[r]
+        if b.op != ca.OP_ADD or pos != 1 or b.i[0] != b.o[0] or fwd[r] != fwd[k] or not b.sp.is_dense():
+            continue
+        acc = _writer_before(ins, k, b.i[0])
+        if acc is not None and all(t >= r for t, _ in readers[acc] if t > k) and ins[acc].sp == a.sp:
+            fused[k] = ("acc", b.i[0])
+            fused[r] = ("acc-done", b.i[0])
+    return fused
 
 
 def _transposes(ins: list[_Ins]) -> set[int]:
@@ -355,9 +427,12 @@ def settle(em: _Emitter, r: Ref) -> Ref:
     return r
 
 
-def _operation(em: _Emitter, a: _Ins, refs: dict[int, Ref], where: str, virtual: bool = False) -> dict[int, Ref]:
+def _operation(em: _Emitter, a: _Ins, refs: dict[int, Ref], where: str, virtual: bool = False,
+               fused: tuple | None = None) -> dict[int, Ref]:
     """Emit instruction ``a``; returns where each of its outputs now is.  ``virtual``: a transpose that
-    only products read (left undone when it can be, see ``Ref.tr``)."""
+    only products read (left undone when it can be, see ``Ref.tr``); ``fused``: see ``_fusions``."""
+    if fused is not None and fused[0] == "acc-done":  # the product was added into the accumulator already
+        return {a.o[0]: refs[a.i[0]]}
     if a.op == ca.OP_CONST:
         v = ca.evalf(a.mx)
         return {a.o[0]: em.const(np.asarray(v.nonzeros(), dtype=float))}
@@ -370,8 +445,25 @@ def _operation(em: _Emitter, a: _Ins, refs: dict[int, Ref], where: str, virtual:
     if a.op == ca.OP_TRANSPOSE and virtual and deps[0].slot is None and a.sp.is_dense():
         m, n = a.sp.size1(), a.sp.size2()
         return {a.o[0]: Ref(deps[0].kind, deps[0].base, a.sp.nnz(), None, tr=(m, n, a.o[0]))}
+    if a.op == ca.OP_MTIMES and fused is not None:  # an outer product added into its accumulator, in place
+        slot, (_, x, y) = fused[1], deps
+        x, y = settle(em, x), settle(em, y)
+        acc = settle(em, refs[slot])
+        m, n = a.sp.size1(), a.sp.size2()
+        region = em.region(slot, _kind([acc, x, y]), a.sp.nnz())
+        if acc.base != region.base:
+            em.copy(region, acc)
+        lane = "for (int l = 0; l < L; ++l) " if region.kind == "lane" else ""
+        em.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) {lane}"
+                f"{region.at(f'i + j*{m}')} += {x.at('i')} * {y.at('j')};")
+        return {a.o[0]: Ref("const", literal(0.0), a.sp.nnz()), slot: region}
     if a.op == ca.OP_MTIMES:
         return {a.o[0]: _mtimes(em, a, deps)}
+    if a.op == ca.OP_ADDNONZEROS and fused is not None:  # added straight into the output
+        src, pairs = deps[1], gather_map(a.mx, a.op)[1]
+        if not (src.kind == "const" and src.base == literal(0.0)):
+            _moves(em, a, Ref("lane", fused[1], a.sp.nnz()), settle(em, src), pairs, add=True, mx=a.mx)
+        return {a.o[0]: Ref("const", literal(0.0), a.sp.nnz())}
     if a.op == ca.OP_DOT:
         return {a.o[0]: _dot(em, a, deps)}
     if a.op in GATHERS:
