@@ -2,10 +2,11 @@
 
 The task is bench_rollout.py's (the shipped ch4/vf_single: a CTRNN driven on
 unit 0 by I ~ U[0, 1], targets on its last two units, x0 = 0.5, dt = 0.01),
-for n units (9 by default; n = 32 by --n), Euler or RK4, 3000 or 30 000 steps,
+for n units (9 by default; any by --n: up to 256 in the table), Euler or RK4, 3000 or 30 000 steps,
 K = 1 or 20 nets (seeds 0..K-1, drawn as a training draws them).
 
-- lanes:  ``solvers/kernels`` LaneKernel (8 lanes per block, 1 for one net;
+- lanes:  ``solvers/kernels`` LaneKernel (scalar form up to about n = 32: 8 lanes per block, 1 for one net;
+  matrix form beyond: one net per block, matrix products as loops;
   the blocks on 2 POSIX threads started in C; "lanes-1thread": one thread;
   "lanes-pool": on a Python thread pool of 2, ctypes releasing the GIL)
 - casadi: ``Rollout.loss_grad`` (K = 1) and ``Rollout.batched(K)`` (thread map,
@@ -27,7 +28,7 @@ states the machine, its load and how many cores the script gets.
 
     .venv/bin/python benchmarks/bench_kernels.py                 # n = 9, about 4 minutes
     .venv/bin/python benchmarks/bench_kernels.py --quick         # n = 9, Euler, 3000 steps, 1 round
-    .venv/bin/python benchmarks/bench_kernels.py --n 9 32 --rounds 3   # the table in benchmarks/README.md
+    .venv/bin/python benchmarks/bench_kernels.py --n 9 32 64 128 256   # the table in benchmarks/README.md
 """
 from __future__ import annotations
 
@@ -121,7 +122,10 @@ def build_row(engine: str, n: int, method: str, steps: int, K: int):
         w = Rollout(s, exp, d.training.targets, compile=False).weights
         kern = LaneKernel(s, method, d.training.targets, threads=1 if engine == "lanes-1thread" else 2)
         pthreads = engine != "lanes-pool"  # the blocks on 2 POSIX threads in C, or on a Python thread pool
-        call = lambda: kern(X0, U, P, dt=exp.dt, w=w, pthreads=pthreads)  # noqa: E731
+        def call():
+            return kern(X0, U, P, dt=exp.dt, w=w, pthreads=pthreads)
+
+        call.perturbed = lambda: kern(X0, U, P * (1 + 1e-14), dt=exp.dt, w=w)  # the problem's own conditioning
         return call, call()
     if engine == "casadi":
         from motorblocks.solvers.rollout import Rollout
@@ -154,8 +158,11 @@ def _jax_row(d, P, I, K):
 
 
 # --------------------------------------------------------------------------- checks, timing, memory
-def check(results: dict, rows: list) -> bool:
-    """Every row's E and G against the lanes' row of its configuration."""
+def check(results: dict, rows: list, calls: dict) -> bool:
+    """Every row's E and G against the lanes' row of its configuration.  A configuration whose result a
+    relative change of 1e-14 in the parameters moves by more than the tolerance (a chaotic net over a long
+    horizon) cannot be held to it: there the rows must agree within 100 times that movement, and the
+    table says so."""
     ok = True
     for key in rows:
         engine, cfg = key[0], key[1:]
@@ -169,10 +176,23 @@ def check(results: dict, rows: list) -> bool:
         dE = float(np.max(np.abs(E - El) / np.abs(El)))
         dG = max(br.norm_diff(G[:, k], Gl[:, k]) for k in range(G.shape[1]))
         good = dE <= tol and dG <= tol
+        note = ""
+        if not good:
+            Ep, Gp = calls[("lanes", *cfg)].perturbed()
+            sE = float(np.max(np.abs(Ep - El) / np.abs(El)))
+            sG = max(br.norm_diff(Gp[:, k], Gl[:, k]) for k in range(Gp.shape[1]))
+            if sE > tol or sG > tol:
+                ILL[cfg] = (sE, sG)
+                good = dE <= 100 * max(sE, tol) and dG <= 100 * max(sG, tol)
+                note = f" (ill-conditioned: a 1e-14 change of p moves E by {sE:.1e}, the gradient by {sG:.1e})"
         ok &= good
         print(f"  check {engine:6s} vs lanes {cfg}: E {dE:.1e}, gradient {dG:.1e} (normwise) "
-              f"{'<=' if good else '>'} {tol:g}")
+              f"{'<=' if good else '>'} {tol:g}{note}")
     return ok
+
+
+#: configurations whose result moves by more than the tolerance under a 1e-14 change of p: (dE, dG)
+ILL: dict[tuple, tuple[float, float]] = {}
 
 
 def time_rows(calls: dict, rounds: int, seconds: float) -> dict:
@@ -241,8 +261,10 @@ def configurations(args) -> list[tuple]:
         for method in [m for m in args.methods if m != "rk4" or n <= args.rk4_max_n]:
             for steps in args.steps:
                 for K in args.k:
+                    if steps > 3000 and n > args.long_max_n and K > 1:  # long horizons at large n: one net
+                        continue
                     rows.append(("lanes", n, method, steps, K))
-                    if K > 1:
+                    if K > 1 and n <= args.threads_max_n:
                         rows += [("lanes-1thread", n, method, steps, K), ("lanes-pool", n, method, steps, K)]
                     if args.casadi_all or (n == 9 and method == "euler"):
                         rows.append(("casadi", n, method, steps, K))
@@ -288,8 +310,11 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2, help="timed rounds (at least 2 for a minimum over runs)")
     ap.add_argument("--seconds", type=float, default=0.6, help="time per row and round (at least one call)")
     ap.add_argument("--casadi-all", action="store_true", help="CasADi rows for RK4 and n != 9 too (minutes of gcc)")
-    ap.add_argument("--rk4-max-n", type=int, default=9,
-                    help="RK4 rows only up to this n (default 9: at n = 32 gcc takes minutes on RK4's 8-lane kernel)")
+    ap.add_argument("--rk4-max-n", type=int, default=256, help="RK4 rows only up to this n")
+    ap.add_argument("--long-max-n", type=int, default=32,
+                    help="rows of more than 3000 steps with K > 1 only up to this n (beyond: K = 1, the memory budget)")
+    ap.add_argument("--threads-max-n", type=int, default=9,
+                    help="the lanes-1thread and lanes-pool rows only up to this n")
     ap.add_argument("--no-jax", action="store_true")
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--quick", action="store_true", help="n = 9, Euler, 3000 steps, one round, no memory")
@@ -303,12 +328,14 @@ def main(argv=None) -> int:
     rows = configurations(args)
     with tempfile.TemporaryDirectory(prefix="mb-bench-") as tmp:
         calls, results, builds, caches = build_all(rows, Path(tmp))
-        if not check(results, rows):
+        if not check(results, rows, calls):
             print("correctness check failed; not timing")
             return 1
         samples = time_rows(calls, args.rounds, args.seconds)
         memory = {} if args.no_memory else {key: peak_memory(key, caches[key]) for key in rows}
     lines = table(rows, samples, builds, memory, lambda key: key[4])
+    lines += [f"ill-conditioned {cfg}: a relative 1e-14 change of p moves E by {e:.1e}, the gradient by {g:.1e} "
+              "(normwise); the rows agree only to that" for cfg, (e, g) in ILL.items()]
     head.append(f"load average at end {' '.join(f'{v:.2f}' for v in os.getloadavg())}; "
                 f"cores the script gets now: {br.effective_cores():.2f}")
     print("\n".join(lines + head[1:]))
