@@ -1,4 +1,4 @@
-"""The lane kernels' matrix form (``System.mx`` + ``kernels/emit_mx``): matrix products kept whole.
+"""The lane kernels' matrix form (``System.mx`` + ``kernels/matrix``): matrix products kept whole.
 
 Against the plain CasADi rollout (uncompiled ``Rollout``, the scalar SX
 graph) to 1e-12 for every n of the benchmark table, Euler and RK4, K in
@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from motorblocks.solvers import Rollout, load_diagram
-from motorblocks.solvers.kernels import LaneKernel, build, emit_mx
+from motorblocks.solvers.kernels import LaneKernel, build
+from motorblocks.solvers.kernels.matrix import emit as matrix_emit
 from motorblocks.solvers.kernels.kernel import MATRIX_FORM_ABOVE, form_for
 
 from test_kernels import NOISY, TOL, cpg_diagram, nets, rel, vf
@@ -111,7 +112,7 @@ def test_a_new_horizon_does_not_recompile_the_matrix_form():
 
 
 def test_an_operation_without_a_loop_falls_back_to_the_scalar_form(monkeypatch):
-    monkeypatch.setattr(emit_mx, "OPS", {k: v for k, v in emit_mx.OPS.items() if k != ca.OP_EXP})
+    monkeypatch.setattr(matrix_emit, "OPS", {k: v for k, v in matrix_emit.OPS.items() if k != ca.OP_EXP})
     kern, _, _ = matches(sized(9, 80), 2, form="matrix")
     assert kern.form == "scalar"
 

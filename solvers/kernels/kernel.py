@@ -22,7 +22,7 @@ from ..integrate import check_periods
 from .build import load
 from .clib import library
 from .driver import PARAMS, driver
-from . import emit_mx
+from .matrix import emit_split as emit_matrix
 from .emit import Arg, emit_split
 from .pieces import Pieces, build_pieces
 
@@ -42,8 +42,8 @@ def pieces_source(pieces: Pieces, system, form: str = "scalar") -> tuple[str, tu
     step_io = ([X, P, U, T, DT, XB], [Arg("y0"), Arg("y0"), Arg("y1", add=True)])
     err_io = ([X, P, U, T, DT, W], [Arg("y0", add=True), Arg("y0", add=True), Arg("y1", add=True)])
     if form == "matrix":
-        fs, rs, nts, ws = emit_mx.emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
-        fe, re, nte, we = emit_mx.emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
+        fs, rs, nts, ws = emit_matrix(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
+        fe, re, nte, we = emit_matrix(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
         return fs + rs + fe + re, (nts, nte), max(ws, we)
     fs, rs, nts = emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
     fe, re, nte = emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)

@@ -76,7 +76,7 @@ def build_pieces(system, method: str, targets, wrt: np.ndarray | None = None, fo
     """The two Functions of ``system`` under ``method`` and ``targets``; gradient w.r.t. p[wrt] (all: None).
 
     ``form`` "scalar": SX Functions (one instruction per scalar operation, for ``emit``); "matrix": MX
-    Functions of the System's matrix form (``System.mx``: matrix products kept whole, for ``emit_mx``)."""
+    Functions of the System's matrix form (``System.mx``: matrix products kept whole, for ``kernels.matrix``)."""
     m = integrator(method, "integration")
     if not m.fixed_step:
         raise SolverError(f"the lane kernels run fixed-step methods ({', '.join(fixed_step_methods())}); "

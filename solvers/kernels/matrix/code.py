@@ -1,0 +1,174 @@
+"""Values and the C written for them: where a value lives (``Ref``), work-space regions, loops.
+
+A value is a lane array (element q of lane l at ``[q*L + l]``), a uniform
+array (the same in every lane: functions of t, dt and w only) or one
+constant; it may carry deferred work (known zeros not yet written, a
+transpose not carried out) that ``settle`` does when a reader needs it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..ops import literal
+from .algorithm import Ins, outputs_of
+
+
+@dataclass(frozen=True)
+class Ref:
+    """Where a value is: ``kind`` "lane" (``base[q*L + l]``), "uni" (``base[q]``), "const" (``base`` for every q)."""
+
+    kind: str
+    base: str
+    nnz: int
+    #: a region of the work space (``ws``), which later instructions may overwrite
+    slot: int | None = None
+    #: spans [q0, q1) of elements known to be 0 and not written yet (``settle`` writes them)
+    zeros: tuple[tuple[int, int], ...] = ()
+    #: a transpose not carried out: (m, n, slot) for this m x n matrix read off the n x m one at ``base``
+    #: (only products read it, see ``transposes``; ``settle`` carries it out into ``slot``)
+    tr: tuple[int, int, int] | None = None
+
+    def at(self, q: str) -> str:
+        if self.kind == "lane":
+            return f"{self.base}[({q})*L + l]" if self.nnz > 1 else f"{self.base}[l]"
+        if self.kind == "uni":
+            return f"{self.base}[{q}]" if self.nnz > 1 else f"{self.base}[0]"
+        return self.base
+
+    def flat(self) -> str:
+        """Element q of the flattened (nonzero, lane) loop: only for a lane array of the loop's length or a constant."""
+        return f"{self.base}[q]" if self.kind == "lane" else self.at("0")
+
+
+@dataclass
+class Layout:
+    """Work-space regions of every slot and of one temporary, in doubles per lane (``ws + off*L``);
+    shared by the functions emitted from one Function."""
+
+    offset: dict[int, int] = field(default_factory=dict)
+    size: int = 0
+    tmp: int = 0  # offset of the temporary region (``mb_tmp``)
+
+    @classmethod
+    def of(cls, ins: list[Ins]) -> "Layout":
+        need: dict[int, int] = {}
+        most = 1
+        for a in ins:
+            if a.op in (ca.OP_OUTPUT,):
+                continue
+            for s, e in outputs_of(a) if a.op != ca.OP_INPUT else [(a.o[0], a.mx)]:
+                need[s] = max(need.get(s, 0), e.nnz())
+                most = max(most, e.nnz())
+        lay = cls()
+        for s in sorted(need):
+            lay.offset[s] = lay.size
+            lay.size += need[s]
+        lay.tmp = lay.size
+        lay.size += most
+        return lay
+
+
+@dataclass
+class Body:
+    lines: list[str] = field(default_factory=list)
+    slots: set[int] = field(default_factory=set)
+    tmp: bool = False
+    consts: list[str] = field(default_factory=list)
+
+    def text(self, name: str, params: str, layout: Layout) -> str:
+        decl = [f"double *restrict w{s} = ws + {layout.offset[s]}L*L;" for s in sorted(self.slots)]
+        if self.tmp:
+            decl += [f"double *restrict mb_tmp = ws + {layout.tmp}L*L;", "int mb_big;"]
+        lines = [f"static __attribute__((noinline)) void {name}({params}) {{"] + ["    " + s for s in decl + self.lines]
+        return "".join(self.consts) + "\n".join(lines + ["}"]) + "\n"
+
+
+class Emitter:
+    """Emits the instructions of one part (forward or reverse) into a Body."""
+
+    def __init__(self, body: Body, prefix: str):
+        self.b, self.prefix, self.n_const = body, prefix, 0
+
+    def line(self, s: str) -> None:
+        self.b.lines.append(s)
+
+    def region(self, slot: int, kind: str, nnz: int) -> Ref:
+        self.b.slots.add(slot)
+        return Ref(kind, f"w{slot}", nnz, slot)
+
+    def const(self, values: np.ndarray) -> Ref:
+        """A constant: one literal when every nonzero has the same bits, else a static array."""
+        if values.size == 0:
+            return Ref("const", "0.0", 0)
+        if np.all(values == values[0]) and np.all(np.signbit(values) == np.signbit(values[0])):
+            return Ref("const", literal(float(values[0])), int(values.size))
+        name = f"{self.prefix}_c{self.n_const}"
+        self.n_const += 1
+        self.b.consts.append(f"static const double {name}[{max(values.size, 1)}] = {{"
+                             + ", ".join(literal(float(v)) for v in values) + "};\n")
+        return Ref("uni", name, int(values.size))
+
+    # -- loops -----------------------------------------------------------------
+    def loop(self, out: Ref, expr, refs: list[Ref]) -> None:
+        """out[q] = expr(*operands at q) for every nonzero q (and lane, for a lane ``out``)."""
+        self.loop_stmt(out, lambda o, *x: f"{o} = {expr(*x)}", refs)
+
+    def copy(self, out: Ref, src: Ref, add: bool = False) -> None:
+        op = "+=" if add else "="
+        self.loop_stmt(out, lambda o, s: f"{o} {op} {s}", [src])
+
+    def loop_stmt(self, out: Ref, stmt, refs: list[Ref]) -> None:
+        """The statement ``stmt(out at q, *operands at q)`` for every nonzero q: one flat loop over nonzeros
+        and lanes where every operand allows it, else nested loops."""
+        n = out.nnz
+        if out.kind == "uni":
+            self.line(f"for (int q = 0; q < {n}; ++q) {stmt(out.at('q'), *[r.at('q') for r in refs])};")
+        elif all(r.kind == "const" or (r.kind == "lane" and r.nnz == n) or (r.kind == "uni" and r.nnz == 1) for r in refs):
+            self.line(f"for (long q = 0; q < {n}L*L; ++q) {stmt(out.base + '[q]', *[r.flat() for r in refs])};")
+        else:
+            self.line(f"for (int q = 0; q < {n}; ++q) for (int l = 0; l < L; ++l) "
+                      f"{stmt(out.at('q'), *[r.at('q') for r in refs])};")
+
+
+def kind_of(refs: list[Ref]) -> str:
+    return "lane" if any(r.kind == "lane" for r in refs) else "uni"
+
+
+def settle(em: Emitter, r: Ref) -> Ref:
+    """``r`` with its deferred work done: known zeros written, a transpose carried out."""
+    if r.tr is not None:
+        m, n, slot = r.tr
+        out = em.region(slot, r.kind, r.nnz)
+        lane = "for (int l = 0; l < L; ++l) " if r.kind == "lane" else ""
+        src = Ref(r.kind, r.base, r.nnz)
+        em.line(f"for (int i = 0; i < {n}; ++i) for (int k = 0; k < {m}; ++k) {lane}{out.at(f'k + i*{m}')} = "
+                f"{src.at(f'i + k*{n}')};")
+        return out
+    if r.zeros:
+        lane = "for (int l = 0; l < L; ++l) " if r.kind == "lane" else ""
+        for q0, q1 in r.zeros:
+            em.line(f"for (int q = {q0}; q < {q1}; ++q) {lane}{r.at('q')} = 0.0;")
+        return Ref(r.kind, r.base, r.nnz, r.slot)
+    return r
+
+
+def table(em: Emitter, cols: np.ndarray) -> str:
+    """A static table of ints (indices) in the C; returns its name."""
+    name = f"{em.prefix}_t{em.n_const}"
+    em.n_const += 1
+    em.b.consts.append(f"static const int {name}[{cols.size}] = {{" + ", ".join(map(str, cols)) + "};\n")
+    return name
+
+
+def spans(idx: np.ndarray) -> list[tuple[int, int]]:
+    out, start = [], None
+    for k, v in enumerate(idx):
+        if start is None:
+            start = v
+        if k + 1 == len(idx) or idx[k + 1] != v + 1:
+            out.append((int(start), int(v) + 1))
+            start = None
+    return out
