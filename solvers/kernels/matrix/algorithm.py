@@ -116,9 +116,10 @@ def fusions(ins: list[Ins], fwd: list[bool], outputs: list[Arg]) -> dict[int, tu
 
     - ("out", arg): a chain of AddNonzeros into a zero vector read only by the output ``arg`` (added to):
       each link adds its nonzeros into ``arg`` itself (the gradient, accumulated over the steps);
-    - ("acc", slot): an outer product read only by ``acc + it`` (a sum of outer products, as RK4's
-      reverse sweep makes): accumulated into ``acc`` in place (one rounding, as the sum).
-    The instructions fused away leave the value 0 in their slot, which nothing reads."""
+    - ("rank", m, n): an outer product x y' (m x n): not formed, its columns kept; sums of them (as
+      RK4's reverse sweep makes) stay unformed, and are formed where they are read, or added
+      straight into the gradient (``code.Ref.rank``).
+    The chains fused away leave the value 0 in their slot, which nothing reads."""
     readers = _readers(ins)
     fused: dict[int, tuple] = {}
     for k, a in enumerate(ins):
@@ -132,17 +133,9 @@ def fusions(ins: list[Ins], fwd: list[bool], outputs: list[Arg]) -> dict[int, tu
         if chain and v is not None and _is_zero_const(ins[v]) and len(readers[v]) == 1:
             for c in chain:
                 fused[c] = ("out", outputs[a.o[0]].name)
-    for k, a in enumerate(ins):
-        if not _outer(ins, k) or len(readers[k]) != 1:
-            continue
-        r, pos = readers[k][0]
-        b = ins[r]
-        if b.op != ca.OP_ADD or pos != 1 or b.i[0] != b.o[0] or fwd[r] != fwd[k] or not b.sp.is_dense():
-            continue
-        acc = _writer_before(ins, k, b.i[0])
-        if acc is not None and all(t >= r for t, _ in readers[acc] if t > k) and ins[acc].sp == a.sp:
-            fused[k] = ("acc", b.i[0])
-            fused[r] = ("acc-done", b.i[0])
+    for k in range(len(ins)):
+        if _outer(ins, k):
+            fused[k] = ("rank", ins[k].mx.dep(1).size1(), ins[k].mx.dep(2).size2(), k)
     return fused
 
 

@@ -30,6 +30,9 @@ class Ref:
     #: a transpose not carried out: (m, n, slot) for this m x n matrix read off the n x m one at ``base``
     #: (only products read it, see ``transposes``; ``settle`` carries it out into ``slot``)
     tr: tuple[int, int, int] | None = None
+    #: a sum of outer products not formed: (m, n, slot, terms), terms a tree of ("+", l, r) and leaves
+    #: (x, y): lane columns of m and n elements (``rank_expr``); ``settle`` forms it in ``slot``
+    rank: tuple | None = None
 
     def at(self, q: str) -> str:
         if self.kind == "lane":
@@ -51,9 +54,12 @@ class Layout:
     offset: dict[int, int] = field(default_factory=dict)
     size: int = 0
     tmp: int = 0  # offset of the temporary region (``mb_tmp``)
+    #: instruction -> offset of its own region (the columns of an outer product, kept until it is summed)
+    own: dict[int, int] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, ins: list[Ins]) -> "Layout":
+    def of(cls, ins: list[Ins], own: dict[int, int] = {}) -> "Layout":  # noqa: B006  (read only)
+        """The regions of ``ins``' slots, and ``own[k]`` doubles (per lane) for instruction k."""
         need: dict[int, int] = {}
         most = 1
         for a in ins:
@@ -66,6 +72,9 @@ class Layout:
         for s in sorted(need):
             lay.offset[s] = lay.size
             lay.size += need[s]
+        for k in sorted(own):
+            lay.own[k] = lay.size
+            lay.size += own[k]
         lay.tmp = lay.size
         lay.size += most
         return lay
@@ -77,9 +86,11 @@ class Body:
     slots: set[int] = field(default_factory=set)
     tmp: bool = False
     consts: list[str] = field(default_factory=list)
+    own: set[int] = field(default_factory=set)
 
     def text(self, name: str, params: str, layout: Layout) -> str:
         decl = [f"double *restrict w{s} = ws + {layout.offset[s]}L*L;" for s in sorted(self.slots)]
+        decl += [f"double *restrict v{k} = ws + {layout.own[k]}L*L;" for k in sorted(self.own)]
         if self.tmp:
             decl += [f"double *restrict mb_tmp = ws + {layout.tmp}L*L;", "int mb_big;"]
         lines = [f"static __attribute__((noinline)) void {name}({params}) {{"] + ["    " + s for s in decl + self.lines]
@@ -91,6 +102,19 @@ class Emitter:
 
     def __init__(self, body: Body, prefix: str):
         self.b, self.prefix, self.n_const = body, prefix, 0
+        #: sums of outer products on their way into an output: (output, first element, m, n) -> terms
+        self.pending: dict[tuple[str, int, int, int], tuple] = {}
+
+    def add_pending(self, arg: str, q0: int, m: int, n: int, terms) -> None:
+        key = (arg, q0, m, n)
+        self.pending[key] = ("+", self.pending[key], terms) if key in self.pending else terms
+
+    def flush(self, arg: str) -> None:
+        """Add the pending sums of outer products into output ``arg``: one pass over each block."""
+        for key in [k for k in self.pending if k[0] == arg]:
+            _, q0, m, n = key
+            self.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) for (int l = 0; l < L; ++l) "
+                      f"{arg}[({q0} + i + j*{m})*L + l] += {rank_expr(self.pending.pop(key), 'i', 'j')};")
 
     def line(self, s: str) -> None:
         self.b.lines.append(s)
@@ -137,8 +161,22 @@ def kind_of(refs: list[Ref]) -> str:
     return "lane" if any(r.kind == "lane" for r in refs) else "uni"
 
 
+def rank_expr(terms, i: str, j: str) -> str:
+    """C of element (i, j) of a sum of outer products, summed as CasADi sums them (the tree's order)."""
+    if terms[0] == "+":
+        return f"({rank_expr(terms[1], i, j)} + {rank_expr(terms[2], i, j)})"
+    x, y = terms
+    return f"{x}[({i})*L + l] * {y}[({j})*L + l]"
+
+
 def settle(em: Emitter, r: Ref) -> Ref:
-    """``r`` with its deferred work done: known zeros written, a transpose carried out."""
+    """``r`` with its deferred work done: known zeros written, a transpose carried out, outer products formed."""
+    if r.rank is not None:
+        m, n, slot, terms = r.rank
+        out = em.region(slot, "lane", r.nnz)
+        em.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) for (int l = 0; l < L; ++l) "
+                f"{out.at(f'i + j*{m}')} = {rank_expr(terms, 'i', 'j')};")
+        return out
     if r.tr is not None:
         m, n, slot = r.tr
         out = em.region(slot, r.kind, r.nnz)

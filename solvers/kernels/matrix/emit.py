@@ -7,8 +7,8 @@ import numpy as np
 from ..emit import _ZEROS, Arg
 from ..ops import NEEDS_FIXUP, OPS, literal, unsupported
 from .algorithm import GATHERS, Ins, arity, forward_set, fusions, instructions, tape_needs, transposes
-from .code import Body, Emitter, Layout, Ref, kind_of, settle, spans, table
-from .moves import gather, gather_map, moves
+from .code import Body, Emitter, Layout, Ref, kind_of, rank_expr, settle, spans, table
+from .moves import gather, gather_map, moves, whole_run
 
 
 def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: list[Arg], outputs: list[Arg],
@@ -24,7 +24,8 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
         if not fn.sparsity_in(i).is_dense():
             raise unsupported(ca.OP_INPUT, where)
     fwd = forward_set(ins, n_forward)
-    layout = Layout.of(ins)
+    fused = fusions(ins, fwd, outputs)
+    layout = Layout.of(ins, {k: f[1] + f[2] for k, f in fused.items() if f[0] == "rank"})
     F, R = Body(), Body()
     ef, er = Emitter(F, names[0]), Emitter(R, names[1])
     ref_f: dict[int, Ref] = {}  # slot -> where its value is, as the forward / the reverse part sees it
@@ -32,7 +33,6 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     tape_n = 0
     need_tape = tape_needs(ins, fwd)
     virtual = transposes(ins)
-    fused = fusions(ins, fwd, outputs)
     for k, a in enumerate(ins):
         if a.op == ca.OP_OUTPUT:
             arg, oi = outputs[a.o[0]], a.o[0]
@@ -40,6 +40,7 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
             src = refs[a.i[0]]
             if src.nnz != fn.nnz_out(oi) or not fn.sparsity_out(oi).is_dense():
                 raise unsupported(ca.OP_OUTPUT, where)
+            em.flush(arg.name)
             _output(em, Ref("lane", arg.name, src.nnz), src, arg.add)
         elif a.op == ca.OP_INPUT:
             arg = inputs[a.i[0]]
@@ -56,7 +57,9 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
                 ref_r.update(_operation(er, a, ref_r, where, k in virtual))  # uniform: computed again by the reverse
                 continue
             for s, r in outs.items():
-                if r.slot is None:  # a constant or an argument: as it is
+                if r.rank is not None and k in need_tape:  # formed, for the tape below
+                    r = ref_f[s] = settle(ef, r)
+                if r.slot is None and r.rank is None:  # a constant or an argument: as it is
                     ref_r[s] = r
                 elif k in need_tape:  # a lane value the reverse part reads: on the tape
                     r = ref_f[s] = settle(ef, r)
@@ -64,6 +67,9 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
                     tape_n += r.nnz
                     ef.copy(t, r)
                     ref_r[s] = t
+    for em in (ef, er):  # (a chain ends at its output, which flushes it; nothing should be left)
+        for arg in {key[0] for key in em.pending}:
+            em.flush(arg)
     return F.text(names[0], params, layout), R.text(names[1], params, layout), tape_n, layout.size
 
 
@@ -71,6 +77,11 @@ def _output(em: Emitter, arg: Ref, src: Ref, add: bool) -> None:
     """arg (+)= src; known zeros of ``src`` add nothing (and are written as zeros when assigning)."""
     if src.tr is not None:
         src = settle(em, src)
+    if src.rank is not None:  # a sum of outer products: formed as it is added (or assigned)
+        m, n, _, terms = src.rank
+        em.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) for (int l = 0; l < L; ++l) "
+                f"{arg.at(f'i + j*{m}')} {'+=' if add else '='} {rank_expr(terms, 'i', 'j')};")
+        return
     if add and src.kind == "const" and src.base in _ZEROS:
         return
     if not src.zeros:
@@ -91,38 +102,38 @@ def _operation(em: Emitter, a: Ins, refs: dict[int, Ref], where: str, virtual: b
                fused: tuple | None = None) -> dict[int, Ref]:
     """Emit instruction ``a``; returns where each of its outputs now is.  ``virtual``: a transpose that
     only products read (left undone when it can be, see ``Ref.tr``); ``fused``: see ``fusions``."""
-    if fused is not None and fused[0] == "acc-done":  # the product was added into the accumulator already
-        return {a.o[0]: refs[a.i[0]]}
     if a.op == ca.OP_CONST:
         v = ca.evalf(a.mx)
         return {a.o[0]: em.const(np.asarray(v.nonzeros(), dtype=float))}
+    ranks = [refs[j].rank for j in a.i[: arity(a)]]
+    if a.op == ca.OP_ADD and all(ranks) and ranks[0][:2] == ranks[1][:2] == (a.sp.size1(), a.sp.size2()):
+        (m, n, _, t0), (_, _, _, t1) = ranks  # a sum of outer products: still not formed
+        return {a.o[0]: Ref("lane", f"w{a.o[0]}", a.sp.nnz(), None, rank=(m, n, a.o[0], ("+", t0, t1)))}
     for pos, j in enumerate(a.i[: arity(a)]):  # the deferred work of an operand done, unless it is read so
         r = refs[j]
         tr_ok = a.op == ca.OP_MTIMES and pos in (1, 2)
-        if (r.tr is not None and not tr_ok) or (r.zeros and a.op not in GATHERS):
+        if (r.tr is not None and not tr_ok) or ((r.zeros or r.rank) and a.op not in GATHERS):
             refs[j] = settle(em, r)
     deps = [refs[j] for j in a.i[: arity(a)]]
     if a.op == ca.OP_TRANSPOSE and virtual and deps[0].slot is None and a.sp.is_dense():
         m, n = a.sp.size1(), a.sp.size2()
         return {a.o[0]: Ref(deps[0].kind, deps[0].base, a.sp.nnz(), None, tr=(m, n, a.o[0]))}
-    if a.op == ca.OP_MTIMES and fused is not None:  # an outer product added into its accumulator, in place
-        slot, (_, x, y) = fused[1], deps
-        x, y = settle(em, x), settle(em, y)
-        acc = settle(em, refs[slot])
-        m, n = a.sp.size1(), a.sp.size2()
-        region = em.region(slot, kind_of([acc, x, y]), a.sp.nnz())
-        if acc.base != region.base:
-            em.copy(region, acc)
-        lane = "for (int l = 0; l < L; ++l) " if region.kind == "lane" else ""
-        em.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) {lane}"
-                f"{region.at(f'i + j*{m}')} += {x.at('i')} * {y.at('j')};")
-        return {a.o[0]: Ref("const", literal(0.0), a.sp.nnz()), slot: region}
+    if a.op == ca.OP_MTIMES and fused is not None and fused[0] == "rank":  # x y': its columns kept, not formed
+        _, x, y = (settle(em, d) for d in deps)
+        _, m, n, k = fused
+        em.b.own.add(k)
+        xs, ys = Ref("lane", f"v{k}", m), Ref("lane", f"(v{k} + {m}L*L)", n)
+        em.copy(xs, x)
+        em.copy(ys, y)
+        return {a.o[0]: Ref("lane", f"w{a.o[0]}", m * n, None, rank=(m, n, a.o[0], (xs.base, ys.base)))}
     if a.op == ca.OP_MTIMES:
         return {a.o[0]: _mtimes(em, a, deps)}
     if a.op == ca.OP_ADDNONZEROS and fused is not None:  # added straight into the output
         src, pairs = deps[1], gather_map(a.mx, a.op)[1]
-        if not (src.kind == "const" and src.base == literal(0.0)):
-            moves(em, a, Ref("lane", fused[1], a.sp.nnz()), settle(em, src), pairs, add=True, mx=a.mx)
+        if src.rank is not None and whole_run(src, pairs):  # summed with the others into the output at once
+            em.add_pending(fused[1], pairs[0][0], src.rank[0], src.rank[1], src.rank[3])
+        elif not (src.kind == "const" and src.base == literal(0.0)):
+            moves(em, a, Ref("lane", fused[1], a.sp.nnz()), src, pairs, add=True, mx=a.mx)
         return {a.o[0]: Ref("const", literal(0.0), a.sp.nnz())}
     if a.op == ca.OP_DOT:
         return {a.o[0]: _dot(em, a, deps)}
@@ -181,7 +192,13 @@ def _mtimes(em: Emitter, a: Ins, deps: list[Ref]) -> Ref:
             first = 1
         else:
             _prepare(em, out, z)
-        if kk > first:
+        if kk - first >= 8:  # four columns of x per pass over out (out[i] kept in a register; the same order)
+            o = out.at(f"i + j*{m}")
+            terms = " ".join(f"s += {X('i', f'(r + {c})')} * {Y(f'(r + {c})', 'j')};" for c in range(4))
+            em.line(f"for (int j = 0; j < {n}; ++j) {{ int r = {first}; for (; r + 4 <= {kk}; r += 4) "
+                    f"for (int i = 0; i < {m}; ++i) {L}{{ double s = {o}; {terms} {o} = s; }}")
+            em.line(f"  for (; r < {kk}; ++r) for (int i = 0; i < {m}; ++i) {L}{o} += {X('i', 'r')} * {Y('r', 'j')}; }}")
+        elif kk > first:
             em.line(f"for (int j = 0; j < {n}; ++j) for (int r = {first}; r < {kk}; ++r) for (int i = 0; i < {m}; ++i) "
                     f"{L}{out.at(f'i + j*{m}')} += {X('i', 'r')} * {Y('r', 'j')};")
         return out

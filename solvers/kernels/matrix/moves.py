@@ -13,7 +13,7 @@ import numpy as np
 
 from ..ops import literal, unsupported
 from .algorithm import MULTI, Ins, outputs_of
-from .code import Emitter, Ref, kind_of, spans, table
+from .code import Emitter, Ref, kind_of, rank_expr, settle, spans, table
 
 
 #: more runs than this in one copy and it becomes a table
@@ -95,6 +95,7 @@ def gather(em: Emitter, a: Ins, deps: list[Ref], where: str) -> dict[int, Ref]:
         except (ValueError, RuntimeError, KeyError):
             raise unsupported(a.op, where) from None
         n = e.nnz()
+        deps = [settle(em, d) if d.rank is not None and not whole_run(d, m) else d for d, m in zip(deps, maps)]
         # sources that are constant +0 or known-zero elements write nothing: their outputs stay known zeros
         used = []
         for d, m in zip(deps, maps):
@@ -145,8 +146,19 @@ def gather(em: Emitter, a: Ins, deps: list[Ref], where: str) -> dict[int, Ref]:
     return result
 
 
+def whole_run(src: Ref, pairs: list[tuple[int, int]]) -> bool:
+    """All of ``src``, in order, to consecutive output elements."""
+    q0 = pairs[0][0] if pairs else 0
+    return len(pairs) == src.nnz and all(q == q0 + t and j == t for t, (q, j) in enumerate(pairs))
+
+
 def _shifted(src: Ref, off: int, n: int) -> Ref:
-    """The n elements of ``src`` from its element ``off`` on, where they are."""
+    """The n elements of ``src`` from its element ``off`` on, where they are (all of them: ``src`` itself,
+    deferred work included)."""
+    if off == 0 and n == src.nnz:
+        return src
+    if src.rank is not None or src.tr is not None:
+        raise ValueError("a part of a deferred value")
     if src.kind == "const" or off == 0:
         return Ref(src.kind, src.base, n, src.slot)
     return Ref(src.kind, f"({src.base} + {off}L*L)" if src.kind == "lane" else f"({src.base} + {off})", n, src.slot)
@@ -158,6 +170,14 @@ def moves(em: Emitter, a: Ins, out: Ref, src: Ref, pairs: list[tuple[int, int]],
         return
     op = "+=" if add else "="
     lane = "for (int l = 0; l < L; ++l) " if out.kind == "lane" else ""
+    if src.rank is not None:  # a sum of outer products: formed straight into out when it lands in one run
+        m, n, _, terms = src.rank
+        q0 = pairs[0][0]
+        if out.kind == "lane" and whole_run(src, pairs):
+            em.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) {lane}"
+                    f"{out.at(f'{q0} + i + j*{m}')} {op} {rank_expr(terms, 'i', 'j')};")
+            return
+        src = settle(em, src)
     runs = []
     for q, j in pairs:
         if runs and runs[-1][0] + runs[-1][2] == q and runs[-1][1] + runs[-1][2] == j:
