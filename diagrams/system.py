@@ -127,19 +127,19 @@ class System:
     matrix_form: Callable[[], "System"] | None = field(default=None, compare=False, repr=False)
 
     # -- sizes and functions -------------------------------------------------
-    @property
+    @cached_property
     def nx(self) -> int:
         return self.x.numel()
 
-    @property
+    @cached_property
     def nu(self) -> int:
         return self.u.numel()
 
-    @property
+    @cached_property
     def ny(self) -> int:
         return self.y.numel()
 
-    @property
+    @cached_property
     def np(self) -> int:
         return self.p.numel()
 

@@ -26,7 +26,7 @@ from .matrix import emit_split as emit_matrix
 from .emit import Arg, emit_split
 from .pieces import Pieces, build_pieces
 
-_D = ctypes.POINTER(ctypes.c_double)
+_P = ctypes.c_void_p  # arrays are passed as their addresses (``_ptr``)
 _L = ctypes.c_long
 #: states and tapes above this many bytes per block make the kernel checkpoint (``checkpoint=None``):
 #: measured (9-unit CTRNN, 8 lanes), storing all is the faster up to about this size, recomputing beyond
@@ -88,6 +88,8 @@ class LaneKernel:
         self._lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None
         self._dts: set[float] = set()
+        self._intervals: dict[tuple[int, int], int] = {}
+        self._starts = system.start_params()
 
     def source(self, lanes: int) -> str:
         s = self.system
@@ -97,10 +99,10 @@ class LaneKernel:
         """The compiled kernel for ``lanes`` lanes per block (compiled now unless cached)."""
         if lanes not in self._libs:
             lib = load(self.source(lanes))
-            lib.mb_lanes_run.argtypes = [_L, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_D] * 8
-            lib.mb_lanes_run_threads.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_D] * 8 + [_L]
+            lib.mb_lanes_run.argtypes = [_L, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_P] * 8
+            lib.mb_lanes_run_threads.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_P] * 8 + [_L]
             lib.mb_lanes_work.argtypes, lib.mb_lanes_work.restype = [_L, _L], _L
-            lib.mb_lanes_math.argtypes = [ctypes.c_int, _L, _D, _D]
+            lib.mb_lanes_math.argtypes = [ctypes.c_int, _L, _P, _P]
             self._libs[lanes] = lib
         return self._libs[lanes]
 
@@ -113,9 +115,11 @@ class LaneKernel:
         """The interval used: ``checkpoint`` itself, or (None) every state unless that passes STORE_BUDGET."""
         if checkpoint is not None:
             return max(0, int(checkpoint))
-        if self.library(lanes).mb_lanes_work(steps, 0) * 8 <= STORE_BUDGET:
-            return 0
-        return max(1, math.isqrt(steps))
+        key = (steps, lanes)
+        if key not in self._intervals:
+            stored = self.library(lanes).mb_lanes_work(steps, 0) * 8 <= STORE_BUDGET
+            self._intervals[key] = 0 if stored else max(1, math.isqrt(steps))
+        return self._intervals[key]
 
     def __call__(self, X0, U, P, *, dt: float, w, checkpoint: int | None = None, grad: bool = True,
                  threads: int | None = None, pthreads: bool = True):
@@ -126,7 +130,7 @@ class LaneKernel:
         w = np.ascontiguousarray(w, dtype=float).ravel()
         steps = w.size
         X0 = np.array(X0, dtype=float).reshape(s.nx, K)
-        for xs, ps in s.start_params():  # states that start from parameters (as Rollout)
+        for xs, ps in self._starts:  # states that start from parameters (as Rollout)
             X0[xs] = P[ps]
         if dt not in self._dts:
             check_periods(s, dt)
@@ -143,7 +147,7 @@ class LaneKernel:
         Gf = np.zeros((s.np, K))
         Gf[self.wrt] = G.transpose(1, 0, 2).reshape(-1, nb * L)[: len(self.wrt), :K]
         XB = XB.transpose(1, 0, 2).reshape(s.nx, nb * L)[:, :K]
-        for xs, ps in s.start_params():
+        for xs, ps in self._starts:
             Gf[ps] += XB[xs]
         return E, Gf
 
@@ -168,7 +172,7 @@ class LaneKernel:
         if self._pool is None or self._pool._max_workers != threads:
             self._pool = ThreadPoolExecutor(threads)
         bounds = [nb * i // threads for i in range(threads + 1)]
-        work = [_ptr(self._work[i * stride:]) for i in range(threads)]
+        work = [ptr[-1] + 8 * i * stride for i in range(threads)]
         futures = [self._pool.submit(lib.mb_lanes_run, bounds[i], bounds[i + 1], steps, c, int(grad), dt,
                                      *ptr[:-1], work[i]) for i in range(threads)]
         for f in futures:
@@ -192,8 +196,9 @@ def _emitted(system, method: str, targets, wrt, form: str):
 MATH = ("exp", "expm1", "tanh", "sin", "cos")
 
 
-def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(_D)
+def _ptr(a: np.ndarray) -> int:
+    """The address of ``a``'s data (C-contiguous doubles; the caller keeps ``a`` alive over the call)."""
+    return a.__array_interface__["data"][0]
 
 
 def _inputs(U, K: int, nu: int, steps: int) -> np.ndarray:
