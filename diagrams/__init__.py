@@ -1,12 +1,13 @@
 """The diagram language: TOML files -> validated, composed System."""
-from .compose import DiagramBlock, compose
 from motorblocks.core.rundir import read_params
 
+from .compose import compose
 from .load import LIBRARY, Diagram, find_diagram, library_names, load_diagram
 from .refs import Ref, parse_ref
 from .sections import SectionContext, SectionReader
 from .spec import DiagramSpec
 from .structure import load_structure
+from .subdiagram import DiagramBlock
 from .system import ParamVar, StateVar, System, Var
 
 __all__ = [

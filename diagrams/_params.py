@@ -10,14 +10,14 @@ from __future__ import annotations
 from typing import Any, Callable
 
 import numpy as np
-
 from motorblocks.blocks import parse_initialiser
 from motorblocks.core import limits
 from motorblocks.core.errors import BlockError, valid_hint
 
 from ._source import Source
 from ._store import Store
-from .compose import DiagramBlock, ParamSetting
+from .compose import ParamSetting
+from .subdiagram import DiagramBlock
 
 #: the loader's problem reporter: (file, keys, message, line=None)
 Add = Callable[..., None]

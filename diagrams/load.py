@@ -17,15 +17,16 @@ from motorblocks.blocks._core import BlockErrors
 from motorblocks.core import limits
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
+from ._names import check_exported_names
 from ._params import BlockParams
 from ._ports import read_inputs, read_outputs
 from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
-from .compose import Connection, DiagramBlock, Instance, compose
 from ._units import StatedUnits
+from .compose import Connection, Instance, compose
 from .refs import RefError, connection_destination, parse_connection
-from ._names import check_exported_names
 from .sections import SectionContext, SectionReader
+from .subdiagram import DiagramBlock
 from .system import System
 
 __all__ = ["LIBRARY", "Diagram", "find_diagram", "library_names", "apply_overrides", "load_diagram"]
