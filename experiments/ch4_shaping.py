@@ -169,7 +169,8 @@ def _export_and_cosim(pin: str, run2: Path, runs_dir: str):
     exp = vf.experiment
     fmu_path = run2 / FMU_NAME
     record = _record.files(_record.for_run(vf, run2, "net"))  # cosim run:vf_cpg follows this run
-    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps, options=ExportOptions(extra=record))
+    report = export_fmu(net, p, fmu_path, dt=exp.dt, steps=exp.steps,
+                        options=ExportOptions(extra=record, method=exp.method))
     print(report)
     p_vf = params_from(vf.system, run2 / "params.npz", require_all=True)
     return report, _cosim_compare(net, p, fmu_path, exp, run2, lambda I: _targets(vf, p_vf, I))

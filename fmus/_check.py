@@ -57,7 +57,9 @@ def toolbox_check(path: str) -> list[str] | None:
 
 def simulate(path: str, names: list[str], *, solver: str, dt: float, steps: int, inputs: dict[str, np.ndarray] | None,
              start_values: dict[str, float] | None = None, rtol: float = 1e-10) -> np.ndarray:
-    """Simulate with fmpy; the values of ``names`` on the grid, shape (steps+1, len(names))."""
+    """Simulate with fmpy; the values of ``names`` on the grid, shape (steps+1, len(names)).
+    ``solver``: "Euler" or "CVode" (Model Exchange), or "CoSimulation" (the FMU's own steps, communicating
+    every ``dt``)."""
     from fmpy import simulate_fmu
 
     table = None
@@ -67,9 +69,13 @@ def simulate(path: str, names: list[str], *, solver: str, dt: float, steps: int,
         table["time"] = t
         for n, v in inputs.items():
             table[n] = v
-    kw = dict(step_size=dt) if solver == "Euler" else dict(relative_tolerance=rtol)
-    res = simulate_fmu(str(path), fmi_type="ModelExchange", solver=solver, start_time=0.0, stop_time=steps * dt,
-                       output_interval=dt, output=names, input=table, start_values=start_values or {}, **kw)
+    if solver == "CoSimulation":
+        kw = dict(fmi_type="CoSimulation", step_size=dt)
+    else:
+        kw = dict(fmi_type="ModelExchange", solver=solver, **(dict(step_size=dt) if solver == "Euler"
+                                                                else dict(relative_tolerance=rtol)))
+    res = simulate_fmu(str(path), start_time=0.0, stop_time=steps * dt, output_interval=dt, output=names, input=table,
+                       start_values=start_values or {}, **kw)
     out = np.column_stack([res[n] for n in names]) if names else np.zeros((len(res), 0))
     if out.shape[0] != steps + 1:
         raise RuntimeError(f"fmpy returned {out.shape[0]} samples, expected {steps + 1}")

@@ -69,7 +69,7 @@ def _read_inputs(source, inputs: list[str], stop: float, where: str) -> np.ndarr
 
 
 def _model(fmu_path: Path, solver: str, where: str):
-    """The FMU's model description, refused unless it has Model Exchange (and the solver is fmpy's)."""
+    """The FMU's model description, refused unless it has Model Exchange or Co-Simulation (and the solver is fmpy's)."""
     from fmpy import read_model_description
 
     if solver not in SOLVERS:
@@ -78,8 +78,8 @@ def _model(fmu_path: Path, solver: str, where: str):
         md = read_model_description(str(fmu_path))
     except Exception as e:  # fmpy raises bare Exceptions for missing or broken files
         raise ExportError(f"{where}: cannot read the FMU: {e}") from None
-    if md.modelExchange is None:
-        raise ExportError(f"{where}: the FMU has no Model Exchange interface")
+    if md.modelExchange is None and md.coSimulation is None:
+        raise ExportError(f"{where}: the FMU has neither a Model Exchange nor a Co-Simulation interface")
     return md
 
 
@@ -179,10 +179,14 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     in_names, record = _variables(md, outputs, start_values, where)
     stop, dt = _grid(md, stop_time, step, max_steps, where)
     table = _read_inputs(inputs, in_names, stop, where)
-    kw = dict(step_size=dt) if solver == "Euler" else dict(relative_tolerance=rtol)
+    if md.modelExchange is None:  # Co-Simulation only: the FMU steps itself, communicating every dt
+        solver, kw = "Co-Simulation", dict(fmi_type="CoSimulation", step_size=dt)
+    else:
+        kw = dict(fmi_type="ModelExchange", solver=solver,
+                  **(dict(step_size=dt) if solver == "Euler" else dict(relative_tolerance=rtol)))
     try:  # the inputs are recorded too: the plot shows what the FMU was fed, as it reports it
-        res = simulate_fmu(str(fmu_path), fmi_type="ModelExchange", solver=solver, start_time=0.0, stop_time=stop,
-                           output_interval=dt, output=list(dict.fromkeys(record + in_names)), input=table,
+        res = simulate_fmu(str(fmu_path), start_time=0.0, stop_time=stop, output_interval=dt,
+                           output=list(dict.fromkeys(record + in_names)), input=table,
                            start_values=dict(start_values or {}), **kw)
     except Exception as e:  # fmpy raises bare Exceptions (FMICallException, ...)
         raise ExportError(f"{where}: fmpy's {solver} run failed: {e}") from e
@@ -190,6 +194,6 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     values = {n: np.asarray(res[n], dtype=float) for n in record}
     fed = {n: np.asarray(res[n], dtype=float) for n in in_names}
     title = f"{md.modelName} ({solver}, fmpy)"
-    csv_path, png_path = _write(Path(out_dir), md.modelExchange.modelIdentifier, t, values,
+    csv_path, png_path = _write(Path(out_dir), (md.modelExchange or md.coSimulation).modelIdentifier, t, values,
                                 lambda png: _plot.save(png, t, fed, values, _units(md), title))
     return CosimResult(t, values, csv_path, png_path, fed)

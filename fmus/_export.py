@@ -1,4 +1,4 @@
-"""export_fmu: a System with parameter values -> a checked FMI 3.0 Model Exchange FMU."""
+"""export_fmu: a System with parameter values -> a checked FMU (FMI 2.0 or 3.0, Model Exchange and/or Co-Simulation)."""
 from __future__ import annotations
 
 import os
@@ -40,6 +40,14 @@ class ExportOptions:
     description: str | None = None
     #: files stored under the FMU's extra/ folder, by path below it (e.g. the motorblocks record, fmus/_record.py)
     extra: Mapping[str, str] | None = None
+    #: FMI version: 3 (3.0) or 2 (2.0)
+    fmi: int = 3
+    #: interfaces: "me" (Model Exchange), "cs" (Co-Simulation), or both
+    kinds: tuple[str, ...] = ("me", "cs")
+    #: the fixed-step method Co-Simulation steps with (the diagram's), at the export's ``dt``
+    method: str = "euler"
+    #: largest deviation allowed between fmpy's Co-Simulation and the native run of ``method``
+    cs_tol: float = 1e-9
 
 
 @dataclass(frozen=True)
@@ -62,12 +70,22 @@ class ExportReport:
     #: largest absolute deviation of states and outputs, fmpy vs native (None: not run)
     euler_deviation: float | None = None
     cvode_deviation: float | None = None
+    cs_deviation: float | None = None
     dt: float = 0.0
     steps: int = 0
     seconds: float = 0.0
+    fmi: int = 3
+    kinds: tuple[str, ...] = ("me", "cs")
+    method: str = "euler"
+
+    @property
+    def interfaces(self) -> str:
+        """'FMI 3.0 Model Exchange and Co-Simulation' and the like."""
+        names = [{"me": "Model Exchange", "cs": "Co-Simulation"}[k] for k in self.kinds]
+        return f"FMI {self.fmi}.0 {' and '.join(names)}"
 
     def __str__(self) -> str:
-        lines = [f"FMU {self.path} ({self.model_identifier}, FMI 3.0 Model Exchange, {self.platform}): "
+        lines = [f"FMU {self.path} ({self.model_identifier}, {self.interfaces}, {self.platform}): "
                  f"{self.n_states} states, {self.n_inputs} inputs, {self.n_outputs} outputs, "
                  f"{self.n_parameters} parameters"]
         if not self.checked:
@@ -76,10 +94,14 @@ class ExportReport:
         lines.append("  validate_fmu: no problems")
         if self.toolbox_problems is not None:
             lines.append("  fmu_manipulation_toolbox: no problems")
-        lines.append(f"  fmpy Euler vs native Euler ({self.steps} steps of {self.dt:g}): "
-                     f"max deviation {self.euler_deviation:.3g}")
+        if self.euler_deviation is not None:
+            lines.append(f"  fmpy Euler vs native Euler ({self.steps} steps of {self.dt:g}): "
+                         f"max deviation {self.euler_deviation:.3g}")
         if self.cvode_deviation is not None:
             lines.append(f"  fmpy CVode vs native CVODES: max deviation {self.cvode_deviation:.3g}")
+        if self.cs_deviation is not None:
+            lines.append(f"  fmpy Co-Simulation vs native {self.method} ({self.steps} communication steps of "
+                         f"{self.dt:g}): max deviation {self.cs_deviation:.3g}")
         return "\n".join(lines)
 
 
@@ -146,7 +168,7 @@ def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np
         else _input_table(system, opts.check_inputs, steps)
 
     def run(solver):
-        uu = u if solver == "Euler" else np.tile(u[:1], (steps + 1, 1))
+        uu = u if solver != "CVode" else np.tile(u[:1], (steps + 1, 1))
         try:
             return uu, _check.simulate(str(fmu), names, solver=solver, dt=dt, steps=steps,
                                        inputs={n: uu[:, i] for i, n in enumerate(in_names)}, rtol=opts.cvode_rtol)
@@ -155,14 +177,20 @@ def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np
         except Exception as e:  # fmpy raises bare Exceptions (FMICallException, ...)
             raise ExportError(f"{where}: simulating the FMU with fmpy's {solver} failed: {e}") from e
 
-    uu, got = run("Euler")
     t = np.arange(steps + 1) * dt
-    ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu, method="euler", where=where)
-    found["euler_deviation"] = _deviation("fmpy's Euler", names, t, got, ref, opts.euler_tol, where)
-    if opts.cvode and system.nx > 0:
-        uu, got = run("CVode")
-        ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu[0], method="cvodes", where=where)
-        found["cvode_deviation"] = _deviation("fmpy's CVode", names, t, got, ref, opts.cvode_tol, where)
+    if "me" in opts.kinds:
+        uu, got = run("Euler")
+        ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu, method="euler", where=where)
+        found["euler_deviation"] = _deviation("fmpy's Euler", names, t, got, ref, opts.euler_tol, where)
+        if opts.cvode and system.nx > 0:
+            uu, got = run("CVode")
+            ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu[0], method="cvodes", where=where)
+            found["cvode_deviation"] = _deviation("fmpy's CVode", names, t, got, ref, opts.cvode_tol, where)
+    if "cs" in opts.kinds:
+        uu, got = run("CoSimulation")
+        ref = _native(system, pvec, x0, dt=dt, steps=steps, u=uu, method=opts.method, where=where)
+        found["cs_deviation"] = _deviation(f"fmpy's Co-Simulation ({opts.method} steps inside)", names, t, got, ref,
+                                           opts.cs_tol, where)
     return found
 
 
@@ -186,7 +214,8 @@ def _assemble(system: System, lay: Layout, p: np.ndarray, x_start: np.ndarray, f
         build = Path(build)
         src_dir, root = build / "src", build / "fmu"
         src_dir.mkdir()
-        src = _build.write_sources(system, src_dir, identifier=ident, token=token, prefix=prefix, pvec=p, x0=x_start)
+        src = _build.write_sources(system, src_dir, identifier=ident, token=token, prefix=prefix, pvec=p, x0=x_start,
+                                   lay=lay, fmi=opts.fmi, kinds=opts.kinds, method=opts.method, dt=dt)
         bindir = root / "binaries" / platform
         bindir.mkdir(parents=True)
         try:
@@ -194,11 +223,13 @@ def _assemble(system: System, lay: Layout, p: np.ndarray, x_start: np.ndarray, f
         except ExportError as e:
             raise ExportError(f"{where}: {e}") from None
         c_files = _build.copy_sources(src, root / "sources")
-        (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
+        if opts.fmi == 3:
+            (root / "sources" / "buildDescription.xml").write_text(_xml.build_description(ident, c_files))
         (root / "modelDescription.xml").write_text(_xml.model_description(
             lay, model_name=name, identifier=ident, token=token,
             description=opts.description or system.doc, version=__version__,
-            start_time=0.0, stop_time=steps * dt, step=dt))
+            start_time=0.0, stop_time=steps * dt, step=dt, fmi=opts.fmi, kinds=opts.kinds, method=opts.method,
+            sources=c_files))
         _write_extra(root, opts.extra or {}, where)
         _build.pack(root, fmu)
 
@@ -235,6 +266,15 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
         raise ExportError(f"{where}: the file name must end in .fmu (found {path.name!r})")
     if not (dt > 0 and steps >= 1):
         raise ExportError(f"{where}: expected dt > 0 and steps >= 1 for the check runs, found dt={dt}, steps={steps}")
+    if opts.fmi not in (2, 3):
+        raise ExportError(f"{where}: FMI version {opts.fmi!r}; expected 2 (FMI 2.0) or 3 (FMI 3.0)")
+    if not opts.kinds or any(k not in ("me", "cs") for k in opts.kinds):
+        raise ExportError(f"{where}: interfaces {opts.kinds!r}; expected 'me' (Model Exchange), 'cs' (Co-Simulation) "
+                          "or both")
+    if system.ny == 0:
+        raise ExportError(f"{where}: system {system.name} has no outputs, so its FMU could not be connected to "
+                          "anything; declare outputs in the diagram ([diagram] outputs = { NAME = \"block.port\" }), "
+                          "or export a sub-diagram that has them (motorblocks export DIAGRAM --run RUN --block NAME)")
     p = _params(system, pvec)
     x_start = system.x0(p) if x0 is None else np.asarray(x0, dtype=float).ravel()
     if x_start.size != system.nx:
@@ -243,7 +283,7 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
     ident = _build.c_identifier(name)
     token = "{" + str(uuid.uuid4()) + "}"
     lay = layout(system, p, x_start)
-    platform = _build.platform_tuple()
+    platform = _build.platform_tuple(opts.fmi)
 
     tmp_fmu = None
     try:
@@ -273,4 +313,5 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
         raise
     return ExportReport(path=path, model_identifier=ident, instantiation_token=token, platform=platform,
                         n_states=system.nx, n_inputs=system.nu, n_outputs=system.ny, n_parameters=system.np,
-                        checked=check, dt=dt, steps=steps, seconds=time.perf_counter() - t0, **found)
+                        checked=check, dt=dt, steps=steps, seconds=time.perf_counter() - t0, fmi=opts.fmi,
+                        kinds=tuple(opts.kinds), method=opts.method, **found)

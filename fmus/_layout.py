@@ -35,6 +35,9 @@ class FmuVariable:
     derivative: int | None = None  # for der(x): the value reference of x
     description: str = ""
     unit: str = ""  # "" not stated: no unit attribute
+    #: bounds (None: none); the FMU refuses a value set outside them
+    min: float | None = None
+    max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -138,20 +141,30 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     _finite(system, "parameters", pn, pvec)
     _finite(system, "initial states", xn, x0)
 
-    def docs(vars_):
-        return [(v.doc, v.unit) for v in vars_ for _ in range(v.size)]
+    def docs(vars_, what):  # every variable has a description: its declaration's, or what it is
+        return [(v.doc or f"{what} {v.name}", v.unit) for v in vars_ for _ in range(v.size)]
+
+    def bounds(vars_):
+        return [(getattr(v, "lower", None), getattr(v, "upper", None)) for v in vars_ for _ in range(v.size)]
 
     variables = [FmuVariable("time", 0, "independent", "continuous", description="simulation time", unit=TIME_UNIT)]
     variables += [FmuVariable(n, vr_x + i, "local", "continuous", "exact", float(x0[i]), description=d, unit=un_)
-                  for i, (n, (d, un_)) in enumerate(zip(xn, docs(system.states)))]
+                  for i, (n, (d, un_)) in enumerate(zip(xn, docs(system.states, "state")))]
     variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i,
-                              unit=per_time(un_)) for i, (n, (_, un_)) in enumerate(zip(xn, docs(system.states)))]
+                              description=f"time derivative of {n}", unit=per_time(un_))
+                  for i, (n, (_, un_)) in enumerate(zip(xn, docs(system.states, "")))]
     variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, 0.0, description=d, unit=un_)
-                  for i, (n, (d, un_)) in enumerate(zip(un, docs(system.u_vars)))]
+                  for i, (n, (d, un_)) in enumerate(zip(un, docs(system.u_vars, "input")))]
     variables += [FmuVariable(n, vr_y + i, "output", "continuous", "calculated", description=d, unit=un_)
-                  for i, (n, (d, un_)) in enumerate(zip(yn, docs(system.outputs)))]
-    variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d, unit=un_)
-                  for i, (n, (d, un_)) in enumerate(zip(pn, docs(system.params)))]
+                  for i, (n, (d, un_)) in enumerate(zip(yn, docs(system.outputs, "output")))]
+    variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d, unit=un_,
+                              min=lo, max=hi)
+                  for i, (n, (d, un_), (lo, hi)) in enumerate(zip(pn, docs(system.params, "parameter"),
+                                                                   bounds(system.params)))]
+    for v in variables:
+        if v.start is not None and ((v.min is not None and v.start < v.min) or (v.max is not None and v.start > v.max)):
+            raise ExportError(f"system {system.name}: {v.name} = {v.start!r} is outside its bounds "
+                              f"[{v.min}, {v.max}]; an FMU's start values must lie inside them")
 
     # knowns in Continuous-Time Mode: time, states, inputs; at initialization also the parameters
     t_known = [(0, system.t)] if ca.depends_on(ca.vertcat(system.xdot, system.y), system.t) else []

@@ -237,7 +237,10 @@ def cmd_export(args) -> int:
     system = subsystem(d, args.block)
     p = params_from(system, ppath, args.block or "", require_all=True)
     print("\n".join(notes))
-    exporter = EXPORTERS.create(args.format, {"tolerance": args.tolerance})
+    accepts = getattr(EXPORTERS.get_class(args.format), "options", {})
+    config = {k: v for k, v in (("tolerance", args.tolerance), ("fmi", getattr(args, "fmi", 3)),
+                                ("kind", getattr(args, "kind", "both"))) if k in accepts}
+    exporter = EXPORTERS.create(args.format, config)
     out = Path(args.out) if args.out else ppath.parent / f"{system.name}{exporter.suffix}"
     exp = d.experiment
     check = None
@@ -246,7 +249,8 @@ def cmd_export(args) -> int:
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
     record = for_run(d, ppath.parent, args.block)
-    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, check_inputs=check, record=record))
+    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, method=exp.method, check_inputs=check,
+                          record=record))
     print(f"  record: {RECORD_PATH} (run {record['run']['dir']}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
 

@@ -67,7 +67,7 @@ def fmpy_run(path, solver="Euler", u=None, start_values=None):
         table["time"] = DT * np.arange(STEPS + 1)
         table["I"] = u
     kw = dict(step_size=DT) if solver == "Euler" else dict(relative_tolerance=1e-10)
-    res = simulate_fmu(str(path), solver=solver, stop_time=STEPS * DT, output_interval=DT, output=TRACKED,
+    res = simulate_fmu(str(path), fmi_type="ModelExchange", solver=solver, stop_time=STEPS * DT, output_interval=DT, output=TRACKED,
                        input=table, start_values=start_values or {}, **kw)
     return np.column_stack([res[n] for n in TRACKED])
 
@@ -226,7 +226,7 @@ def test_bad_value_reference_and_call_order_return_error(unzipped):
     errors_with_status(lambda: fmu.fmi3GetNumberOfContinuousStates(None, byref(c_size_t())))  # null instance
     errors_with_status(lambda: fmu.fmi3SetFloat64(fmu.component, None, 1, None, 1))  # null arrays
     fmu.fmi3FreeInstance(None)  # a no-op, not a crash
-    errors_with_status(lambda: fmu.getFMUState())  # unsupported capability
+    errors_with_status(lambda: fmu.getInt64([1]))  # no Int64 variables either
     fmu.setFloat64([vr(unzipped, "I")], [0.25])  # inputs may change in CT mode
     assert fmu.getFloat64([vr(unzipped, "net.T[0]"), vr(unzipped, "I")]) == [0.4, 0.25]
     fmu.terminate()
@@ -375,12 +375,21 @@ def test_unchecked_export_is_fast_and_valid(tmp_path):
 def test_export_of_a_shipped_diagram(tmp_path):
     from motorblocks.solvers import load_diagram
 
-    system = load_diagram("single_oscillation").system
+    system = load_diagram("single_oscillation", overrides=['diagram.outputs = { y = "net.x[0:2]" }']).system
     p = system.initial_params(np.random.default_rng(1))
     report = export_fmu(system, p, tmp_path / "osc.fmu", dt=DT, steps=100)
-    assert report.euler_deviation <= 1e-9 and report.cvode_deviation <= 1e-5
+    assert report.euler_deviation <= 1e-9 and report.cvode_deviation <= 1e-5 and report.cs_deviation <= 1e-9
     names = {v.name for v in read_model_description(str(tmp_path / "osc.fmu")).modelVariables}
-    assert set(system.state_names()) <= names
+    assert set(system.state_names()) <= names and {"y[0]", "y[1]"} <= names
+
+
+def test_a_whole_diagram_without_outputs_is_refused_with_the_choices(tmp_path):
+    from motorblocks.solvers import load_diagram
+
+    system = load_diagram("single_oscillation").system
+    with pytest.raises(ExportError, match=r"has no outputs.*declare outputs.*--block") as e:
+        export_fmu(system, system.initial_params(np.random.default_rng(1)), tmp_path / "osc.fmu", dt=DT, steps=10)
+    assert "{{" not in str(e.value) and not list(tmp_path.iterdir())
 
 
 # -- co-simulation -------------------------------------------------------------------------

@@ -2,8 +2,7 @@
 
 An exporter turns a System with parameter values into a checked artefact at
 a path (written whole or not at all) and returns a report; ``name`` is what
-``motorblocks export --format`` takes.  FMI 2.0 and Co-Simulation arrive as
-new files here, each with its variable-model writer and C front.
+``motorblocks export --format`` takes.
 """
 from __future__ import annotations
 
@@ -26,9 +25,11 @@ class Exporter:
     def __init__(self, **options: Any):
         self.config = options
 
-    def export(self, system, p: np.ndarray, path: Path, *, dt: float, steps: int,
+    def export(self, system, p: np.ndarray, path: Path, *, dt: float, steps: int, method: str = "euler",
                check_inputs: np.ndarray | None = None, record: dict | None = None) -> Any:
-        """``record``: where the artefact came from (``fmus/_record.py``), stored inside it where the format allows."""
+        """``dt``, ``steps``, ``method``: the diagram's grid and fixed-step method (the checks run on it,
+        and a Co-Simulation FMU steps with it); ``record``: where the artefact came from
+        (``fmus/_record.py``), stored inside it where the format allows."""
         raise NotImplementedError
 
 
