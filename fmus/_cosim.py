@@ -30,6 +30,8 @@ class CosimResult:
     png: Path
     #: the inputs as the FMU reported them during the run (constant, CSV or start values), by name
     inputs: dict[str, np.ndarray] = field(default_factory=dict)
+    #: how it ran: fmpy's "Euler" or "CVode" (Model Exchange), or "Co-Simulation" (the FMU's own steps)
+    solver: str = "Euler"
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.values[name]
@@ -196,4 +198,4 @@ def cosim(fmu_path: str | os.PathLike, *, inputs: Mapping[str, float] | str | os
     title = f"{md.modelName} ({solver}, fmpy)"
     csv_path, png_path = _write(Path(out_dir), (md.modelExchange or md.coSimulation).modelIdentifier, t, values,
                                 lambda png: _plot.save(png, t, fed, values, _units(md), title))
-    return CosimResult(t, values, csv_path, png_path, fed)
+    return CosimResult(t, values, csv_path, png_path, fed, solver)

@@ -32,6 +32,8 @@ def cmd_cosim(args) -> int:
     out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
     res = cosim(fmu, inputs=inputs, stop_time=stop, step=step, solver=solver, out_dir=out, start_values=starts,
                 max_steps=args.max_steps, rtol=rtol)
+    if res.solver != solver:  # a Co-Simulation-only FMU steps itself
+        solver, how = "Co-Simulation: its own steps", ""
     print(f"co-simulated {fmu.name} with fmpy ({solver}, step {step:g}, to t = {stop:g}{how}); "
           f"wrote {res.csv} and {res.png}")
     return 0
