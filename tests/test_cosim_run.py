@@ -229,7 +229,7 @@ def test_units_from_the_model_description_label_the_axes(run, tmp_path, monkeypa
     def with_units(xml: str) -> str:  # the export states units of its own: make them others, to see them read
         xml = re.sub(r"<UnitDefinitions>.*?</UnitDefinitions>\s*", "", xml, flags=re.S)
         units = "".join(f'    <Unit name="{u}"/>\n' for u in ("A", "m", "s"))
-        xml = xml.replace("  <DefaultExperiment", f"  <UnitDefinitions>\n{units}  </UnitDefinitions>\n  <DefaultExperiment")
+        xml = xml.replace("  <LogCategories", f"  <UnitDefinitions>\n{units}  </UnitDefinitions>\n  <LogCategories")
         xml = re.sub(r' unit="[^"]*"', "", xml)
         for name, unit in (("I", "A"), ("y", "m"), ("time", "s")):
             xml = xml.replace(f'name="{name}"', f'name="{name}" unit="{unit}"')

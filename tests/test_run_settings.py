@@ -8,7 +8,8 @@ from motorblocks.cli import main
 
 def test_an_override_used_in_training_is_used_by_export_and_simulate(tmp_path, capsys):
     runs = tmp_path / "runs"
-    sets = ["--set", "blocks.net.n=3", "--set", "experiment.steps=100"]  # a resized net, a short window
+    sets = ["--set", "blocks.net.n=3", "--set", "experiment.steps=100",  # a resized net, a short window
+            "--set", 'diagram.outputs={ y = "net.x[0]" }']  # (an FMU needs outputs)
     assert main(["train", "single_oscillation", "--runs", str(runs), "--epochs", "3", "--no-progress", *sets]) == 0
     (run,) = [p for p in (runs / "single_oscillation").iterdir() if p.is_dir()]
     assert "learned" in json.loads((run / "metadata.json").read_text())

@@ -234,7 +234,7 @@ def test_the_fmu_declares_and_uses_the_units(tmp_path):
                         options=ExportOptions(cvode=False))  # validate_fmu and the toolbox still run
     assert report.checked and report.problems == () and report.toolbox_problems == ()  # validate_fmu and the toolbox: clean
     root = ET.fromstring(zipfile.ZipFile(tmp_path / "arm.fmu").read("modelDescription.xml"))
-    assert [c.tag for c in root][:3] == ["ModelExchange", "UnitDefinitions", "DefaultExperiment"]
+    assert [c.tag for c in root][:5] == ["ModelExchange", "CoSimulation", "UnitDefinitions", "LogCategories", "DefaultExperiment"]
     defs = {u.get("name"): u.find("BaseUnit") for u in root.find("UnitDefinitions")}
     assert set(defs) == {"s", "1", "1/s", "m", "deg", "furlong"}
     assert dict(defs["1"].attrib) == {} and dict(defs["s"].attrib) == {"s": "1"} and dict(defs["m"].attrib) == {"m": "1"}
