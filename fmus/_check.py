@@ -70,7 +70,7 @@ def simulate(path: str, names: list[str], *, solver: str, dt: float, steps: int,
         for n, v in inputs.items():
             table[n] = v
     if solver == "CoSimulation":
-        kw = dict(fmi_type="CoSimulation", step_size=dt)
+        return _cosimulate(path, names, dt=dt, steps=steps, inputs=inputs or {}, start_values=start_values or {})
     else:
         kw = dict(fmi_type="ModelExchange", solver=solver, **(dict(step_size=dt) if solver == "Euler"
                                                                 else dict(relative_tolerance=rtol)))
@@ -79,4 +79,53 @@ def simulate(path: str, names: list[str], *, solver: str, dt: float, steps: int,
     out = np.column_stack([res[n] for n in names]) if names else np.zeros((len(res), 0))
     if out.shape[0] != steps + 1:
         raise RuntimeError(f"fmpy returned {out.shape[0]} samples, expected {steps + 1}")
+    return out
+
+
+def _cosimulate(path: str, names: list[str], *, dt: float, steps: int, inputs: dict[str, np.ndarray],
+                start_values: dict[str, float]) -> np.ndarray:
+    """Co-Simulation on fmpy's FMU classes, by FMI's rule: at each communication point t_k the inputs
+    u_k are set, the values read (outputs at t_k, fed through from u_k where they depend on it), then
+    the FMU steps to t_{k+1}.  (``simulate_fmu`` records after a step, before the next inputs are set,
+    which shows outputs that feed through from inputs one step late.)"""
+    import shutil
+    import tempfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="motorblocks-cs-"))
+    v3 = md.fmiVersion.startswith("3")
+    fmu = (FMU3Slave if v3 else FMU2Slave)(guid=md.guid, unzipDirectory=unzip, instanceName="check",
+                                           modelIdentifier=md.coSimulation.modelIdentifier)
+    get_, set_ = (fmu.getFloat64, fmu.setFloat64) if v3 else (fmu.getReal, fmu.setReal)
+    out = np.empty((steps + 1, len(names)))
+    try:
+        fmu.instantiate()
+        if start_values:
+            set_([vr[n] for n in start_values], [float(v) for v in start_values.values()])
+        if v3:
+            fmu.enterInitializationMode(startTime=0.0)
+        else:
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        in_vrs = [vr[n] for n in inputs]
+        for k in range(steps + 1):
+            if in_vrs:
+                set_(in_vrs, [float(v[k]) for v in inputs.values()])
+            if names:
+                out[k] = get_([vr[n] for n in names])
+            if k < steps:
+                fmu.doStep(currentCommunicationPoint=k * dt, communicationStepSize=dt)
+        fmu.terminate()
+    finally:
+        try:
+            fmu.freeInstance()
+        except Exception:  # noqa: BLE001  (an FMU that failed to instantiate has nothing to free)
+            pass
+        shutil.rmtree(unzip, ignore_errors=True)
     return out

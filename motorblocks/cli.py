@@ -127,9 +127,11 @@ def _cosim(sub) -> None:
                                    "directory. An FMU exported by motorblocks records its run: then --stop, --step and "
                                    "--solver default to the run's grid and method; an FMU without that record (from "
                                    f"elsewhere) runs to {COSIM_STOP:g} in steps of {COSIM_STEP:g} with Euler.")
-    p.add_argument("fmu", metavar="FMU|RUN",
+    p.add_argument("fmu", metavar="FMU|RUN|DIAGRAM",
                    help="an .fmu file, or a run whose exported FMU to use: run:NAME (the latest run of diagram NAME), "
-                        "run:NAME/ID or a run directory")
+                        "run:NAME/ID or a run directory; or a co-simulation diagram (.toml) whose blocks are FMU files "
+                        "(fmu = \"x.fmu\"), stepped together in the diagram's order")
+    p.add_argument("--ssp", metavar="FILE", help="with a co-simulation diagram: also write its wiring as an SSP file")
     p.add_argument("--fmu", dest="pick", metavar="NAME", help="which FMU of the run, when it holds several (its file name, e.g. cpg_controller)")
     p.add_argument("--input", dest="inputs", action="append", default=[], metavar="NAME=VALUE", help="a constant input value")
     p.add_argument("--csv", metavar="FILE", help="inputs over time: a CSV whose first column is time")

@@ -13,6 +13,8 @@ def cmd_cosim(args) -> int:
     from motorblocks.commands import _named_values
     from motorblocks.fmus import _record, cosim
 
+    if args.fmu.endswith(".toml"):  # several FMUs wired by a co-simulation diagram
+        return _cosim_diagram(args)
     if args.csv and args.inputs:
         raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
     inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
@@ -44,6 +46,30 @@ def _check_steps(stop: float, step: float, max_steps: int) -> None:
         raise MotorblocksError(f"--stop {stop:g} / --step {step:g} is {stop / step:.3g} steps, more than the "
                                f"{max_steps} allowed; use a larger --step or a smaller --stop, or raise the limit "
                                f"with --max-steps N")
+
+
+def _cosim_diagram(args) -> int:
+    """``cosim DIAGRAM.toml``: the FMUs its blocks name, stepped together (fmus/_master.py); ``--ssp FILE`` also
+    writes the wiring as an SSP file."""
+    from motorblocks.fmus._master import read_cosim_diagram, run_master, write_results, write_ssp
+
+    path = Path(args.fmu)
+    if not path.is_file():
+        raise MotorblocksError(f"{path}: no such co-simulation diagram")
+    flags = {"inputs": "--input", "csv": "--csv", "starts": "--start", "pick": "--fmu", "solver": "--solver",
+             "stop": "--stop", "step": "--step"}
+    for dest, flag in flags.items():
+        if getattr(args, dest, None):
+            raise MotorblocksError(f"{flag}: not for a co-simulation diagram ({path.name} sets its FMUs' inputs in "
+                                   "[inputs] and its grid in [experiment])")
+    cd = read_cosim_diagram(path)
+    t, out = run_master(cd)
+    csv, png = write_results(cd, t, out, Path(args.out) if args.out else path.parent / f"cosim-{path.stem}")
+    print(f"co-simulated {len(cd.nodes)} FMUs of {path.name} ({', '.join(cd.nodes)}; {cd.steps} communication "
+          f"steps of {cd.dt:g}, in the order {' -> '.join(dict.fromkeys(b for b, _ in cd.order))}); wrote {csv} and {png}")
+    if getattr(args, "ssp", None):
+        print(f"wrote the wiring as SSP: {write_ssp(cd, args.ssp)}")
+    return 0
 
 
 def _target(args) -> tuple[Path, list[str], bool]:
