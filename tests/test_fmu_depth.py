@@ -265,3 +265,8 @@ def test_the_cli_exports_fmi2_co_simulation_and_cosims_it(tmp_path, capsys):
               "--runs", str(runs), "--set", outputs, "--fmi", "4"])
     assert e.value.code == 2
     assert "--fmi: invalid choice: 4" in capsys.readouterr().err and not (tmp_path / "x.fmu").exists()
+
+
+def test_the_second_checker_passes_fmi2_too(tmp_path):
+    r = export_fmu(SYSTEM, P, tmp_path / "tb.fmu", dt=DT, steps=30, options=ExportOptions(fmi=2, cvode=False))
+    assert r.problems == () and r.toolbox_problems == ()  # validate_fmu and fmu-manipulation-toolbox: clean
