@@ -2,7 +2,7 @@
 which is the ``type`` a diagram file names."""
 from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, RandomInput, StartParam, State, register, sigmoid
 from ._initialisers import Initialiser, parse_initialiser
-from . import arms, neural, signals, sources  # noqa: F401  (registers the blocks)
+from . import arms, imported, neural, signals, sources  # noqa: F401  (registers the blocks)
 from .arms import PlanarArm
 from .neural import CTRNN, MLP
 from .signals import Demux, Gain, Mux, Saturation, Selector, Sum, ZeroOrderHold

@@ -52,14 +52,19 @@ def build_library(cc: str, args: list[str], lib: Path, what: str) -> None:
 def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O3", "-march=native")) -> ca.Function:
     """``fn`` as compiled C (cached by the hash of its code); ``fn`` itself when no C compiler works."""
     cc = c_compiler()
-    if cc is None:
+    if cc is None or any(f.class_name() == "FmuFunction" for f in fn.find_functions()):  # an imported FMU: no C
         return fn
     with tempfile.TemporaryDirectory() as tmp:
         cname = f"{fn.name()}.c"
         gen = ca.CodeGenerator(cname, {"with_header": False})
-        gen.add(fn)
-        gen.generate(tmp + os.sep)
+        try:
+            gen.add(fn)
+            gen.generate(tmp + os.sep)
+        except RuntimeError:
+            return fn
         code = (Path(tmp) / cname).read_bytes()
+        if b"#error Code generation not supported" in code:  # a call CasADi cannot write as C (an imported FMU)
+            return fn
         # -march=native code suits this CPU only: the machine and CPU model are part of the key
         cpu = f"{platform.machine()} {_cpu_model()}"
         key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode() + cpu.encode()).hexdigest()[:20]
