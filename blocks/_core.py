@@ -138,7 +138,7 @@ class Block:
     #: one line saying what the block is
     summary: ClassVar[str] = ""
     #: options that make a typical instance, for the block reference (when some options are required)
-    example: ClassVar[Mapping[str, Any]] = {}
+    example: ClassVar[Mapping[str, Any] | None] = {}
     #: ports and states declared without a unit take the unit of the signals at the inputs (see above)
     unit_transparent: ClassVar[bool] = False
 

@@ -63,6 +63,8 @@ def block_section(name: str, cls: type[Block]) -> list[str]:
         out += ["| option | valid values | default | what |", "| --- | --- | --- | --- |"]
         out += [f"| `{k}` | {o.describe()} | {_default(o)} | {o.doc} |" for k, o in cls.options.items()]
         out.append("")
+    if cls.example is None:  # declarations that come from a file the block is given (an imported FMU)
+        return out + ["Its ports and states come from the file it is given (see above); no typical instance without one.", ""]
     try:
         block = cls(**cls.example)
     except Exception as e:  # a block that cannot be made from its example: say so rather than hide it

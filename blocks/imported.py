@@ -67,6 +67,8 @@ class FMU(Block):
 
     summary = "an imported FMU (Model Exchange) as a block, differentiated through its directional derivatives"
     options = {"fmu": Option("str", required=True, doc="the .fmu file (absolute, or relative to the working directory)")}
+    #: its declarations come from the FMU file: no typical instance in the block reference
+    example = None
 
     def __init__(self, **config):
         super().__init__(**config)
