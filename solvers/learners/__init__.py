@@ -2,8 +2,8 @@
 
 A learner owns which parameter elements it updates and one step of the
 loop (``solvers/loop.py``): gradient descent on a rollout's loss (batched
-over K parameter columns), system identification of a plant model, and,
-later, the genetic algorithm and the SRV agent.
+over K parameter columns), system identification of a plant model,
+a genetic algorithm (``ga``), and later the SRV agent.
 """
 from motorblocks.core.discover import import_all
 

@@ -1,0 +1,238 @@
+"""A genetic algorithm over a block's parameters (thesis 4.8 and 5.7), on the Learner protocol.
+
+The population is the K columns of P: each column is one individual, whose
+parameters (the learner's mask: the trainable ones) are decoded from a binary
+string of ``bits`` bits per parameter in Gray code, mapped linearly onto the
+parameter's range: ``ranges`` by group (thesis: weights in [-16, 16], time
+constants in [0.5, 5.5]), narrowed to the block contract's bounds.  One step
+is one generation: the cost of every individual (lower is better), then the
+next population.
+
+The operators, with the settings the thesis leaves open chosen here:
+
+- selection: tournaments of ``tournament`` individuals (default 3), the one
+  of least cost wins; the ``elite`` best (default 2) pass unchanged;
+- crossover: parents in pairs, one-point crossover with probability
+  ``crossover`` per pair (thesis: 0.6 per string);
+- mutation: every bit of a child flips with probability ``mutation``
+  (default 1 / the string's length: one flip per child on average).
+
+They draw from the first column's generator, which the loop checkpoints, so
+a resumed run continues bit for bit.  (Not DEAP's operators: they draw from
+Python's process-global ``random``, which the loop cannot checkpoint per run
+and which anything else in the process may advance; each operator here is a
+few lines of numpy.)
+
+The cost of a string is ``fitness``: for the thesis, the mean E over the last
+``last`` of ``epochs`` epochs of training a fresh controller through the
+decoded CPG (``TrainingCost``: the whole population in one batched training,
+K nets side by side in the lane kernels).
+"""
+from __future__ import annotations
+
+from typing import Callable, Mapping
+
+import numpy as np
+
+from motorblocks.core.errors import SolverError
+from motorblocks.core.options import Option
+
+from ..loop import Learner
+from ._base import LEARNERS
+
+#: the thesis's ranges by parameter group (4.8: weights [-16, 16], time constants [0.5, 5.5])
+RANGES = {"weight": (-16.0, 16.0), "time_constant": (0.5, 5.5)}
+
+
+# --------------------------------------------------------------------------- Gray code
+def gray(n: np.ndarray) -> np.ndarray:
+    """The reflected binary (Gray) code of the integers ``n``."""
+    n = np.asarray(n, dtype=np.int64)
+    return n ^ (n >> 1)
+
+
+def gray_inverse(g: np.ndarray, bits: int) -> np.ndarray:
+    """The integers whose Gray code is ``g`` (``bits`` bits)."""
+    n = np.asarray(g, dtype=np.int64).copy()
+    shift = 1
+    while shift < bits:
+        n ^= n >> shift
+        shift <<= 1
+    return n
+
+
+def to_bits(n: np.ndarray, bits: int) -> np.ndarray:
+    """(..., bits) booleans, most significant bit first."""
+    n = np.asarray(n, dtype=np.int64)
+    return ((n[..., None] >> np.arange(bits - 1, -1, -1)) & 1).astype(bool)
+
+
+def from_bits(b: np.ndarray) -> np.ndarray:
+    b = np.asarray(b, dtype=np.int64)
+    return b @ (1 << np.arange(b.shape[-1] - 1, -1, -1))
+
+
+def decode(strings: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int) -> np.ndarray:
+    """Strings (K, n*bits) -> values (n, K): Gray code, then lo + i (hi - lo) / (2^bits - 1)."""
+    K = strings.shape[0]
+    ints = gray_inverse(from_bits(strings.reshape(K, -1, bits)), bits)  # (K, n)
+    return (lo[:, None] + ints.T * ((hi - lo)[:, None] / (2 ** bits - 1)))
+
+
+def encode(values: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int) -> np.ndarray:
+    """Values (n, K) -> strings (K, n*bits): the nearest of the 2^bits levels of each range."""
+    levels = 2 ** bits - 1
+    ints = np.clip(np.rint((values - lo[:, None]) / (hi - lo)[:, None] * levels), 0, levels).astype(np.int64)
+    return to_bits(gray(ints.T), bits).reshape(values.shape[1], -1)
+
+
+# --------------------------------------------------------------------------- one generation
+def tournament(cost: np.ndarray, size: int, rng: np.random.Generator) -> int:
+    """The index of the least-cost individual of ``size`` drawn without replacement."""
+    entrants = rng.choice(cost.size, size=min(size, cost.size), replace=False)
+    return int(entrants[np.argmin(cost[entrants])])
+
+
+def next_generation(strings: np.ndarray, cost: np.ndarray, rng: np.random.Generator, *, crossover: float = 0.6,
+                    mutation: float | None = None, size: int = 3, elite: int = 2) -> np.ndarray:
+    """The next population: the ``elite`` best unchanged, then children of tournament winners by one-point
+    crossover (probability ``crossover`` per pair) and bit-flip mutation (``mutation`` per bit).  A cost
+    that is not a number counts as the worst."""
+    K, n = strings.shape
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    pm = 1.0 / n if mutation is None else mutation
+    order = np.argsort(cost, kind="stable")
+    out = [strings[i].copy() for i in order[:min(elite, K)]]
+    while len(out) < K:
+        a, b = strings[tournament(cost, size, rng)].copy(), strings[tournament(cost, size, rng)].copy()
+        if rng.random() < crossover:
+            point = int(rng.integers(1, n))
+            a[point:], b[point:] = b[point:].copy(), a[point:].copy()
+        for child in (a, b):
+            child ^= rng.random(n) < pm
+            out.append(child)
+    return np.array(out[:K])
+
+
+# --------------------------------------------------------------------------- the learner
+@LEARNERS.register
+class GeneticAlgorithm(Learner):
+    name = "ga"
+    summary = "genetic algorithm over the trainable parameters: Gray-coded strings, the population as the columns"
+    objective = "cost"
+    options = {
+        "bits": Option("int", 10, "bits per parameter (Gray code)", minimum=2, maximum=30),
+        "ranges": Option("any", None, "range of each parameter group, e.g. { weight = [-16, 16], time_constant = "
+                                      "[0.5, 5.5] } (default: those, the thesis's)"),
+        "crossover": Option("float", 0.6, "probability of one-point crossover per pair", minimum=0.0, maximum=1.0),
+        "mutation": Option("float", None, "probability of a flip per bit (default: 1 / string length)",
+                           minimum=0.0, maximum=1.0),
+        "tournament": Option("int", 3, "individuals per selection tournament", minimum=1),
+        "elite": Option("int", 2, "best individuals passed on unchanged", minimum=0),
+        "fitness": Option("any", None, "the cost of a string: { diagram = \"vf_cpg\", prefix = \"net.cpg.\", "
+                                       "epochs = 800, last = 50 } (a controller trained through the decoded block)"),
+    }
+
+    def __init__(self, system, exp, training, mask=None, compile: bool = True, bits: int = 10, ranges=None,
+                 crossover: float = 0.6, mutation: float | None = None, tournament: int = 3, elite: int = 2,
+                 fitness: Mapping | None = None, cost: Callable | None = None):
+        super().__init__(system, system.trainable_mask() if mask is None else mask & system.trainable_mask())
+        self.bits, self.crossover, self.mutation = bits, crossover, mutation
+        self.size, self.elite = tournament, elite
+        self.lo, self.hi = _ranges(system, self.mask, {**RANGES, **{k: tuple(v) for k, v in (ranges or {}).items()}})
+        if cost is None and fitness is None:
+            raise SolverError("learner ga: [training] fitness is needed: what a string costs, e.g. fitness = "
+                              "{ diagram = \"vf_cpg\", prefix = \"net.cpg.\", epochs = 800, last = 50 }")
+        self.cost = cost if cost is not None else TrainingCost(system, self.mask, fitness, compile=compile)
+        self.strings: np.ndarray | None = None
+        self.last: tuple[np.ndarray, np.ndarray] | None = None  # the last population evaluated, and its cost
+
+    def step(self, k, P, rngs, alive):
+        if self.strings is None:  # the first population: random strings
+            self.strings = rngs[0].random((P.shape[1], self.mask.sum() * self.bits)) < 0.5
+            P[self.mask] = decode(self.strings, self.lo, self.hi, self.bits)
+        cost = np.asarray(self.cost(P, rngs), dtype=float).reshape(-1)
+        self.last = (P.copy(), cost.copy())
+        self.strings = next_generation(self.strings, cost, rngs[0], crossover=self.crossover, mutation=self.mutation,
+                                       size=self.size, elite=self.elite)
+        P[self.mask] = decode(self.strings, self.lo, self.hi, self.bits)
+        return {"cost": cost}
+
+    def finish(self, P):
+        """P becomes the last population evaluated, best first (the next one was never scored)."""
+        if self.last is not None:
+            pop, cost = self.last
+            P[:] = pop[:, np.argsort(np.where(np.isfinite(cost), cost, np.inf), kind="stable")]
+
+    def state(self):
+        return {} if self.strings is None else {"strings": self.strings.astype(np.uint8)}
+
+    def restore(self, state):
+        if "strings" in state:
+            self.strings = np.asarray(state["strings"]).astype(bool)
+
+
+def _ranges(system, mask: np.ndarray, ranges: Mapping[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Each masked element's range: its group's, inside the block contract's bounds."""
+    groups = system.groups()[mask]
+    lower, upper = system.lower_bounds()[mask], system.upper_bounds()[mask]
+    missing = sorted({g for g in groups if g not in ranges})
+    if missing:
+        raise SolverError(f"learner ga: no range for the parameter group(s) {', '.join(missing)}; give "
+                          f"[training] ranges = {{ {missing[0]} = [LOW, HIGH] }} (known: {', '.join(sorted(ranges))})")
+    lo = np.maximum([ranges[g][0] for g in groups], lower)
+    hi = np.minimum([ranges[g][1] for g in groups], upper)
+    if np.any(hi <= lo):
+        raise SolverError("learner ga: a parameter's range is empty inside its bounds; widen [training] ranges")
+    return lo.astype(float), hi.astype(float)
+
+
+class TrainingCost:
+    """The thesis's cost of a decoded block (4.8): the mean E over the last ``last`` of ``epochs`` epochs of
+    training a fresh controller through it, in the diagram ``diagram`` where the block sits at ``prefix``.
+    The whole population trains in one batched call; each individual's controller starts from its own
+    draw (from its column's generator), so a column's cost is the same whatever the population."""
+
+    def __init__(self, system, mask: np.ndarray, spec: Mapping, compile: bool = True):
+        from motorblocks.solvers import load_diagram
+
+        if not isinstance(spec, Mapping) or "diagram" not in spec:
+            raise SolverError("learner ga: fitness = { diagram = \"...\", prefix = \"...\", epochs = 800, last = 50 }")
+        self.diagram = load_diagram(spec["diagram"], overrides=list(spec.get("set", [])))
+        self.epochs, self.last = int(spec.get("epochs", 800)), int(spec.get("last", 50))
+        if not 1 <= self.last <= self.epochs:
+            raise SolverError(f"learner ga: fitness.last {self.last}: expected 1 <= last <= epochs ({self.epochs})")
+        outer, prefix = self.diagram.system, spec.get("prefix", "")
+        inner_idx, outer_idx = [], []
+        names = {v.name for v in outer.params}
+        for v in system.params:
+            sel = mask[v.slice]
+            if not sel.any():
+                continue
+            if prefix + v.name not in names:
+                raise SolverError(f"learner ga: fitness diagram {outer.name} has no parameter {prefix + v.name!r} "
+                                  f"for {v.name} (prefix {prefix!r})")
+            o = outer.param(prefix + v.name)
+            inner_idx += list(np.arange(v.slice.start, v.slice.stop)[sel])
+            outer_idx += list(np.arange(o.slice.start, o.slice.stop)[sel])
+        self.inner, self.outer = np.array(inner_idx), np.array(outer_idx)
+        self.compile = compile
+
+    def __call__(self, P: np.ndarray, rngs) -> np.ndarray:
+        from ..loop import Loop
+        from .gradient import Gradient
+
+        d, s = self.diagram, self.diagram.system
+        inner = [np.random.default_rng(int(r.integers(2 ** 63))) for r in rngs]  # advances each column's generator
+        Po = np.column_stack([s.initial_params(r) for r in inner])
+        Po[self.outer] = P[self.inner]
+        learner = Gradient(s, d.experiment, d.training, mask=_not(s, self.outer), compile=self.compile)
+        res = Loop([learner], self.epochs, key="ga-fitness", progress=False).run(Po, inner)
+        return np.mean(res.history["E"][-self.last:], axis=0)
+
+
+def _not(system, idx: np.ndarray) -> np.ndarray:
+    """The mask of every parameter but ``idx`` (the block the GA owns stays as decoded while the controller trains)."""
+    m = np.ones(system.np, dtype=bool)
+    m[idx] = False
+    return m

@@ -1,0 +1,105 @@
+"""The genetic algorithm (solvers/learners/ga.py): Gray code, one generation by hand, a toy optimum,
+resume bit for bit, and the thesis's cost (a controller trained through each decoded CPG)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motorblocks.core.errors import SolverError
+from motorblocks.solvers import load_diagram
+from motorblocks.solvers.learners.ga import (GeneticAlgorithm, decode, encode, from_bits, gray, gray_inverse,
+                                             next_generation, to_bits)
+from motorblocks.solvers.loop import Loop
+
+
+def test_gray_code_round_trips_every_10_bit_value_and_maps_onto_the_ranges_exactly():
+    n = np.arange(1024)
+    g = gray(n)
+    assert np.array_equal(gray_inverse(g, 10), n) and len(set(g.tolist())) == 1024
+    assert np.all(np.bitwise_count(g[1:] ^ g[:-1]) == 1)  # neighbours differ in one bit
+    assert np.array_equal(from_bits(to_bits(n, 10)), n)
+    lo, hi = np.array([-16.0, 0.5]), np.array([16.0, 5.5])
+    strings = to_bits(gray(np.array([[0, 0], [1023, 1023], [511, 512]])), 10).reshape(3, -1)
+    v = decode(strings, lo, hi, 10)
+    assert v[:, 0].tolist() == [-16.0, 0.5] and v[:, 1].tolist() == [16.0, 5.5]
+    assert v[0, 2] == -16 + 511 * 32 / 1023 and v[1, 2] == 0.5 + 512 * 5 / 1023
+    assert np.array_equal(encode(v, lo, hi, 10), strings)
+
+
+def test_one_generation_by_hand():
+    """Four strings of 6 bits, costs known; the operators' draws replayed from a copy of the generator."""
+    strings = np.array([[0, 0, 0, 0, 0, 0], [1, 1, 1, 1, 1, 1], [1, 0, 1, 0, 1, 0], [0, 1, 0, 1, 0, 1]], dtype=bool)
+    cost = np.array([3.0, 1.0, np.nan, 2.0])  # NaN counts as the worst
+    got = next_generation(strings, cost, np.random.default_rng(7), crossover=1.0, mutation=0.0, size=2, elite=1)
+    r = np.random.default_rng(7)
+    worst = np.array([3.0, 1.0, np.inf, 2.0])
+    want = [strings[1]]  # the elite: least cost
+    while len(want) < 4:
+        pa = r.choice(4, 2, replace=False)
+        a = strings[pa[np.argmin(worst[pa])]].copy()
+        pb = r.choice(4, 2, replace=False)
+        b = strings[pb[np.argmin(worst[pb])]].copy()
+        assert r.random() < 1.0
+        k = int(r.integers(1, 6))
+        a[k:], b[k:] = b[k:].copy(), a[k:].copy()
+        r.random(6), r.random(6)  # the mutation draws (rate 0: nothing flips)
+        want += [a, b]
+    assert np.array_equal(got, np.array(want[:4]))
+    assert np.array_equal(got[0], strings[1])
+
+
+def _toy(tmp_path):
+    (tmp_path / "one.toml").write_text('[blocks.net]\ntype = "CTRNN"\nn = 1\ndrive = false\n'
+                                       '[experiment]\nsteps = 2\n[training]\ntargets = ["net.x ~ net.x"]\n')
+    return load_diagram(tmp_path / "one.toml").system
+
+
+def toy_cost(P, rngs):  # W = P[0], T = P[1]: optimum at W = 3.2, T = 1.7
+    return (P[0] - 3.2) ** 2 + (P[1] - 1.7) ** 2
+
+
+def _ga(system, **kw):
+    return GeneticAlgorithm(system, None, None, cost=toy_cost, **kw)
+
+
+def test_the_ga_finds_a_known_optimum(tmp_path):
+    s = _toy(tmp_path)
+    K = 40
+    rngs = [np.random.default_rng(100 + k) for k in range(K)]
+    res = Loop([_ga(s)], 60, key="toy", progress=False).run(np.zeros((s.np, K)), rngs)
+    best = res.P[:, 0]
+    assert abs(best[0] - 3.2) <= 0.1 and abs(best[1] - 1.7) <= 0.05, best
+    mean = res.history["cost"].mean(axis=1)
+    assert mean[-1] < 0.2 * mean[0]  # the population's mean cost falls (Fig 4.15's curve)
+
+
+def test_a_resumed_ga_continues_bit_for_bit(tmp_path):
+    s = _toy(tmp_path)
+    K, ck = 12, tmp_path / "ga.npz"
+
+    def run(gens, resume=False, every=1e9):
+        rngs = [np.random.default_rng(5 + k) for k in range(K)]
+        return Loop([_ga(s)], gens, key="toy", progress=False, checkpoint=ck, checkpoint_every=every,
+                    resume=resume).run(np.zeros((s.np, K)), rngs)
+
+    whole = run(12)
+    ck.unlink(missing_ok=True)
+    run(7, every=0.0)  # a checkpoint at every generation, as an interrupted run leaves it
+    resumed = run(12, resume=True)
+    assert np.array_equal(resumed.P, whole.P) and np.array_equal(resumed.history["cost"], whole.history["cost"])
+
+
+def test_ranges_follow_the_groups_and_the_block_bounds(tmp_path):
+    s = _toy(tmp_path)
+    ga = _ga(s, ranges={"time_constant": [0.01, 5.5]})
+    assert ga.lo.tolist() == [-16.0, 0.1] and ga.hi.tolist() == [16.0, 5.5]  # T >= 0.1: the CTRNN's bound
+    with pytest.raises(SolverError, match="fitness is needed"):
+        GeneticAlgorithm(s, None, None)
+    with pytest.raises(SolverError, match="no range for the parameter group"):
+        _ga(_toy_bias(tmp_path))
+
+
+def _toy_bias(tmp_path):
+    (tmp_path / "b.toml").write_text('[blocks.net]\ntype = "CTRNN"\nn = 1\ndrive = false\nbias = true\n'
+                                     '[experiment]\nsteps = 2\n[training]\ntargets = ["net.x ~ net.x"]\n')
+    return load_diagram(tmp_path / "b.toml").system
