@@ -103,3 +103,22 @@ def _toy_bias(tmp_path):
     (tmp_path / "b.toml").write_text('[blocks.net]\ntype = "CTRNN"\nn = 1\ndrive = false\nbias = true\n'
                                      '[experiment]\nsteps = 2\n[training]\ntargets = ["net.x ~ net.x"]\n')
     return load_diagram(tmp_path / "b.toml").system
+
+
+def test_the_thesis_cost_trains_a_controller_through_each_decoded_cpg(tmp_path):
+    """cpg_mean's CPG under the GA, its cost a short training of vf_cpg's controller through it; a column's
+    cost does not depend on the rest of the population (the lanes give every net the same bits)."""
+    rng = np.random.default_rng(5)
+    np.savez(tmp_path / "cpg.npz", **{"cpg.W": rng.normal(0, 2, (6, 6)), "cpg.T": rng.uniform(0.5, 1.5, (6, 1))})
+    load = f'blocks.net.load={{ from = "{(tmp_path / "cpg.npz").as_posix()}", prefix = "" }}'
+    fitness = {"diagram": "vf_cpg", "prefix": "net.", "epochs": 4, "last": 2, "set": [load, "experiment.steps=200"]}
+    s = load_diagram("cpg_mean").system
+    ga = GeneticAlgorithm(s, None, None, fitness=fitness)
+    assert ga.mask.sum() == 42 and ga.cost.inner.size == 42  # the CPG's W (36) and T (6)
+    K = 4
+    P = s.initial_params(np.random.default_rng(0))[:, None].repeat(K, axis=1)
+    P[ga.mask] = decode(np.random.default_rng(1).random((K, 42 * 10)) < 0.5, ga.lo, ga.hi, 10)
+    cost = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
+    assert cost.shape == (K,) and np.all(np.isfinite(cost)) and np.all(cost > 0)
+    alone = ga.cost(P[:, 2:3], [np.random.default_rng(12)])
+    assert alone[0] == cost[2]
