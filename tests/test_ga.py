@@ -122,3 +122,38 @@ def test_the_thesis_cost_trains_a_controller_through_each_decoded_cpg(tmp_path):
     assert cost.shape == (K,) and np.all(np.isfinite(cost)) and np.all(cost > 0)
     alone = ga.cost(P[:, 2:3], [np.random.default_rng(12)])
     assert alone[0] == cost[2]
+
+
+def _cost_case(tmp_path):
+    rng = np.random.default_rng(5)
+    np.savez(tmp_path / "cpg.npz", **{"cpg.W": rng.normal(0, 2, (6, 6)), "cpg.T": rng.uniform(0.5, 1.5, (6, 1))})
+    load = f'blocks.net.load={{ from = "{(tmp_path / "cpg.npz").as_posix()}", prefix = "" }}'
+    fitness = {"diagram": "vf_cpg", "prefix": "net.", "epochs": 3, "last": 2, "set": [load, "experiment.steps=150"]}
+    s = load_diagram("cpg_mean").system
+    ga = GeneticAlgorithm(s, None, None, fitness=fitness)
+    K = 5
+    P = s.initial_params(np.random.default_rng(0))[:, None].repeat(K, axis=1)
+    P[ga.mask] = decode(np.random.default_rng(1).random((K, 420)) < 0.5, ga.lo, ga.hi, 10)
+    return s, ga, P, K
+
+
+def test_the_cost_spread_over_a_process_pool_is_the_cost_in_one_call(tmp_path):
+    from motorblocks.solvers.executor import make_executor
+
+    s, ga, P, K = _cost_case(tmp_path)
+    one = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
+    with make_executor("process", 2) as ex:
+        ga.cost.executor, ga.cost.chunks = ex, 3
+        spread = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
+    assert np.array_equal(one, spread)
+
+
+def test_the_cost_on_a_dask_cluster_is_the_cost_in_one_call(tmp_path, cluster):
+    from motorblocks.solvers.executor import make_executor
+
+    s, ga, P, K = _cost_case(tmp_path)
+    one = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
+    with make_executor(cluster.scheduler_address) as ex:
+        ga.cost.executor, ga.cost.chunks = ex, 2
+        spread = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
+    assert np.array_equal(one, spread)

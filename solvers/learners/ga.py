@@ -190,19 +190,25 @@ def _ranges(system, mask: np.ndarray, ranges: Mapping[str, tuple[float, float]])
 class TrainingCost:
     """The thesis's cost of a decoded block (4.8): the mean E over the last ``last`` of ``epochs`` epochs of
     training a fresh controller through it, in the diagram ``diagram`` where the block sits at ``prefix``.
-    The whole population trains in one batched call; each individual's controller starts from its own
-    draw (from its column's generator), so a column's cost is the same whatever the population."""
 
-    def __init__(self, system, mask: np.ndarray, spec: Mapping, compile: bool = True):
+    Each individual's controller starts from its own draw (a seed drawn from its column's generator), and
+    the lanes give a net the same bits whatever else shares its call, so a column's cost does not depend
+    on the rest of the population, nor on how the population is split.  The population trains in one
+    batched call, or, with an ``executor`` (``solvers.executor``: a process pool, a Dask cluster), in
+    ``chunks`` batched calls spread over its workers (default: one per worker)."""
+
+    def __init__(self, system, mask: np.ndarray, spec: Mapping, compile: bool = True, executor=None,
+                 chunks: int | None = None):
         from motorblocks.solvers import load_diagram
 
         if not isinstance(spec, Mapping) or "diagram" not in spec:
             raise SolverError("learner ga: fitness = { diagram = \"...\", prefix = \"...\", epochs = 800, last = 50 }")
-        self.diagram = load_diagram(spec["diagram"], overrides=list(spec.get("set", [])))
-        self.epochs, self.last = int(spec.get("epochs", 800)), int(spec.get("last", 50))
-        if not 1 <= self.last <= self.epochs:
-            raise SolverError(f"learner ga: fitness.last {self.last}: expected 1 <= last <= epochs ({self.epochs})")
-        outer, prefix = self.diagram.system, spec.get("prefix", "")
+        self.spec = {"diagram": str(spec["diagram"]), "set": [str(x) for x in spec.get("set", [])],
+                     "epochs": int(spec.get("epochs", 800)), "last": int(spec.get("last", 50))}
+        if not 1 <= self.spec["last"] <= self.spec["epochs"]:
+            raise SolverError(f"learner ga: fitness.last {self.spec['last']}: expected 1 <= last <= epochs "
+                              f"({self.spec['epochs']})")
+        outer, prefix = load_diagram(self.spec["diagram"], overrides=self.spec["set"]).system, spec.get("prefix", "")
         inner_idx, outer_idx = [], []
         names = {v.name for v in outer.params}
         for v in system.params:
@@ -216,19 +222,38 @@ class TrainingCost:
             inner_idx += list(np.arange(v.slice.start, v.slice.stop)[sel])
             outer_idx += list(np.arange(o.slice.start, o.slice.stop)[sel])
         self.inner, self.outer = np.array(inner_idx), np.array(outer_idx)
-        self.compile = compile
+        self.compile, self.executor, self.chunks = compile, executor, chunks
 
     def __call__(self, P: np.ndarray, rngs) -> np.ndarray:
-        from ..loop import Loop
-        from .gradient import Gradient
+        seeds = [int(r.integers(2 ** 63)) for r in rngs]  # advances each column's generator
+        values = P[self.inner]
+        if self.executor is None:
+            return training_cost(self.spec, self.outer, values, seeds, self.compile)
+        n = max(1, min(len(seeds), self.chunks or self.executor.workers or 2))
+        cuts = np.linspace(0, len(seeds), n + 1).astype(int)
+        jobs = [(self.spec, self.outer, values[:, a:b], seeds[a:b], self.compile) for a, b in zip(cuts[:-1], cuts[1:])]
+        return np.concatenate(self.executor.map(training_cost, jobs, labels=[f"GA cost, individuals {a}..{b - 1}"
+                                                                             for a, b in zip(cuts[:-1], cuts[1:])]))
 
-        d, s = self.diagram, self.diagram.system
-        inner = [np.random.default_rng(int(r.integers(2 ** 63))) for r in rngs]  # advances each column's generator
-        Po = np.column_stack([s.initial_params(r) for r in inner])
-        Po[self.outer] = P[self.inner]
-        learner = Gradient(s, d.experiment, d.training, mask=_not(s, self.outer), compile=self.compile)
-        res = Loop([learner], self.epochs, key="ga-fitness", progress=False).run(Po, inner)
-        return np.mean(res.history["E"][-self.last:], axis=0)
+
+def training_cost(spec: Mapping, outer_idx: np.ndarray, values: np.ndarray, seeds: list[int],
+                  compile: bool = True) -> np.ndarray:
+    """The costs of the individuals ``values`` (the GA's parameters at ``outer_idx`` of the fitness diagram,
+    one column each), the controllers drawn from ``seeds``: one batched training.  A job of the executor
+    (module level, its arguments plain data)."""
+    from motorblocks.solvers import load_diagram
+
+    from ..loop import Loop
+    from .gradient import Gradient
+
+    d = load_diagram(spec["diagram"], overrides=list(spec["set"]))
+    s = d.system
+    rngs = [np.random.default_rng(sd) for sd in seeds]
+    Po = np.column_stack([s.initial_params(r) for r in rngs])
+    Po[outer_idx] = values
+    learner = Gradient(s, d.experiment, d.training, mask=_not(s, outer_idx), compile=compile)
+    res = Loop([learner], spec["epochs"], key="ga-fitness", progress=False).run(Po, rngs)
+    return np.mean(res.history["E"][-spec["last"]:], axis=0)
 
 
 def _not(system, idx: np.ndarray) -> np.ndarray:
