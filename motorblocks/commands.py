@@ -209,9 +209,15 @@ def _nothing_to_resume(runs_dir, name: str, seed: int, ck: Path) -> None:
 def _summary(res, out) -> None:
     h = res.history
     conv = f"epoch {res.convergence_epoch}" if res.convergence_epoch else "not reached"
-    print(f"trained {res.diagram.name}: {len(h)} epochs in {res.seconds:.1f} s ({1e3 * res.seconds / len(h):.2f} ms/epoch); "
-          f"E {h[0]:.4g} -> {h[-1]:.4g} (mean of last 100: {h[-100:].mean():.4g}); E_flat {res.E_flat:.4g}, "
-          f"threshold {res.threshold:.4g}: {conv}")
+    if "cost_mean" in res.metrics:  # a population (the GA): generations, the best and the mean cost
+        m = res.metrics["cost_mean"]
+        print(f"evolved {res.diagram.name}: {len(h)} generations in {res.seconds:.1f} s ({res.seconds / len(h):.2f} "
+              f"s/generation); best cost {h[0]:.4g} -> {h[-1]:.4g}, mean cost {m[0]:.4g} -> {m[-1]:.4g}; "
+              f"E_flat of the cost {res.E_flat:.4g}, threshold {res.threshold:.4g}: {conv}")
+    else:
+        print(f"trained {res.diagram.name}: {len(h)} epochs in {res.seconds:.1f} s ({1e3 * res.seconds / len(h):.2f} "
+              f"ms/epoch); E {h[0]:.4g} -> {h[-1]:.4g} (mean of last 100: {h[-100:].mean():.4g}); E_flat "
+              f"{res.E_flat:.4g}, threshold {res.threshold:.4g}: {conv}")
     print(f"run directory: {out}")
 
 

@@ -37,6 +37,10 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
         sm = _history(result, out / runs.HISTORY)
         plots.learning_curve(out / "learning_curve.png", [result.history], title=": ".join(filter(None, (s.name, d.system.doc))),
                              smoothing=tr.smoothing, threshold=result.threshold, E_flat=result.E_flat)
+        if "cost_mean" in result.metrics:  # a population (the GA): its mean cost per generation (thesis Fig 4.15)
+            plots.learning_curve(out / "population.png", [result.metrics["cost_mean"]], smoothing=1,
+                                 title=f"{s.name}: mean population cost per generation", E_flat=result.E_flat,
+                                 labels=["mean cost"])
         finals = _plot_outputs(d, result.evaluations, out / "outputs.png") if result.evaluations else {}
         if result.fit is not None:
             names = [f"{t.text} [{i}]" if len(t.signal_index) > 1 else t.text for t in tr.targets for i in range(len(t.signal_index))]

@@ -122,7 +122,10 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
         raise SolverError(f"{diagram.path}: every parameter is frozen; nothing to train")
     loop = Loop([learner], epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,
                 checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)
-    res = loop.run(p[:, None], [rng])
+    K = getattr(learner, "population", 1)  # a population learner (the GA) trains K columns, one generator each
+    rngs = [rng] + [np.random.default_rng([seed, k]) for k in range(1, K)]
+    P0 = np.column_stack([p] + [s.initial_params(r) for r in rngs[1:]]) if K > 1 else p[:, None]
+    res = loop.run(P0, rngs)
     return _result(diagram, res, 0, seed, learner)
 
 
@@ -189,18 +192,26 @@ def _same_structure(diagram: Diagram, diagrams: list[Diagram] | None, k: int) ->
 def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
     """Column ``j`` of a loop's result, evaluated: E_flat, threshold, convergence, plots' data."""
     s, tr = diagram.system, diagram.training
-    history = res.history["E"][:, j]
-    samples = {v.name: res.history[v.name][:, j] for v in _task_inputs(s) if v.size == 1 and v.name in res.history}
-    metrics = {k: v[:, j] for k, v in res.history.items() if k != "E" and k not in samples}
-    p = res.P[:, j].copy()
     fit, evaluations = None, []
-    if hasattr(learner, "fit_data"):  # a learner that fits data: E_flat is the targets' variance
-        fit, E_flat = learner.fit_data(p), learner.flat_error()
+    if getattr(learner, "population", None):  # a population: its best cost per generation, and its mean
+        cost = res.history["cost"]
+        history = np.nanmin(np.where(np.isfinite(cost), cost, np.nan), axis=1)
+        samples, metrics = {}, {"cost_mean": np.nanmean(np.where(np.isfinite(cost), cost, np.nan), axis=1),
+                                "cost_max": np.nanmax(np.where(np.isfinite(cost), cost, np.nan), axis=1)}
+        p = res.P[:, 0].copy()  # the best of the last generation scored (the learner sorts it first)
+        evaluations, E_flat = evaluate(diagram, p), learner.flat_error()
     else:
-        evaluations = evaluate(diagram, p)
-        E_flat = flat_error(diagram, evaluations)
+        history = res.history["E"][:, j]
+        samples = {v.name: res.history[v.name][:, j] for v in _task_inputs(s) if v.size == 1 and v.name in res.history}
+        metrics = {k: v[:, j] for k, v in res.history.items() if k != "E" and k not in samples}
+        p = res.P[:, j].copy()
+        if hasattr(learner, "fit_data"):  # a learner that fits data: E_flat is the targets' variance
+            fit, E_flat = learner.fit_data(p), learner.flat_error()
+        else:
+            evaluations = evaluate(diagram, p)
+            E_flat = flat_error(diagram, evaluations)
     threshold = tr.threshold if tr.threshold is not None else E_flat / 4
-    seconds = res.seconds / res.P.shape[1]
+    seconds = res.seconds if getattr(learner, "population", None) else res.seconds / res.P.shape[1]
     return TrainResult(diagram, p, res.initial[:, j].copy(), history, samples, seed, seconds, E_flat, threshold,
                        convergence_epoch(history, tr.smoothing, threshold), evaluations=evaluations,
                        metrics=metrics, fit=fit)

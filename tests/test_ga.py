@@ -157,3 +157,46 @@ def test_the_cost_on_a_dask_cluster_is_the_cost_in_one_call(tmp_path, cluster):
         ga.cost.executor, ga.cost.chunks = ex, 2
         spread = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
     assert np.array_equal(one, spread)
+
+
+TINY = ['training.population=4', 'training.fitness={ diagram = "vf_ga", prefix = "net.", epochs = 3, last = 2, '
+        'set = ["experiment.steps=100"] }']
+
+
+def test_motorblocks_train_evolves_a_cpg_writes_the_population_curve_and_resumes_exactly(tmp_path, capsys,
+                                                                                         monkeypatch):
+    from motorblocks.cli import main
+
+    runs = tmp_path / "runs"
+    sets = [a for t in TINY for a in ("--set", t)]
+    assert main(["train", "ga_frequency", "--epochs", "4", "--runs", str(runs), "--no-progress", *sets]) == 0
+    out = capsys.readouterr().out
+    assert "evolved ga_frequency: 4 generations" in out and "best cost" in out
+    (run,) = list((runs / "ga_frequency").iterdir())
+    rows = np.genfromtxt(run / "history.csv", delimiter=",", names=True)
+    assert rows.dtype.names[:5] == ("epoch", "E", "E_smooth", "cost_mean", "cost_max") and len(rows) == 4
+    assert np.all(rows["E"] <= rows["cost_mean"]) and (run / "population.png").is_file()
+    # an interrupted run (a checkpoint every generation) resumed gives the same generations
+    from motorblocks.solvers import load_diagram
+    from motorblocks.solvers.train import train
+
+    from motorblocks.solvers.learners import ga as ga_module
+
+    d = load_diagram("ga_frequency", overrides=TINY)
+    whole = train(d, epochs=4, progress=False)
+    ck = tmp_path / "ga.npz"
+    calls, real = {"n": 0}, ga_module.training_cost
+
+    def interrupted(*a, **kw):  # the third generation's evaluation never finishes
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(ga_module, "training_cost", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(d, epochs=4, progress=False, checkpoint=ck, checkpoint_every=0.0)
+    monkeypatch.setattr(ga_module, "training_cost", real)
+    resumed = train(d, epochs=4, progress=False, checkpoint=ck, checkpoint_every=0.0, resume=True)
+    assert np.array_equal(resumed.history, whole.history) and np.array_equal(resumed.params, whole.params)
+    assert np.allclose(whole.history, rows["E"], rtol=1e-9)  # the CLI run is the same run (CSV: 10 digits)

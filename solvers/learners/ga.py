@@ -129,16 +129,17 @@ class GeneticAlgorithm(Learner):
                            minimum=0.0, maximum=1.0),
         "tournament": Option("int", 3, "individuals per selection tournament", minimum=1),
         "elite": Option("int", 2, "best individuals passed on unchanged", minimum=0),
+        "population": Option("int", 100, "individuals per generation (thesis: 100)", minimum=2, maximum=100_000),
         "fitness": Option("any", None, "the cost of a string: { diagram = \"vf_cpg\", prefix = \"net.cpg.\", "
                                        "epochs = 800, last = 50 } (a controller trained through the decoded block)"),
     }
 
     def __init__(self, system, exp, training, mask=None, compile: bool = True, bits: int = 10, ranges=None,
                  crossover: float = 0.6, mutation: float | None = None, tournament: int = 3, elite: int = 2,
-                 fitness: Mapping | None = None, cost: Callable | None = None):
+                 population: int = 100, fitness: Mapping | None = None, cost: Callable | None = None):
         super().__init__(system, system.trainable_mask() if mask is None else mask & system.trainable_mask())
         self.bits, self.crossover, self.mutation = bits, crossover, mutation
-        self.size, self.elite = tournament, elite
+        self.size, self.elite, self.population = tournament, elite, population
         self.lo, self.hi = _ranges(system, self.mask, {**RANGES, **{k: tuple(v) for k, v in (ranges or {}).items()}})
         if cost is None and fitness is None:
             raise SolverError("learner ga: [training] fitness is needed: what a string costs, e.g. fitness = "
@@ -163,6 +164,11 @@ class GeneticAlgorithm(Learner):
         if self.last is not None:
             pop, cost = self.last
             P[:] = pop[:, np.argsort(np.where(np.isfinite(cost), cost, np.inf), kind="stable")]
+
+    def flat_error(self) -> float:
+        """E_flat of the cost's units: the fitness diagram's best constant output (for the threshold)."""
+        flat = getattr(self.cost, "flat_error", None)
+        return flat() if flat is not None else float("nan")
 
     def state(self):
         return {} if self.strings is None else {"strings": self.strings.astype(np.uint8)}
@@ -223,6 +229,15 @@ class TrainingCost:
             outer_idx += list(np.arange(o.slice.start, o.slice.stop)[sel])
         self.inner, self.outer = np.array(inner_idx), np.array(outer_idx)
         self.compile, self.executor, self.chunks = compile, executor, chunks
+
+    def flat_error(self) -> float:
+        """E_flat of the fitness diagram: the error of the best constant output for its targets."""
+        from motorblocks.solvers import load_diagram
+
+        from ..train import evaluate, flat_error
+
+        d = load_diagram(self.spec["diagram"], overrides=self.spec["set"])
+        return flat_error(d, evaluate(d, d.system.initial_params(np.random.default_rng(0))))
 
     def __call__(self, P: np.ndarray, rngs) -> np.ndarray:
         seeds = [int(r.integers(2 ** 63)) for r in rngs]  # advances each column's generator
