@@ -258,7 +258,9 @@ def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_m
     assert np.all(np.isfinite(tr.s))
     if d.training is None:
         return
-    sets = ["training.samples=40"] if d.training.learner == "sysid" else []
+    sets = {"sysid": ["training.samples=40"],
+            "ga": ["training.population=4", 'training.fitness={ diagram = "vf_ga", prefix = "net.", epochs = 2, '
+                                             'last = 1, set = ["experiment.steps=40"] }']}.get(d.training.learner, [])
     d = load_diagram(name, overrides=["experiment.steps=40", *sets], runs_dir=runs_with_cpg_mean)
     res = train(d, epochs=3, seed=0, progress=False)
     assert len(res.history) == 3 and np.all(np.isfinite(res.history))
