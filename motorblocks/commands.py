@@ -53,8 +53,14 @@ def cmd_check(args) -> int:
     print(f"  experiment: {e.method}, dt = {e.dt:g}, {e.steps} steps ({e.stop_time:g} time units)")
     if d.training:
         t = d.training
-        print(f"  training: {len(t.targets)} target(s) [{'; '.join(x.text for x in t.targets)}], "
-              f"{t.optimizer.type} lr {t.optimizer.lr}, {t.epochs} epochs, seed {t.seed}, gradient {t.gradient}")
+        if t.learner == "ga":
+            o, f = t.learner_options, t.learner_options.get("fitness") or {}
+            print(f"  training: genetic algorithm, population {o.get('population', 100)}, {t.epochs} generations, "
+                  f"seed {t.seed}; a string's cost: {f.get('epochs', 800)} epochs of {f.get('diagram', '?')} through "
+                  f"it, the mean E of the last {f.get('last', 50)}")
+        else:
+            print(f"  training: {len(t.targets)} target(s) [{'; '.join(x.text for x in t.targets)}], "
+                  f"{t.optimizer.type} lr {t.optimizer.lr}, {t.epochs} epochs, seed {t.seed}, gradient {t.gradient}")
     for reason in missing:  # not an error of the diagram: train, simulate and export need the run, check does not
         print(f"motorblocks check: note: {reason}; until then those parameters show their initialisers, and "
               f"train, simulate and export refuse the diagram", file=sys.stderr)
