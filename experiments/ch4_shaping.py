@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
                          title=f"4.7 vf_cpg: {pairs} controllers, each on a fresh CPG", smoothing=first["smoothing"],
                          threshold=first["threshold"], E_flat=first["E_flat"])
     report, table = _export_and_cosim(first["pin"], run2, str(args.runs))
+    split = _split_cosim(first["pin"], run2, str(args.runs))
     conv = [r["ctrl"]["convergence_epoch"] for r in results]
     summary = {
         "pairs": pairs, "cpg_epochs": cpg_epochs, "ctrl_epochs": ctrl_epochs,
@@ -108,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         "ctrl_final_E_smoothed": [r["ctrl_final_E_smoothed"] for r in results],
         "threshold": first["threshold"], "E_flat": first["E_flat"],
         "fmu": str(run2 / FMU_NAME), "fmu_euler_deviation_check": report.euler_deviation,
-        "fmu_cvode_deviation_check": report.cvode_deviation, "cosim": table,
+        "fmu_cvode_deviation_check": report.cvode_deviation, "cosim": table, "split_cosim": split,
         "runs": [[r["cpg_run"], r["ctrl_run"]] for r in results], "wall_seconds": time.perf_counter() - t_start,
     }
     (run2 / "reproduce_4.7.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -174,6 +175,48 @@ def _export_and_cosim(pin: str, run2: Path, runs_dir: str):
     print(report)
     p_vf = params_from(vf.system, run2 / "params.npz", require_all=True)
     return report, _cosim_compare(net, p, fmu_path, exp, run2, lambda I: _targets(vf, p_vf, I))
+
+
+SPLIT = """[diagram]
+name = "vf_split"
+doc = "vf_cpg as two FMUs: the task, and the trained controller with its CPG"
+connect = ["task.I -> net.I"]
+[blocks.task]
+fmu = "task_frequency.fmu"
+[blocks.net]
+fmu = "{net}"
+[inputs]
+"task.task.I" = {I}
+[experiment]
+dt = {dt}
+steps = {steps}
+"""
+
+
+def _split_cosim(pin: str, run2: Path, runs_dir: str, I: float = 0.5) -> dict:
+    """The pair's controller + CPG FMU and the task as a second FMU, wired by a co-simulation diagram
+    (``vf_split.toml`` in the run), stepped by the master against the native vf_cpg; the wiring as SSP."""
+    from motorblocks.core.rundir import params_from
+    from motorblocks.fmus import ExportOptions, export_fmu
+    from motorblocks.fmus._master import read_cosim_diagram, run_master, write_results, write_ssp
+    from motorblocks.solvers import load_diagram, simulate
+
+    vf = load_diagram("vf_cpg", overrides=[pin], runs_dir=runs_dir)
+    exp = vf.experiment
+    task = load_diagram("task_frequency").system
+    export_fmu(task, np.zeros(task.np), run2 / "task_frequency.fmu", dt=exp.dt, steps=min(exp.steps, 200),
+               options=ExportOptions(kinds=("cs",), method=exp.method))
+    (run2 / "vf_split.toml").write_text(SPLIT.format(net=FMU_NAME, I=I, dt=exp.dt, steps=exp.steps))
+    cd = read_cosim_diagram(run2 / "vf_split.toml")
+    t, out = run_master(cd)
+    p = params_from(vf.system, run2 / "params.npz", require_all=True)
+    nat = simulate(vf.system, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={"task.I": I})
+    dev = max(float(np.max(np.abs(out[f"net.{y}"] - nat.signal(vf.system, f"net.{y}").ravel()))) for y in ("y1", "y2"))
+    csv, _ = write_results(cd, t, out, run2 / "cosim-split")
+    ssp = write_ssp(cd, run2 / "vf_split.ssp")
+    print(f"  two FMUs (task, net) stepped by the master at I = {I:g}: max |deviation| of y1, y2 from the whole "
+          f"native vf_cpg = {dev:.3g}; {csv.parent}, SSP {ssp.name}")
+    return {"I": I, "max_deviation": dev, "diagram": str(run2 / "vf_split.toml"), "ssp": str(ssp)}
 
 
 def _targets(vf, p: np.ndarray, I: float) -> dict[str, np.ndarray]:

@@ -101,6 +101,9 @@ def test_reproduce_4_7_pipeline_on_tiny_epochs(tmp_path, capsys):
     assert all(row["max_abs_deviation"] < 1e-9 for row in summary["cosim"])
     assert summary["fmu_euler_deviation_check"] < 1e-9
     assert "fmpy Euler vs native at I = 0.5" in out
+    # the split: the task and the trained net as two FMUs, stepped by the master, against the whole native vf_cpg
+    assert summary["split_cosim"]["max_deviation"] < 1e-12 and "two FMUs (task, net)" in out
+    assert {"vf_split.toml", "vf_split.ssp", "task_frequency.fmu", "cosim-split"} <= {p.name for p in vf.iterdir()}
     # the controller run used exactly this pair's CPG, frozen
     meta = json.loads((vf / "metadata.json").read_text())
     assert meta["cpg_run"] == str(cpg)
