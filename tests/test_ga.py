@@ -200,3 +200,13 @@ def test_motorblocks_train_evolves_a_cpg_writes_the_population_curve_and_resumes
     resumed = train(d, epochs=4, progress=False, checkpoint=ck, checkpoint_every=0.0, resume=True)
     assert np.array_equal(resumed.history, whole.history) and np.array_equal(resumed.params, whole.params)
     assert np.allclose(whole.history, rows["E"], rtol=1e-9)  # the CLI run is the same run (CSV: 10 digits)
+
+
+@pytest.mark.parametrize("fitness, says", [
+    ({"diagram": "nope"}, "fitness.diagram 'nope'"),
+    ({"diagram": "vf_ga", "prefix": "xx."}, "has no parameter 'xx.cpg.W'"),
+    ({"diagram": "vf_ga", "prefix": "net.", "epochs": 5, "last": 9}, "expected 1 <= last <= epochs"),
+])
+def test_a_bad_fitness_is_one_clear_message(fitness, says):
+    with pytest.raises(SolverError, match=says):
+        GeneticAlgorithm(load_diagram("cpg_mean").system, None, None, fitness=fitness)

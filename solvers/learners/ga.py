@@ -214,7 +214,13 @@ class TrainingCost:
         if not 1 <= self.spec["last"] <= self.spec["epochs"]:
             raise SolverError(f"learner ga: fitness.last {self.spec['last']}: expected 1 <= last <= epochs "
                               f"({self.spec['epochs']})")
-        outer, prefix = load_diagram(self.spec["diagram"], overrides=self.spec["set"]).system, spec.get("prefix", "")
+        from motorblocks.core.errors import DiagramError
+
+        try:
+            outer, prefix = load_diagram(self.spec["diagram"], overrides=self.spec["set"]).system, spec.get("prefix", "")
+        except DiagramError as e:
+            raise SolverError(f"learner ga: [training] fitness.diagram {self.spec['diagram']!r} (the diagram a string's "
+                              f"cost trains): {e}") from None
         inner_idx, outer_idx = [], []
         names = {v.name for v in outer.params}
         for v in system.params:
