@@ -93,6 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a diagram and write a run directory")
     _common(p)
     p.add_argument("--epochs", type=_whole(1), help="number of epochs (default: the diagram's)")
+    p.add_argument("--workers", type=_whole(1), metavar="N",
+                   help="a genetic algorithm's costs on N local processes, the population split into N batched "
+                        "chunks (default: one batched call here, on the lane kernels' threads)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a genetic algorithm's costs on the Dask cluster at ADDRESS, e.g. tcp://HOST:8786 "
+                        "(pip install 'motorblocks[cluster]'); --workers then chunks (default: 2 per worker)")
     p.add_argument("--seed", type=_whole(0), help="random seed (default: the diagram's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--resume", action="store_true", help="continue an interrupted training from its checkpoint")

@@ -177,15 +177,35 @@ def cmd_train(args) -> int:
                                f"or delete it to start afresh")
     if args.resume and not ck.exists():
         _nothing_to_resume(args.runs, d.name, seed, ck)
+    executor = _ga_executor(args, d)
     try:
         res = train(d, epochs=args.epochs, seed=seed, progress=not args.no_progress, checkpoint=ck,
-                    checkpoint_every=args.checkpoint_every, resume=args.resume)
+                    checkpoint_every=args.checkpoint_every, resume=args.resume, executor=executor)
     except Diverged as e:
         _diverged(d, e, seed, ck, args)
+    finally:
+        if executor is not None:
+            executor.close()
     out = write_run(res, args.runs, args.overrides)
     ck.unlink(missing_ok=True)
     _summary(res, out)
     return 0
+
+
+def _ga_executor(args, d):
+    """The executor --workers / --scheduler ask for, for a GA's costs (None: one batched call here)."""
+    workers, scheduler = getattr(args, "workers", None), getattr(args, "scheduler", None)
+    if not workers and not scheduler:
+        return None
+    if d.training.learner != "ga":
+        raise MotorblocksError(f"--workers and --scheduler spread a genetic algorithm's costs; {d.path.name} trains "
+                               f"with the {d.training.learner} learner (seeds run side by side in one batched call "
+                               "already; reproduce spreads its experiments' jobs)")
+    from motorblocks.solvers.executor import is_scheduler_address, make_executor
+
+    if scheduler and not is_scheduler_address(scheduler):
+        raise MotorblocksError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
+    return make_executor(scheduler, workers) if scheduler else make_executor("process", workers)
 
 
 def _diverged(d, e, seed: int, ck: Path, args) -> None:

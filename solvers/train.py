@@ -105,19 +105,21 @@ def _settings(diagram: Diagram):
 
 def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = None,
           params: np.ndarray | None = None, progress: bool = True, compile: bool = True,
-          checkpoint: Path | None = None, checkpoint_every: float = 60.0, resume: bool = False) -> TrainResult:
+          checkpoint: Path | None = None, checkpoint_every: float = 60.0, resume: bool = False,
+          executor=None) -> TrainResult:
     """Train ``diagram`` per its [training] section; returns the result.
 
     With ``checkpoint``, the state is saved there (atomically) every
     ``checkpoint_every`` seconds; ``resume`` continues exactly from it.
-    Nothing else is written (see ``write_run``).
+    Nothing else is written (see ``write_run``).  ``executor``: where a genetic algorithm's costs run
+    (``solvers.executor``; default: one batched call here).
     """
     s, exp, tr = _settings(diagram)
     epochs = tr.epochs if epochs is None else epochs
     seed = tr.seed if seed is None else seed
     rng = np.random.default_rng(seed)
     p = s.initial_params(rng) if params is None else np.array(params, dtype=float)
-    learner = make_learner(diagram, compile=compile)
+    learner = make_learner(diagram, compile=compile, **({"executor": executor} if executor is not None else {}))
     if not learner.mask.any():
         raise SolverError(f"{diagram.path}: every parameter is frozen; nothing to train")
     loop = Loop([learner], epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,

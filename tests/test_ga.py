@@ -210,3 +210,16 @@ def test_motorblocks_train_evolves_a_cpg_writes_the_population_curve_and_resumes
 def test_a_bad_fitness_is_one_clear_message(fitness, says):
     with pytest.raises(SolverError, match=says):
         GeneticAlgorithm(load_diagram("cpg_mean").system, None, None, fitness=fitness)
+
+
+def test_train_spreads_the_costs_over_workers_with_the_same_generations(tmp_path, capsys):
+    from motorblocks.cli import main
+
+    sets = [a for t in TINY for a in ("--set", t)]
+    for runs, extra in ((tmp_path / "a", []), (tmp_path / "b", ["--workers", "2"])):
+        assert main(["train", "ga_frequency", "--epochs", "2", "--runs", str(runs), "--no-progress", *sets, *extra]) == 0
+    a, b = (np.genfromtxt(next((r / "ga_frequency").iterdir()) / "history.csv", delimiter=",", names=True)
+            for r in (tmp_path / "a", tmp_path / "b"))
+    assert np.array_equal(a["cost_mean"], b["cost_mean"]) and np.array_equal(a["E"], b["E"])
+    assert main(["train", "vf_single", "--epochs", "2", "--runs", str(tmp_path / "c"), "--workers", "2"]) == 2
+    assert "spread a genetic algorithm's costs" in capsys.readouterr().err

@@ -136,7 +136,8 @@ class GeneticAlgorithm(Learner):
 
     def __init__(self, system, exp, training, mask=None, compile: bool = True, bits: int = 10, ranges=None,
                  crossover: float = 0.6, mutation: float | None = None, tournament: int = 3, elite: int = 2,
-                 population: int = 100, fitness: Mapping | None = None, cost: Callable | None = None):
+                 population: int = 100, fitness: Mapping | None = None, cost: Callable | None = None,
+                 executor=None):
         super().__init__(system, system.trainable_mask() if mask is None else mask & system.trainable_mask())
         self.bits, self.crossover, self.mutation = bits, crossover, mutation
         self.size, self.elite, self.population = tournament, elite, population
@@ -144,7 +145,8 @@ class GeneticAlgorithm(Learner):
         if cost is None and fitness is None:
             raise SolverError("learner ga: [training] fitness is needed: what a string costs, e.g. fitness = "
                               "{ diagram = \"vf_cpg\", prefix = \"net.cpg.\", epochs = 800, last = 50 }")
-        self.cost = cost if cost is not None else TrainingCost(system, self.mask, fitness, compile=compile)
+        self.cost = cost if cost is not None else TrainingCost(system, self.mask, fitness, compile=compile,
+                                                               executor=executor)
         self.strings: np.ndarray | None = None
         self.last: tuple[np.ndarray, np.ndarray] | None = None  # the last population evaluated, and its cost
 
