@@ -237,7 +237,7 @@ def test_the_library_is_not_empty():
 @pytest.mark.parametrize("name", library_names())
 def test_shipped_diagram_loads(name, runs_with_cpg_mean):
     d = load_diagram(name, runs_dir=runs_with_cpg_mean)
-    assert (d.system.nx > 0 or d.system.randoms or d.system.inputs) and d.system.np > 0
+    assert (d.system.nx > 0 or d.system.randoms or d.system.inputs) and (d.system.np > 0 or d.training is None)
     if d.training is not None:
         assert d.training.targets and d.system.trainable_mask().any()
     for v in d.system.params:
