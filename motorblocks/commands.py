@@ -236,10 +236,16 @@ def _summary(res, out) -> None:
     h = res.history
     conv = f"epoch {res.convergence_epoch}" if res.convergence_epoch else "not reached"
     if "cost_mean" in res.metrics:  # a population (the GA): generations, the best and the mean cost
+        from motorblocks.experiments.cpg_kind import STOP_TIME, classify_cpg
+
         m = res.metrics["cost_mean"]
         print(f"evolved {res.diagram.name}: {len(h)} generations in {res.seconds:.1f} s ({res.seconds / len(h):.2f} "
               f"s/generation); best cost {h[0]:.4g} -> {h[-1]:.4g}, mean cost {m[0]:.4g} -> {m[-1]:.4g}; "
               f"E_flat of the cost {res.E_flat:.4g}, threshold {res.threshold:.4g}: {conv}")
+        units = [t.signal for t in res.diagram.training.targets]
+        kind = classify_cpg(res.diagram, res.params, units)
+        print(f"best individual, run alone to t = {STOP_TIME:g}: {'a stable oscillator' if kind.kind == 'oscillator' else 'damped'} "
+              f"(amplitude of {', '.join(units)} in the last window: {', '.join(f'{a:.3g}' for a in kind.last)})")
     else:
         print(f"trained {res.diagram.name}: {len(h)} epochs in {res.seconds:.1f} s ({1e3 * res.seconds / len(h):.2f} "
               f"ms/epoch); E {h[0]:.4g} -> {h[-1]:.4g} (mean of last 100: {h[-100:].mean():.4g}); E_flat "

@@ -171,7 +171,7 @@ def test_motorblocks_train_evolves_a_cpg_writes_the_population_curve_and_resumes
     sets = [a for t in TINY for a in ("--set", t)]
     assert main(["train", "ga_frequency", "--epochs", "4", "--runs", str(runs), "--no-progress", *sets]) == 0
     out = capsys.readouterr().out
-    assert "evolved ga_frequency: 4 generations" in out and "best cost" in out
+    assert "evolved ga_frequency: 4 generations" in out and "best cost" in out and "best individual, run alone" in out
     (run,) = list((runs / "ga_frequency").iterdir())
     rows = np.genfromtxt(run / "history.csv", delimiter=",", names=True)
     assert rows.dtype.names[:5] == ("epoch", "E", "E_smooth", "cost_mean", "cost_max") and len(rows) == 4
@@ -223,3 +223,19 @@ def test_train_spreads_the_costs_over_workers_with_the_same_generations(tmp_path
     assert np.array_equal(a["cost_mean"], b["cost_mean"]) and np.array_equal(a["E"], b["E"])
     assert main(["train", "vf_single", "--epochs", "2", "--runs", str(tmp_path / "c"), "--workers", "2"]) == 2
     assert "spread a genetic algorithm's costs" in capsys.readouterr().err
+
+
+def test_a_cpg_is_classified_as_a_stable_oscillator_or_damped():
+    from motorblocks.experiments.cpg_kind import classify, classify_cpg
+
+    t = np.linspace(0, 200, 20001)
+    assert classify(t, 0.5 + 0.4 * np.sin(t)).kind == "oscillator"
+    assert classify(t, 0.5 + 0.4 * np.exp(-0.05 * t) * np.sin(t)).kind == "damped"  # dying out
+    assert classify(t, 0.5 + 0.4 * np.exp(-t)).kind == "damped"  # a fixed point
+    two = np.column_stack([np.full_like(t, 0.3), 0.5 + 0.1 * np.sin(2 * t)])
+    k = classify(t, two)
+    assert k.kind == "oscillator" and k.last[0] == 0.0 and abs(k.last[1] - 0.2) < 1e-3
+    d = load_diagram("ga_frequency")
+    s = d.system
+    quiet = s.pack({"cpg.W": np.zeros((6, 6)), "cpg.T": np.ones((6, 1))})  # no coupling: settles at sigma(0)
+    assert classify_cpg(d, quiet, ["cpg.x[4]", "cpg.x[5]"], stop_time=60).kind == "damped"
