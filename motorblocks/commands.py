@@ -242,7 +242,7 @@ def _summary(res, out) -> None:
         print(f"evolved {res.diagram.name}: {len(h)} generations in {res.seconds:.1f} s ({res.seconds / len(h):.2f} "
               f"s/generation); best cost {h[0]:.4g} -> {h[-1]:.4g}, mean cost {m[0]:.4g} -> {m[-1]:.4g}; "
               f"E_flat of the cost {res.E_flat:.4g}, threshold {res.threshold:.4g}: {conv}")
-        units = [t.signal for t in res.diagram.training.targets]
+        units = [f"{t.signal}[{i}]" for t in res.diagram.training.targets for i in t.signal_index]
         kind = classify_cpg(res.diagram, res.params, units)
         print(f"best individual, run alone to t = {STOP_TIME:g}: {'a stable oscillator' if kind.kind == 'oscillator' else 'damped'} "
               f"(amplitude of {', '.join(units)} in the last window: {', '.join(f'{a:.3g}' for a in kind.last)})")
