@@ -57,6 +57,13 @@ class ShapingVsSingle(Experiment):
     module = "ch4_shaping_vs_single"
 
 
+@EXPERIMENTS.register
+class StaticController(Experiment):
+    name = "4.9"
+    summary = "a static controller on the frozen CPG: how many learn at init sd 1.0 and at 0.2 (thesis 4.9.1)"
+    module = "ch4_static"
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """--scheduler and --workers: where the experiment's independent jobs run."""
     p.add_argument("--scheduler", metavar="ADDRESS",
