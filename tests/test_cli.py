@@ -123,8 +123,9 @@ def test_reproduce_lists_the_experiments_of_the_registry(capsys):
     assert main(["reproduce"]) == 2
     assert "name an experiment to reproduce, or pass --list to see them" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
-        main(["reproduce", "4.8"])
-    assert e.value.code == 2 and "invalid choice: '4.8' (choose from '4.7', '4.7-vs-4.5')" in capsys.readouterr().err
+        main(["reproduce", "4.1"])
+    choices = ", ".join(repr(n) for n in EXPERIMENTS.names())
+    assert e.value.code == 2 and f"invalid choice: '4.1' (choose from {choices})" in capsys.readouterr().err
     assert main(["reproduce", "4.7", "--scheduler", "nowhere"]) == 2
     assert "--scheduler 'nowhere': expected a Dask scheduler address such as tcp://HOST:8786" in capsys.readouterr().err
 
