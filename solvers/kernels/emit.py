@@ -70,8 +70,12 @@ def instructions(fn: ca.Function) -> list[_Ins]:
     return out
 
 
-def _forward_set(ins: list[_Ins], n_forward: int) -> list[bool]:
-    """Which instructions the first ``n_forward`` outputs depend on (a backward slice over the work slots)."""
+def forward_set(ins: list, n_forward: int, arity) -> list[bool]:
+    """Which instructions the first ``n_forward`` outputs depend on (a backward slice over the work slots).
+
+    Shared by the scalar form and the matrix form (``kernels.matrix``): ``ins`` have ``op``, ``i`` (slots
+    read; for an output, the slot written out) and ``o`` (slots written, -1 unused; for an output, its
+    index); ``arity(a)`` is how many of ``a.i`` are operands."""
     needed: set[int] = set()
     fwd = [False] * len(ins)
     for k in range(len(ins) - 1, -1, -1):
@@ -80,11 +84,11 @@ def _forward_set(ins: list[_Ins], n_forward: int) -> list[bool]:
             if a.o[0] < n_forward:
                 fwd[k] = True
                 needed.add(a.i[0])
-        elif a.o and a.o[0] in needed:
+        elif any(s in needed for s in a.o if s >= 0):
             fwd[k] = True
-            needed.discard(a.o[0])
-            if a.op != ca.OP_INPUT:
-                needed.update(a.i[: OPS.get(a.op, (2,))[0]] if a.op != ca.OP_CONST else ())
+            needed.difference_update(s for s in a.o if s >= 0)
+            if a.op not in (ca.OP_INPUT, ca.OP_CONST):
+                needed.update(a.i[: arity(a)])
     return fwd
 
 
@@ -117,7 +121,7 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     for a in ins:
         if a.op not in OPS and a.op not in (ca.OP_CONST, ca.OP_INPUT, ca.OP_OUTPUT):
             raise unsupported(a.op, where)
-    fwd = _forward_set(ins, n_forward)
+    fwd = forward_set(ins, n_forward, lambda a: OPS[a.op][0])
     uniform, tape_of = _uniform_and_tape(ins, fwd, inputs)
     rows_in = [fn.sparsity_in(i).row() for i in range(fn.n_in())]
     rows_out = [fn.sparsity_out(i).row() for i in range(fn.n_out())]

@@ -2,7 +2,7 @@
 
 ``instructions`` lists a Function's algorithm (operation, work slots read and
 written, the MX node); the analyses find which instructions the forward part
-needs (``forward_set``), which forward values the reverse part reads
+needs (``emit.forward_set``, shared with the scalar form), which forward values the reverse part reads
 (``tape_needs``), which transposes only products read (``transposes``) and
 which sums can be accumulated where they end (``fusions``).
 """
@@ -55,24 +55,6 @@ def outputs_of(a: Ins) -> list[tuple[int, ca.MX]]:
     if a.op in MULTI:
         return [(s, a.mx.get_output(j)) for j, s in enumerate(a.o) if s >= 0]
     return [(a.o[0], a.mx)]
-
-
-def forward_set(ins: list[Ins], n_forward: int) -> list[bool]:
-    """Which instructions the first ``n_forward`` outputs depend on (a backward slice over the work slots)."""
-    needed: set[int] = set()
-    fwd = [False] * len(ins)
-    for k in range(len(ins) - 1, -1, -1):
-        a = ins[k]
-        if a.op == ca.OP_OUTPUT:
-            if a.o[0] < n_forward:
-                fwd[k] = True
-                needed.add(a.i[0])
-        elif any(s in needed for s in a.o if s >= 0):
-            fwd[k] = True
-            needed.difference_update(s for s in a.o if s >= 0)
-            if a.op not in (ca.OP_INPUT, ca.OP_CONST):
-                needed.update(a.i[: arity(a)])
-    return fwd
 
 
 def _readers(ins: list[Ins]) -> dict[int, list[tuple[int, int]]]:

@@ -58,7 +58,7 @@ class Layout:
     own: dict[int, int] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, ins: list[Ins], own: dict[int, int] = {}) -> "Layout":  # noqa: B006  (read only)
+    def of(cls, ins: list[Ins], own: dict[int, int] | None = None) -> "Layout":
         """The regions of ``ins``' slots, and ``own[k]`` doubles (per lane) for instruction k."""
         need: dict[int, int] = {}
         most = 1
@@ -72,9 +72,9 @@ class Layout:
         for s in sorted(need):
             lay.offset[s] = lay.size
             lay.size += need[s]
-        for k in sorted(own):
+        for k, n in sorted((own or {}).items()):
             lay.own[k] = lay.size
-            lay.size += own[k]
+            lay.size += n
         lay.tmp = lay.size
         lay.size += most
         return lay

@@ -4,9 +4,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..emit import _ZEROS, Arg
+from ..emit import _ZEROS, Arg, forward_set
 from ..ops import NEEDS_FIXUP, OPS, literal, unsupported
-from .algorithm import GATHERS, Ins, arity, forward_set, fusions, instructions, tape_needs, transposes
+from .algorithm import GATHERS, Ins, arity, fusions, instructions, tape_needs, transposes
 from .code import Body, Emitter, Layout, Ref, kind_of, rank_expr, settle, spans, table
 from .moves import gather, gather_map, moves, whole_run
 
@@ -23,7 +23,7 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     for i in range(fn.n_in()):
         if not fn.sparsity_in(i).is_dense():
             raise unsupported(ca.OP_INPUT, where)
-    fwd = forward_set(ins, n_forward)
+    fwd = forward_set(ins, n_forward, arity)
     fused = fusions(ins, fwd, outputs)
     layout = Layout.of(ins, {k: f[1] + f[2] for k, f in fused.items() if f[0] == "rank"})
     F, R = Body(), Body()
