@@ -207,8 +207,6 @@ class TrainingCost:
 
     def __init__(self, system, mask: np.ndarray, spec: Mapping, compile: bool = True, executor=None,
                  chunks: int | None = None):
-        from motorblocks.solvers import load_diagram
-
         if not isinstance(spec, Mapping) or "diagram" not in spec:
             raise SolverError("learner ga: fitness = { diagram = \"...\", prefix = \"...\", epochs = 800, last = 50 }")
         self.spec = {"diagram": str(spec["diagram"]), "set": [str(x) for x in spec.get("set", [])],
@@ -219,7 +217,7 @@ class TrainingCost:
         from motorblocks.core.errors import DiagramError
 
         try:
-            outer, prefix = load_diagram(self.spec["diagram"], overrides=self.spec["set"]).system, spec.get("prefix", "")
+            outer, prefix = fitness_diagram(self.spec).system, spec.get("prefix", "")
         except DiagramError as e:
             raise SolverError(f"learner ga: [training] fitness.diagram {self.spec['diagram']!r} (the diagram a string's "
                               f"cost trains): {e}") from None
@@ -240,11 +238,9 @@ class TrainingCost:
 
     def flat_error(self) -> float:
         """E_flat of the fitness diagram: the error of the best constant output for its targets."""
-        from motorblocks.solvers import load_diagram
-
         from ..train import evaluate, flat_error
 
-        d = load_diagram(self.spec["diagram"], overrides=self.spec["set"])
+        d = fitness_diagram(self.spec)
         return flat_error(d, evaluate(d, d.system.initial_params(np.random.default_rng(0))))
 
     def __call__(self, P: np.ndarray, rngs) -> np.ndarray:
@@ -259,17 +255,30 @@ class TrainingCost:
                                                                              for a, b in zip(cuts[:-1], cuts[1:])]))
 
 
+#: fitness diagrams loaded in this process, by (diagram, overrides): loaded once per run (or per worker),
+#: so that every generation reuses the System and the lane kernels built for it
+_FITNESS: dict[tuple, object] = {}
+
+
+def fitness_diagram(spec: Mapping):
+    """The fitness diagram of ``spec``, loaded once per process."""
+    from motorblocks.solvers import load_diagram
+
+    key = (spec["diagram"], tuple(spec["set"]))
+    if key not in _FITNESS:
+        _FITNESS[key] = load_diagram(spec["diagram"], overrides=list(spec["set"]))
+    return _FITNESS[key]
+
+
 def training_cost(spec: Mapping, outer_idx: np.ndarray, values: np.ndarray, seeds: list[int],
                   compile: bool = True) -> np.ndarray:
     """The costs of the individuals ``values`` (the GA's parameters at ``outer_idx`` of the fitness diagram,
     one column each), the controllers drawn from ``seeds``: one batched training.  A job of the executor
     (module level, its arguments plain data)."""
-    from motorblocks.solvers import load_diagram
-
     from ..loop import Loop
     from .gradient import Gradient
 
-    d = load_diagram(spec["diagram"], overrides=list(spec["set"]))
+    d = fitness_diagram(spec)
     s = d.system
     rngs = [np.random.default_rng(sd) for sd in seeds]
     Po = np.column_stack([s.initial_params(r) for r in rngs])
