@@ -82,6 +82,30 @@ def simulate(path: str, names: list[str], *, solver: str, dt: float, steps: int,
     return out
 
 
+def open_slave(md, unzip_dir: str, name: str, start_values: dict[str, float] | None = None, t0: float = 0.0):
+    """A Co-Simulation instance of the unzipped FMU (its model description ``md``), through initialization:
+    (fmu, get, set), get and set the version's Float64/Real calls.  ``start_values`` by variable name are set
+    before initialization."""
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    v3 = md.fmiVersion.startswith("3")
+    fmu = (FMU3Slave if v3 else FMU2Slave)(guid=md.guid, unzipDirectory=unzip_dir, instanceName=name,
+                                           modelIdentifier=md.coSimulation.modelIdentifier)
+    get_, set_ = (fmu.getFloat64, fmu.setFloat64) if v3 else (fmu.getReal, fmu.setReal)
+    fmu.instantiate()
+    if start_values:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        set_([vr[n] for n in start_values], [float(v) for v in start_values.values()])
+    if v3:
+        fmu.enterInitializationMode(startTime=t0)
+    else:
+        fmu.setupExperiment(startTime=t0)
+        fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, get_, set_
+
+
 def _cosimulate(path: str, names: list[str], *, dt: float, steps: int, inputs: dict[str, np.ndarray],
                 start_values: dict[str, float]) -> np.ndarray:
     """Co-Simulation on fmpy's FMU classes, by FMI's rule: at each communication point t_k the inputs
@@ -92,27 +116,14 @@ def _cosimulate(path: str, names: list[str], *, dt: float, steps: int, inputs: d
     import tempfile
 
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    from fmpy.fmi3 import FMU3Slave
 
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzip = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="motorblocks-cs-"))
-    v3 = md.fmiVersion.startswith("3")
-    fmu = (FMU3Slave if v3 else FMU2Slave)(guid=md.guid, unzipDirectory=unzip, instanceName="check",
-                                           modelIdentifier=md.coSimulation.modelIdentifier)
-    get_, set_ = (fmu.getFloat64, fmu.setFloat64) if v3 else (fmu.getReal, fmu.setReal)
     out = np.empty((steps + 1, len(names)))
+    fmu = None
     try:
-        fmu.instantiate()
-        if start_values:
-            set_([vr[n] for n in start_values], [float(v) for v in start_values.values()])
-        if v3:
-            fmu.enterInitializationMode(startTime=0.0)
-        else:
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
+        fmu, get_, set_ = open_slave(md, unzip, "check", start_values)
         in_vrs = [vr[n] for n in inputs]
         for k in range(steps + 1):
             if in_vrs:
@@ -124,7 +135,8 @@ def _cosimulate(path: str, names: list[str], *, dt: float, steps: int, inputs: d
         fmu.terminate()
     finally:
         try:
-            fmu.freeInstance()
+            if fmu is not None:
+                fmu.freeInstance()
         except Exception:  # noqa: BLE001  (an FMU that failed to instantiate has nothing to free)
             pass
         shutil.rmtree(unzip, ignore_errors=True)

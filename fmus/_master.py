@@ -180,23 +180,10 @@ def read_cosim_diagram(path: str | Path) -> CosimDiagram:
 
 def _slave(node: FmuNode, unzip: Path, t0: float):
     from fmpy import extract
-    from fmpy.fmi2 import FMU2Slave
-    from fmpy.fmi3 import FMU3Slave
 
-    d = extract(str(node.path), unzipdir=str(unzip / node.name))
-    v3 = node.md.fmiVersion.startswith("3")
-    fmu = (FMU3Slave if v3 else FMU2Slave)(guid=node.md.guid, unzipDirectory=d, instanceName=node.name,
-                                           modelIdentifier=node.md.coSimulation.modelIdentifier)
-    fmu.instantiate()
-    if v3:
-        fmu.enterInitializationMode(startTime=t0)
-    else:
-        fmu.setupExperiment(startTime=t0)
-        fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    get = fmu.getFloat64 if v3 else fmu.getReal
-    put = fmu.setFloat64 if v3 else fmu.setReal
-    return fmu, get, put
+    from motorblocks.fmus._check import open_slave
+
+    return open_slave(node.md, extract(str(node.path), unzipdir=str(unzip / node.name)), node.name, t0=t0)
 
 
 def run_master(cd: CosimDiagram) -> tuple[np.ndarray, dict[str, np.ndarray]]:
