@@ -196,10 +196,9 @@ def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
     s, tr = diagram.system, diagram.training
     fit, evaluations = None, []
     if getattr(learner, "population", None):  # a population: its best cost per generation, and its mean
-        cost = res.history["cost"]
-        history = np.nanmin(np.where(np.isfinite(cost), cost, np.nan), axis=1)
-        samples, metrics = {}, {"cost_mean": np.nanmean(np.where(np.isfinite(cost), cost, np.nan), axis=1),
-                                "cost_max": np.nanmax(np.where(np.isfinite(cost), cost, np.nan), axis=1)}
+        cost = np.where(np.isfinite(res.history["cost"]), res.history["cost"], np.nan)  # a diverged one counts not
+        history = np.nanmin(cost, axis=1)
+        samples, metrics = {}, {"cost_mean": np.nanmean(cost, axis=1), "cost_max": np.nanmax(cost, axis=1)}
         p = res.P[:, 0].copy()  # the best of the last generation scored (the learner sorts it first)
         evaluations, E_flat = evaluate(diagram, p), learner.flat_error()
     else:
