@@ -41,6 +41,10 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
             plots.learning_curve(out / "population.png", [result.metrics["cost_mean"]], smoothing=1,
                                  title=f"{s.name}: mean population cost per generation", E_flat=result.E_flat,
                                  labels=["mean cost"])
+        if result.population is not None:  # the last scored generation, best first: every individual's values
+            P, cost = result.population
+            cols = [s.unpack(P[:, j]) for j in range(P.shape[1])]
+            np.savez(out / POPULATION, cost=cost, **{k: np.stack([c[k] for c in cols]) for k in cols[0]})
         finals = _plot_outputs(d, result.evaluations, out / "outputs.png") if result.evaluations else {}
         if result.fit is not None:
             names = [f"{t.text} [{i}]" if len(t.signal_index) > 1 else t.text for t in tr.targets for i in range(len(t.signal_index))]
@@ -49,6 +53,10 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
     result.run_dir = run.final
     return run.final
 
+
+#: a population learner's last scored generation: each parameter with a leading axis of individuals (best
+#: first), and ``cost``
+POPULATION = "population.npz"
 
 #: the file of a diverged run's last good parameters: not PARAMS, so run:NAME never picks a diverged run
 LAST_GOOD = "params_last_good.npz"

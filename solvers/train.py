@@ -45,6 +45,9 @@ class TrainResult:
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
     #: (predicted, true) values of the targets on held-out data, for learners that fit data
     fit: tuple[np.ndarray, np.ndarray] | None = None
+    #: a population learner's last scored generation: (parameters, one column per individual, best first;
+    #: their costs)
+    population: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def evaluate(diagram: Diagram, params: np.ndarray) -> list[tuple[str, Trajectory]]:
@@ -86,10 +89,13 @@ def _eval_values(diagram: Diagram) -> tuple[float | None, ...]:
 
 
 def convergence_epoch(E: np.ndarray, smoothing: int, threshold: float) -> int | None:
-    """First epoch (1-based) at which the moving mean of E falls below ``threshold``."""
-    sm = plots.moving_mean(E, smoothing)
+    """First epoch (1-based) at which the moving mean of E over the last ``smoothing`` epochs falls below
+    ``threshold``; the window must be full, so the earliest is epoch ``smoothing`` (a lucky first epoch is
+    not convergence), and a run shorter than the window never converges."""
+    n = max(int(smoothing), 1)
+    sm = plots.moving_mean(E, n)[n - 1:]
     hit = np.nonzero(sm < threshold)[0]
-    return int(hit[0]) + 1 if hit.size else None
+    return int(hit[0]) + n if hit.size else None
 
 
 def _key(diagram: Diagram, epochs: int, seed: int, params) -> str:
@@ -194,13 +200,15 @@ def _same_structure(diagram: Diagram, diagrams: list[Diagram] | None, k: int) ->
 def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
     """Column ``j`` of a loop's result, evaluated: E_flat, threshold, convergence, plots' data."""
     s, tr = diagram.system, diagram.training
-    fit, evaluations = None, []
+    fit, evaluations, population = None, [], None
     if getattr(learner, "population", None):  # a population: its best cost per generation, and its mean
         cost = np.where(np.isfinite(res.history["cost"]), res.history["cost"], np.nan)  # a diverged one counts not
         history = np.nanmin(cost, axis=1)
         samples, metrics = {}, {"cost_mean": np.nanmean(cost, axis=1), "cost_max": np.nanmax(cost, axis=1)}
         p = res.P[:, 0].copy()  # the best of the last generation scored (the learner sorts it first)
         evaluations, E_flat = evaluate(diagram, p), learner.flat_error()
+        last = cost[-1] if len(cost) else np.zeros(res.P.shape[1])
+        population = (res.P.copy(), np.sort(np.where(np.isfinite(last), last, np.inf), kind="stable"))
     else:
         history = res.history["E"][:, j]
         samples = {v.name: res.history[v.name][:, j] for v in _task_inputs(s) if v.size == 1 and v.name in res.history}
@@ -215,7 +223,7 @@ def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
     seconds = res.seconds if getattr(learner, "population", None) else res.seconds / res.P.shape[1]
     return TrainResult(diagram, p, res.initial[:, j].copy(), history, samples, seed, seconds, E_flat, threshold,
                        convergence_epoch(history, tr.smoothing, threshold), evaluations=evaluations,
-                       metrics=metrics, fit=fit)
+                       metrics=metrics, fit=fit, population=population)
 
 
 

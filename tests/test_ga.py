@@ -176,6 +176,10 @@ def test_motorblocks_train_evolves_a_cpg_writes_the_population_curve_and_resumes
     rows = np.genfromtxt(run / "history.csv", delimiter=",", names=True)
     assert rows.dtype.names[:5] == ("epoch", "E", "E_smooth", "cost_mean", "cost_max") and len(rows) == 4
     assert np.all(rows["E"] <= rows["cost_mean"]) and (run / "population.png").is_file()
+    with np.load(run / "population.npz") as pop:  # the last scored generation, best first
+        assert np.all(np.diff(pop["cost"]) >= 0) and pop["cost"][0] == pytest.approx(rows["E"][-1], rel=1e-9)
+        best = dict(np.load(run / "params.npz"))
+        assert all(np.array_equal(pop[k][0], best[k]) for k in best) and pop["cpg.W"].shape[1:] == (6, 6)
     # an interrupted run (a checkpoint every generation) resumed gives the same generations
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train

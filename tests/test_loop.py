@@ -73,3 +73,15 @@ def test_a_diverging_column_stops_alone():
     assert list(res.diverged) == [1] and "diverged at epoch 1" in res.diverged[1]
     np.testing.assert_array_equal(res.P[:, 1], P[:, 1])  # not updated after it diverged
     assert not np.array_equal(res.P[:, 0], P[:, 0]) and not np.array_equal(res.P[:, 2], P[:, 2])
+
+
+def test_convergence_needs_a_full_window():
+    from motorblocks.solvers.train import convergence_epoch
+
+    E = np.array([0.1] + [10.0] * 9 + [0.0] * 20)  # a lucky first epoch, then high, then low
+    # the trailing mean of 10 falls below 1 once the window holds nine zeros and one 10
+    assert convergence_epoch(E, 10, 1.0) == 20
+    assert convergence_epoch(E, 10, 0.01) == 20  # mean of the last 10 is exactly 0 from epoch 20
+    assert convergence_epoch(np.zeros(9), 10, 1.0) is None  # shorter than the window: never
+    assert convergence_epoch(np.zeros(10), 10, 1.0) == 10  # the earliest is the window's length
+    assert convergence_epoch(np.array([0.5, 2.0]), 1, 1.0) == 1

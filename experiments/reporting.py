@@ -1,0 +1,236 @@
+"""The reproduction report: ``docs/reproduction/ch4.md``, written by the reproduce commands, never by hand.
+
+Each ``motorblocks reproduce NAME`` ends with ``record(...)``: its rows (one
+per thesis comparison and protocol) and its figures go into
+``REPORT/<chapter>/<key>.json`` and ``REPORT/<chapter>/<key>/``, and the
+chapter's page ``REPORT/<chapter>.md`` is generated again from every record
+there.  So a page always shows the latest run of each experiment and says
+when and how each was made; ``--report DIR`` chooses REPORT (default
+``RUNS/reproduction``; the project's own page is ``--report docs/reproduction``).
+
+A row compares two arms (e.g. epochs to convergence through evolved against
+shaped CPGs) under one protocol.  ``compare`` computes the means, the runs
+censored (never converged: counted as the epoch budget), the test (paired t,
+Welch's t or Fisher's exact for success counts) and whether the thesis's
+ordering appears: ``holds`` (same direction, p < 0.05), ``same direction, not
+significant``, or ``reversed`` (significant or not).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: the protocols of SPEC, as the report names them
+PROTOCOLS = {
+    "thesis": "plain gradient descent at the thesis's rates and epoch budgets",
+    "tuned": "the shipped optimisers (the same for both arms of a comparison)",
+    "": "",
+}
+ALPHA = 0.05
+#: the order of the experiments on a chapter's page
+ORDER = ["4.4", "4.4.2", "4.5", "4.7", "4.7-vs-4.5", "4.8", "4.9", "4.9-toy"]
+
+
+def arm(name: str, values, *, censored: int = 0, unit: str = "epochs") -> dict:
+    """One arm of a comparison: its values per run (epochs, with a censored run counted as the budget)."""
+    v = [float(x) for x in values]
+    return {"name": name, "values": v, "n": len(v), "mean": float(np.mean(v)) if v else None,
+            "censored": int(censored), "unit": unit}
+
+
+def compare(id: str, what: str, protocol: str, a: dict, b: dict, *, thesis: dict, test: str = "paired",
+            lower_is_better: bool = True) -> dict:
+    """A row: arm ``a`` against ``b``, where the thesis found ``a`` better (lower, or higher when
+    ``lower_is_better`` is False). ``thesis``: {"a": .., "b": .., "test": "t = .., p < .., df = ..", "figure": ..}.
+    ``test``: "paired" (scipy ttest_rel), "welch" (ttest_ind, unequal variances), "fisher" (values 1/0:
+    success counts), or "" (none)."""
+    from scipy import stats
+
+    x, y = np.array(a["values"]), np.array(b["values"])
+    result = None
+    if test == "paired" and len(x) == len(y) and len(x) > 1 and np.any(x != y):
+        r = stats.ttest_rel(x, y)
+        result = {"kind": "paired t", "t": float(r.statistic), "p": float(r.pvalue), "df": len(x) - 1}
+    elif test == "welch" and len(x) > 1 and len(y) > 1 and (x.std() > 0 or y.std() > 0):
+        r = stats.ttest_ind(x, y, equal_var=False)
+        result = {"kind": "Welch t", "t": float(r.statistic), "p": float(r.pvalue), "df": float(getattr(r, "df", np.nan))}
+    elif test == "fisher" and len(x) and len(y):
+        table = [[int(x.sum()), int(len(x) - x.sum())], [int(y.sum()), int(len(y) - y.sum())]]
+        r = stats.fisher_exact(table)
+        result = {"kind": "Fisher exact", "p": float(r.pvalue), "table": table}
+    return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": result, "thesis": thesis,
+            "lower_is_better": lower_is_better, "ordering": ordering(a, b, result, lower_is_better)}
+
+
+def describe(id: str, what: str, protocol: str, a: dict, *, thesis: dict) -> dict:
+    """A row without a comparison (one arm; e.g. 4.4's 20 nets): the thesis's words beside our numbers."""
+    return {"id": id, "what": what, "protocol": protocol, "arms": [a], "test": None, "thesis": thesis,
+            "lower_is_better": True, "ordering": "n/a"}
+
+
+def ordering(a: dict, b: dict, test: dict | None, lower_is_better: bool = True) -> str:
+    """Whether our arms come in the thesis's order (a better than b)."""
+    if a["mean"] is None or b["mean"] is None:
+        return "n/a"
+    d = (b["mean"] - a["mean"]) * (1 if lower_is_better else -1)  # > 0: a better, as the thesis found
+    significant = test is not None and test["p"] < ALPHA
+    if d == 0:
+        return "tie"
+    if d > 0:
+        return "holds" if significant else "same direction, not significant"
+    return "reversed, significant" if significant else "reversed, not significant"
+
+
+def record(report_dir: str | Path, chapter: str, experiment: str, rows: list[dict], *,
+           figures: list[tuple[str | Path, str, str]] = (), variant: str = "", meta: dict | None = None) -> Path:
+    """Store one experiment's rows and figures ((path, our caption, the thesis figure it sits beside))
+    and write the chapter's page again; returns the page. Everything is written whole or not at all."""
+    root = Path(report_dir) / chapter
+    key = experiment + (f"-{variant}" if variant else "")
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=root))
+    try:
+        figs = []
+        for i, (path, caption, thesis_caption) in enumerate(figures):
+            name = f"{i:02d}-{Path(path).name}"
+            shutil.copy2(path, tmp / name)
+            figs.append({"file": f"{chapter}/{key}/{name}", "caption": caption, "thesis": thesis_caption})
+        entry = {"experiment": experiment, "variant": variant, "rows": rows, "figures": figs,
+                 "date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(), **(meta or {})}
+        (tmp / "record.json").write_text(json.dumps(entry, indent=2, default=_plain) + "\n")
+        old = root / f".old-{key}"
+        shutil.rmtree(old, ignore_errors=True)
+        if (root / key).exists():
+            os.rename(root / key, old)
+        os.rename(tmp, root / key)
+        shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return write_page(report_dir, chapter)
+
+
+def write_page(report_dir: str | Path, chapter: str) -> Path:
+    """``REPORT/<chapter>.md`` from every record under ``REPORT/<chapter>/``."""
+    root = Path(report_dir) / chapter
+    entries = []
+    for f in root.glob("*/record.json"):
+        if not f.parent.name.startswith("."):
+            entries.append(json.loads(f.read_text()))
+    entries.sort(key=lambda e: (ORDER.index(e["experiment"]) if e["experiment"] in ORDER else len(ORDER),
+                                e["experiment"], e["variant"]))
+    page = Path(report_dir) / f"{chapter}.md"
+    text = _page(chapter, entries)
+    fd, tmp = tempfile.mkstemp(prefix=".partial-", dir=page.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, page)
+    return page
+
+
+def _page(chapter: str, entries: list[dict]) -> str:
+    out = [f"# Reproduction report: chapter {chapter[2:]}", "",
+           "Generated by `motorblocks reproduce` (each experiment rewrites its own section and this page); "
+           "do not edit by hand. Every number below is from the run named in its section.", "",
+           "Protocols (SPEC): **thesis**: " + PROTOCOLS["thesis"] + "; **tuned**: " + PROTOCOLS["tuned"] + ". "
+           "Time to convergence: the first epoch at which E, smoothed over a full window of 300 epochs, falls "
+           "below E_flat/4 (E_flat: the error of the best constant output); a run that never gets there is "
+           "*censored* and counts as its epoch budget. Orderings: *holds* means the thesis's direction with "
+           "p < 0.05.", "", "## Summary", "",
+           "| comparison | protocol | thesis | ours | test | censored | ordering |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for e in entries:
+        for r in e["rows"]:
+            out.append("| " + " | ".join([f"{r['id']}: {r['what']}", r["protocol"] or "-", _thesis_cell(r),
+                                          _ours_cell(r), _test_cell(r["test"]), _censored_cell(r), r["ordering"]]) + " |")
+    for e in entries:
+        out += ["", f"## {e['experiment']}" + (f" ({e['variant']})" if e["variant"] else ""), ""]
+        made = f"Made {e['date']}" + (f" at commit {e['commit']}" if e.get("commit") else "")
+        if e.get("command"):
+            made += f" by `{e['command']}`"
+        if e.get("wall_seconds") is not None:
+            made += f", {e['wall_seconds'] / 60:.1f} min wall"
+        out += [made + ".", ""]
+        if e.get("notes"):
+            out += [e["notes"], ""]
+        for r in e["rows"]:
+            out.append(f"- **{r['id']}** ({r['protocol'] or 'no protocol'}): {r['what']}. " + "; ".join(
+                f"{a['name']}: mean {_num(a['mean'])} {a['unit']} over {a['n']} runs, {a['censored']} censored"
+                for a in r["arms"]) + f". Thesis: {_thesis_cell(r)}" + (f" ({r['thesis']['test']})" if r["thesis"].get("test") else "")
+                + f". Ordering: {r['ordering']}.")
+        for f in e["figures"]:
+            out += ["", f"![{f['caption']}]({f['file']})", "", f"*Ours:* {f['caption']}. *Thesis:* {f['thesis']}"]
+    return "\n".join(out) + "\n"
+
+
+def _thesis_cell(r: dict) -> str:
+    th = r["thesis"]
+    if "a" in th and "b" in th:
+        return f"{th['a']} vs {th['b']}"
+    return th.get("text", "")
+
+
+def _ours_cell(r: dict) -> str:
+    return " vs ".join(f"{_num(a['mean'])}" + ("" if a["unit"] == "epochs" else f" {a['unit']}") for a in r["arms"])
+
+
+def _test_cell(t: dict | None) -> str:
+    if not t:
+        return "-"
+    if "t" in t:
+        return f"{t['kind']}: t = {t['t']:.3g}, p = {t['p']:.2g}, df = {_num(t['df'])}"
+    return f"{t['kind']}: p = {t['p']:.2g}"
+
+
+def _censored_cell(r: dict) -> str:
+    return " / ".join(f"{a['censored']}/{a['n']}" for a in r["arms"])
+
+
+def _num(x) -> str:
+    if x is None:
+        return "-"
+    x = float(x)
+    if x == int(x) and abs(x) >= 10:
+        return f"{int(x)}"
+    return f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
+
+
+def _plain(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() if out.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def add_report_argument(p) -> None:
+    """--report DIR: where the chapter's page and its figures go."""
+    p.add_argument("--report", metavar="DIR", default=None,
+                   help="write this experiment's rows and figures into DIR/ch4/ and regenerate DIR/ch4.md "
+                        "(default: RUNS/reproduction; the project's page: --report docs/reproduction)")
+
+
+def report_dir(args) -> Path:
+    return Path(args.report) if getattr(args, "report", None) else Path(args.runs) / "reproduction"
+
+
+def censored_epochs(epochs, budget: int) -> tuple[list[float], int]:
+    """Epochs to convergence with None (never) counted as the budget, and how many were None."""
+    vals = [float(budget if e is None else e) for e in epochs]
+    return vals, sum(e is None for e in epochs)
