@@ -58,10 +58,19 @@ class ShapingVsSingle(Experiment):
 
 
 @EXPERIMENTS.register
+class GeneticCpgs(Experiment):
+    name = "4.8"
+    summary = ("CPGs by a genetic algorithm for both tasks; controllers through evolved against shaped CPGs, "
+               "stable against damped ones, and the 6000-step window")
+    module = "ch4_ga"
+
+
+@EXPERIMENTS.register
 class StaticController(Experiment):
     name = "4.9"
     summary = "a static controller on the frozen CPG: how many learn at init sd 1.0 and at 0.2 (thesis 4.9.1)"
     module = "ch4_static"
+
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:

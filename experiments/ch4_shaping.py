@@ -22,6 +22,7 @@ import numpy as np
 from motorblocks.core.errors import MotorblocksError
 
 from . import add_executor_arguments, executor_for
+from .reporting import add_report_argument
 
 DEFAULT_PAIRS = 10  # about 5 minutes on 2 cores
 THESIS_PAIRS = 20
@@ -44,6 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "pool when --scheduler or --workers is given, else batched (measured 1.6x faster end to end "
                         "on 2 cores, with the same numbers to the last bit)")
     add_executor_arguments(p)
+    add_report_argument(p)
 
 
 def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: str, progress: bool,
@@ -116,7 +118,32 @@ def run(args: argparse.Namespace) -> int:
     print(f"controllers reaching the threshold {first['threshold']:.3g} (E_flat/4, smoothed over {first['smoothing']} "
           f"epochs): {sum(c is not None for c in conv)}/{pairs}, at epochs {conv}")
     print(f"done in {summary['wall_seconds']:.0f} s; plots, FMU and co-simulation in {run2}")
+    _record(args, summary, run2)
     return 0
+
+
+def _record(args: argparse.Namespace, summary: dict, run2: Path) -> None:
+    """4.7's rows (its controllers, its FMU against native) and figures into the chapter's report."""
+    from motorblocks.core.rundir import command_line
+
+    from .reporting import arm, censored_epochs, describe, record, report_dir
+
+    epochs, cens = censored_epochs(summary["ctrl_convergence_epochs"], summary["ctrl_epochs"])
+    devs = [r["max_abs_deviation"] for r in summary["cosim"]] + [summary["split_cosim"]["max_deviation"]]
+    rows = [describe("4.7", "controllers through a CPG by shaping (variable frequency), each on a fresh CPG", "tuned",
+                     arm("controller", epochs, censored=cens),
+                     thesis={"text": "20 controllers learn through CPGs from the mean pattern (Fig 4.13)"}),
+            describe("4.7 FMU", "the first pair's FMU (fmpy Euler at I = 0, 0.5, 1; two FMUs by the master) vs native",
+                     "", arm("max abs deviation", devs, unit="|FMU - native|"),
+                     thesis={"text": "(ours only: the trained CPG-controller subsystem as an FMU)"})]
+    figs = [(run2 / "learning_curves_all_pairs.png", f"{summary['pairs']} controllers, each through a fresh CPG by shaping",
+             "Fig 4.13: learning curves of 20 controllers on the variable frequency task through a CPG"),
+            (run2 / "cosim" / "cosim.png", "the first pair as an FMU, co-simulated with fmpy (dotted: targets)",
+             "Fig 4.6-4.8: outputs at low, medium and high frequency")]
+    record(report_dir(args), "ch4", "4.7", rows, figures=figs,
+           meta={"command": command_line(), "wall_seconds": summary["wall_seconds"],
+                 "notes": "The shipped optimisers (the tuned protocol): Adam 0.01 for the CPGs, 0.003 for the "
+                          "controllers; the thesis protocol of this step is in 4.7-vs-4.5 --optimizer thesis."})
 
 
 def _train_pairs(args: argparse.Namespace, pairs: int, cpg_epochs: int, ctrl_epochs: int) -> list[dict]:

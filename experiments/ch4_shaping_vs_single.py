@@ -27,13 +27,15 @@ import numpy as np
 
 from . import add_executor_arguments, executor_for
 from .ch4_shaping import train_pair
+from .reporting import add_report_argument, arm, compare, record, report_dir
 
 OPTIMISERS = {
-    # the shipped diagrams' choices (see their comments)
-    "chosen": {"cpg": (), "ctrl": (), "single": ('training.optimizer={type="adam", lr=0.003}',)},
+    # SPEC's "tuned" protocol: the shipped diagrams' choices (see their comments); "chosen" is its older name
+    "tuned": {"cpg": (), "ctrl": (), "single": ('training.optimizer={type="adam", lr=0.003}',)},
     # the thesis: plain gradient descent at 0.2 / 0.1 everywhere
     "thesis": {k: ('training.optimizer={type="sgd", lr={weight=0.2, time_constant=0.1}}',) for k in ("cpg", "ctrl", "single")},
 }
+OPTIMISERS["chosen"] = OPTIMISERS["tuned"]
 
 
 TASKS = {"frequency": ("vf_cpg", "vf_single"), "phase": ("phase_cpg", "phase_single")}
@@ -43,12 +45,14 @@ THESIS = {"frequency": {"cpg_method": 4328, "single": 6265}, "phase": {"cpg_meth
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pairs", type=int, default=10, help="number of seeds (default 10; the thesis: 20)")
-    p.add_argument("--optimizer", choices=list(OPTIMISERS), default="chosen",
-                   help="chosen: the shipped diagrams' optimisers; thesis: plain gradient descent at 0.2 / 0.1")
+    p.add_argument("--optimizer", choices=list(OPTIMISERS), default="tuned",
+                   help="SPEC's protocols: tuned (default; 'chosen' is its older name): the shipped diagrams' "
+                        "optimisers; thesis: plain gradient descent at 0.2 / 0.1")
     p.add_argument("--task", choices=list(TASKS), default="frequency", help="variable frequency (4.5 T1) or phase (T2)")
     p.add_argument("--cpg-epochs", type=int, default=10_000, help="epochs of each CPG (default 10 000)")
     p.add_argument("--epochs", type=int, default=20_000, help="epochs of each controller and each single net (default 20 000)")
     add_executor_arguments(p)
+    add_report_argument(p)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,7 +143,31 @@ def run(args: argparse.Namespace) -> int:
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     _print(summary, test, out)
+    _record(args, summary, out)
     return 0
+
+
+def _record(args: argparse.Namespace, summary: dict, out: Path) -> None:
+    """The comparison's rows and figures into the chapter's report (one record per task and protocol)."""
+    from motorblocks.core.rundir import command_line
+
+    task, protocol, c = summary["task"], "thesis" if args.optimizer == "thesis" else "tuned", summary["censored"]
+    single = arm("single net", summary["single_net_epochs"], censored=c["single"])
+    th = {**THESIS[task], "a": THESIS[task]["cpg_method"], "b": THESIS[task]["single"],
+          "test": "the thesis gives the means (CPG cost included); 20 runs each",
+          "figure": "Fig 4.13-4.14 (through a CPG) and Fig 4.4-4.5 (single nets)"}
+    rows = [compare(f"4.7 vs 4.5 {task}", "epochs to convergence: CPG by shaping (CPG epochs included) vs single net",
+                    protocol, arm("CPG method", summary["cpg_method_epochs_including_cpg"], censored=max(c["cpg"], c["controller"])),
+                    single, thesis=th),
+            compare(f"4.7 vs 4.5 {task}, controller only", "epochs to convergence: controller through the CPG vs single net",
+                    protocol, arm("controller", summary["controller_epochs"], censored=c["controller"]), single,
+                    thesis={"text": "not reported (the thesis charges the CPG's epochs)"})]
+    figs = [(out / "cpg_controllers.png", f"{task}: controllers through CPGs by shaping ({protocol})",
+             "Fig 4.13-4.14: learning curves of 20 controllers through CPGs from the mean pattern"),
+            (out / "single_nets.png", f"{task}: single 9-unit nets ({protocol})",
+             "Fig 4.4-4.5: learning curves of 20 single nets")]
+    record(report_dir(args), "ch4", "4.7-vs-4.5", rows, figures=figs, variant=f"{task}-{protocol}",
+           meta={"command": command_line(), "wall_seconds": summary["wall_seconds"]})
 
 
 def _print(summary: dict, test, out: Path) -> None:

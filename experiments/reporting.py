@@ -162,8 +162,8 @@ def _page(chapter: str, entries: list[dict]) -> str:
             out += [e["notes"], ""]
         for r in e["rows"]:
             out.append(f"- **{r['id']}** ({r['protocol'] or 'no protocol'}): {r['what']}. " + "; ".join(
-                f"{a['name']}: mean {_num(a['mean'])} {a['unit']} over {a['n']} runs, {a['censored']} censored"
-                for a in r["arms"]) + f". Thesis: {_thesis_cell(r)}" + (f" ({r['thesis']['test']})" if r["thesis"].get("test") else "")
+                f"{a['name']}: mean {_num(a['mean'])} {a['unit']} over {a['n']} runs"
+                + (f", {a['censored']} censored" if a["unit"] == "epochs" else "") for a in r["arms"]) + f". Thesis: {_thesis_cell(r)}" + (f" ({r['thesis']['test']})" if r["thesis"].get("test") else "")
                 + f". Ordering: {r['ordering']}.")
         for f in e["figures"]:
             out += ["", f"![{f['caption']}]({f['file']})", "", f"*Ours:* {f['caption']}. *Thesis:* {f['thesis']}"]
@@ -190,7 +190,9 @@ def _test_cell(t: dict | None) -> str:
 
 
 def _censored_cell(r: dict) -> str:
-    return " / ".join(f"{a['censored']}/{a['n']}" for a in r["arms"])
+    if all(a["unit"] != "epochs" for a in r["arms"]):
+        return "-"
+    return " / ".join(f"{a['censored']}/{a['n']}" if a["unit"] == "epochs" else "-" for a in r["arms"])
 
 
 def _num(x) -> str:

@@ -111,6 +111,10 @@ def test_reproduce_4_7_pipeline_on_tiny_epochs(tmp_path, capsys):
         np.testing.assert_array_equal(a["cpg.W"], b["net.cpg.W"])
         np.testing.assert_array_equal(a["cpg.T"], b["net.cpg.T"])
     assert not list(runs.rglob(".partial-*"))
+    # its rows and figures on the chapter's report page
+    page = (runs / "reproduction" / "ch4.md").read_text()
+    assert "| 4.7: controllers through a CPG by shaping" in page and "| 4.7 FMU:" in page
+    assert (runs / "reproduction" / "ch4" / "4.7" / "01-cosim.png").is_file() and "(ch4/4.7/01-cosim.png)" in page
 
 
 def test_reproduce_lists_the_experiments_of_the_registry(capsys):
@@ -140,6 +144,9 @@ def test_reproduce_shaping_vs_single_on_tiny_epochs(tmp_path, capsys):
     (summary,) = list((runs / "experiments").glob("ch4_shaping_vs_single-*/summary.json"))
     s = json.loads(summary.read_text())
     assert s["single_net_epochs"] == [5, 5] and s["censored"]["single"] == 2 and len(s["runs"]["cpg"]) == 2
+    page = (runs / "reproduction" / "ch4.md").read_text()
+    assert "| 4.7 vs 4.5 frequency: epochs to convergence: CPG by shaping (CPG epochs included) vs single net | tuned " \
+           "| 4328 vs 6265 | 10 vs 5 |" in page and "4.7-vs-4.5 (frequency-tuned)" in page
 
 
 def test_an_experiment_module_runs_without_the_cli():

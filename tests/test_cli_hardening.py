@@ -93,7 +93,8 @@ def test_good_numbers_still_parse():
 
 
 REPRODUCE = [("4.7", f) for f in ("--pairs", "--cpg-epochs", "--ctrl-epochs", "--workers")] + \
-            [("4.7-vs-4.5", f) for f in ("--pairs", "--cpg-epochs", "--epochs", "--workers")]
+            [("4.7-vs-4.5", f) for f in ("--pairs", "--cpg-epochs", "--epochs", "--workers")] + \
+            [("4.8", f) for f in ("--ga-runs", "--generations", "--controllers", "--epochs", "--workers")]
 
 
 @pytest.mark.parametrize("name, flag", REPRODUCE)

@@ -1,0 +1,119 @@
+"""Thesis 4.8: CPGs built by a genetic algorithm, end to end (``motorblocks reproduce 4.8``).
+
+Per protocol (SPEC: ``thesis`` and ``tuned``, both by default) and per task
+(variable frequency, variable phase):
+
+1. **Evolve.** ``--ga-runs`` runs of the task's GA (``ga_frequency`` /
+   ``ga_phase``: Gray code, 10 bits per parameter, w in [-16, 16], T in
+   [0.5, 5.5]); a string's cost is the mean E over the last 50 of 800 epochs of
+   a fresh controller trained through it (``vf_ga`` / ``phase_ga``; thesis
+   protocol: plain gradient descent at 0.7 / 0.2, the thesis's; tuned: the
+   shipped Adam 0.003).  Each run's population curve is Fig 4.15/4.16.
+2. **Evolved against shaped.** ``--controllers`` CPGs drawn at random from the
+   task's final populations; as many CPGs by shaping (``cpg_mean``, seed k,
+   shared by both tasks); controller k (seed k, so the same start in both arms)
+   learns the task through evolved CPG k and through shaped CPG k (``vf_cpg`` /
+   ``phase_cpg``, the learning rates of the transfer experiments: thesis 0.2 /
+   0.1, tuned Adam 0.003).  Epochs to convergence, paired t-test (thesis: 440
+   vs 795, t = 8.557, df = 19 for frequency; 693 vs 775, t = 2.461 for phase).
+3. **Stable against damped.** Every individual of the final populations is
+   run alone (``cpg_kind``) and classified; up to ``--per-kind`` of each kind
+   per task learn their task; the groups are compared (Welch's t over both
+   tasks; the thesis: damped 494.5 vs stable 591.8, t = 2.214, its df = 19).
+4. **The 6000-step window.** The evolved CPGs of step 2 again, the window twice
+   as long (thesis Fig 4.20-4.21: two controllers per task fail, the rest learn
+   a better fit); learned counts and final E per unit time against step 2.
+
+Sizes (``--full`` for the thesis's): the default is one GA run per task,
+population 20, 8 generations, 10 controllers per arm, 8000 epochs each, CPGs by
+shaping 10 000 epochs. The thesis: 5 runs, population 100, about 100
+generations, 20 controllers (budget here 20 000 epochs, as 4.7).  Wall time on
+this machine's 2 cores is printed at the end and stored in the report; the
+closing notes and experiments/README.md give the measured default and the
+projection for ``--full``.  ``--scheduler`` spreads each generation's costs
+over a Dask cluster (``--workers`` over local processes); every result is the
+same on every backend.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import add_executor_arguments
+from .ch4_ga_report import report
+from .ch4_ga_steps import one_protocol
+from .reporting import add_report_argument
+
+DEFAULT = {"ga_runs": 1, "population": 20, "generations": 8, "controllers": 10, "epochs": 8000,
+           "cpg_epochs": 10_000, "per_kind": 5, "fitness_epochs": 800}
+FULL = {"ga_runs": 5, "population": 100, "generations": 100, "controllers": 20, "epochs": 20_000,
+        "cpg_epochs": 10_000, "per_kind": 10, "fitness_epochs": 800}
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--full", action="store_true", help="the thesis's size: 5 GA runs per task, population 100, "
+                                                       "100 generations, 20 controllers per arm (hours on 2 cores)")
+    p.add_argument("--protocol", choices=["thesis", "tuned", "both"], default="both",
+                   help="SPEC's protocols: thesis (plain gradient descent at the thesis's rates), tuned (the "
+                        "shipped optimisers), or both (default)")
+    for name, help_ in (("ga-runs", "GA runs per task"), ("population", "individuals per generation"),
+                        ("generations", "generations per GA run"), ("controllers", "controllers per arm"),
+                        ("epochs", "epoch budget of each controller"), ("cpg-epochs", "epochs of each CPG by shaping"),
+                        ("per-kind", "stable and damped CPGs per task in the comparison of kinds"),
+                        ("fitness-epochs", "epochs of a string's cost (the thesis: 800; its last 50 are averaged)")):
+        dest = name.replace("-", "_")
+        p.add_argument(f"--{name}", type=int, dest=dest, help=f"{help_} (default {DEFAULT[dest]}; --full {FULL[dest]})")
+    p.add_argument("--steps", type=int, help="samples per window of every diagram (default: theirs, 3000; the "
+                                             "long-window variant doubles it); for quick trials")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first GA run, CPG and controller (default 0)")
+    p.add_argument("--resume", action="store_true", help="continue interrupted GA runs from their checkpoints")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_executor_arguments(p)
+    add_report_argument(p)
+
+
+def sizes_of(args: argparse.Namespace) -> dict:
+    """The sizes this run uses: --full or the default, each overridden by its own option; checked."""
+    from motorblocks.core.errors import MotorblocksError
+
+    base = FULL if args.full else DEFAULT
+    out = {k: (getattr(args, k, None) if getattr(args, k, None) is not None else v) for k, v in base.items()}
+    for k, v in out.items():
+        if v < (0 if k == "per_kind" else 1) or (k == "population" and v < 2):
+            least = 2 if k == "population" else (0 if k == "per_kind" else 1)
+            raise MotorblocksError(f"--{k.replace('_', '-')} {v}: expected a whole number >= {least}")
+    if out["fitness_epochs"] < 50:
+        raise MotorblocksError(f"--fitness-epochs {out['fitness_epochs']}: expected at least 50 (the cost averages "
+                               "the last 50 epochs)")
+    if args.steps is not None and args.steps < 10:
+        raise MotorblocksError(f"--steps {args.steps}: expected a whole number >= 10")
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    sizes = sizes_of(args)
+    protocols = ["thesis", "tuned"] if args.protocol == "both" else [args.protocol]
+    t0 = time.perf_counter()
+    out = Path(args.runs) / "experiments" / f"ch4_ga-{time.strftime('%Y%m%d-%H%M%S')}"
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"4.8 at {'the thesis size' if args.full else 'the default size'}: {sizes}; protocols {protocols}")
+    summary = {"sizes": sizes, "protocols": {}}
+    for protocol in protocols:
+        t1 = time.perf_counter()
+        summary["protocols"][protocol] = one_protocol(args, protocol, sizes, out / protocol)
+        summary["protocols"][protocol]["wall_seconds"] = time.perf_counter() - t1
+        report(args, protocol, summary["protocols"][protocol], out / protocol, sizes["epochs"])
+    summary["wall_seconds"] = time.perf_counter() - t0
+    (out / "reproduce_4.8.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / 'reproduce_4.8.json'}")
+    return 0
+
+
+def _plain(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)

@@ -1,0 +1,73 @@
+"""``motorblocks reproduce 4.8`` end to end at a tiny size, and its report page."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motorblocks.cli import main
+
+TINY = ["--ga-runs", "1", "--population", "4", "--generations", "2", "--controllers", "3", "--epochs", "320",
+        "--cpg-epochs", "40", "--per-kind", "2", "--fitness-epochs", "60", "--steps", "200", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("r48") / "runs"
+    assert main(["reproduce", "4.8", "--protocol", "thesis", "--runs", str(runs), *TINY]) == 0
+    (summary,) = list((runs / "experiments").glob("ch4_ga-*/reproduce_4.8.json"))
+    return runs, summary.parent, json.loads(summary.read_text())
+
+
+def test_it_evolves_both_tasks_and_trains_every_arm(tiny):
+    runs, out, s = tiny
+    t = s["protocols"]["thesis"]
+    assert s["sizes"]["population"] == 4 and set(t["tasks"]) == {"frequency", "phase"}
+    for task, r in t["tasks"].items():
+        assert len(r["population_mean_cost"]) == 1 and len(r["population_mean_cost"][0]) == 2
+        assert len(r["evolved"]) == len(r["shaped"]) == len(r["long_window"]) == 3
+        assert sum(r["kinds_in_pool"].values()) == r["pool"] <= 4
+        assert len(r["by_kind"]["damped"]) == min(2, r["kinds_in_pool"]["damped"])
+        # controller k starts from the same seed in both arms but learns through another CPG
+        assert all(a["seed"] == b["seed"] for a, b in zip(r["evolved"], r["shaped"]))
+        assert all(a["E_last"] != b["E_last"] for a, b in zip(r["evolved"], r["shaped"]))
+        assert all(a["window"] == 2.0 and b["window"] == 4.0 for a, b in zip(r["evolved"], r["long_window"]))
+        for f in ("population.png", "controllers_evolved.png", "controllers_shaped.png", "cpg_alone.png"):
+            assert (out / "thesis" / task / f).is_file()
+
+
+def test_the_evolved_cpgs_are_individuals_of_the_last_generation(tiny):
+    runs, out, s = tiny
+    r = s["protocols"]["thesis"]["tasks"]["frequency"]
+    (ga_run,) = r["ga_runs"]
+    with np.load(f"{ga_run}/population.npz") as pop:
+        W, T = pop["cpg.W"], pop["cpg.T"]
+    for k in range(3):
+        with np.load(out / "thesis" / "frequency" / "evolved" / f"cpg{k:02d}.npz") as c:
+            assert any(np.array_equal(c["cpg.W"], W[i]) and np.array_equal(c["cpg.T"], T[i]) for i in range(len(W)))
+    # the GA ran the thesis's cost: plain gradient descent at 0.7 / 0.2 inside the fitness diagram
+    assert "weight=0.7, time_constant=0.2" in (Path(ga_run) / "diagram" / "overrides.txt").read_text()
+
+
+def test_the_report_page_has_every_comparison_and_its_figures(tiny):
+    runs, out, s = tiny
+    page = (runs / "reproduction" / "ch4.md").read_text()
+    for row in ("4.8 frequency: epochs to convergence through evolved vs shaped CPGs | thesis | 440 vs 795",
+                "4.8 phase: epochs", "4.8 frequency 6000:", "4.8 kinds:", "4.8 phase pool:"):
+        assert row in page
+    figures = list((runs / "reproduction" / "ch4" / "4.8-thesis").glob("*.png"))
+    assert len(figures) == 10 and all(f"ch4/4.8-thesis/{f.name}" in page for f in figures)
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--population", "1", "--population 1: expected a whole number >= 2"),
+    ("--generations", "0", "--generations 0: expected a whole number >= 1"),
+    ("--fitness-epochs", "20", "--fitness-epochs 20: expected at least 50"),
+    ("--steps", "3", "--steps 3: expected a whole number >= 10"),
+])
+def test_bad_sizes_are_refused_before_any_work(flag, value, says, tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["reproduce", "4.8", flag, value, "--runs", str(runs)]) == 2
+    assert says in capsys.readouterr().err and not runs.exists()
