@@ -43,6 +43,20 @@ class Experiment:
 
 
 @EXPERIMENTS.register
+class SingleOscillation(Experiment):
+    name = "4.4"
+    summary = "20 six-unit nets learn one oscillation, by plain gradient descent and by delta-bar-delta (4.4.2)"
+    module = "ch4_oscillation"
+
+
+@EXPERIMENTS.register
+class VariablePatterns(Experiment):
+    name = "4.5"
+    summary = "20 nine-unit nets on the variable-frequency and the variable-phase task (continuous and discrete I)"
+    module = "ch4_variable"
+
+
+@EXPERIMENTS.register
 class StructuralShaping(Experiment):
     name = "4.7"
     summary = ("train the mean-task CPG, then the variable-frequency controller through it; "
@@ -71,6 +85,19 @@ class StaticController(Experiment):
     summary = "a static controller on the frozen CPG: how many learn at init sd 1.0 and at 0.2 (thesis 4.9.1)"
     module = "ch4_static"
 
+
+@EXPERIMENTS.register
+class ReconstructedTargets(Experiment):
+    name = "4.9-toy"
+    summary = "the toy problem of Fig 4.31-4.32: targets reconstructed at a 1-in 1-out controller of a frozen VF system"
+    module = "ch4_toy"
+
+
+@EXPERIMENTS.register
+class ChapterFour(Experiment):
+    name = "ch4"
+    summary = "every chapter-4 experiment above, one after another, and the report docs/reproduction/ch4.md"
+    module = "ch4_all"
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:

@@ -25,8 +25,8 @@ Per protocol (SPEC: ``thesis`` and ``tuned``, both by default) and per task
    a better fit); learned counts and final E per unit time against step 2.
 
 Sizes (``--full`` for the thesis's): the default is one GA run per task,
-population 20, 8 generations, 10 controllers per arm, 8000 epochs each, CPGs by
-shaping 10 000 epochs. The thesis: 5 runs, population 100, about 100
+population 20, 8 generations, 8 controllers per arm, 6000 epochs each, 4 CPGs
+of each kind per task, CPGs by shaping 10 000 epochs. The thesis: 5 runs, population 100, about 100
 generations, 20 controllers (budget here 20 000 epochs, as 4.7).  Wall time on
 this machine's 2 cores is printed at the end and stored in the report; the
 closing notes and experiments/README.md give the measured default and the
@@ -48,8 +48,8 @@ from .ch4_ga_report import report
 from .ch4_ga_steps import one_protocol
 from .reporting import add_report_argument
 
-DEFAULT = {"ga_runs": 1, "population": 20, "generations": 8, "controllers": 10, "epochs": 8000,
-           "cpg_epochs": 10_000, "per_kind": 5, "fitness_epochs": 800}
+DEFAULT = {"ga_runs": 1, "population": 20, "generations": 8, "controllers": 8, "epochs": 6000,
+           "cpg_epochs": 10_000, "per_kind": 4, "fitness_epochs": 800}
 FULL = {"ga_runs": 5, "population": 100, "generations": 100, "controllers": 20, "epochs": 20_000,
         "cpg_epochs": 10_000, "per_kind": 10, "fitness_epochs": 800}
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -104,11 +104,40 @@ def run(args: argparse.Namespace) -> int:
         t1 = time.perf_counter()
         summary["protocols"][protocol] = one_protocol(args, protocol, sizes, out / protocol)
         summary["protocols"][protocol]["wall_seconds"] = time.perf_counter() - t1
-        report(args, protocol, summary["protocols"][protocol], out / protocol, sizes["epochs"])
     summary["wall_seconds"] = time.perf_counter() - t0
+    summary["projection"] = projection(summary)
+    print(summary["projection"]["text"])
+    for protocol, res in summary["protocols"].items():
+        report(args, protocol, res, out / protocol, sizes["epochs"], note=summary["projection"]["text"] + ".")
     (out / "reproduce_4.8.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / 'reproduce_4.8.json'}")
     return 0
+
+
+def work(sz: dict) -> dict:
+    """Net-epochs of one protocol at sizes ``sz`` (a 6000-step window counts twice): GA costs, controllers, CPGs."""
+    per_task_ctrl = sz["controllers"] * (1 + 1 + 2) + 2 * sz["per_kind"]  # evolved, shaped, long window, kinds
+    return {"ga": 2 * sz["ga_runs"] * sz["population"] * sz["generations"] * sz["fitness_epochs"],
+            "controller": 2 * per_task_ctrl * sz["epochs"], "cpg": sz["controllers"] * sz["cpg_epochs"]}
+
+
+def projection(summary: dict, workers: tuple[int, ...] = (4, 16)) -> dict:
+    """``--full``'s time from this run's measured rates (seconds per net-epoch of each part, per protocol),
+    on this machine and on Dask clusters of ``workers`` machines like it (the GA's costs spread over the
+    workers; the controllers and CPGs train on one)."""
+    done, full = work(summary["sizes"]), work(FULL)
+    rates = {}
+    for part, key in (("ga", "ga_seconds"), ("controller", "controller_seconds"), ("cpg", "cpg_seconds")):
+        secs = [p["timing"][key] for p in summary["protocols"].values()]
+        rates[part] = float(np.mean(secs)) / max(done[part], 1)
+    one = {part: full[part] * rates[part] for part in full}
+    here = sum(one.values())
+    cluster = {n: one["ga"] / n + one["controller"] + one["cpg"] for n in workers}
+    text = (f"projected --full (thesis size) from these rates: {here / 3600:.1f} h per protocol on this machine "
+            f"(GA {one['ga'] / 3600:.1f} h, controllers {one['controller'] / 3600:.2f} h, CPGs {one['cpg'] / 3600:.2f} h); "
+            + ", ".join(f"{c / 3600:.1f} h on a Dask cluster of {n} such workers" for n, c in cluster.items()))
+    return {"rates_seconds_per_net_epoch": rates, "full_net_epochs": full, "hours_here": here / 3600,
+            "hours_on_cluster": {str(n): c / 3600 for n, c in cluster.items()}, "text": text}
 
 
 def _plain(o):

@@ -16,7 +16,7 @@ THESIS = {
 }
 
 
-def report(args: argparse.Namespace, protocol: str, res: dict, out: Path, budget: int) -> None:
+def report(args: argparse.Namespace, protocol: str, res: dict, out: Path, budget: int, note: str = "") -> None:
     """The protocol's rows and figures into the chapter's report (``budget``: a controller's epochs)."""
     rows, figs = [], []
     kinds = {"oscillator": ([], 0), "damped": ([], 0)}
@@ -56,7 +56,7 @@ def report(args: argparse.Namespace, protocol: str, res: dict, out: Path, budget
                         arm("oscillator", kinds["oscillator"][0], censored=kinds["oscillator"][1]),
                         thesis=THESIS["kinds"], test="welch"))
     record(report_dir(args), "ch4", "4.8", rows, figures=figs, variant=protocol,
-           meta={"command": _command(), "wall_seconds": res.get("wall_seconds"), "notes": _notes(res)})
+           meta={"command": _command(), "wall_seconds": res.get("wall_seconds"), "notes": " ".join(filter(None, (_notes(res), note)))})
 
 
 def _kinds_list(t: dict) -> list[str]:

@@ -29,11 +29,15 @@ def one_protocol(args: argparse.Namespace, protocol: str, sizes: dict, out: Path
     out.mkdir(parents=True, exist_ok=True)
     sets, steps = PROTOCOLS[protocol], ([f"experiment.steps={args.steps}"] if args.steps else [])
     n, seeds = sizes["controllers"], [args.seed + k for k in range(sizes["controllers"])]
+    t_cpg = time.perf_counter()
     shaped = _shaped_cpgs(args, sets["cpg"] + steps, sizes, seeds, out / "shaped")
-    result = {"shaped_cpg_runs": shaped["runs"], "shaped_cpg_convergence": shaped["convergence"], "tasks": {}}
+    result = {"shaped_cpg_runs": shaped["runs"], "shaped_cpg_convergence": shaped["convergence"], "tasks": {},
+              "timing": {"cpg_seconds": time.perf_counter() - t_cpg, "ga_seconds": 0.0, "controller_seconds": 0.0}}
     for task, names in TASKS.items():
         t0 = time.perf_counter()
         ga = _evolve(args, task, protocol, sizes, steps)
+        t_ctrl = time.perf_counter()
+        result["timing"]["ga_seconds"] += t_ctrl - t0
         pool = _pool(ga)
         rng = np.random.default_rng([args.seed, 48])
         pick = rng.choice(len(pool), n, replace=len(pool) < n)
@@ -44,6 +48,7 @@ def one_protocol(args: argparse.Namespace, protocol: str, sizes: dict, out: Path
         long_steps = [f"experiment.steps={2 * (args.steps or 3000)}"]
         long_window = _controllers(args, names["controller"], evolved, seeds, sizes["epochs"], sets["controller"] + long_steps)
         kinds = _by_kind(args, names["controller"], pool, sizes, ctrl_sets, out / task / "kinds")
+        result["timing"]["controller_seconds"] += time.perf_counter() - t_ctrl
         result["tasks"][task] = {
             "ga_runs": [str(r.run_dir) for r in ga], "ga_seconds": [r.seconds for r in ga],
             "population_mean_cost": [r.metrics["cost_mean"].tolist() for r in ga],
@@ -123,10 +128,9 @@ def _pool(ga: list) -> list[dict]:
         p["kind"] = classify(t, X[k][:, sl][:, 4:6]).kind
         p["values"] = {key: v for key, v in s.unpack(p["params"]).items() if key in CPG_KEYS}
     pool[0]["trajectory"] = (t, X[0][:, sl])
-    for p in pool:  # one damped one for the figure (thesis Fig 4.17), if any
-        if p["kind"] == "damped":
-            p["trajectory"] = (t, X[pool.index(p)][:, sl])
-            break
+    damped = [k for k, p in enumerate(pool) if p["kind"] == "damped"]
+    if damped:  # one damped one for the figure (thesis Fig 4.17), if any
+        pool[damped[0]]["trajectory"] = (t, X[damped[0]][:, sl])
     return pool
 
 

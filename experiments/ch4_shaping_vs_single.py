@@ -86,6 +86,8 @@ def _train_all(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
     sets = OPTIMISERS[args.optimizer]
     ctrl_diagram, single_diagram = TASKS[args.task]
     n = args.pairs
+    if not (args.scheduler or args.workers):  # side by side in the lane kernels: the same numbers, sooner
+        return _train_batched(args, sets, ctrl_diagram, single_diagram)
     with executor_for(args, 2 * n) as ex:
         runs_dir = str(Path(args.runs).resolve()) if ex.kind == "dask" else str(args.runs)
         jobs = [(train_pair, (k, k, args.cpg_epochs, args.epochs, runs_dir, False, sets["cpg"], sets["ctrl"], ctrl_diagram))
@@ -103,6 +105,28 @@ def _train_all(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
 
         results = ex.map(_call, jobs, labels=labels, on_done=report)
     return results[:n], results[n:]
+
+
+def _train_batched(args: argparse.Namespace, sets: dict, ctrl_diagram: str, single_diagram: str):
+    """Every pair (CPGs in one batched training, then controllers in another) and every single net (a
+    third): the results of the executor's jobs, bit for bit, in one process."""
+    from motorblocks.solvers import load_diagram
+    from motorblocks.solvers.train import train_batch, write_run
+
+    from .ch4_shaping import train_pairs_batched
+
+    seeds = list(range(args.pairs))
+    print(f"4.7 against 4.5 ({args.task} task): {args.pairs} CPG + controller pair(s) and {args.pairs} single net(s), "
+          f"batched; runs under {args.runs}/")
+    pairs = train_pairs_batched(seeds, args.cpg_epochs, args.epochs, str(args.runs), False, sets["cpg"], sets["ctrl"],
+                                ctrl_diagram)
+    d = load_diagram(single_diagram, overrides=list(sets["single"]), runs_dir=args.runs)
+    singles = []
+    for r in train_batch(d, seeds, epochs=args.epochs, progress=False):
+        run = write_run(r, args.runs, list(sets["single"]))
+        singles.append({"seed": r.seed, "run": str(run), "history": r.history, "convergence_epoch": r.convergence_epoch,
+                        "threshold": r.threshold, "E_flat": r.E_flat})
+    return pairs, singles
 
 
 def run(args: argparse.Namespace) -> int:

@@ -51,9 +51,19 @@ def compare(id: str, what: str, protocol: str, a: dict, b: dict, *, thesis: dict
     ``lower_is_better`` is False). ``thesis``: {"a": .., "b": .., "test": "t = .., p < .., df = ..", "figure": ..}.
     ``test``: "paired" (scipy ttest_rel), "welch" (ttest_ind, unequal variances), "fisher" (values 1/0:
     success counts), or "" (none)."""
-    from scipy import stats
+    import warnings
 
     x, y = np.array(a["values"]), np.array(b["values"])
+    with warnings.catch_warnings():  # nearly identical arms (mostly censored): the test is still what it is
+        warnings.filterwarnings("ignore", message="Precision loss", category=RuntimeWarning)
+        result = _test(test, x, y)
+    return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": result, "thesis": thesis,
+            "lower_is_better": lower_is_better, "ordering": ordering(a, b, result, lower_is_better)}
+
+
+def _test(test: str, x: np.ndarray, y: np.ndarray) -> dict | None:
+    from scipy import stats
+
     result = None
     if test == "paired" and len(x) == len(y) and len(x) > 1 and np.any(x != y):
         r = stats.ttest_rel(x, y)
@@ -65,8 +75,7 @@ def compare(id: str, what: str, protocol: str, a: dict, b: dict, *, thesis: dict
         table = [[int(x.sum()), int(len(x) - x.sum())], [int(y.sum()), int(len(y) - y.sum())]]
         r = stats.fisher_exact(table)
         result = {"kind": "Fisher exact", "p": float(r.pvalue), "table": table}
-    return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": result, "thesis": thesis,
-            "lower_is_better": lower_is_better, "ordering": ordering(a, b, result, lower_is_better)}
+    return result
 
 
 def describe(id: str, what: str, protocol: str, a: dict, *, thesis: dict) -> dict:

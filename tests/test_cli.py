@@ -186,3 +186,21 @@ def test_export_a_sub_diagram_from_the_cli(tmp_path, capsys):
     assert names["ctrl.W[0,1]"].causality == "parameter" and names["ctrl.W[0,1]"].variability == "tunable"
     with np.load(next((runs / "vf_cpg").iterdir()) / "params.npz") as z:
         assert float(names["ctrl.W[0,1]"].start) == z["net.ctrl.W"][0, 1]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # scipy's t-test on identical (all censored) epochs
+def test_shaping_vs_single_batched_gives_the_histories_of_the_jobs(tmp_path):
+    """Without --workers / --scheduler, 4.7-vs-4.5 trains side by side in the lane kernels: every run's
+    history is the one its own job gives."""
+    hist = {}
+    for name, extra in (("jobs", ["--workers", "1"]), ("batched", [])):
+        runs = tmp_path / name
+        assert main(["reproduce", "4.7-vs-4.5", "--pairs", "2", "--cpg-epochs", "4", "--epochs", "6", "--runs",
+                     str(runs), *extra]) == 0
+        hist[name] = {d: [np.genfromtxt(r / "history.csv", delimiter=",", names=True)["E"]
+                          for r in sorted((runs / d).iterdir(), key=lambda r: json.loads((r / "metadata.json").read_text())["seed"])]
+                      for d in ("cpg_mean", "vf_cpg", "vf_single")}
+    for d in ("cpg_mean", "vf_cpg", "vf_single"):
+        assert len(hist["jobs"][d]) == 2
+        for a, b in zip(hist["jobs"][d], hist["batched"][d]):
+            np.testing.assert_array_equal(a, b)

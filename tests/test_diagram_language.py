@@ -222,9 +222,9 @@ def test_set_override_on_the_command_line(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def runs_with_cpg_mean(tmp_path_factory):
     """A runs directory holding one run of each diagram another one loads from (cpg_mean,
-    arm_sysid), parameters of the right shapes."""
+    arm_sysid, vf_cpg: toy_vf's frozen system), parameters of the right shapes."""
     runs = tmp_path_factory.mktemp("runs")
-    for name in ("cpg_mean", "arm_sysid"):
+    for name in ("cpg_mean", "arm_sysid", "vf_cpg"):  # vf_cpg itself loads cpg_mean: after it
         s = load_diagram(name, runs_dir=runs).system
         save(runs / name / "20240101-000000-s1" / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(1))))
     return runs
@@ -242,7 +242,7 @@ def test_shipped_diagram_loads(name, runs_with_cpg_mean):
         assert d.training.targets and d.system.trainable_mask().any()
     for v in d.system.params:
         if v.origin.startswith("loaded from"):
-            assert "cpg_mean" in v.origin or "arm_sysid" in v.origin
+            assert "cpg_mean" in v.origin or "arm_sysid" in v.origin or (name == "ch4/toy_vf" and "vf_cpg" in v.origin)
 
 
 @pytest.mark.parametrize("name", library_names())

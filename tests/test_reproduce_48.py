@@ -57,6 +57,10 @@ def test_the_report_page_has_every_comparison_and_its_figures(tiny):
     for row in ("4.8 frequency: epochs to convergence through evolved vs shaped CPGs | thesis | 440 vs 795",
                 "4.8 phase: epochs", "4.8 frequency 6000:", "4.8 kinds:", "4.8 phase pool:"):
         assert row in page
+    # the thesis size, projected from this run's measured rates
+    p = s["projection"]
+    assert p["full_net_epochs"]["ga"] == 2 * 5 * 100 * 100 * 800 and p["hours_here"] > p["hours_on_cluster"]["16"] > 0
+    assert "projected --full (thesis size)" in page
     figures = list((runs / "reproduction" / "ch4" / "4.8-thesis").glob("*.png"))
     assert len(figures) == 10 and all(f"ch4/4.8-thesis/{f.name}" in page for f in figures)
 
@@ -71,3 +75,22 @@ def test_bad_sizes_are_refused_before_any_work(flag, value, says, tmp_path, caps
     runs = tmp_path / "runs"
     assert main(["reproduce", "4.8", flag, value, "--runs", str(runs)]) == 2
     assert says in capsys.readouterr().err and not runs.exists()
+
+
+def test_the_pool_keeps_every_distinct_individual_with_its_kind(monkeypatch):
+    """The last generation's distinct individuals, each classified; the figure's run alone is a damped one."""
+    from motorblocks.experiments import ch4_ga_steps as steps
+    from motorblocks.experiments.cpg_kind import CpgKind
+    from motorblocks.solvers import load_diagram
+    from motorblocks.solvers.train import train
+
+    d = load_diagram("ga_frequency", overrides=[
+        "training.population=4", "experiment.steps=100",
+        'training.fitness={ diagram = "vf_ga", prefix = "net.", epochs = 3, last = 2, set = ["experiment.steps=100"] }'])
+    ga = train(d, epochs=1, progress=False)
+    kinds = iter(["oscillator", "oscillator", "damped", "oscillator"])
+    monkeypatch.setattr(steps, "classify", lambda t, y: CpgKind(next(kinds), (), ()))
+    pool = steps._pool([ga])
+    assert [p["kind"] for p in pool] == ["oscillator", "oscillator", "damped", "oscillator"]
+    assert [p["cost"] for p in pool] == sorted(p["cost"] for p in pool) and set(pool[0]["values"]) == {"cpg.W", "cpg.T"}
+    assert "trajectory" in pool[2] and pool[2]["trajectory"][1].shape[1] == 6

@@ -1,0 +1,62 @@
+"""The reproduction report: rows, tests, orderings, and the page written from the records."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from motorblocks.experiments import reporting as rep
+
+
+def test_a_paired_row_computes_the_test_and_the_ordering():
+    a, b = [100, 200, 300, 250], [400, 500, 350, 600]
+    row = rep.compare("x", "what", "thesis", rep.arm("a", a), rep.arm("b", b, censored=1), thesis={"a": 1, "b": 2})
+    t = stats.ttest_rel(a, b)
+    assert row["test"]["t"] == pytest.approx(t.statistic) and row["test"]["df"] == 3 and row["ordering"] == "holds"
+    assert row["arms"][1]["censored"] == 1 and row["arms"][0]["mean"] == pytest.approx(np.mean(a))
+    flipped = rep.compare("x", "", "", rep.arm("a", b), rep.arm("b", a), thesis={})
+    assert flipped["ordering"] == "reversed, significant"
+    close = rep.compare("x", "", "", rep.arm("a", [1, 2, 3]), rep.arm("b", [2, 1, 3.5]), thesis={})
+    assert close["ordering"] == "same direction, not significant"
+    same = rep.compare("x", "", "", rep.arm("a", [5, 5]), rep.arm("b", [5, 5]), thesis={})
+    assert same["test"] is None and same["ordering"] == "tie"
+
+
+def test_success_counts_use_fishers_exact_test_and_higher_is_better():
+    row = rep.compare("x", "", "", rep.arm("sd 0.2", [1] * 9 + [0], unit="learned"),
+                      rep.arm("sd 1.0", [1] + [0] * 9, unit="learned"), thesis={}, test="fisher", lower_is_better=False)
+    assert row["test"]["table"] == [[9, 1], [1, 9]]
+    assert row["test"]["p"] == pytest.approx(stats.fisher_exact([[9, 1], [1, 9]]).pvalue) and row["ordering"] == "holds"
+
+
+def test_censored_epochs_count_as_the_budget():
+    assert rep.censored_epochs([300, None, 450, None], 1000) == ([300.0, 1000.0, 450.0, 1000.0], 2)
+
+
+def test_records_make_one_page_in_the_chapters_order_and_a_new_record_replaces_its_old_one(tmp_path):
+    fig = tmp_path / "curve.png"
+    fig.write_bytes(b"\x89PNG fake")
+    row = rep.compare("4.8 frequency", "evolved vs shaped", "thesis", rep.arm("evolved", [400, 500]),
+                      rep.arm("shaped", [700, 900]), thesis={"a": 440, "b": 795, "test": "t = 8.557"})
+    rep.record(tmp_path / "r", "ch4", "4.8", [row], figures=[(fig, "ours", "Fig 4.18")], variant="thesis")
+    row44 = rep.describe("4.4", "20 nets", "thesis", rep.arm("plain", [2000, 3000]), thesis={"text": "unstable"})
+    page = rep.record(tmp_path / "r", "ch4", "4.4", [row44])
+    text = page.read_text()
+    assert text.index("## 4.4") < text.index("## 4.8 (thesis)")
+    assert "| 4.8 frequency: evolved vs shaped | thesis | 440 vs 795 | 450 vs 800 | paired t:" in text
+    assert "![ours](ch4/4.8-thesis/00-curve.png)" in text and (tmp_path / "r/ch4/4.8-thesis/00-curve.png").is_file()
+    row2 = dict(row, ordering="reversed, significant")
+    rep.record(tmp_path / "r", "ch4", "4.8", [row2], variant="thesis")
+    text = page.read_text()
+    assert text.count("## 4.8 (thesis)") == 1 and "reversed, significant" in text and "00-curve.png" not in text
+    assert not list((tmp_path / "r" / "ch4").glob(".*"))  # no partial or old directory left
+
+
+def test_a_failed_record_leaves_the_page_and_the_old_record_as_they_were(tmp_path):
+    row = rep.describe("4.4", "20 nets", "thesis", rep.arm("plain", [1, 2]), thesis={"text": "t"})
+    page = rep.record(tmp_path, "ch4", "4.4", [row])
+    before = page.read_text()
+    with pytest.raises(FileNotFoundError):
+        rep.record(tmp_path, "ch4", "4.4", [row], figures=[(tmp_path / "missing.png", "a", "b")])
+    assert page.read_text() == before and (tmp_path / "ch4" / "4.4" / "record.json").is_file()
+    assert not list((tmp_path / "ch4").glob(".*"))

@@ -1,0 +1,86 @@
+"""reproduce 4.4 (single oscillation, plain GD vs delta-bar-delta) and 4.5 (variable patterns) on tiny sizes:
+the pipeline, the summary JSON, the report page, option checks, and the upward-jump measure."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from motorblocks.cli import main
+from motorblocks.experiments.ch4_oscillation import jumps, typical
+
+TINY = ["--nets", "2", "--epochs", "60", "--steps", "300", "--no-progress", "--workers", "1"]
+
+
+def _summary(runs, name: str) -> dict:
+    (path,) = runs.rglob(f"reproduce_{name}.json")
+    assert path.parent.parent == runs / "experiments" and path.parent.name.startswith(f"{name}-")
+    return json.loads(path.read_text())
+
+
+def test_reproduce_4_4_then_4_5_write_summaries_and_one_report_page(tmp_path, capsys):
+    runs, report = tmp_path / "runs", tmp_path / "report"
+    assert main(["reproduce", "4.4", *TINY, "--runs", str(runs), "--report", str(report)]) == 0
+    s = _summary(runs, "4.4")
+    assert {"nets", "seeds", "epochs", "steps", "threshold", "E_flat", "arms", "rows", "wall_seconds"} <= set(s)
+    assert s["seeds"] == [0, 1] and s["epochs"] == 60 and s["steps"] == 300
+    assert set(s["arms"]) == {"thesis/plain", "thesis/dbd", "tuned/adam"}
+    assert s["arms"]["thesis/dbd"]["diagram"] == "single_oscillation_dbd"
+    assert any("adam" in o for o in s["arms"]["tuned/adam"]["overrides"])
+    for a in s["arms"].values():
+        assert len(a["convergence_epochs"]) == len(a["jumps"]) == len(a["run_dirs"]) == 2
+        assert "experiment.steps=300" in a["overrides"]
+        for d in a["run_dirs"]:
+            assert Path(d, "params.npz").exists() and Path(d, "outputs.png").exists()
+    page = (report / "ch4.md").read_text()
+    assert "4.4.2: delta-bar-delta vs plain gradient descent: epochs to convergence" in page
+    assert "| 4.4: 2 six-unit nets, plain gradient descent" in page and "Adam lr 0.01" in page
+    assert len(list((report / "ch4" / "4.4").glob("*.png"))) == 5  # 3 learning-curve plots, 2 outputs
+
+    assert main(["reproduce", "4.5", *TINY, "--seed", "3", "--task", "frequency", "--variant", "both",
+                 "--protocol", "thesis", "--runs", str(runs), "--report", str(report)]) == 0
+    out = capsys.readouterr().out
+    assert "thesis/frequency/continuous" in out and "thesis/frequency/discrete" in out
+    s = _summary(runs, "4.5")
+    assert set(s["arms"]) == {"thesis/frequency/continuous", "thesis/frequency/discrete"} and s["seeds"] == [3, 4]
+    assert {"I = 0", "I = 0.5", "I = 1"} <= set(s["arms"]["thesis/frequency/continuous"]["E_eval"][0])
+    assert any("choice(0, 1)" in o for o in s["arms"]["thesis/frequency/discrete"]["overrides"])
+    assert s["single_oscillation_record"]  # the 4.4 record above was found and compared against
+    page = (report / "ch4.md").read_text()
+    assert "4.4.2: delta-bar-delta" in page  # 4.4's rows stay on the page
+    assert "| 4.5 T1: 2 nine-unit nets, variable frequency, continuous I, SGD 0.2 / 0.1" in page
+    assert "E at the untrained I = 0.5, continuous vs discrete training inputs" in page
+    assert "single oscillation (4.4, recorded" in page
+    assert "variable phase" not in page
+
+
+def test_bad_counts_fail_before_anything_is_written(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    for name in ("4.4", "4.5"):
+        assert main(["reproduce", name, "--nets", "0", "--runs", str(runs)]) == 2
+        assert "--nets 0: expected a whole number >= 1" in capsys.readouterr().err
+        assert main(["reproduce", name, "--nets", "2", "--steps", "0", "--runs", str(runs)]) == 2
+        assert "--steps 0: expected a whole number >= 1" in capsys.readouterr().err
+    assert main(["reproduce", "4.4", "--jump", "1", "--runs", str(runs)]) == 2
+    assert "--jump 1.0: expected a number > 1" in capsys.readouterr().err
+    assert not runs.exists()
+
+
+def test_jumps_count_spikes_once_and_ignore_period_two_alternation():
+    falling = np.geomspace(5, 0.1, 400)
+    assert jumps(falling, 1.5, 10) == 0
+    alternating = np.tile([1.0, 1.6], 200)  # a too-large step: E flips between two values every epoch
+    assert jumps(alternating, 1.5, 10) == 0
+    spiky = falling.copy()
+    spiky[100:103] *= 4  # one spike three epochs long, and another
+    spiky[300] *= 3
+    assert jumps(spiky, 1.5, 10) == 2
+    nan = spiky.copy()
+    nan[350:] = np.nan  # a diverged run's tail counts nothing
+    assert jumps(nan, 1.5, 10) == 2
+
+
+def test_typical_net_is_the_median_converged_one_else_the_median_final_error():
+    assert typical({"convergence_epochs": [None, 900, 300, 600], "final_E_smoothed": [5, 1, 1, 1]}) == 3
+    assert typical({"convergence_epochs": [None, None, None], "final_E_smoothed": [3.0, float("nan"), 1.0]}) == 0
