@@ -108,7 +108,10 @@ def run(args: argparse.Namespace) -> int:
     summary["projection"] = projection(summary)
     print(summary["projection"]["text"])
     for protocol, res in summary["protocols"].items():
-        report(args, protocol, res, out / protocol, sizes["epochs"], note=summary["projection"]["text"] + ".")
+        size = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in sizes.items())
+        report(args, protocol, res, out / protocol, sizes["epochs"],
+               note=f"Sizes ({'--full' if args.full else 'default, or as given'}): {size}. "
+                    f"{summary['projection']['text']}.")
     (out / "reproduce_4.8.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / 'reproduce_4.8.json'}")
     return 0
