@@ -2,16 +2,18 @@
 which is the ``type`` a diagram file names."""
 from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, RandomInput, StartParam, State, register, sigmoid
 from ._initialisers import Initialiser, parse_initialiser
-from . import arms, imported, neural, signals, sources  # noqa: F401  (registers the blocks)
-from .arms import PlanarArm
+from . import arm_tasks, arms, imported, neural, signals, sources  # noqa: F401  (registers the blocks)
+from .arms import PlanarArm, TwoArmManipulator, TwoLinkArm
 from .neural import CTRNN, MLP
-from .signals import Demux, Gain, Mux, Saturation, Selector, Sum, ZeroOrderHold
+from .arm_tasks import ButtonTask, ReachTask
+from .signals import Demux, Gain, Mux, Nearest, Saturation, Selector, Sum, ZeroOrderHold
 from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTask, RandomSource, Sine, Step
 
 __all__ = [
     "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "RandomInput", "StartParam", "State", "register", "sigmoid",
     "Initialiser", "parse_initialiser",
-    "CTRNN", "MLP", "PlanarArm",
-    "Demux", "Gain", "Mux", "Saturation", "Selector", "Sum", "ZeroOrderHold",
+    "CTRNN", "MLP", "PlanarArm", "TwoArmManipulator", "TwoLinkArm",
+    "ButtonTask", "ReachTask",
+    "Demux", "Gain", "Mux", "Nearest", "Saturation", "Selector", "Sum", "ZeroOrderHold",
     "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "RandomSource", "Sine", "Step",
 ]

@@ -1,4 +1,4 @@
-"""Signal blocks: gain, sum, mux, demux, selector, saturation, zero-order hold.
+"""Signal blocks: gain, sum, mux, demux, selector, nearest, saturation, zero-order hold.
 
 All of them are unit-transparent (``Block.unit_transparent``): they declare
 no units, and their outputs (and the held sample) take the unit their
@@ -134,6 +134,43 @@ class Selector(Block):
 
     def output(self, t, x, u, p):
         return {"y": ca.vertcat(*[u["u"][i] for i in self.config["indices"]])}
+
+
+@register
+class Nearest(Block):
+    """y = whichever of u1, u2, ... is nearest (Euclidean) to ``to``; a tie goes to the first.
+
+    Thesis 5.9-5.11: the two-arm manipulator scores each target against
+    whichever endpoint is nearer at that time (``endpoint1 -> near.u1``,
+    ``endpoint2 -> near.u2``, ``task.button -> near.to``, then the target
+    ``near.y ~ task.button``).  The choice is piecewise: y and its derivative
+    are those of the chosen input, so the error is differentiable everywhere
+    except where two inputs are equally near (a set of measure zero).
+    """
+
+    summary = "the input nearest to a point (the two-arm manipulator's nearer endpoint)"
+    unit_transparent = True
+    options = {
+        "size": Option("int", 2, "size of every input and of y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
+        "count": Option("int", 2, "how many inputs u1, u2, ... to choose from", minimum=2, maximum=limits.MAX_SIZE,
+                        env="MAX_SIZE"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        for i in range(self.config["count"]):
+            self.declare_input(f"u{i + 1}", self.config["size"])
+        self.declare_input("to", self.config["size"])
+        self.declare_output("y", self.config["size"])
+
+    def output(self, t, x, u, p):
+        best, dist = u["u1"], ca.sumsqr(u["u1"] - u["to"])
+        for i in range(1, self.config["count"]):
+            c = u[f"u{i + 1}"]
+            d = ca.sumsqr(c - u["to"])
+            nearer = d < dist  # strictly: a tie keeps the earlier input
+            best, dist = ca.if_else(nearer, c, best), ca.if_else(nearer, d, dist)
+        return {"y": best}
 
 
 @register

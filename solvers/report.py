@@ -17,7 +17,7 @@ import numpy as np
 from motorblocks.core import rundir as runs
 
 from . import plots
-from .losses import sample_weights
+from .losses import trajectory_weights
 
 if TYPE_CHECKING:
     from .train import TrainResult
@@ -129,8 +129,8 @@ def _fmt(v) -> str:
 def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
     s, exp, tr = d.system, d.experiment, d.training
     panels, finals, units = [], {}, {}
-    w = sample_weights(exp, tr.times, tr.hold)
     for label, traj in evaluations:
+        w = trajectory_weights(s, exp, tr, traj)
         lines, E = [], 0.0
         for tg in tr.targets:
             a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]

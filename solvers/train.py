@@ -19,7 +19,7 @@ from . import plots
 from .integrate import Trajectory, simulate
 from .learners import LEARNERS
 from .learners.gradient import Gradient
-from .losses import sample_weights
+from .losses import trajectory_weights
 from .loop import Loop
 
 
@@ -72,9 +72,9 @@ def _task_inputs(system) -> list:
 def flat_error(diagram: Diagram, evaluations: list[tuple[str, Trajectory]]) -> float:
     """E of the best constant output for the targets (SPEC: E_flat), averaged over the evaluations."""
     s, exp, tr = diagram.system, diagram.experiment, diagram.training
-    w = sample_weights(exp, tr.times, tr.hold)[:, None]
     vals = []
     for _, traj in evaluations:
+        w = trajectory_weights(s, exp, tr, traj)[:, None]
         E = 0.0
         for tg in tr.targets:
             b = traj.signal(s, tg.target)[1:, list(tg.target_index)]

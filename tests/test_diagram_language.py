@@ -224,7 +224,7 @@ def runs_with_cpg_mean(tmp_path_factory):
     """A runs directory holding one run of each diagram another one loads from (cpg_mean,
     arm_sysid, vf_cpg: toy_vf's frozen system), parameters of the right shapes."""
     runs = tmp_path_factory.mktemp("runs")
-    for name in ("cpg_mean", "arm_sysid", "vf_cpg"):  # vf_cpg itself loads cpg_mean: after it
+    for name in ("cpg_mean", "arm_sysid", "vf_cpg", "buttons_cpg"):  # vf_cpg loads cpg_mean, buttons_cpg arm_sysid
         s = load_diagram(name, runs_dir=runs).system
         save(runs / name / "20240101-000000-s1" / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(1))))
     return runs
@@ -242,7 +242,8 @@ def test_shipped_diagram_loads(name, runs_with_cpg_mean):
         assert d.training.targets and d.system.trainable_mask().any()
     for v in d.system.params:
         if v.origin.startswith("loaded from"):
-            assert "cpg_mean" in v.origin or "arm_sysid" in v.origin or (name == "ch4/toy_vf" and "vf_cpg" in v.origin)
+            assert ("cpg_mean" in v.origin or "arm_sysid" in v.origin or (name == "ch4/toy_vf" and "vf_cpg" in v.origin)
+                    or (name.startswith("ch5/") and "buttons_cpg" in v.origin))
 
 
 @pytest.mark.parametrize("name", library_names())
@@ -251,7 +252,8 @@ def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_m
     training (on a shortened window) that move its trainable parameters."""
     from motorblocks.solvers.train import train
 
-    d = load_diagram(name, overrides=["experiment.steps=40"], runs_dir=runs_with_cpg_mean)
+    short = ["experiment.steps=40", *_windows(name, 0.4)]
+    d = load_diagram(name, overrides=short, runs_dir=runs_with_cpg_mean)
     s, exp = d.system, d.experiment
     p = s.initial_params(np.random.default_rng(0))
     tr = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, rng=np.random.default_rng(0))
@@ -261,11 +263,24 @@ def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_m
     sets = {"sysid": ["training.samples=40"],
             "ga": ["training.population=4", 'training.fitness={ diagram = "vf_ga", prefix = "net.", epochs = 2, '
                                              'last = 1, set = ["experiment.steps=40"] }']}.get(d.training.learner, [])
-    d = load_diagram(name, overrides=["experiment.steps=40", *sets], runs_dir=runs_with_cpg_mean)
+    d = load_diagram(name, overrides=[*short, *sets], runs_dir=runs_with_cpg_mean)
     res = train(d, epochs=3, seed=0, progress=False)
     assert len(res.history) == 3 and np.all(np.isfinite(res.history))
     mask = d.system.trainable_mask()
     assert not np.array_equal(res.params[mask], res.initial[mask])
+
+
+def _windows(name: str, window: float) -> list[str]:
+    """Overrides telling the diagram's tasks timed on the episode (a ``window`` option) a shortened one."""
+    import tomllib
+
+    from motorblocks.blocks import REGISTRY
+
+    from motorblocks.diagrams._store import LIBRARY
+
+    data = tomllib.loads((LIBRARY / f"{name}.toml").read_text())
+    return [f"blocks.{b}.window={window}" for b, t in data.get("blocks", {}).items()
+            if "window" in getattr(REGISTRY.get(t.get("type", "")), "options", {})]
 
 
 def test_shipped_diagram_without_its_run_says_how_to_make_it(tmp_path):

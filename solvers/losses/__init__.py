@@ -4,6 +4,6 @@ from motorblocks.core.discover import import_all
 from ._base import LOSSES, Loss
 
 import_all(__name__, __path__)  # every module here registers its loss
-from .squared_error import Target, sample_weights, target_error, target_sides  # noqa: E402
+from .squared_error import Target, sample_weights, target_error, target_sides, trajectory_weights  # noqa: E402
 
-__all__ = ["LOSSES", "Loss", "Target", "sample_weights", "target_error", "target_sides"]
+__all__ = ["LOSSES", "Loss", "Target", "sample_weights", "target_error", "target_sides", "trajectory_weights"]

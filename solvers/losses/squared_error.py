@@ -1,12 +1,14 @@
 """Squared error of chosen signals against targets: the thesis's cost functional.
 
-E = dt * sum_k w_k sum_targets (s_a(t_k) - s_b(t_k))^2 over the samples
+E = dt * sum_k w_k sum_targets (m(t_k) (s_a(t_k) - s_b(t_k)))^2 over the samples
 t_k = k dt, k = 1..steps (a Riemann sum of the integral; w_k = 1 everywhere,
-or only at chosen ``times``, each held for ``hold`` time units).
+or only at chosen ``times``, each held for ``hold`` time units; m = 1, or the
+signal ``weight`` names, e.g. a task's 0/1 mask of its touch times, which may
+depend on the task's random inputs).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -29,27 +31,45 @@ class Target:
     target: str
     target_index: tuple[int, ...]
     text: str
+    #: a signal of size 1 that multiplies this target's error ([training] weight), or None
+    weight: str | None = None
+
+
+def _mask(system, tg: Target):
+    return system.s[system.signal(tg.weight).offset] if tg.weight else 1
 
 
 def target_error(system, targets: tuple[Target, ...]) -> ca.SX:
-    """Stacked differences s_a - s_b of every target element, as an SX of (t, x, u, p)."""
+    """Stacked differences m (s_a - s_b) of every target element (m: the target's weight signal, or 1),
+    as an SX of (t, x, u, p)."""
     rows = []
     for tg in targets:
-        a, b = system.signal(tg.signal), system.signal(tg.target)
+        a, b, m = system.signal(tg.signal), system.signal(tg.target), _mask(system, tg)
         for i, j in zip(tg.signal_index, tg.target_index):
-            rows.append(system.s[a.offset + i] - system.s[b.offset + j])
+            rows.append(m * (system.s[a.offset + i] - system.s[b.offset + j]))
     return ca.vertcat(*rows)
 
 
 def target_sides(system, targets: tuple[Target, ...]) -> tuple[ca.SX, ca.SX]:
-    """The two sides (signals, targets) of every target element, stacked, as SX of (t, x, u, p)."""
+    """The two sides (signals, targets) of every target element, each times its weight signal, stacked,
+    as SX of (t, x, u, p)."""
     a, b = [], []
     for tg in targets:
-        va, vb = system.signal(tg.signal), system.signal(tg.target)
+        va, vb, m = system.signal(tg.signal), system.signal(tg.target), _mask(system, tg)
         for i, j in zip(tg.signal_index, tg.target_index):
-            a.append(system.s[va.offset + i])
-            b.append(system.s[vb.offset + j])
+            a.append(m * system.s[va.offset + i])
+            b.append(m * system.s[vb.offset + j])
     return ca.vertcat(*a), ca.vertcat(*b)
+
+
+def trajectory_weights(system, exp, training, traj) -> np.ndarray:
+    """The weight of each sample t_k = k dt, k = 1..steps, in a simulated trajectory's E: the sample
+    weights of ``times``/``hold`` times the square of the weight signal there (if the targets have one)."""
+    w = sample_weights(exp, training.times, training.hold)
+    weight = next((tg.weight for tg in training.targets if tg.weight), None)
+    if weight is not None:
+        w = w * traj.signal(system, weight)[1:, 0] ** 2
+    return w
 
 
 def sample_weights(exp, times: tuple[float, ...] | None, hold: float) -> np.ndarray:
@@ -66,6 +86,23 @@ def sample_weights(exp, times: tuple[float, ...] | None, hold: float) -> np.ndar
     return w
 
 
+def _check_window(weight: str, exp, ctx) -> None:
+    """A task timed on its episode (an option ``window``, e.g. ButtonTask) must be told the experiment's length."""
+    from motorblocks.blocks import REGISTRY
+
+    name = weight.split(".")[0]
+    table = ctx.source.data.get("blocks", {}).get(name, {})
+    cls = REGISTRY.get(table.get("type")) if isinstance(table, dict) and isinstance(table.get("type"), str) else None
+    if cls is None or "window" not in getattr(cls, "options", {}):
+        return
+    window = float(table.get("window", cls.options["window"].default))
+    if abs(window - exp.stop_time) > 1e-9 * max(1.0, exp.stop_time):
+        ctx.problem(("blocks", name, "window"), f"{name} times its targets on a window of {window:g}, but the "
+                    f"experiment's window is {exp.stop_time:g} ({exp.steps} steps x dt {exp.dt:g}); set "
+                    f"blocks.{name}.window = {exp.stop_time:g} (or change [experiment] steps)",
+                    ctx.line("blocks", name, "window") or ctx.line("blocks", name))
+
+
 TARGETS_EXPECTED = "expected a non-empty list of 'signal ~ target', e.g. [\"cpg.x[4] ~ task.y1\"]"
 
 
@@ -79,12 +116,20 @@ class SquaredError(Loss):
                         expect="a non-empty list of numbers"),
         "hold": Option("float", 0.0, "how long each target at 'times' is held, in time units", minimum=0.0,
                        expect="a non-negative number"),
+        "weight": Option("str", None, "a signal of size 1 that multiplies every target's error, e.g. "
+                                      "'task.touch' (a 0/1 mask: the error counts only where it is 1; E weighs "
+                                      "each squared error by its square)", expect="a signal name such as 'task.touch'"),
     }
 
     @classmethod
     def parse(cls, data, ctx, exp):
         sec = ("training",)
         out = {"targets": cls._targets(data.get("targets"), ctx), "times": None, "hold": 0.0}
+        if "weight" in data:
+            weight = cls._weight(data["weight"], ctx)
+            if weight and exp is not None:
+                _check_window(weight, exp, ctx)
+            out["targets"] = tuple(replace(t, weight=weight) for t in out["targets"]) if weight else out["targets"]
         for k in ("times", "hold"):
             if k in data:
                 try:
@@ -99,6 +144,31 @@ class SquaredError(Loss):
                 ctx.problem(sec + ("times",), f"times {bad} lie outside the window (0, {exp.stop_time:g}] of the experiment",
                             ctx.line(*sec, "times"))
         return out
+
+    @staticmethod
+    def _weight(raw, ctx) -> str | None:
+        """The [training] weight signal, checked: a signal of the System, of size 1, dimensionless or unitless."""
+        keys = ("training", "weight")
+        system = ctx.system
+        if not isinstance(raw, str) or not raw:
+            ctx.problem(keys, f"expected a signal name such as 'task.touch', found {raw!r}", ctx.line(*keys))
+            return None
+        if system is None or raw.split(".")[0] in ctx.broken:
+            return None
+        names = [v.name for v in system.signals]
+        if raw not in names:
+            ctx.problem(keys, f"unknown signal {raw!r}; {valid_hint(raw, names)}", ctx.line(*keys))
+            return None
+        v = system.signal(raw)
+        if v.size != 1:
+            ctx.problem(keys, f"{raw} has size {v.size}; the weight must be one value per sample (size 1)",
+                        ctx.line(*keys))
+            return None
+        if not agree(v.unit, "1"):
+            ctx.problem(keys, f"{raw} is in \"{v.unit}\"; the weight must be dimensionless (\"1\") or state no unit",
+                        ctx.line(*keys))
+            return None
+        return raw
 
     @staticmethod
     def _targets(raw, ctx) -> tuple[Target, ...]:
