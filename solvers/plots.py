@@ -84,20 +84,31 @@ def signal_label(names: list[str], units: Mapping[str, str] | None) -> str:
 
 
 def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]],
-                       times: tuple[float, ...] | None = None, units: Mapping[str, str] | None = None) -> Figure:
+                       times: tuple[float, ...] | None = None, units: Mapping[str, str] | None = None,
+                       masks: list[np.ndarray] | None = None) -> Figure:
     """One panel per case; each with (label, output, target) lines; ``times``: where the error counts, marked;
-    ``units``: the unit of each line's signal by label, for the y axes."""
+    ``units``: the unit of each line's signal by label, for the y axes; ``masks``: per panel, the weight of
+    each sample (a [training] weight signal), shaded where it is not 0.  Signals within [0, 1] share that
+    axis; others get their own range."""
     fig = _figure(8, 2.2 * len(panels))
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
-    for ax, (title, lines) in zip(axes[:, 0], panels):
+    for i, (ax, (title, lines)) in enumerate(zip(axes[:, 0], panels)):
         for k, (label, out, target) in enumerate(lines):
             ax.plot(t, out, color=f"C{k}", lw=1.2, label=f"{label}")
             ax.plot(t, target, color=f"C{k}", lw=1.0, ls=":", label="target")
         for tk in times or ():
             ax.axvline(tk, color="0.6", lw=0.8, ls="--")
-        ax.set_title(title + ("  (dashed: the times the error counts)" if times else ""), fontsize=9)
+        if masks is not None and masks[i] is not None:
+            ax.fill_between(t[-len(masks[i]):], 0, 1, where=np.asarray(masks[i]) > 0, color="0.85", step="mid",
+                            transform=ax.get_xaxis_transform(), zorder=0)
+        note = "  (dashed: the times the error counts)" if times else ""
+        note += "  (shaded: where the error counts)" if masks is not None and masks[i] is not None else ""
+        ax.set_title(title + note, fontsize=9)
         ax.set_ylabel(signal_label([ln[0] for ln in lines], units), fontsize=8)
-        ax.set_ylim(-0.05, 1.05)
+        values = np.concatenate([np.ravel(v) for ln in lines for v in ln[1:]]) if lines else np.zeros(1)
+        values = values[np.isfinite(values)]
+        if values.size == 0 or (values.min() >= -0.05 and values.max() <= 1.05):
+            ax.set_ylim(-0.05, 1.05)
         ax.legend(loc="upper right", fontsize=7, ncol=2 * len(lines))
     axes[-1, 0].set_xlabel(TIME_LABEL)
     fig.tight_layout()

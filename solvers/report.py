@@ -129,8 +129,10 @@ def _fmt(v) -> str:
 def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
     s, exp, tr = d.system, d.experiment, d.training
     panels, finals, units = [], {}, {}
+    masks = []
     for label, traj in evaluations:
         w = trajectory_weights(s, exp, tr, traj)
+        masks.append(w if any(tg.weight for tg in tr.targets) else None)
         lines, E = [], 0.0
         for tg in tr.targets:
             a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
@@ -139,8 +141,10 @@ def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
             name = tg.text.split("~")[0].strip()
             units[name] = s.signal(tg.signal).unit
             for j in range(a.shape[1]):
-                lines.append((name, a[:, j], b[:, j]))
+                lines.append((f"{name}[{tg.signal_index[j]}]" if a.shape[1] > 1 else name, a[:, j], b[:, j]))
+                units[lines[-1][0]] = units[name]
         finals[label] = E
         panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
-    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times, units=units)
+    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times, units=units,
+                             masks=masks if any(m is not None for m in masks) else None)
     return finals

@@ -32,3 +32,21 @@ def test_plots_leave_the_backend_alone(tmp_path):
     assert imread(tmp_path / "lc.png").shape[:2] == (440, 770)
     assert imread(tmp_path / "ot.png").shape[:2] == (484, 880)
     assert imread(tmp_path / "s.png").shape[:2] == (440, 880)
+
+
+def test_outputs_beyond_the_unit_interval_are_not_clipped_and_masks_are_shaded(tmp_path):
+    import numpy as np
+
+    from motorblocks.solvers import plots
+
+    t = np.linspace(0, 3, 301)
+    endpoint, button = 1.0 + 0.6 * np.exp(-t), np.where(t < 1.5, 1.1, 0.9)
+    mask = ((t[1:] > 1.0) & (t[1:] < 1.3)).astype(float)
+    fig = plots.outputs_vs_targets(tmp_path / "o.png", t, [("m", [("arm.endpoint[0]", endpoint, button)])],
+                                   masks=[mask])
+    ax = fig.axes[0]
+    lo, hi = ax.get_ylim()
+    assert lo < 0.9 and hi > 1.6  # the data's own range, not [0, 1]
+    assert "shaded: where the error counts" in ax.get_title() and len(ax.collections) == 1
+    unit = plots.outputs_vs_targets(tmp_path / "u.png", t, [("u", [("y", 0.5 + 0.4 * np.sin(t), 0.5 + 0 * t)])])
+    assert unit.axes[0].get_ylim() == (-0.05, 1.05) and "shaded" not in unit.axes[0].get_title()
