@@ -28,6 +28,8 @@ class Experiment:
     summary = ""
     #: the module of motorblocks.experiments that defines add_arguments and run
     module = ""
+    #: the module's function that runs it (two entries may share a module)
+    function = "run"
 
     @classmethod
     def implementation(cls):
@@ -39,7 +41,7 @@ class Experiment:
 
     @classmethod
     def run(cls, args: argparse.Namespace) -> int:
-        return cls.implementation().run(args)
+        return getattr(cls.implementation(), cls.function)(args)
 
 
 @EXPERIMENTS.register
@@ -98,6 +100,21 @@ class ChapterFour(Experiment):
     name = "ch4"
     summary = "every chapter-4 experiment above, one after another, and the report docs/reproduction/ch4.md"
     module = "ch4_all"
+
+
+@EXPERIMENTS.register
+class ButtonsSingle(Experiment):
+    name = "5.4"
+    summary = "the button tasks (variable speed, variable position) with 12-unit single nets through a plant model"
+    module = "ch5_buttons"
+    function = "run_singles"
+
+
+@EXPERIMENTS.register
+class ButtonsCpg(Experiment):
+    name = "5.6"
+    summary = "the button tasks through CPGs trained on the fixed task, against single nets; paired t-test"
+    module = "ch5_buttons"
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:

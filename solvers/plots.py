@@ -156,3 +156,38 @@ def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str]
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
+
+
+def arm_poses(path: Path, t: np.ndarray, joints: np.ndarray, times: list[float], *, targets: np.ndarray | None = None,
+              title: str, arms: int = 1) -> Figure:
+    """Stick figures of an arm at ``times`` (thesis Fig 5.2, 5.6-5.9, 5.21): one panel per time, the links
+    from ``joints`` ((len(t), 2 m) x, y of base, joints and tip; ``arms`` chains of equal length one after
+    another), the numbered ``targets`` ((k, 2), the one due at panel k ringed) and the tip's path so far."""
+    joints = np.asarray(joints, dtype=float).reshape(len(t), -1, 2)
+    per = joints.shape[1] // arms
+    fig = _figure(2.6 * len(times), 2.9)
+    axes = fig.subplots(1, len(times), squeeze=False)[0]
+    pts = joints.reshape(-1, 2)
+    extra = np.asarray(targets, dtype=float).reshape(-1, 2) if targets is not None else np.zeros((0, 2))
+    allp = np.vstack([pts, extra])
+    lo, hi = allp.min(0) - 0.05, allp.max(0) + 0.05
+    for k, (ax, tk) in enumerate(zip(axes, times)):
+        i = int(np.argmin(np.abs(t - tk)))
+        for a in range(arms):
+            chain = joints[i, a * per:(a + 1) * per]
+            ax.plot(chain[:, 0], chain[:, 1], "-o", color=f"C{a}", lw=2, ms=3)
+            ax.plot(chain[0, 0], chain[0, 1], "s", color="0.3", ms=7)
+            ax.plot(joints[:i + 1, (a + 1) * per - 1, 0], joints[:i + 1, (a + 1) * per - 1, 1], color=f"C{a}",
+                    lw=0.6, alpha=0.5)
+        for j, (bx, by) in enumerate(extra):
+            ax.plot(bx, by, "o", mfc="none", mec="C3" if j == k else "0.5", ms=12 if j == k else 8)
+            ax.annotate(str(j + 1), (bx, by), fontsize=7, ha="center", va="center")
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {t[i]:.3g}", fontsize=8)
+        ax.tick_params(labelsize=6)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    return fig

@@ -1,0 +1,50 @@
+"""``motorblocks reproduce 5.4`` and ``5.6`` end to end at a tiny size, and the chapter-5 report page."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from motorblocks.cli import main
+
+TINY = ["--seeds", "1", "--epochs", "12", "--cpg-epochs", "11", "--model-epochs", "20", "--steps", "100",
+        "--protocol", "thesis", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("r56") / "runs"
+    assert main(["reproduce", "5.6", "--runs", str(runs), *TINY]) == 0
+    (path,) = list((runs / "experiments").glob("ch5_buttons-5.6-*/reproduce_5.6.json"))
+    return runs, path.parent, json.loads(path.read_text())
+
+
+def test_the_cpg_method_trains_cpgs_then_controllers_through_them_and_the_model(tiny):
+    runs, out, s = tiny
+    t = s["protocols"]["thesis"]
+    assert len(t["cpgs"]) == 1 and set(t["tasks"]) == {"speed", "position"}
+    model = s["model"]
+    # every net learnt through the frozen plant model fitted here
+    for task in ("speed", "position"):
+        (single,), (cpg,) = t["tasks"][task]["single"], t["tasks"][task]["cpg"]
+        for row in (single, cpg):
+            with np.load(f"{row['run']}/params.npz") as p, np.load(f"{model['run']}/params.npz") as m:
+                np.testing.assert_array_equal(p["arm.model.W1"], m["model.W1"])
+        with np.load(f"{cpg['run']}/params.npz") as p, np.load(f"{t['cpgs'][0]['run']}/params.npz") as c:
+            np.testing.assert_array_equal(p["net.cpg.W"], c["cpg.W"])  # the CPG frozen as trained
+        assert (out / "thesis" / task / "arm_single.png").is_file() and (out / "thesis" / task / "arm_cpg.png").is_file()
+
+
+def test_the_chapter_5_page_has_the_comparisons(tiny):
+    runs, out, s = tiny
+    page = (runs / "reproduction" / "ch5.md").read_text()
+    assert "# Reproduction report: chapter 5" in page and "smoothed over a full window of 10 epochs" in page
+    assert "| 5.6 speed: epochs to convergence: CPG method (CPG epochs included) vs single net | thesis | 2862.5 vs 8695 |" in page
+    assert "| 5.6 position:" in page and "| 5.6 model:" in page
+
+
+def test_reproduce_5_4_trains_single_nets_only_and_refuses_bad_sizes(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["reproduce", "5.4", "--runs", str(runs), "--seeds", "0"]) == 2
+    assert "--seeds 0: expected a whole number >= 1" in capsys.readouterr().err and not runs.exists()
