@@ -48,3 +48,29 @@ def test_reproduce_5_4_trains_single_nets_only_and_refuses_bad_sizes(tmp_path, c
     runs = tmp_path / "runs"
     assert main(["reproduce", "5.4", "--runs", str(runs), "--seeds", "0"]) == 2
     assert "--seeds 0: expected a whole number >= 1" in capsys.readouterr().err and not runs.exists()
+
+
+def test_the_trained_cpg_with_its_arm_exports_and_an_fmpy_script_draws_it(tiny, tmp_path):
+    """5.6's trained controller + CPG with the exact arm as an FMU (the export gate passes), driven by
+    examples/arm_fmu.py with fmpy alone; its endpoint is the native simulation's."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from motorblocks.solvers import load_diagram, simulate
+    from motorblocks.core.rundir import params_from, run_dir
+
+    runs, out, s = tiny
+    fmu = tmp_path / "arm.fmu"
+    assert main(["export", "arm_cpg_system_speed", "--run", "run:buttons_speed_cpg", "--no-run-settings",
+                 "--runs", str(runs), "--out", str(fmu)]) == 0
+    script = Path(__file__).resolve().parents[1] / "examples" / "arm_fmu.py"
+    r = subprocess.run([sys.executable, str(script), str(fmu), "--input", "0.25", "--stop", "0.5", "--out",
+                        str(tmp_path / "arm.png")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "arm.png").is_file()
+    x, y = (float(v) for v in r.stdout.split("endpoint at t = 0.5: (")[1].split(")")[0].split(","))
+    d = load_diagram("arm_cpg_system_speed", runs_dir=runs)
+    p = params_from(d.system, run_dir("run:buttons_speed_cpg", runs) / "params.npz")
+    nat = simulate(d.system, p, dt=0.01, steps=50, method="euler", u=[0.25])
+    assert (x, y) == pytest.approx(tuple(nat.signal(d.system, "arm.endpoint")[-1]), abs=1e-4)  # printed to 4 places
