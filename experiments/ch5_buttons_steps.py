@@ -113,8 +113,11 @@ def _figures(args, task: str, protocol: str, t: dict, sets: list[str], out: Path
         traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed)
         times = touch_midpoints(traj.t, traj.signal(s, "task.touch")[:, 0])
         buttons = traj.signal(s, "task.buttons")[0].reshape(4, 2)
-        plots.arm_poses(out / f"arm_{k}.png", traj.t, traj.signal(s, "arm.joints"), times, targets=buttons,
-                        title=f"{task} task ({protocol}): {k} net, seed {rows[0]['seed']}, as the exact arm (I = 0.5)")
+        title = f"{task} task ({protocol}): {k} net, seed {rows[0]['seed']}, as the exact arm (I = 0.5)"
+        plots.arm_poses(out / f"arm_{k}.png", traj.t, traj.signal(s, "arm.joints"), times, targets=buttons, title=title)
+        if k == ("cpg" if "cpg" in t else "single"):  # one animation per task and protocol
+            plots.arm_animation(out / f"arm_{k}.gif", traj.t, traj.signal(s, "arm.joints"), targets=buttons,
+                                touch=traj.signal(s, "task.touch")[:, 0], title=title)
 
 
 def _net_params(row: dict, system) -> dict:
@@ -164,6 +167,9 @@ def report(args, name: str, summary: dict, out: Path) -> None:
                              "Fig 5.4-5.5 (single nets), 5.10-5.12 (through CPGs)"))
                 figs.append((out / protocol / task / f"arm_{k}.png", f"{task} ({protocol}): the first {k} net as the "
                              "exact arm at the touch times", "Fig 5.2, 5.6-5.9: the arm at the four touch times"))
+                if (out / protocol / task / f"arm_{k}.gif").is_file():
+                    figs.append((out / protocol / task / f"arm_{k}.gif", f"{task} ({protocol}): the same, moving "
+                                 "(the buttons ringed red while one is to be touched)", "(an animation; not in the thesis)"))
     if Path(model["fit_png"]).is_file():
         figs.append((Path(model["fit_png"]), "the plant model on held-out configurations", "(not in the thesis)"))
     record(report_dir(args), "ch5", name, rows, figures=figs,

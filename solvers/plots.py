@@ -191,3 +191,38 @@ def arm_poses(path: Path, t: np.ndarray, joints: np.ndarray, times: list[float],
     fig.tight_layout()
     fig.savefig(path)
     return fig
+
+
+def arm_animation(path: Path, t: np.ndarray, joints: np.ndarray, *, targets: np.ndarray | None = None,
+                  touch: np.ndarray | None = None, title: str, frames: int = 45, fps: int = 10) -> None:
+    """A GIF of the arm moving (``joints`` as in ``arm_poses``), ``frames`` frames over the window; the
+    targets ringed red while ``touch`` (per sample) is on."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    joints = np.asarray(joints, dtype=float).reshape(len(t), -1, 2)
+    extra = np.asarray(targets, dtype=float).reshape(-1, 2) if targets is not None else np.zeros((0, 2))
+    allp = np.vstack([joints.reshape(-1, 2), extra])
+    lo, hi = allp.min(0) - 0.05, allp.max(0) + 0.05
+    fig = _figure(3.4, 3.4)
+    ax = fig.subplots()
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal")
+    ax.set_title(title, fontsize=8)
+    links, = ax.plot([], [], "-o", lw=2, ms=3, color="C0")
+    base, = ax.plot([], [], "s", color="0.3", ms=7)
+    path_line, = ax.plot([], [], lw=0.6, alpha=0.5, color="C0")
+    rings = [ax.plot(x, y, "o", mfc="none", mec="0.5", ms=9)[0] for x, y in extra]
+    stamp = ax.text(0.02, 0.95, "", transform=ax.transAxes, fontsize=8)
+    idx = np.linspace(0, len(t) - 1, frames).astype(int)
+
+    def frame(i):
+        k = idx[i]
+        links.set_data(joints[k, :, 0], joints[k, :, 1])
+        base.set_data([joints[k, 0, 0]], [joints[k, 0, 1]])
+        path_line.set_data(joints[:k + 1, -1, 0], joints[:k + 1, -1, 1])
+        on = touch is not None and touch[k] > 0.5
+        for r in rings:
+            r.set_markeredgecolor("C3" if on else "0.5")
+        stamp.set_text(f"t = {t[k]:.2f}")
+        return [links, base, path_line, stamp, *rings]
+
+    FuncAnimation(fig, frame, frames=frames, blit=False).save(path, writer=PillowWriter(fps=fps))

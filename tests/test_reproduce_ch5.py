@@ -34,6 +34,7 @@ def test_the_cpg_method_trains_cpgs_then_controllers_through_them_and_the_model(
         with np.load(f"{cpg['run']}/params.npz") as p, np.load(f"{t['cpgs'][0]['run']}/params.npz") as c:
             np.testing.assert_array_equal(p["net.cpg.W"], c["cpg.W"])  # the CPG frozen as trained
         assert (out / "thesis" / task / "arm_single.png").is_file() and (out / "thesis" / task / "arm_cpg.png").is_file()
+        assert (out / "thesis" / task / "arm_cpg.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
 
 
 def test_the_chapter_5_page_has_the_comparisons(tiny):
