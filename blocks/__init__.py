@@ -3,7 +3,7 @@ which is the ``type`` a diagram file names."""
 from ._core import ACTIVATIONS, REGISTRY, Block, Option, Param, Port, RandomInput, StartParam, State, register, sigmoid
 from ._initialisers import Initialiser, parse_initialiser
 from . import arm_tasks, arms, imported, neural, signals, sources  # noqa: F401  (registers the blocks)
-from .arms import PlanarArm, TwoArmManipulator, TwoLinkArm
+from .arms import PlanarArm, TwoArmManipulator, TwoLinkArm, TwoLinkDynamics
 from .neural import CTRNN, MLP
 from .arm_tasks import ButtonTask, ReachTask
 from .signals import Demux, Gain, Mux, Nearest, Saturation, Selector, Sum, ZeroOrderHold
@@ -12,7 +12,7 @@ from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTa
 __all__ = [
     "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "RandomInput", "StartParam", "State", "register", "sigmoid",
     "Initialiser", "parse_initialiser",
-    "CTRNN", "MLP", "PlanarArm", "TwoArmManipulator", "TwoLinkArm",
+    "CTRNN", "MLP", "PlanarArm", "TwoArmManipulator", "TwoLinkArm", "TwoLinkDynamics",
     "ButtonTask", "ReachTask",
     "Demux", "Gain", "Mux", "Nearest", "Saturation", "Selector", "Sum", "ZeroOrderHold",
     "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "RandomSource", "Sine", "Step",

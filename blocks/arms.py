@@ -243,9 +243,15 @@ class TwoLinkArm(Block):
         self.friction = _pair("friction", c["friction"])
         if c["torque_range"] is not None:
             _check_range("torque_range", c["torque_range"])
-        scaled = c["torque_range"] is not None
+        self._declare()
+
+    def _tau_port(self) -> None:
+        scaled = self.config["torque_range"] is not None
         self.declare_input("tau", 2, "joint torques" + (" (each in [0, 1], onto torque_range)" if scaled else ""),
                            unit="1" if scaled else "N.m")
+
+    def _declare(self) -> None:
+        self._tau_port()
         self.declare_state("q", 2, 0.0, "joint angles: upper arm from its heading, forearm relative to the "
                                         "upper arm", unit="rad")
         self.declare_state("qdot", 2, 0.0, "joint angular velocities", unit="rad/s")
@@ -309,3 +315,29 @@ class TwoLinkArm(Block):
         points = chain(0.0, 0.0, self.config["lengths"], [q[0], q[1]], self.config["heading"])
         return {"q": q, "qdot": x["qdot"], "qddot": self.acceleration(q, x["qdot"], self.torque(u["tau"])),
                 "endpoint": ca.vertcat(*points[4:6]), "elbow": ca.vertcat(*points[2:4])}
+
+
+@register
+class TwoLinkDynamics(TwoLinkArm):
+    """The TwoLinkArm's dynamics as a static map, (q, q', tau) -> q'' (thesis 5.12's plant model's target).
+
+    The same M, C, G and options as ``TwoLinkArm``, without states: the joint
+    angles and velocities are inputs, so a random source can draw whole
+    states for system identification (``ch5/two_link_model_sysid.toml``: every
+    draw one data point, as ``arm_sysid``).
+    """
+
+    summary = "the two-link arm's accelerations from (q, q', tau), without states (for its plant model)"
+
+    def _declare(self) -> None:
+        self.declare_input("q", 2, "joint angles", unit="rad")
+        self.declare_input("qdot", 2, "joint angular velocities", unit="rad/s")
+        self._tau_port()
+        self.declare_output("qddot", 2, "joint angular accelerations", unit="rad/s2")
+
+    def ode(self, t, x, u, p):
+        return {}
+
+    def output(self, t, x, u, p):
+        return {"qddot": self.acceleration(u["q"], u["qdot"], self.torque(u["tau"]))}
+

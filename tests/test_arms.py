@@ -243,3 +243,29 @@ def test_two_link_arm_refuses_bad_options():
         TwoLinkArm(torque_range=[5, -5])
     with pytest.raises(BlockError, match="inertias"):
         TwoLinkArm(inertias=[0.0, 0.1])
+
+
+def test_the_static_dynamics_are_the_arms_own():
+    """TwoLinkDynamics (q, q', tau in) gives the TwoLinkArm's q'' at that state, for any options."""
+    from motorblocks.blocks import TwoLinkArm, TwoLinkDynamics
+
+    rng = np.random.default_rng(3)
+    for config in ({}, {"friction": [0.2, 0.1], "heading": 0.0}, {"torque_range": [-2.0, 2.0]}):
+        arm, dyn = wrap(TwoLinkArm(**config)), wrap(TwoLinkDynamics(**config))
+        for _ in range(5):
+            q, qd, tau = rng.uniform(-1.5, 1.5, 2), rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 2)
+            a = np.asarray(arm.out(0, np.r_[q, qd], tau, [])).ravel()[4:6]  # outputs q, qdot, qddot, ...
+            b = np.asarray(dyn.out(0, [], np.r_[q, qd, tau], [])).ravel()
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name, epochs, bound", [("arm_sysid", 1500, 0.06), ("two_link_model_sysid", 600, 0.1)])
+def test_a_plant_model_fits_held_out_data_within_a_stated_bound(name, epochs, bound):
+    """The shipped plant models by system identification (thesis 5.4, 5.12), on fewer data and epochs than
+    shipped: the held-out error is below ``bound`` x E_flat (the targets' variance: predicting their mean)."""
+    from motorblocks.solvers import load_diagram
+    from motorblocks.solvers.train import train
+
+    d = load_diagram(name, overrides=["training.samples=1000", "training.patience=10000"])
+    r = train(d, epochs=epochs, progress=False)
+    assert r.metrics["E_holdout"][-1] < bound * r.E_flat, (r.metrics["E_holdout"][-1], r.E_flat)
