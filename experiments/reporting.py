@@ -56,7 +56,7 @@ def compare(id: str, what: str, protocol: str, a: dict, b: dict, *, thesis: dict
     import warnings
 
     x, y = np.array(a["values"]), np.array(b["values"])
-    if all(arm_["unit"] == "epochs" and arm_["n"] and arm_["censored"] == arm_["n"] for arm_ in (a, b)):
+    if _all_censored(a, b):
         # every run of both arms hit its budget: nothing was measured, whatever a test would say
         return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": None, "thesis": thesis,
                 "lower_is_better": lower_is_better, "ordering": "n/a (every run censored)"}
@@ -65,6 +65,17 @@ def compare(id: str, what: str, protocol: str, a: dict, b: dict, *, thesis: dict
         result = _test(test, x, y)
     return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": result, "thesis": thesis,
             "lower_is_better": lower_is_better, "ordering": ordering(a, b, result, lower_is_better)}
+
+
+def _all_censored(*arms: dict) -> bool:
+    return all(a["unit"] == "epochs" and a["n"] and a["censored"] == a["n"] for a in arms)
+
+
+def _current(row: dict) -> dict:
+    """A stored row under today's rules (a record made before a rule changed is shown by the new one)."""
+    if len(row["arms"]) == 2 and _all_censored(*row["arms"]):
+        return {**row, "test": None, "ordering": "n/a (every run censored)"}
+    return row
 
 
 def _test(test: str, x: np.ndarray, y: np.ndarray) -> dict | None:
@@ -138,7 +149,8 @@ def write_page(report_dir: str | Path, chapter: str) -> Path:
     entries = []
     for f in root.glob("*/record.json"):
         if not f.parent.name.startswith("."):
-            entries.append(json.loads(f.read_text()))
+            entry = json.loads(f.read_text())
+            entries.append({**entry, "rows": [_current(r) for r in entry["rows"]]})
     entries.sort(key=lambda e: (ORDER.index(e["experiment"]) if e["experiment"] in ORDER else len(ORDER),
                                 e["experiment"], e["variant"]))
     page = Path(report_dir) / f"{chapter}.md"
