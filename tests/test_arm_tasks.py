@@ -135,3 +135,16 @@ def test_nearest_picks_the_nearer_input_and_its_derivative():
     assert np.asarray(J2)[:, :2] == pytest.approx(0) and np.asarray(J2)[:, 4:] == pytest.approx(0)
     y3, _ = f([0, 2, 2, 0, 1, 1])  # a tie: the first
     assert np.asarray(y3).ravel() == pytest.approx([0, 2])
+
+
+def test_the_two_arm_loss_scores_each_button_against_the_nearer_endpoint():
+    """ch5/buttons_two_arm with the exact manipulator: E = dt sum_k m_k^2 min_i |endpoint_i - button|^2."""
+    d = load_diagram("buttons_two_arm", overrides=['blocks.arm={ type = "TwoArmManipulator" }',
+                                                   "experiment.steps=300", "blocks.task.window=3.0"])
+    r = train(d, epochs=1, progress=False)
+    s = d.system
+    traj = simulate(s, r.initial, dt=0.01, steps=300, method="euler")
+    b = traj.signal(s, "task.button")[1:]
+    d1, d2 = (((traj.signal(s, f"arm.endpoint{i}")[1:] - b) ** 2).sum(1) for i in (1, 2))
+    m = traj.signal(s, "task.touch")[1:, 0]
+    assert r.history[0] == pytest.approx(0.01 * float((m ** 2 * np.minimum(d1, d2)).sum()), rel=1e-10)
