@@ -45,6 +45,8 @@ class Diagram:
     data: dict = field(default_factory=dict)
     #: what each section reader returned, by section name
     settings: dict[str, Any] = field(default_factory=dict)
+    #: the runs directory its run:NAME references were resolved in (None: not read from disk)
+    runs_dir: Path | None = None
 
     @property
     def name(self) -> str:
@@ -378,5 +380,5 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
     if loader.problems or system is None:
         problems = _blame_overrides(loader.problems, str(path), overrides)
         raise DiagramError(problems or [Problem(str(path), None, "diagram", "could not be composed")])
-    return Diagram(path, system, tuple(loader.files), src.data, settings)
+    return Diagram(path, system, tuple(loader.files), src.data, settings, getattr(store, "runs_dir", None))
 

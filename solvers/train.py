@@ -141,7 +141,11 @@ def make_learner(diagram: Diagram, compile: bool = True, **extra):
     """The learner [training] learner names, with its options from [training]."""
     s, exp, tr = _settings(diagram)
     cls = LEARNERS.get_class(tr.learner, "training.learner")
-    return cls(s, exp, tr, compile=compile, **tr.learner_options, **extra)
+    options = dict(tr.learner_options)
+    if isinstance(options.get("fitness"), dict) and diagram.runs_dir is not None:
+        # a fitness diagram resolves its run:NAME references where the diagram itself did
+        options["fitness"] = {"runs": str(diagram.runs_dir), **options["fitness"]}
+    return cls(s, exp, tr, compile=compile, **options, **extra)
 
 
 def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None, progress: bool = True,

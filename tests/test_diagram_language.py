@@ -262,9 +262,12 @@ def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_m
     assert np.all(np.isfinite(tr.s))
     if d.training is None:
         return
+    fit = d.training.learner_options.get("fitness") or {}
+    inner = ", ".join(f'"{x}"' for x in ["experiment.steps=40", *_windows(fit.get("diagram", ""), 0.4)])
     sets = {"sysid": ["training.samples=40"],
-            "ga": ["training.population=4", 'training.fitness={ diagram = "vf_ga", prefix = "net.", epochs = 2, '
-                                             'last = 1, set = ["experiment.steps=40"] }']}.get(d.training.learner, [])
+            "ga": ["training.population=4", f'training.fitness={{ diagram = "{fit.get("diagram")}", prefix = '
+                                             f'"{fit.get("prefix", "")}", epochs = 2, last = 1, set = [{inner}] }}']
+            }.get(d.training.learner, [])
     d = load_diagram(name, overrides=[*short, *sets], runs_dir=runs_with_cpg_mean)
     res = train(d, epochs=3, seed=0, progress=False)
     assert len(res.history) == 3 and np.all(np.isfinite(res.history))
@@ -280,7 +283,10 @@ def _windows(name: str, window: float) -> list[str]:
 
     from motorblocks.diagrams._store import LIBRARY
 
-    data = tomllib.loads((LIBRARY / f"{name}.toml").read_text())
+    files = [f for f in (LIBRARY / f"{name}.toml", *LIBRARY.glob(f"*/{name}.toml")) if name and f.is_file()]
+    if not files:
+        return []
+    data = tomllib.loads(files[0].read_text())
     return [f"blocks.{b}.window={window}" for b, t in data.get("blocks", {}).items()
             if "window" in getattr(REGISTRY.get(t.get("type", "")), "options", {})]
 

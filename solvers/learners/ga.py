@@ -210,7 +210,8 @@ class TrainingCost:
         if not isinstance(spec, Mapping) or "diagram" not in spec:
             raise SolverError("learner ga: fitness = { diagram = \"...\", prefix = \"...\", epochs = 800, last = 50 }")
         self.spec = {"diagram": str(spec["diagram"]), "set": [str(x) for x in spec.get("set", [])],
-                     "epochs": int(spec.get("epochs", 800)), "last": int(spec.get("last", 50))}
+                     "epochs": int(spec.get("epochs", 800)), "last": int(spec.get("last", 50)),
+                     "runs": str(spec.get("runs", "runs"))}
         if not 1 <= self.spec["last"] <= self.spec["epochs"]:
             raise SolverError(f"learner ga: fitness.last {self.spec['last']}: expected 1 <= last <= epochs "
                               f"({self.spec['epochs']})")
@@ -264,9 +265,9 @@ def fitness_diagram(spec: Mapping):
     """The fitness diagram of ``spec``, loaded once per process."""
     from motorblocks.solvers import load_diagram
 
-    key = (spec["diagram"], tuple(spec["set"]))
+    key = (spec["diagram"], tuple(spec["set"]), spec.get("runs", "runs"))
     if key not in _FITNESS:
-        _FITNESS[key] = load_diagram(spec["diagram"], overrides=list(spec["set"]))
+        _FITNESS[key] = load_diagram(spec["diagram"], overrides=list(spec["set"]), runs_dir=spec.get("runs", "runs"))
     return _FITNESS[key]
 
 
