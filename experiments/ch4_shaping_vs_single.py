@@ -185,7 +185,7 @@ def _record(args: argparse.Namespace, summary: dict, out: Path) -> None:
                     single, thesis=th),
             compare(f"4.7 vs 4.5 {task}, controller only", "epochs to convergence: controller through the CPG vs single net",
                     protocol, arm("controller", summary["controller_epochs"], censored=c["controller"]), single,
-                    thesis={"text": "not reported (the thesis charges the CPG's epochs)"})]
+                    thesis={"text": "not reported (the thesis charges the CPG's epochs)"}, claim=False)]
     figs = [(out / "cpg_controllers.png", f"{task}: controllers through CPGs by shaping ({protocol})",
              "Fig 4.13-4.14: learning curves of 20 controllers through CPGs from the mean pattern"),
             (out / "single_nets.png", f"{task}: single 9-unit nets ({protocol})",

@@ -154,7 +154,7 @@ def report(args, name: str, summary: dict, out: Path) -> None:
                 e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in t["exact"]], budget)
                 rows.append(compare(f"5.4 {task} distal", "single nets: through the plant model vs the exact arm",
                                     protocol, single, arm("exact arm", e_vals, censored=e_cens),
-                                    thesis={"text": "(ours: the thesis learns through the model only)"}))
+                                    thesis={"text": "(ours: the thesis learns through the model only)"}, claim=False))
             if "cpg" in t:
                 c_vals, c_cens = censored_epochs([r["convergence_epoch"] for r in t["cpg"]], budget)
                 cpg_cost, _ = censored_epochs(cpg_epochs, summary["sizes"]["cpg_epochs"])

@@ -48,23 +48,43 @@ def arm(name: str, values, *, censored: int = 0, unit: str = "epochs") -> dict:
 
 
 def compare(id: str, what: str, protocol: str, a: dict, b: dict, *, thesis: dict, test: str = "paired",
-            lower_is_better: bool = True) -> dict:
+            lower_is_better: bool = True, claim: bool = True) -> dict:
     """A row: arm ``a`` against ``b``, where the thesis found ``a`` better (lower, or higher when
     ``lower_is_better`` is False). ``thesis``: {"a": .., "b": .., "test": "t = .., p < .., df = ..", "figure": ..}.
     ``test``: "paired" (scipy ttest_rel), "welch" (ttest_ind, unequal variances), "fisher" (values 1/0:
-    success counts), or "" (none)."""
+    success counts), or "" (none).  ``claim`` False: the thesis claims no ordering (a comparison of ours);
+    the row then says which arm did better instead."""
     import warnings
 
     x, y = np.array(a["values"]), np.array(b["values"])
     if _all_censored(a, b):
         # every run of both arms hit its budget: nothing was measured, whatever a test would say
         return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": None, "thesis": thesis,
-                "lower_is_better": lower_is_better, "ordering": "n/a (every run censored)"}
+                "lower_is_better": lower_is_better, "claim": claim, "ordering": "n/a (every run censored)"}
     with warnings.catch_warnings():  # nearly identical arms (mostly censored): the test is still what it is
         warnings.filterwarnings("ignore", message="Precision loss", category=RuntimeWarning)
         result = _test(test, x, y)
-    return {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": result, "thesis": thesis,
-            "lower_is_better": lower_is_better, "ordering": ordering(a, b, result, lower_is_better)}
+    row = {"id": id, "what": what, "protocol": protocol, "arms": [a, b], "test": result, "thesis": thesis,
+           "lower_is_better": lower_is_better, "claim": claim}
+    return {**row, "ordering": _ordering_of(row)}
+
+
+def _ordering_of(row: dict) -> str:
+    a, b = row["arms"]
+    text = ordering(a, b, row["test"], row["lower_is_better"])
+    if _claims(row) or text in ("n/a", "tie"):
+        return text
+    better = a if text.startswith(("holds", "same")) else b
+    significant = row["test"] is not None and row["test"]["p"] < ALPHA
+    return f"no thesis claim; {better['name']} better" + (" (p < 0.05)" if significant else " (not significant)")
+
+
+def _claims(row: dict) -> bool:
+    """Whether the thesis claims an ordering for this row (rows recorded before ``claim`` existed: unless the
+    thesis's words say it reports none)."""
+    if "claim" in row:
+        return bool(row["claim"])
+    return not str(row["thesis"].get("text", "")).startswith(("(ours", "not reported", "(not"))
 
 
 def _all_censored(*arms: dict) -> bool:
@@ -75,6 +95,8 @@ def _current(row: dict) -> dict:
     """A stored row under today's rules (a record made before a rule changed is shown by the new one)."""
     if len(row["arms"]) == 2 and _all_censored(*row["arms"]):
         return {**row, "test": None, "ordering": "n/a (every run censored)"}
+    if len(row["arms"]) == 2 and row["ordering"] not in ("n/a",):
+        return {**row, "ordering": _ordering_of(row)}
     return row
 
 

@@ -47,10 +47,11 @@ def test_records_make_one_page_in_the_chapters_order_and_a_new_record_replaces_i
     assert text.index("## 4.4") < text.index("## 4.8 (thesis)")
     assert "| 4.8 frequency: evolved vs shaped | thesis | 440 vs 795 | 450 vs 800 | paired t:" in text
     assert "![ours](ch4/4.8-thesis/00-curve.png)" in text and (tmp_path / "r/ch4/4.8-thesis/00-curve.png").is_file()
-    row2 = dict(row, ordering="reversed, significant")
+    row2 = rep.compare("4.8 frequency", "evolved vs shaped", "thesis", rep.arm("evolved", [700, 900]),
+                       rep.arm("shaped", [400, 500]), thesis={"a": 440, "b": 795})
     rep.record(tmp_path / "r", "ch4", "4.8", [row2], variant="thesis")
     text = page.read_text()
-    assert text.count("## 4.8 (thesis)") == 1 and "reversed, significant" in text and "00-curve.png" not in text
+    assert text.count("## 4.8 (thesis)") == 1 and "reversed, not significant" in text and "00-curve.png" not in text
     assert not list((tmp_path / "r" / "ch4").glob(".*"))  # no partial or old directory left
 
 
@@ -62,3 +63,11 @@ def test_a_failed_record_leaves_the_page_and_the_old_record_as_they_were(tmp_pat
         rep.record(tmp_path, "ch4", "4.4", [row], figures=[(tmp_path / "missing.png", "a", "b")])
     assert page.read_text() == before and (tmp_path / "ch4" / "4.4" / "record.json").is_file()
     assert not list((tmp_path / "ch4").glob(".*"))
+
+
+def test_a_row_without_a_thesis_claim_says_which_arm_did_better():
+    row = rep.compare("x", "", "", rep.arm("model", [100, 200, 300, 250]), rep.arm("exact", [400, 500, 350, 600]),
+                      thesis={"text": "(ours)"}, claim=False)
+    assert row["ordering"] == "no thesis claim; model better (p < 0.05)"
+    row = rep.compare("x", "", "", rep.arm("model", [2, 1, 3.5]), rep.arm("exact", [1, 2, 3]), thesis={}, claim=False)
+    assert row["ordering"] == "no thesis claim; exact better (not significant)"
