@@ -117,6 +117,13 @@ class ButtonsCpg(Experiment):
     module = "ch5_buttons"
 
 
+@EXPERIMENTS.register
+class TwoArm(Experiment):
+    name = "5.10"
+    summary = "the two-arm manipulator: the fixed buttons with the nearer arm (5.10), and through a reaching CPG (5.11)"
+    module = "ch5_two_arm"
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """--scheduler and --workers: where the experiment's independent jobs run."""
     p.add_argument("--scheduler", metavar="ADDRESS",

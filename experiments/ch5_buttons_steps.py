@@ -26,8 +26,8 @@ def _short(args) -> list[str]:
     return [f"experiment.steps={args.steps}", f"blocks.task.window={args.steps * 0.01:g}"]
 
 
-def plant_model(args, sizes: dict, out: Path) -> dict:
-    """The arm's plant model: ``--model-run``, or arm_sysid fitted here; its held-out error."""
+def plant_model(args, sizes: dict, out: Path, diagram: str = "arm_sysid") -> dict:
+    """The arm's plant model: ``--model-run``, or ``diagram`` (arm_sysid) fitted here; its held-out error."""
     from motorblocks.core.rundir import read_metadata, run_dir
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train, write_run
@@ -36,10 +36,10 @@ def plant_model(args, sizes: dict, out: Path) -> dict:
         run = run_dir(args.model_run, args.runs)
     else:
         t0 = time.perf_counter()
-        d = load_diagram("arm_sysid", runs_dir=args.runs)
+        d = load_diagram(diagram, runs_dir=args.runs)
         res = train(d, epochs=sizes["model_epochs"], progress=not args.no_progress)
         run = write_run(res, args.runs)
-        print(f"plant model (arm_sysid): {len(res.history)} epochs in {time.perf_counter() - t0:.0f} s; {run}")
+        print(f"plant model ({diagram}): {len(res.history)} epochs in {time.perf_counter() - t0:.0f} s; {run}")
     meta = read_metadata(run)
     return {"run": str(run), "E_holdout_best": meta.get("E_holdout_best"), "E_flat": meta.get("E_flat"),
             "epochs": meta.get("epochs"), "fit_png": str(run / "fit.png")}
@@ -98,7 +98,7 @@ def _brief(r: dict) -> dict:
 
 def _figures(args, task: str, protocol: str, t: dict, sets: list[str], out: Path) -> None:
     """Learning curves per arm, and the first net of each arm drawn as the exact arm at the touch times."""
-    from motorblocks.solvers import load_diagram, plots, simulate
+    from motorblocks.solvers import plots
 
     out.mkdir(parents=True, exist_ok=True)
     for k, rows in t.items():
@@ -106,18 +106,32 @@ def _figures(args, task: str, protocol: str, t: dict, sets: list[str], out: Path
                              title=f"{task} task ({protocol}): {len(rows)} {k} nets", threshold=rows[0]["threshold"],
                              E_flat=rows[0]["E_flat"])
         name = TASKS[task][0 if k != "cpg" else 1]
-        d = load_diagram(name, overrides=[*sets, EXACT], runs_dir=args.runs)
-        s, exp = d.system, d.experiment
-        p = s.pack(_net_params(rows[0], s), s.initial_params(np.random.default_rng(0)))
-        fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
-        traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed)
-        times = touch_midpoints(traj.t, traj.signal(s, "task.touch")[:, 0])
-        buttons = traj.signal(s, "task.buttons")[0].reshape(4, 2)
         title = f"{task} task ({protocol}): {k} net, seed {rows[0]['seed']}, as the exact arm (I = 0.5)"
-        plots.arm_poses(out / f"arm_{k}.png", traj.t, traj.signal(s, "arm.joints"), times, targets=buttons, title=title)
-        if k == ("cpg" if "cpg" in t else "single"):  # one animation per task and protocol
-            plots.arm_animation(out / f"arm_{k}.gif", traj.t, traj.signal(s, "arm.joints"), targets=buttons,
-                                touch=traj.signal(s, "task.touch")[:, 0], title=title)
+        draw_arm(args, name, rows[0], [*sets, EXACT], out / f"arm_{k}", title,
+                 animate=k == ("cpg" if "cpg" in t else "single"))  # one animation per task and protocol
+
+
+def draw_arm(args, name: str, row: dict, sets: list[str], stem: Path, title: str, *, arms: int = 1,
+             animate: bool = False) -> None:
+    """A trained net (its run ``row``) in diagram ``name`` with ``sets`` (the exact arm), simulated at
+    I = 0.5: stick figures at the touch times (``stem``.png) and, with ``animate``, a GIF."""
+    from motorblocks.solvers import load_diagram, plots, simulate
+
+    d = load_diagram(name, overrides=sets, runs_dir=args.runs)
+    s, exp = d.system, d.experiment
+    p = s.pack(_net_params(row, s), s.initial_params(np.random.default_rng(0)))
+    fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
+    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed, rng=np.random.default_rng(0))
+    touch = traj.signal(s, "task.touch")[:, 0]
+    times = touch_midpoints(traj.t, touch)
+    if "task.buttons" in {v.name for v in s.signals}:
+        buttons = traj.signal(s, "task.buttons")[0].reshape(4, 2)
+    else:  # a reach task: its points at their touch times
+        buttons = traj.signal(s, "task.target")[[int(np.argmin(np.abs(traj.t - tk))) for tk in times]]
+    joints = traj.signal(s, "arm.joints")
+    plots.arm_poses(stem.with_suffix(".png"), traj.t, joints, times, targets=buttons, title=title, arms=arms)
+    if animate:
+        plots.arm_animation(stem.with_suffix(".gif"), traj.t, joints, targets=buttons, touch=touch, title=title)
 
 
 def _net_params(row: dict, system) -> dict:

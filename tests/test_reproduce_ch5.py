@@ -75,3 +75,17 @@ def test_the_trained_cpg_with_its_arm_exports_and_an_fmpy_script_draws_it(tiny, 
     p = params_from(d.system, run_dir("run:buttons_speed_cpg", runs) / "params.npz")
     nat = simulate(d.system, p, dt=0.01, steps=50, method="euler", u=[0.25])
     assert (x, y) == pytest.approx(tuple(nat.signal(d.system, "arm.endpoint")[-1]), abs=1e-4)  # printed to 4 places
+
+
+def test_reproduce_5_10_trains_the_two_arm_steps_and_records_them(tmp_path):
+    runs = tmp_path / "runs"
+    assert main(["reproduce", "5.10", "--runs", str(runs), *TINY]) == 0
+    (path,) = list((runs / "experiments").glob("ch5_two_arm-*/reproduce_5.10.json"))
+    s = json.loads(path.read_text())["protocols"]["thesis"]
+    assert {k: len(v) for k, v in s.items()} == {"fixed": 1, "reach": 1, "position": 1}
+    (through,), (reach,) = s["position"], s["reach"]
+    with np.load(f"{through['run']}/params.npz") as p, np.load(f"{reach['run']}/params.npz") as c:
+        np.testing.assert_array_equal(p["cpg.W"], c["cpg.W"])  # the controller learnt through that reaching CPG
+    page = (runs / "reproduction" / "ch5.md").read_text()
+    assert "| 5.10: 12-unit nets on the fixed buttons" in page and "| 5.11 CPG: reaching CPGs" in page
+    assert (path.parent / "thesis" / "arm_fixed.png").is_file() and (path.parent / "thesis" / "arm_position.gif").is_file()
