@@ -5,15 +5,15 @@ from ._initialisers import Initialiser, parse_initialiser
 from . import arm_tasks, arms, imported, neural, signals, sources  # noqa: F401  (registers the blocks)
 from .arms import PlanarArm, TwoArmManipulator, TwoLinkArm, TwoLinkDynamics
 from .neural import CTRNN, MLP
-from .arm_tasks import ButtonTask, ReachTask
-from .signals import Demux, Gain, Mux, Nearest, Saturation, Selector, Sum, ZeroOrderHold
+from .arm_tasks import ButtonTask, GoalTask, PlannedReach, ReachTask
+from .signals import Demux, Gain, Integrator, Mux, Nearest, Saturation, Selector, Sum, ZeroOrderHold
 from .sources import Constant, FrequencyTask, MeanTask, OscillationTask, PhaseTask, RandomSource, Sine, Step
 
 __all__ = [
     "ACTIVATIONS", "REGISTRY", "Block", "Option", "Param", "Port", "RandomInput", "StartParam", "State", "register", "sigmoid",
     "Initialiser", "parse_initialiser",
     "CTRNN", "MLP", "PlanarArm", "TwoArmManipulator", "TwoLinkArm", "TwoLinkDynamics",
-    "ButtonTask", "ReachTask",
-    "Demux", "Gain", "Mux", "Nearest", "Saturation", "Selector", "Sum", "ZeroOrderHold",
+    "ButtonTask", "GoalTask", "PlannedReach", "ReachTask",
+    "Demux", "Gain", "Integrator", "Mux", "Nearest", "Saturation", "Selector", "Sum", "ZeroOrderHold",
     "Constant", "FrequencyTask", "MeanTask", "OscillationTask", "PhaseTask", "RandomSource", "Sine", "Step",
 ]

@@ -1,4 +1,4 @@
-"""Tasks for arms (thesis chapter 5): buttons touched in order, and random reaches.
+"""Tasks for arms (thesis chapter 5): buttons touched in order, random reaches, planned reaches.
 
 A task's targets count only at its touch times: it outputs ``touch``, 1 while
 a target is to be touched and 0 elsewhere, which the loss takes as the weight
@@ -160,3 +160,83 @@ class ReachTask(Block):
         touch, w = touch_and_index(t, touch_times(c), c["hold"] * c["window"])
         current = sum(wk * u["points"][2 * k:2 * k + 2] for k, wk in enumerate(w))
         return {"I": current, "target": lo + (hi - lo) * current, "touch": touch}
+
+
+@register
+class PlannedReach(Block):
+    """Thesis 5.12: a planned reach in joint space from the arm's start to a random goal.
+
+    The target runs along the straight line from ``start`` (an input: the
+    arm's joint angles at t = 0, e.g. through a ZeroOrderHold that samples
+    them once) to the goal, with the distance covered a cumulative Gaussian of
+    time (a bell-shaped speed): q*(t) = start + (goal - start) Phi((t - t_c) / s),
+    t_c = onset + d / 2, s = d / 6, where the movement lasts d = ``duration`` /
+    ``speed`` (speed 1.5-3: the fast reaches of Fig 5.28).  The goal is drawn
+    each episode uniformly within ``goal_low`` .. ``goal_high`` (rad, per joint).
+    """
+
+    summary = "a planned reach in joint space: straight line, cumulative-Gaussian timing (thesis 5.12)"
+    options = {
+        "onset": Option("float", 0.2, "when the movement starts, in s", minimum=0.0),
+        "duration": Option("float", 1.0, "how long the movement takes at speed 1, in s", above=0.0),
+        "speed": Option("float", 1.0, "speed-up of the movement (1: planned; 1.5-3: the fast reaches)", above=0.0),
+        "goal_low": Option("floats", [-1.0, 0.2], "lowest goal of each joint, rad"),
+        "goal_high": Option("floats", [1.0, 2.0], "highest goal of each joint, rad"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        c = self.config
+        if len(c["goal_low"]) != 2 or len(c["goal_high"]) != 2 or any(a >= b for a, b in zip(c["goal_low"], c["goal_high"])):
+            raise BlockError("goal_low", f"expected two joints' [low] and [high] with low < high, found "
+                                         f"{c['goal_low']} and {c['goal_high']}")
+        self.declare_input("start", 2, "the arm's joint angles at t = 0", unit="rad")
+        self.declare_random("g", 2, parse_initialiser("uniform(0, 1)", "g"), "episode",
+                            doc="the goal, scaled onto [0, 1] over the goal ranges", unit="1")
+        self.declare_output("q", 2, "the planned joint angles", unit="rad")
+        self.declare_output("goal", 2, "the goal's joint angles", unit="rad")
+
+    def output(self, t, x, u, p):
+        c = self.config
+        lo, hi = ca.DM(c["goal_low"]), ca.DM(c["goal_high"])
+        goal = lo + (hi - lo) * u["g"]
+        d = c["duration"] / c["speed"]
+        phi = 0.5 * (1 + ca.erf((t - c["onset"] - d / 2) / (d / 6) / 2 ** 0.5))
+        return {"q": u["start"] + (goal - u["start"]) * phi, "goal": goal}
+
+
+@register
+class GoalTask(Block):
+    """Thesis 5.12, the feedback CPG's task: reach a random goal from a random start, the target at the end
+    only.  Draws a goal per episode uniformly within ``goal_low`` .. ``goal_high`` (rad, per joint);
+    outputs it (``goal``), scaled onto [0, 1] (``I``, a net's input), and ``touch``, 1 over the last
+    ``hold`` of the window (the loss's weight)."""
+
+    summary = "a random goal in joint space, scored at the end of the window only (thesis 5.12)"
+    options = {
+        "window": _TIMING["window"],
+        "hold": Option("float", 0.05, "the end of the window where the goal counts, a fraction of it", above=0.0,
+                       maximum=1.0),
+        "goal_low": PlannedReach.options["goal_low"],
+        "goal_high": PlannedReach.options["goal_high"],
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        c = self.config
+        if len(c["goal_low"]) != 2 or len(c["goal_high"]) != 2 or any(a >= b for a, b in zip(c["goal_low"], c["goal_high"])):
+            raise BlockError("goal_low", f"expected two joints' [low] and [high] with low < high, found "
+                                         f"{c['goal_low']} and {c['goal_high']}")
+        self.declare_random("g", 2, parse_initialiser("uniform(0, 1)", "g"), "episode",
+                            doc="the goal, scaled onto [0, 1] over the goal ranges", unit="1")
+        self.declare_output("I", 2, "the goal, scaled onto [0, 1] over the goal ranges", unit="1")
+        self.declare_output("goal", 2, "the goal's joint angles", unit="rad")
+        self.declare_output("touch", 1, "1 over the end of the window, else 0: the loss's weight", unit="1")
+
+    def output(self, t, x, u, p):
+        c = self.config
+        lo, hi = ca.DM(c["goal_low"]), ca.DM(c["goal_high"])
+        T = c["window"]
+        end = ca.logic_and(t >= T * (1 - c["hold"]) - EDGE * T, t <= T + EDGE * T)
+        return {"I": u["g"], "goal": lo + (hi - lo) * u["g"], "touch": end}
+

@@ -1,4 +1,4 @@
-"""Signal blocks: gain, sum, mux, demux, selector, nearest, saturation, zero-order hold.
+"""Signal blocks: gain, sum, mux, demux, selector, nearest, saturation, zero-order hold, integrator.
 
 All of them are unit-transparent (``Block.unit_transparent``): they declare
 no units, and their outputs (and the held sample) take the unit their
@@ -224,3 +224,38 @@ class ZeroOrderHold(Block):
 
     def output(self, t, x, u, p):
         return {"y": x["h"]}
+
+
+@register
+class Integrator(Block):
+    """x' = u, y = x (elementwise), starting at ``start``.
+
+    Two in a row turn a plant model's accelerations back into velocities and
+    positions (thesis 5.12: the two-link arm simulated through its MLP
+    model).  The output's unit is the input's times seconds, which the unit
+    grammar cannot state from the input's, so it states none (or ``unit``)."""
+
+    summary = "y = the integral of u (a state per element)"
+    options = {
+        "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
+        "start": Option("floats", [0.0], "the state at t = 0: one number, or one per element"),
+        "unit": Option("str", "", "unit of y, e.g. \"rad\" (default: none stated)"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        n, start = self.config["size"], self.config["start"]
+        if len(start) not in (1, n):
+            raise BlockError("start", f"expected 1 or size = {n} numbers, found {len(start)}")
+        if unit_problem(self.config["unit"]):
+            raise BlockError("unit", unit_problem(self.config["unit"]))
+        self.declare_input("u", n)
+        self.declare_state("x", n, start[0] if len(start) == 1 else start, "the integral", unit=self.config["unit"])
+        self.declare_output("y", n, unit=self.config["unit"])
+
+    def ode(self, t, x, u, p):
+        return {"x": u["u"]}
+
+    def output(self, t, x, u, p):
+        return {"y": x["x"]}
+

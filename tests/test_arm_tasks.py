@@ -148,3 +148,67 @@ def test_the_two_arm_loss_scores_each_button_against_the_nearer_endpoint():
     d1, d2 = (((traj.signal(s, f"arm.endpoint{i}")[1:] - b) ** 2).sum(1) for i in (1, 2))
     m = traj.signal(s, "task.touch")[1:, 0]
     assert r.history[0] == pytest.approx(0.01 * float((m ** 2 * np.minimum(d1, d2)).sum()), rel=1e-10)
+
+
+PLANNED = """
+[diagram]
+name = "planned"
+connect = ["arm.q -> hold.u", "hold.y -> plan.start", "ctrl.y -> arm.tau"]
+
+[blocks.ctrl]
+type = "Constant"
+value = [0.0, 0.0]
+
+[blocks.arm]
+type = "TwoLinkArm"
+start = {{ q = "uniform(-1, 1)" }}
+
+[blocks.hold]
+type = "ZeroOrderHold"
+size = 2
+period = {period}
+
+[blocks.plan]
+type = "PlannedReach"
+onset = 0.2
+duration = 1.0
+speed = {speed}
+
+[experiment]
+method = "rk4"
+dt = 0.01
+steps = 200
+"""
+
+
+@pytest.mark.parametrize("speed", [1.0, 2.0])
+def test_a_planned_reach_goes_from_the_arms_start_to_its_goal_on_a_cumulative_gaussian(tmp_path, speed):
+    from scipy.stats import norm
+
+    f = tmp_path / "p.toml"
+    f.write_text(PLANNED.format(period=3.0, speed=speed))  # longer than the window: sampled once, at t = 0
+    d = load_diagram(f)
+    s = d.system
+    traj = simulate(s, s.initial_params(np.random.default_rng(0)), dt=0.01, steps=200, method="rk4",
+                    rng=np.random.default_rng(5))
+    start = traj.signal(s, "arm.q")[0]
+    goal = traj.signal(s, "plan.goal")[0]
+    assert np.all((goal >= [-1.0, 0.2]) & (goal <= [1.0, 2.0])) and not np.allclose(start, 0)
+    q = traj.signal(s, "plan.q")
+    np.testing.assert_allclose(traj.signal(s, "hold.y")[1:], np.tile(start, (200, 1)))  # the start, held
+    dur = 1.0 / speed
+    for t in (0.3, 0.2 + dur / 2, 0.6, 1.5):
+        k = int(round(t / 0.01))
+        frac = norm.cdf((t - 0.2 - dur / 2) / (dur / 6))
+        np.testing.assert_allclose(q[k], start + (goal - start) * frac, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(q[-1], goal, atol=1e-9)  # long after the movement: the goal
+
+
+def test_an_integrator_integrates_exactly_what_it_is_fed():
+    from motorblocks.blocks import Integrator
+
+    s = wrap(Integrator(size=2, start=[1.0, -1.0]))
+    traj = simulate(s, [], dt=0.01, steps=100, method="rk4", u=[2.0, 0.5])
+    np.testing.assert_allclose(traj.signal(s, "b.y")[-1], [1.0 + 2.0, -1.0 + 0.5], rtol=1e-12)
+    with pytest.raises(BlockError, match="start"):
+        Integrator(size=3, start=[1.0, 2.0])

@@ -225,7 +225,7 @@ def runs_with_cpg_mean(tmp_path_factory):
     arm_sysid, vf_cpg: toy_vf's frozen system), parameters of the right shapes."""
     runs = tmp_path_factory.mktemp("runs")
     for name in ("cpg_mean", "arm_sysid", "two_arm_sysid", "vf_cpg", "buttons_cpg", "buttons_speed_cpg",
-                 "buttons_position_cpg", "reach_cpg_two_arm"):
+                 "buttons_position_cpg", "reach_cpg_two_arm", "reach_cpg_dynamic"):
         # each after the runs it loads (vf_cpg: cpg_mean; buttons_cpg: arm_sysid; buttons_*_cpg: both of those)
         s = load_diagram(name, runs_dir=runs).system
         save(runs / name / "20240101-000000-s1" / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(1))))
