@@ -118,6 +118,13 @@ class ButtonsCpg(Experiment):
 
 
 @EXPERIMENTS.register
+class ArmGeneticCpgs(Experiment):
+    name = "5.7"
+    summary = "8-unit arm CPGs by a genetic algorithm for both button tasks, against CPGs by shaping; paired t-test"
+    module = "ch5_ga"
+
+
+@EXPERIMENTS.register
 class TwoArm(Experiment):
     name = "5.10"
     summary = "the two-arm manipulator: the fixed buttons with the nearer arm (5.10), and through a reaching CPG (5.11)"

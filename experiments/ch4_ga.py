@@ -52,9 +52,11 @@ DEFAULT = {"ga_runs": 1, "population": 20, "generations": 8, "controllers": 8, "
            "cpg_epochs": 10_000, "per_kind": 4, "fitness_epochs": 800}
 FULL = {"ga_runs": 5, "population": 100, "generations": 100, "controllers": 20, "epochs": 20_000,
         "cpg_epochs": 10_000, "per_kind": 10, "fitness_epochs": 800}
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--full", action="store_true", help="the thesis's size: 5 GA runs per task, population 100, "
-                                                       "100 generations, 20 controllers per arm (hours on 2 cores)")
+def add_arguments(p: argparse.ArgumentParser, default: dict = DEFAULT, full: dict = FULL) -> None:
+    """The options of a GA experiment (4.8; 5.7 passes its own sizes)."""
+    p.add_argument("--full", action="store_true", help=f"the thesis's size: {full['ga_runs']} GA runs per task, "
+                   f"population {full['population']}, {full['generations']} generations, {full['controllers']} "
+                   "controllers per arm (hours on 2 cores)")
     p.add_argument("--protocol", choices=["thesis", "tuned", "both"], default="both",
                    help="SPEC's protocols: thesis (plain gradient descent at the thesis's rates), tuned (the "
                         "shipped optimisers), or both (default)")
@@ -64,8 +66,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         ("per-kind", "stable and damped CPGs per task in the comparison of kinds"),
                         ("fitness-epochs", "epochs of a string's cost (the thesis: 800; its last 50 are averaged)")):
         dest = name.replace("-", "_")
-        p.add_argument(f"--{name}", type=int, dest=dest, help=f"{help_} (default {DEFAULT[dest]}; --full {FULL[dest]})")
-    p.add_argument("--steps", type=int, help="samples per window of every diagram (default: theirs, 3000; the "
+        p.add_argument(f"--{name}", type=int, dest=dest, help=f"{help_} (default {default[dest]}; --full {full[dest]})")
+    p.add_argument("--steps", type=int, help="samples per window of every diagram (default: theirs, 3000; 4.8's "
                                              "long-window variant doubles it); for quick trials")
     p.add_argument("--seed", type=int, default=0, help="seed of the first GA run, CPG and controller (default 0)")
     p.add_argument("--resume", action="store_true", help="continue interrupted GA runs from their checkpoints")
@@ -74,11 +76,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_report_argument(p)
 
 
-def sizes_of(args: argparse.Namespace) -> dict:
+def sizes_of(args: argparse.Namespace, default: dict = DEFAULT, full: dict = FULL) -> dict:
     """The sizes this run uses: --full or the default, each overridden by its own option; checked."""
     from motorblocks.core.errors import MotorblocksError
 
-    base = FULL if args.full else DEFAULT
+    base = full if args.full else default
     out = {k: (getattr(args, k, None) if getattr(args, k, None) is not None else v) for k, v in base.items()}
     for k, v in out.items():
         if v < (0 if k == "per_kind" else 1) or (k == "population" and v < 2):

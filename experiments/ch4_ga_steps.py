@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,29 +25,53 @@ PROTOCOLS = {
 }
 
 
-def one_protocol(args: argparse.Namespace, protocol: str, sizes: dict, out: Path) -> dict:
+@dataclass(frozen=True)
+class Chapter:
+    """What differs between the GA experiments of chapter 4 (4.8) and chapter 5 (5.7)."""
+
+    tasks: dict  # task -> {"ga": GA diagram, "controller": through a CPG, "fitness": a string's cost}
+    protocols: dict  # protocol -> {"fitness_sets", "cpg", "controller"}: overrides of each
+    shaped: str = "cpg_mean"  # the CPGs by shaping
+    kind_units: tuple[int, int] = (4, 6)  # the CPG units whose amplitude decides its kind
+    long_window: bool = True  # 4.8's 6000-step variant
+    extra: tuple[str, ...] = ()  # overrides every diagram takes (e.g. the plant model's parameters)
+    windowed: bool = False  # its tasks are timed on the window (--steps also sets blocks.task.window)
+    smoothing: int = 300
+
+
+CH4 = Chapter(TASKS, PROTOCOLS)
+
+
+def _steps(args, chapter: Chapter) -> list[str]:
+    if not args.steps:
+        return []
+    return [f"experiment.steps={args.steps}"] + ([f"blocks.task.window={args.steps * 0.01:g}"] if chapter.windowed else [])
+
+
+def one_protocol(args: argparse.Namespace, protocol: str, sizes: dict, out: Path, chapter: Chapter = CH4) -> dict:
     """Everything of one protocol; returns its numbers (and writes its CPG files and figures under ``out``)."""
     out.mkdir(parents=True, exist_ok=True)
-    sets, steps = PROTOCOLS[protocol], ([f"experiment.steps={args.steps}"] if args.steps else [])
+    sets, steps = chapter.protocols[protocol], [*_steps(args, chapter), *chapter.extra]
     n, seeds = sizes["controllers"], [args.seed + k for k in range(sizes["controllers"])]
     t_cpg = time.perf_counter()
-    shaped = _shaped_cpgs(args, sets["cpg"] + steps, sizes, seeds, out / "shaped")
+    shaped = _shaped_cpgs(args, sets["cpg"] + steps, sizes, seeds, out / "shaped", chapter.shaped)
     result = {"shaped_cpg_runs": shaped["runs"], "shaped_cpg_convergence": shaped["convergence"], "tasks": {},
               "timing": {"cpg_seconds": time.perf_counter() - t_cpg, "ga_seconds": 0.0, "controller_seconds": 0.0}}
-    for task, names in TASKS.items():
+    for task, names in chapter.tasks.items():
         t0 = time.perf_counter()
-        ga = _evolve(args, task, protocol, sizes, steps)
+        ga = _evolve(args, names, task, protocol, sizes, steps, chapter)
         t_ctrl = time.perf_counter()
         result["timing"]["ga_seconds"] += t_ctrl - t0
-        pool = _pool(ga)
+        pool = _pool(ga, chapter.kind_units)
         rng = np.random.default_rng([args.seed, 48])
         pick = rng.choice(len(pool), n, replace=len(pool) < n)
         evolved = _cpg_files([pool[i] for i in pick], out / task / "evolved")
         ctrl_sets = sets["controller"] + steps
         through_evolved = _controllers(args, names["controller"], evolved, seeds, sizes["epochs"], ctrl_sets)
         through_shaped = _controllers(args, names["controller"], shaped["files"], seeds, sizes["epochs"], ctrl_sets)
-        long_steps = [f"experiment.steps={2 * (args.steps or 3000)}"]
-        long_window = _controllers(args, names["controller"], evolved, seeds, sizes["epochs"], sets["controller"] + long_steps)
+        long_steps = [f"experiment.steps={2 * (args.steps or 3000)}", *chapter.extra]
+        long_window = (_controllers(args, names["controller"], evolved, seeds, sizes["epochs"], sets["controller"] + long_steps)
+                       if chapter.long_window else [])
         kinds = _by_kind(args, names["controller"], pool, sizes, ctrl_sets, out / task / "kinds")
         result["timing"]["controller_seconds"] += time.perf_counter() - t_ctrl
         result["tasks"][task] = {
@@ -57,7 +82,7 @@ def one_protocol(args: argparse.Namespace, protocol: str, sizes: dict, out: Path
             "evolved_picked": pick.tolist(), "evolved_kinds": [pool[i]["kind"] for i in pick],
             "evolved": through_evolved, "shaped": through_shaped, "long_window": long_window, "by_kind": kinds,
             "seconds": time.perf_counter() - t0}
-        _figures(task, result["tasks"][task], ga, pool, out / task)
+        _figures(task, result["tasks"][task], ga, pool, out / task, chapter.smoothing)
         for rows in (through_evolved, through_shaped, long_window, *kinds.values()):
             for r in rows:  # the curves are in the figures; the summary keeps the numbers
                 r["E_last"] = float(r.pop("history")[-1])
@@ -67,14 +92,13 @@ def one_protocol(args: argparse.Namespace, protocol: str, sizes: dict, out: Path
     return result
 
 
-def _evolve(args, task: str, protocol: str, sizes: dict, steps: list[str]) -> list:
-    """The task's GA runs (seeds seed+1 ...); written as runs of ga_frequency / ga_phase."""
+def _evolve(args, names: dict, task: str, protocol: str, sizes: dict, steps: list[str], chapter: Chapter) -> list:
+    """The task's GA runs (seeds seed+1 ...); written as runs of its GA diagram (ga_frequency, ...)."""
     from motorblocks.core.rundir import checkpoint_path
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train, write_run
 
-    names = TASKS[task]
-    inner = PROTOCOLS[protocol]["fitness_sets"] + steps
+    inner = chapter.protocols[protocol]["fitness_sets"] + steps
     fitness = (f'training.fitness={{ diagram = "{names["fitness"]}", prefix = "net.", epochs = {sizes["fitness_epochs"]}, '
                f'last = 50, set = [{", ".join(_toml_literal(x) for x in inner)}] }}')
     overrides = [f"training.population={sizes['population']}", fitness, *steps]
@@ -104,7 +128,7 @@ def _toml_literal(s: str) -> str:
     return "'" + s + "'" if "'" not in s else '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _pool(ga: list) -> list[dict]:
+def _pool(ga: list, units: tuple[int, int] = (4, 6)) -> list[dict]:
     """Every individual of the GA runs' last generations (duplicates removed), with its cost and its kind."""
     from motorblocks.solvers.integrate import simulate_batch
 
@@ -125,7 +149,7 @@ def _pool(ga: list) -> list[dict]:
     sl = s.state("cpg.x").slice
     t = exp.dt * np.arange(steps + 1)
     for k, p in enumerate(pool):
-        p["kind"] = classify(t, X[k][:, sl][:, 4:6]).kind
+        p["kind"] = classify(t, X[k][:, sl][:, units[0]:units[1]]).kind
         p["values"] = {key: v for key, v in s.unpack(p["params"]).items() if key in CPG_KEYS}
     pool[0]["trajectory"] = (t, X[0][:, sl])
     damped = [k for k, p in enumerate(pool) if p["kind"] == "damped"]
@@ -145,12 +169,12 @@ def _cpg_files(cpgs: list[dict], out: Path) -> list[Path]:
     return files
 
 
-def _shaped_cpgs(args, sets: list[str], sizes: dict, seeds: list[int], out: Path) -> dict:
-    """CPGs by shaping: cpg_mean trained from seed k, side by side in one batched training."""
+def _shaped_cpgs(args, sets: list[str], sizes: dict, seeds: list[int], out: Path, name: str = "cpg_mean") -> dict:
+    """CPGs by shaping (``name``: cpg_mean, buttons_cpg) trained from seed k, side by side in one batched training."""
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train_batch, write_run
 
-    d = load_diagram("cpg_mean", overrides=sets, runs_dir=args.runs)
+    d = load_diagram(name, overrides=sets, runs_dir=args.runs)
     results = train_batch(d, seeds, epochs=sizes["cpg_epochs"], progress=not args.no_progress)
     runs = [write_run(r, args.runs, sets) for r in results]
     files = _cpg_files([{"values": {k: v for k, v in d.system.unpack(r.params).items() if k in CPG_KEYS}}
@@ -188,17 +212,19 @@ def _by_kind(args, name: str, pool: list[dict], sizes: dict, sets: list[str], ou
     return res
 
 
-def _figures(task: str, t: dict, ga: list, pool: list[dict], out: Path) -> None:
+def _figures(task: str, t: dict, ga: list, pool: list[dict], out: Path, smoothing: int = 300) -> None:
     from motorblocks.solvers import plots
 
     thr, flat = t["evolved"][0]["threshold"], t["evolved"][0]["E_flat"]
     plots.learning_curve(out / "population.png", [np.array(c) for c in t["population_mean_cost"]], smoothing=1,
-                         title=f"4.8 {task} GA: mean population cost per generation", E_flat=t["E_flat_cost"],
+                         title=f"{task} GA: mean population cost per generation", E_flat=t["E_flat_cost"],
                          labels=[f"GA run {k + 1}" for k in range(len(ga))])
     for arm_name in ("evolved", "shaped", "long_window"):
         rows = t[arm_name]
-        plots.learning_curve(out / f"controllers_{arm_name}.png", [r["history"] for r in rows], smoothing=300,
-                             title=f"4.8 {task}: {len(rows)} controllers through {arm_name.replace('_', ' ')} CPGs",
+        if not rows:
+            continue
+        plots.learning_curve(out / f"controllers_{arm_name}.png", [r["history"] for r in rows], smoothing=smoothing,
+                             title=f"{task}: {len(rows)} controllers through {arm_name.replace('_', ' ')} CPGs",
                              threshold=rows[0]["threshold"] if rows else thr, E_flat=rows[0]["E_flat"] if rows else flat)
     damped = next((p for p in pool if p["kind"] == "damped" and "trajectory" in p), pool[0])
     tt, x = damped["trajectory"]

@@ -89,3 +89,21 @@ def test_reproduce_5_10_trains_the_two_arm_steps_and_records_them(tmp_path):
     page = (runs / "reproduction" / "ch5.md").read_text()
     assert "| 5.10: 12-unit nets on the fixed buttons" in page and "| 5.11 CPG: reaching CPGs" in page
     assert (path.parent / "thesis" / "arm_fixed.png").is_file() and (path.parent / "thesis" / "arm_position.gif").is_file()
+
+
+def test_reproduce_5_7_evolves_arm_cpgs_through_the_plant_model_and_records_them(tmp_path):
+    runs = tmp_path / "runs"
+    argv = ["reproduce", "5.7", "--runs", str(runs), "--protocol", "thesis", "--ga-runs", "1", "--population", "3",
+            "--generations", "1", "--controllers", "2", "--epochs", "20", "--cpg-epochs", "12", "--per-kind", "1",
+            "--fitness-epochs", "50", "--model-epochs", "20", "--steps", "100", "--no-progress"]
+    assert main(argv) == 0
+    (path,) = list((runs / "experiments").glob("ch5_ga-*/reproduce_5.7.json"))
+    s = json.loads(path.read_text())
+    t = s["protocols"]["thesis"]["tasks"]
+    assert set(t) == {"speed", "position"} and all(len(t[k]["evolved"]) == 2 and not t[k]["long_window"] for k in t)
+    (ga_run,) = t["speed"]["ga_runs"]
+    with np.load(f"{ga_run}/params.npz") as p, np.load(f"{s['model']['run']}/params.npz") as m:
+        np.testing.assert_array_equal(p["arm.model.W1"], m["model.W1"])  # the GA's diagram used this model
+        assert p["cpg.W"].shape == (8, 8)
+    page = (runs / "reproduction" / "ch5.md").read_text()
+    assert "| 5.7 speed: epochs to convergence through evolved vs shaped CPGs | thesis | 380.5 vs 815 |" in page
