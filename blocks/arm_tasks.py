@@ -162,6 +162,12 @@ class ReachTask(Block):
         return {"I": current, "target": lo + (hi - lo) * current, "touch": touch}
 
 
+def _check_goals(c: dict) -> None:
+    if len(c["goal_low"]) != 2 or len(c["goal_high"]) != 2 or any(a >= b for a, b in zip(c["goal_low"], c["goal_high"])):
+        raise BlockError("goal_low", f"expected two joints' [low] and [high] with low < high, found "
+                                     f"{c['goal_low']} and {c['goal_high']}")
+
+
 @register
 class PlannedReach(Block):
     """Thesis 5.12: a planned reach in joint space from the arm's start to a random goal.
@@ -186,10 +192,7 @@ class PlannedReach(Block):
 
     def __init__(self, **config):
         super().__init__(**config)
-        c = self.config
-        if len(c["goal_low"]) != 2 or len(c["goal_high"]) != 2 or any(a >= b for a, b in zip(c["goal_low"], c["goal_high"])):
-            raise BlockError("goal_low", f"expected two joints' [low] and [high] with low < high, found "
-                                         f"{c['goal_low']} and {c['goal_high']}")
+        _check_goals(self.config)
         self.declare_input("start", 2, "the arm's joint angles at t = 0", unit="rad")
         self.declare_random("g", 2, parse_initialiser("uniform(0, 1)", "g"), "episode",
                             doc="the goal, scaled onto [0, 1] over the goal ranges", unit="1")
@@ -223,10 +226,7 @@ class GoalTask(Block):
 
     def __init__(self, **config):
         super().__init__(**config)
-        c = self.config
-        if len(c["goal_low"]) != 2 or len(c["goal_high"]) != 2 or any(a >= b for a, b in zip(c["goal_low"], c["goal_high"])):
-            raise BlockError("goal_low", f"expected two joints' [low] and [high] with low < high, found "
-                                         f"{c['goal_low']} and {c['goal_high']}")
+        _check_goals(self.config)
         self.declare_random("g", 2, parse_initialiser("uniform(0, 1)", "g"), "episode",
                             doc="the goal, scaled onto [0, 1] over the goal ranges", unit="1")
         self.declare_output("I", 2, "the goal, scaled onto [0, 1] over the goal ranges", unit="1")

@@ -37,11 +37,12 @@ same on every backend.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+
+from motorblocks.core.rundir import save_json
 
 from . import add_executor_arguments
 from .ch4_ga_report import report
@@ -114,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         report(args, protocol, res, out / protocol, sizes["epochs"],
                note=f"Sizes ({'--full' if args.full else 'default, or as given'}): {size}. "
                     f"{summary['projection']['text']}.")
-    (out / "reproduce_4.8.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    save_json(out / "reproduce_4.8.json", summary)
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / 'reproduce_4.8.json'}")
     return 0
 
@@ -144,10 +145,3 @@ def projection(summary: dict, workers: tuple[int, ...] = (4, 16)) -> dict:
     return {"rates_seconds_per_net_epoch": rates, "full_net_epochs": full, "hours_here": here / 3600,
             "hours_on_cluster": {str(n): c / 3600 for n, c in cluster.items()}, "text": text}
 
-
-def _plain(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)

@@ -57,6 +57,8 @@ from pathlib import Path
 
 import numpy as np
 
+from motorblocks.core.rundir import save_json
+
 from . import add_executor_arguments, executor_for
 from .reporting import add_report_argument
 
@@ -217,16 +219,9 @@ def arm_summary(res: dict) -> dict:
 
 def write_summary(out: Path, name: str, summary: dict) -> Path:
     path = out / f"reproduce_{name}.json"
-    path.write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    save_json(path, summary)
     return path
 
-
-def _plain(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    return str(o)
 
 
 # -- 4.4 ------------------------------------------------------------------------------------------------

@@ -29,11 +29,11 @@ CPGs 5000, the model until its held-out error stops falling, 20 000 at most).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
-import numpy as np
+
+from motorblocks.core.rundir import save_json
 
 from . import add_executor_arguments
 from .ch5_buttons_steps import PROTOCOLS, TASKS
@@ -89,7 +89,7 @@ def run(args: argparse.Namespace, with_cpgs: bool = True) -> int:
         summary["protocols"][protocol] = steps.one_protocol(args, protocol, tasks, sizes, model, with_cpgs,
                                                             out / protocol)
     summary["wall_seconds"] = time.perf_counter() - t0
-    (out / f"reproduce_{name}.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    save_json(out / f"reproduce_{name}.json", summary)
     steps.report(args, name, summary, out)
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / f'reproduce_{name}.json'}")
     return 0
@@ -98,10 +98,3 @@ def run(args: argparse.Namespace, with_cpgs: bool = True) -> int:
 def run_singles(args: argparse.Namespace) -> int:
     return run(args, with_cpgs=False)
 
-
-def _plain(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)

@@ -20,9 +20,10 @@ kind; ``--full``: 5 runs, population 100, 100 generations, 20 controllers of
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
+
+from motorblocks.core.rundir import save_json
 
 from . import ch4_ga
 
@@ -79,6 +80,6 @@ def run(args: argparse.Namespace) -> int:
     for protocol, res in summary["protocols"].items():
         report(args, protocol, res, out / protocol, sizes["epochs"], chapter="ch5", experiment="5.7", thesis=THESIS,
                note=f"Sizes: {size}; plant model {model['epochs']} epochs.")
-    (out / "reproduce_5.7.json").write_text(json.dumps(summary, indent=2, default=ch4_ga._plain) + "\n")
+    save_json(out / "reproduce_5.7.json", summary)
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / 'reproduce_5.7.json'}")
     return 0

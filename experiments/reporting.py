@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from motorblocks.core.rundir import save_json
+
 #: the protocols of SPEC, as the report names them
 PROTOCOLS = {
     "thesis": "plain gradient descent at the thesis's rates and epoch budgets",
@@ -152,7 +154,7 @@ def record(report_dir: str | Path, chapter: str, experiment: str, rows: list[dic
             figs.append({"file": f"{chapter}/{key}/{name}", "caption": caption, "thesis": thesis_caption})
         entry = {"experiment": experiment, "variant": variant, "rows": rows, "figures": figs,
                  "date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(), **(meta or {})}
-        (tmp / "record.json").write_text(json.dumps(entry, indent=2, default=_plain) + "\n")
+        save_json(tmp / "record.json", entry)
         old = root / f".old-{key}"
         shutil.rmtree(old, ignore_errors=True)
         if (root / key).exists():
@@ -252,13 +254,6 @@ def _num(x) -> str:
         return f"{int(x)}"
     return f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
 
-
-def _plain(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    return str(o)
 
 
 def _commit() -> str:
