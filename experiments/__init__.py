@@ -131,6 +131,13 @@ class TwoArm(Experiment):
     module = "ch5_two_arm"
 
 
+@EXPERIMENTS.register
+class ChapterFive(Experiment):
+    name = "ch5"
+    summary = "the chapter-5 experiments above (5.6 with the exact arm, 5.7, 5.10) and the report docs/reproduction/ch5.md"
+    module = "ch5_all"
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """--scheduler and --workers: where the experiment's independent jobs run."""
     p.add_argument("--scheduler", metavar="ADDRESS",

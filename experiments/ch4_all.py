@@ -37,17 +37,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    return run_plan(args, PLAN, "4")
+
+
+def run_plan(args: argparse.Namespace, full_plan: list, chapter: str) -> int:
+    """Run ``full_plan`` ((experiment, its own arguments) in order; ``--only`` a subset) into one report."""
     from motorblocks.core.errors import MotorblocksError
 
     from . import EXPERIMENTS
 
-    names = list(dict.fromkeys(n for n, _ in PLAN))
+    names = list(dict.fromkeys(n for n, _ in full_plan))
     only = [n.strip() for n in args.only.split(",")] if args.only else names
     unknown = [n for n in only if n not in names]
     if unknown:
-        raise MotorblocksError(f"--only {args.only!r}: {', '.join(unknown)} not a chapter-4 experiment; "
+        raise MotorblocksError(f"--only {args.only!r}: {', '.join(unknown)} not a chapter-{chapter} experiment; "
                                f"expected a comma-separated subset of {', '.join(names)}")
-    plan = [(n, extra) for n, extra in PLAN if n in only]
+    plan = [(n, extra) for n, extra in full_plan if n in only]
     t0 = time.perf_counter()
     for i, (name, extra) in enumerate(plan, 1):
         sub = argparse.ArgumentParser(prog=f"motorblocks reproduce {name}")
@@ -60,11 +65,12 @@ def run(args: argparse.Namespace) -> int:
         for flag, value in (("--workers", args.workers), ("--scheduler", args.scheduler)):
             if value is not None and flag in known:
                 argv += [flag, str(value)]
-        print(f"== ch4 [{i}/{len(plan)}]: motorblocks reproduce {name} {' '.join(argv)}", flush=True)
+        print(f"== ch{chapter} [{i}/{len(plan)}]: motorblocks reproduce {name} {' '.join(argv)}", flush=True)
         t1 = time.perf_counter()
         rc = EXPERIMENTS[name].run(sub.parse_args(argv))
-        print(f"== ch4 [{i}/{len(plan)}] {name}: {(time.perf_counter() - t1) / 60:.1f} min", flush=True)
+        print(f"== ch{chapter} [{i}/{len(plan)}] {name}: {(time.perf_counter() - t1) / 60:.1f} min", flush=True)
         if rc:
             return rc
-    print(f"chapter 4 done in {(time.perf_counter() - t0) / 60:.1f} min; report {report_dir(args) / 'ch4.md'}")
+    print(f"chapter {chapter} done in {(time.perf_counter() - t0) / 60:.1f} min; report "
+          f"{report_dir(args) / f'ch{chapter}.md'}")
     return 0
