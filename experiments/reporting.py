@@ -82,11 +82,10 @@ def _ordering_of(row: dict) -> str:
 
 
 def _claims(row: dict) -> bool:
-    """Whether the thesis claims an ordering for this row (rows recorded before ``claim`` existed: unless the
-    thesis's words say it reports none)."""
-    if "claim" in row:
-        return bool(row["claim"])
-    return not str(row["thesis"].get("text", "")).startswith(("(ours", "not reported", "(not"))
+    """Whether the thesis claims an ordering for this row: not when ``claim`` is False, nor when the thesis's
+    words are in parentheses or say it reports none (the rows' convention: "(ours: ...)")."""
+    text = str(row["thesis"].get("text", ""))
+    return bool(row.get("claim", True)) and not text.startswith(("(", "not reported"))
 
 
 def _all_censored(*arms: dict) -> bool:
