@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     out = Path(args.runs) / "experiments" / f"ch4_ga-{time.strftime('%Y%m%d-%H%M%S')}"
     out.mkdir(parents=True, exist_ok=True)
-    print(f"4.8 at {'the thesis size' if args.full else 'the default size'}: {sizes}; protocols {protocols}")
+    print(f"4.8 ({'--full' if args.full else 'default sizes, or as given'}): {sizes}; protocols {protocols}")
     summary = {"sizes": sizes, "protocols": {}}
     for protocol in protocols:
         t1 = time.perf_counter()

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     model = plant_model(args, {"model_epochs": args.model_epochs}, out)
     chapter = Chapter(TASKS, PROTOCOLS, shaped="buttons_cpg", kind_units=(2, 8), long_window=False,
                       extra=(_pin_model(model),), windowed=True, smoothing=10)
-    print(f"5.7 at {'the thesis size' if args.full else 'the default size'}: {sizes}; protocols {protocols}")
+    print(f"5.7 ({'--full' if args.full else 'default sizes, or as given'}): {sizes}; protocols {protocols}")
     summary = {"sizes": sizes, "model": model, "protocols": {}}
     for protocol in protocols:
         t1 = time.perf_counter()
