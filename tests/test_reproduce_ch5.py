@@ -77,6 +77,7 @@ def test_the_trained_cpg_with_its_arm_exports_and_an_fmpy_script_draws_it(tiny, 
     assert (x, y) == pytest.approx(tuple(nat.signal(d.system, "arm.endpoint")[-1]), abs=1e-4)  # printed to 4 places
 
 
+@pytest.mark.slow  # compiles the two-arm kernels: about a minute from a cold cache (the diagrams train in the suite)
 def test_reproduce_5_10_trains_the_two_arm_steps_and_records_them(tmp_path):
     runs = tmp_path / "runs"
     assert main(["reproduce", "5.10", "--runs", str(runs), *TINY]) == 0
@@ -91,6 +92,7 @@ def test_reproduce_5_10_trains_the_two_arm_steps_and_records_them(tmp_path):
     assert (path.parent / "thesis" / "arm_fixed.png").is_file() and (path.parent / "thesis" / "arm_position.gif").is_file()
 
 
+@pytest.mark.slow  # compiles the arm GA's kernels: minutes from a cold cache (the diagrams train in the suite)
 def test_reproduce_5_7_evolves_arm_cpgs_through_the_plant_model_and_records_them(tmp_path):
     runs = tmp_path / "runs"
     argv = ["reproduce", "5.7", "--runs", str(runs), "--protocol", "thesis", "--ga-runs", "1", "--population", "3",
