@@ -138,6 +138,14 @@ class ChapterFive(Experiment):
     module = "ch5_all"
 
 
+def load_override(block: str, params, prefix: str = "") -> str:
+    """The ``--set`` override that loads ``block``'s parameters from the params file ``params`` (names under
+    ``prefix``): how an experiment pins a trained CPG, plant model or system into the next diagram."""
+    from pathlib import Path
+
+    return f'blocks.{block}.load={{ from = "{Path(params).resolve().as_posix()}", prefix = "{prefix}" }}'
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """--scheduler and --workers: where the experiment's independent jobs run."""
     p.add_argument("--scheduler", metavar="ADDRESS",

@@ -54,7 +54,7 @@ def report(args: argparse.Namespace, protocol: str, res: dict, out: Path, budget
                         arm("oscillator", kinds["oscillator"][0], censored=kinds["oscillator"][1]),
                         thesis=thesis["kinds"], test="welch"))
     record(report_dir(args), chapter, experiment, rows, figures=figs, variant=protocol,
-           meta={"command": _command(), "wall_seconds": res.get("wall_seconds"), "notes": " ".join(filter(None, (_notes(res), note)))})
+           meta={"wall_seconds": res.get("wall_seconds"), "notes": " ".join(filter(None, (_notes(res), note)))})
 
 
 def _long_window_rows(experiment: str, task: str, protocol: str, t: dict) -> list[dict]:
@@ -85,8 +85,3 @@ def _notes(res: dict) -> str:
                      f"{len(t['by_kind']['damped'])} damped, {len(t['by_kind']['oscillator'])} stable")
     return "; ".join(parts) + "."
 
-
-def _command() -> str:
-    from motorblocks.core.rundir import command_line
-
-    return command_line()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import executor_for
+from . import executor_for, load_override
 from .cpg_kind import classify
 from .reporting import censored_epochs
 
@@ -199,7 +199,7 @@ def _controllers(args, name: str, cpg_files: list[Path], seeds: list[int], epoch
 
 
 def _pin(f: Path) -> str:
-    return f'blocks.net.load={{ from = "{f.resolve().as_posix()}", prefix = "" }}'
+    return load_override("net", f)
 
 
 def _by_kind(args, name: str, pool: list[dict], sizes: dict, sets: list[str], out: Path) -> dict:

@@ -60,7 +60,7 @@ import numpy as np
 from motorblocks.core.rundir import save_json
 
 from . import add_executor_arguments, executor_for
-from .reporting import add_report_argument
+from .reporting import add_report_argument, test_lines
 
 ADAM = 'training.optimizer={type="adam", lr=0.01}'
 #: protocol -> its arms: (key, label, diagram, overrides)
@@ -338,8 +338,6 @@ def _print(arms: dict, summary: dict, path: Path) -> None:
         ep = epochs_arm("", a)
         print(f"  {key + ': ' + a['label']:<56} {len(a['seeds']) - ep['censored']:>5}/{len(a['seeds']):<3} "
               f"{ep['mean']:>11.0f} {np.nanmean(a['final_E_smoothed']):>8.3g} {np.mean(a['jumps']):>6.1f}")
-    for r in summary["rows"]:
-        if r["test"]:
-            t = r["test"]
-            print(f"  {r['id']} {r['what'][:60]}: t = {t['t']:.3g}, p = {t['p']:.2g}; ordering {r['ordering']}")
+    for line in test_lines(summary["rows"]):
+        print(line)
     print(f"done in {summary['wall_seconds']:.0f} s; summary {path}")

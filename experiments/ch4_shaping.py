@@ -21,7 +21,7 @@ import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
 
-from . import add_executor_arguments, executor_for
+from . import add_executor_arguments, executor_for, load_override
 from .reporting import add_report_argument
 
 DEFAULT_PAIRS = 10  # about 5 minutes on 2 cores
@@ -61,7 +61,7 @@ def train_pair(k: int, seed: int, cpg_epochs: int, ctrl_epochs: int, runs_dir: s
     cpg = load_diagram("cpg_mean", overrides=list(cpg_sets), runs_dir=runs_dir)
     r1 = train(cpg, epochs=cpg_epochs, seed=seed, progress=progress)
     run1 = write_run(r1, runs_dir)
-    pin = f'blocks.net.load={{ from = "{(run1 / "params.npz").resolve().as_posix()}", prefix = "" }}'
+    pin = load_override("net", run1 / "params.npz")
     vf = load_diagram(controller, overrides=[pin, *ctrl_sets], runs_dir=runs_dir)
     r2 = train(vf, epochs=ctrl_epochs, seed=seed, progress=progress)
     r2.extra["cpg_run"] = str(run1)
@@ -124,8 +124,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _record(args: argparse.Namespace, summary: dict, run2: Path) -> None:
     """4.7's rows (its controllers, its FMU against native) and figures into the chapter's report."""
-    from motorblocks.core.rundir import command_line
-
     from .reporting import arm, censored_epochs, describe, record, report_dir
 
     epochs, cens = censored_epochs(summary["ctrl_convergence_epochs"], summary["ctrl_epochs"])
@@ -141,7 +139,7 @@ def _record(args: argparse.Namespace, summary: dict, run2: Path) -> None:
             (run2 / "cosim" / "cosim.png", "the first pair as an FMU, co-simulated with fmpy (dotted: targets)",
              "Fig 4.6-4.8: outputs at low, medium and high frequency")]
     record(report_dir(args), "ch4", "4.7", rows, figures=figs,
-           meta={"command": command_line(), "wall_seconds": summary["wall_seconds"],
+           meta={"wall_seconds": summary["wall_seconds"],
                  "notes": "The shipped optimisers (the tuned protocol): Adam 0.01 for the CPGs, 0.003 for the "
                           "controllers; the thesis protocol of this step is in 4.7-vs-4.5 --optimizer thesis."})
 
@@ -310,7 +308,7 @@ def train_pairs_batched(seeds: list[int], cpg_epochs: int, ctrl_epochs: int, run
     cpg = load_diagram("cpg_mean", overrides=list(cpg_sets), runs_dir=runs_dir)
     r1s = train_batch(cpg, seeds, epochs=cpg_epochs, progress=progress)
     runs1 = [write_run(r, runs_dir) for r in r1s]
-    pins = [f'blocks.net.load={{ from = "{(run / "params.npz").resolve().as_posix()}", prefix = "" }}' for run in runs1]
+    pins = [load_override("net", run / "params.npz") for run in runs1]
     vfs = [load_diagram(controller, overrides=[pin, *ctrl_sets], runs_dir=runs_dir) for pin in pins]
     r2s = train_batch(vfs[0], seeds, epochs=ctrl_epochs, progress=progress, diagrams=vfs)
     out = []

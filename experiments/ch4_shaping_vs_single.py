@@ -173,7 +173,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _record(args: argparse.Namespace, summary: dict, out: Path) -> None:
     """The comparison's rows and figures into the chapter's report (one record per task and protocol)."""
-    from motorblocks.core.rundir import command_line
 
     task, protocol, c = summary["task"], "thesis" if args.optimizer == "thesis" else "tuned", summary["censored"]
     single = arm("single net", summary["single_net_epochs"], censored=c["single"])
@@ -191,7 +190,7 @@ def _record(args: argparse.Namespace, summary: dict, out: Path) -> None:
             (out / "single_nets.png", f"{task}: single 9-unit nets ({protocol})",
              "Fig 4.4-4.5: learning curves of 20 single nets")]
     record(report_dir(args), "ch4", "4.7-vs-4.5", rows, figures=figs, variant=f"{task}-{protocol}",
-           meta={"command": command_line(), "wall_seconds": summary["wall_seconds"]})
+           meta={"wall_seconds": summary["wall_seconds"]})
 
 
 def _print(summary: dict, test, out: Path) -> None:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import load_override
 from .reporting import add_report_argument
 
 SPREADS = {"1.0": "ff_cpg", "0.2": "ff_cpg_sd02"}
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=not args.no_progress)
     cpg_run = write_run(cpg, runs_dir)
     print(f"CPG: {args.cpg_epochs} epochs, E {cpg.history[-1]:.4g} (E_flat {cpg.E_flat:.4g}); {cpg_run}")
-    pin = f'blocks.cpg.load={{ from = "{(cpg_run / "params.npz").resolve().as_posix()}", prefix = "cpg." }}'
+    pin = load_override("cpg", cpg_run / "params.npz", "cpg.")
     rows, out, figures = {}, None, []
     for sd, name in SPREADS.items():
         d = load_diagram(name, overrides=[pin], runs_dir=runs_dir)
@@ -89,8 +90,6 @@ THESIS_FIGURES = {"1.0": "Fig 4.30: learning curves for 20 feedforward nets at i
 
 def _record(args: argparse.Namespace, spreads: dict, figures: list, wall_seconds: float) -> Path:
     """The report's rows (thesis protocol only: the thesis's SGD 0.1, momentum 0.9, as ff_cpg ships)."""
-    from motorblocks.core.rundir import command_line
-
     from . import reporting as rp
 
     small, big = spreads["0.2"], spreads["1.0"]
@@ -109,4 +108,4 @@ def _record(args: argparse.Namespace, spreads: dict, figures: list, wall_seconds
     notes = ("Protocol: the thesis's own (SGD lr 0.1, momentum 0.9, as ff_cpg and ff_cpg_sd02 ship); no tuned arm. "
              f"Threshold {big['threshold']:.3g} = E_flat/4 (E_flat {big['E_flat']:.3g}).")
     return rp.record(rp.report_dir(args), "ch4", "4.9", rows, figures=figures,
-                     meta={"command": command_line(), "wall_seconds": wall_seconds, "notes": notes})
+                     meta={"wall_seconds": wall_seconds, "notes": notes})

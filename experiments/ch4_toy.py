@@ -58,6 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import load_override
 from .reporting import add_report_argument
 
 DIAGRAM = "toy_vf"
@@ -107,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True)
     window = [f"experiment.steps={args.steps}"] if args.steps else []
     vf = _vf_system(args, runs, window)
-    base = [f'blocks.net.load={{ from = "{Path(vf["params"]).resolve().as_posix()}", prefix = "net" }}', *window]
+    base = [load_override("net", vf["params"], "net"), *window]
     spreads = {"1.0": [*base, 'blocks.ctrl.init="normal(0, 1)"'],
                f"{args.small_sd:g}": [*base, f'blocks.ctrl.init="normal(0, {args.small_sd:g})"']}
     scan = _actual_targets(spreads["1.0"], runs)

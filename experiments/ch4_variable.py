@@ -49,6 +49,7 @@ import numpy as np
 
 from .ch4_oscillation import (add_common_arguments, arm_summary, check_options, command, converged_text, epochs_arm,
                               out_dir, protocols, run_arms, typical, write_summary)
+from .reporting import test_lines
 
 TASKS = {
     "frequency": {"id": "4.5 T1", "fig": "4.4", "diagram": "vf_single", "what": "variable frequency", "thesis_mean": 6265,
@@ -195,8 +196,6 @@ def _print(arms: dict, summary: dict, path: Path) -> None:
         ep = epochs_arm("", a)
         print(f"  {key:<60} {len(a['seeds']) - ep['censored']:>5}/{len(a['seeds']):<3} {ep['mean']:>11.0f} "
               f"{np.nanmean(a['final_E_smoothed']):>8.3g} {a['E_flat']:>7.3g} {np.nanmean(_at_middle(a)):>10.3g}")
-    for r in summary["rows"]:
-        if r["test"]:
-            t = r["test"]
-            print(f"  {r['id']} {r['what'][:70]}: t = {t['t']:.3g}, p = {t['p']:.2g}; ordering {r['ordering']}")
+    for line in test_lines(summary["rows"], 70):
+        print(line)
     print(f"done in {summary['wall_seconds']:.0f} s; summary {path}")

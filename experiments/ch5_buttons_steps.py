@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import load_override
 from .reporting import arm, censored_epochs, compare, describe, record, report_dir
 
 TASKS = {"speed": ("buttons_single_speed", "buttons_speed_cpg"),
@@ -46,23 +47,21 @@ def plant_model(args, sizes: dict, out: Path, diagram: str = "arm_sysid") -> dic
 
 
 def _pin_model(model: dict) -> str:
-    return f'blocks.arm.load={{ from = "{(Path(model["run"]) / "params.npz").resolve().as_posix()}", prefix = "" }}'
+    return load_override("arm", Path(model["run"]) / "params.npz")
 
 
 def _train(args, name: str, seeds: list[int], epochs: int, sets: list[str], diagrams=None) -> list[dict]:
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train_batch, write_run
 
-    d = load_diagram(name, overrides=sets, runs_dir=args.runs)
-    results = train_batch(d, seeds, epochs=epochs, progress=not args.no_progress,
-                          diagrams=None if diagrams is None else [load_diagram(name, overrides=[*sets, *x],
-                                                                               runs_dir=args.runs) for x in diagrams])
+    ds = [load_diagram(name, overrides=[*sets, *x], runs_dir=args.runs) for x in (diagrams or [[]])]
+    results = train_batch(ds[0], seeds, epochs=epochs, progress=not args.no_progress,
+                          diagrams=ds if diagrams is not None else None)
     rows = []
     for j, r in enumerate(results):
         run = write_run(r, args.runs, sets + (diagrams[j] if diagrams else []))
         rows.append({"seed": r.seed, "run": str(run), "convergence_epoch": r.convergence_epoch, "history": r.history,
-                     "E_last10": float(np.mean(r.history[-10:])), "threshold": r.threshold, "E_flat": r.E_flat,
-                     "params": r.params})
+                     "E_last10": float(np.mean(r.history[-10:])), "threshold": r.threshold, "E_flat": r.E_flat})
     return rows
 
 
@@ -82,8 +81,7 @@ def one_protocol(args, protocol: str, tasks: list[str], sizes: dict, model: dict
         if args.exact:
             t["exact"] = _train(args, single, seeds, sizes["epochs"], [EXACT, *sets])
         if with_cpgs:
-            cpg_pins = [[f'blocks.net.load={{ from = "{(Path(c["run"]) / "params.npz").resolve().as_posix()}", '
-                         f'prefix = "" }}'] for c in cpgs]
+            cpg_pins = [[load_override("net", Path(c["run"]) / "params.npz")] for c in cpgs]
             t["cpg"] = _train(args, through, seeds, sizes["epochs"], [pin, *sets], diagrams=cpg_pins)
         _figures(args, task, protocol, t, [pin, *sets], out / task)
         res["tasks"][task] = {k: [_brief(r) for r in v] for k, v in t.items()}
@@ -93,7 +91,7 @@ def one_protocol(args, protocol: str, tasks: list[str], sizes: dict, model: dict
 
 
 def _brief(r: dict) -> dict:
-    return {k: v for k, v in r.items() if k not in ("history", "params")}
+    return {k: v for k, v in r.items() if k != "history"}
 
 
 def _figures(args, task: str, protocol: str, t: dict, sets: list[str], out: Path) -> None:
@@ -187,11 +185,6 @@ def report(args, name: str, summary: dict, out: Path) -> None:
     if Path(model["fit_png"]).is_file():
         figs.append((Path(model["fit_png"]), "the plant model on held-out configurations", "(not in the thesis)"))
     record(report_dir(args), "ch5", name, rows, figures=figs,
-           meta={"command": _command(), "wall_seconds": summary["wall_seconds"],
+           meta={"wall_seconds": summary["wall_seconds"],
                  "notes": f"Sizes: {summary['sizes']}; plant model {model['epochs']} epochs."})
 
-
-def _command() -> str:
-    from motorblocks.core.rundir import command_line
-
-    return command_line()

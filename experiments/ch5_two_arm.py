@@ -23,6 +23,7 @@ import json
 import time
 from pathlib import Path
 
+from . import load_override
 from .ch5_buttons import add_arguments as _buttons_arguments
 from .ch5_buttons import sizes_of
 
@@ -53,8 +54,7 @@ def run(args: argparse.Namespace) -> int:
         sets = [pin, *PROTOCOLS[protocol], *st._short(args)]
         fixed = st._train(args, "buttons_two_arm", seeds, sizes["epochs"], sets)
         reach = st._train(args, "reach_cpg_two_arm", seeds, sizes["cpg_epochs"], sets)
-        pins = [[f'blocks.cpg.load={{ from = "{(Path(r["run"]) / "params.npz").resolve().as_posix()}", prefix = "cpg" }}']
-                for r in reach]
+        pins = [[load_override("cpg", Path(r["run"]) / "params.npz", "cpg")] for r in reach]
         through = st._train(args, "buttons_two_arm_position", seeds, sizes["epochs"], sets, diagrams=pins)
         steps = {"fixed": fixed, "reach": reach, "position": through}
         figs += _figures(args, protocol, steps, sets, out / protocol)
@@ -81,7 +81,7 @@ def _figures(args, protocol: str, steps: dict, sets: list[str], out: Path) -> li
                              title=f"two-arm {k} ({protocol}): {len(rows)} nets", threshold=rows[0]["threshold"],
                              E_flat=rows[0]["E_flat"])
         title = f"two-arm {k} ({protocol}): seed {rows[0]['seed']}, as the exact manipulator"
-        extra = [] if k != "position" else [f'blocks.cpg.load={{ from = "{(Path(steps["reach"][0]["run"]) / "params.npz").resolve().as_posix()}", prefix = "cpg" }}']
+        extra = [] if k != "position" else [load_override("cpg", Path(steps["reach"][0]["run"]) / "params.npz", "cpg")]
         st.draw_arm(args, names[k], rows[0], [*sets, *extra, EXACT2], out / f"arm_{k}", title, arms=2,
                     animate=k != "reach")
         thesis = THESIS["5.10"] if k == "fixed" else THESIS["5.11"]
@@ -93,7 +93,6 @@ def _figures(args, protocol: str, steps: dict, sets: list[str], out: Path) -> li
 
 
 def _report(args, summary: dict, figs: list) -> None:
-    from .ch5_buttons_steps import _command
     from .reporting import arm, censored_epochs, describe, record, report_dir
 
     sz, rows = summary["sizes"], []
@@ -110,5 +109,5 @@ def _report(args, summary: dict, figs: list) -> None:
             rows.append(describe(id_, text, protocol, arm(k, vals, censored=cens),
                                  thesis={"text": THESIS["5.10" if k == "fixed" else "5.11"]}))
     record(report_dir(args), "ch5", "5.10", rows, figures=figs,
-           meta={"command": _command(), "wall_seconds": summary["wall_seconds"],
+           meta={"wall_seconds": summary["wall_seconds"],
                  "notes": f"Sizes: {sz}; plant model {model['epochs']} epochs."})

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motorblocks.core.rundir import save_json
+from motorblocks.core.rundir import command_line, save_json
 
 #: the protocols of SPEC, as the report names them
 PROTOCOLS = {
@@ -140,7 +140,8 @@ def ordering(a: dict, b: dict, test: dict | None, lower_is_better: bool = True) 
 def record(report_dir: str | Path, chapter: str, experiment: str, rows: list[dict], *,
            figures: list[tuple[str | Path, str, str]] = (), variant: str = "", meta: dict | None = None) -> Path:
     """Store one experiment's rows and figures ((path, our caption, the thesis figure it sits beside))
-    and write the chapter's page again; returns the page. Everything is written whole or not at all."""
+    and write the chapter's page again; returns the page. Everything is written whole or not at all.
+    ``meta``: more to show (``wall_seconds``, ``notes``; ``command`` defaults to this process's command line)."""
     root = Path(report_dir) / chapter
     key = experiment + (f"-{variant}" if variant else "")
     root.mkdir(parents=True, exist_ok=True)
@@ -152,7 +153,8 @@ def record(report_dir: str | Path, chapter: str, experiment: str, rows: list[dic
             shutil.copy2(path, tmp / name)
             figs.append({"file": f"{chapter}/{key}/{name}", "caption": caption, "thesis": thesis_caption})
         entry = {"experiment": experiment, "variant": variant, "rows": rows, "figures": figs,
-                 "date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(), **(meta or {})}
+                 "date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(), "command": command_line(),
+                 **(meta or {})}
         save_json(tmp / "record.json", entry)
         old = root / f".old-{key}"
         shutil.rmtree(old, ignore_errors=True)
@@ -279,3 +281,10 @@ def censored_epochs(epochs, budget: int) -> tuple[list[float], int]:
     """Epochs to convergence with None (never) counted as the budget, and how many were None."""
     vals = [float(budget if e is None else e) for e in epochs]
     return vals, sum(e is None for e in epochs)
+
+
+def test_lines(rows: list[dict], width: int = 60) -> list[str]:
+    """One line per row that has a test, for an experiment's printed summary."""
+    return [f"  {r['id']} {r['what'][:width]}: {_test_cell(r['test'])}; ordering {r['ordering']}"
+            for r in rows if r["test"]]
+

@@ -108,30 +108,24 @@ def _toy_bias(tmp_path):
 def test_the_thesis_cost_trains_a_controller_through_each_decoded_cpg(tmp_path):
     """cpg_mean's CPG under the GA, its cost a short training of vf_cpg's controller through it; a column's
     cost does not depend on the rest of the population (the lanes give every net the same bits)."""
-    rng = np.random.default_rng(5)
-    np.savez(tmp_path / "cpg.npz", **{"cpg.W": rng.normal(0, 2, (6, 6)), "cpg.T": rng.uniform(0.5, 1.5, (6, 1))})
-    load = f'blocks.net.load={{ from = "{(tmp_path / "cpg.npz").as_posix()}", prefix = "" }}'
-    fitness = {"diagram": "vf_cpg", "prefix": "net.", "epochs": 4, "last": 2, "set": [load, "experiment.steps=200"]}
-    s = load_diagram("cpg_mean").system
-    ga = GeneticAlgorithm(s, None, None, fitness=fitness)
+    s, ga, P, K = _cost_case(tmp_path, epochs=4, steps=200, K=4)
     assert ga.mask.sum() == 42 and ga.cost.inner.size == 42  # the CPG's W (36) and T (6)
-    K = 4
-    P = s.initial_params(np.random.default_rng(0))[:, None].repeat(K, axis=1)
-    P[ga.mask] = decode(np.random.default_rng(1).random((K, 42 * 10)) < 0.5, ga.lo, ga.hi, 10)
     cost = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
     assert cost.shape == (K,) and np.all(np.isfinite(cost)) and np.all(cost > 0)
     alone = ga.cost(P[:, 2:3], [np.random.default_rng(12)])
     assert alone[0] == cost[2]
 
 
-def _cost_case(tmp_path):
+def _cost_case(tmp_path, epochs: int = 3, steps: int = 150, K: int = 5):
+    """cpg_mean's CPG under the GA, its cost ``epochs`` of vf_cpg's controller through a CPG loaded from a
+    file, and K decoded random strings as the population's columns."""
     rng = np.random.default_rng(5)
     np.savez(tmp_path / "cpg.npz", **{"cpg.W": rng.normal(0, 2, (6, 6)), "cpg.T": rng.uniform(0.5, 1.5, (6, 1))})
     load = f'blocks.net.load={{ from = "{(tmp_path / "cpg.npz").as_posix()}", prefix = "" }}'
-    fitness = {"diagram": "vf_cpg", "prefix": "net.", "epochs": 3, "last": 2, "set": [load, "experiment.steps=150"]}
+    fitness = {"diagram": "vf_cpg", "prefix": "net.", "epochs": epochs, "last": 2,
+               "set": [load, f"experiment.steps={steps}"]}
     s = load_diagram("cpg_mean").system
     ga = GeneticAlgorithm(s, None, None, fitness=fitness)
-    K = 5
     P = s.initial_params(np.random.default_rng(0))[:, None].repeat(K, axis=1)
     P[ga.mask] = decode(np.random.default_rng(1).random((K, 420)) < 0.5, ga.lo, ga.hi, 10)
     return s, ga, P, K
