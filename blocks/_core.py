@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass, replace
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping
 
 import casadi as ca
 import numpy as np
@@ -104,6 +104,10 @@ class Param:
 
 RANDOM_PER = ("episode", "step")
 
+#: the keys a diagram file gives every block (``[blocks.NAME] type = ..., start = {...}``): no block's options
+#: may take these names, since the diagram language would never pass them on
+RESERVED_KEYS = ("type", "diagram", "init", "values", "freeze", "load", "start", "doc", "connect")
+
 
 @dataclass(frozen=True)
 class RandomInput:
@@ -135,6 +139,13 @@ class Block:
 
     #: the options this block type accepts in a diagram file
     options: ClassVar[Mapping[str, Option]] = {}
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        taken = sorted(set(cls.options) & set(RESERVED_KEYS))
+        if taken:
+            raise ContractError(f"options.{taken[0]}", f"{cls.__name__}: option {taken[0]!r} is a key the diagram "
+                                f"language gives every block ({', '.join(RESERVED_KEYS)}); name it otherwise")
     #: one line saying what the block is
     summary: ClassVar[str] = ""
     #: options that make a typical instance, for the block reference (when some options are required)
@@ -362,16 +373,3 @@ def register(cls: type[Block]) -> type[Block]:
     """Class decorator: make ``cls`` available to diagrams by its class name
     (a name taken by another class is refused with a RegistryError)."""
     return REGISTRY.register(cls, name=cls.__name__)
-
-
-def sigmoid(z: ca.SX) -> ca.SX:
-    """Logistic function 1 / (1 + exp(-z))."""
-    return 1.0 / (1.0 + ca.exp(-z))
-
-
-ACTIVATIONS: dict[str, Callable[[ca.SX], ca.SX]] = {
-    "logistic": sigmoid,
-    "symmetric": lambda z: 2.0 * sigmoid(z) - 1.0,  # [-1, 1] sigmoid
-    "tanh": ca.tanh,
-    "linear": lambda z: z,
-}

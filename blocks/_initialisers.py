@@ -48,6 +48,11 @@ class Initialiser:
             return np.zeros(shape)
         return np.ones(shape)
 
+    @property
+    def random(self) -> bool:
+        """Whether a draw depends on the generator (False for constant, zeros and ones)."""
+        return self.kind in ("normal", "uniform", "choice")
+
     def mean(self) -> float:
         """The distribution's mean (a typical value, e.g. for a simulation without sampling)."""
         k, a = self.kind, self.args

@@ -177,7 +177,10 @@ class PlannedReach(Block):
     them once) to the goal, with the distance covered a cumulative Gaussian of
     time (a bell-shaped speed): q*(t) = start + (goal - start) Phi((t - t_c) / s),
     t_c = onset + d / 2, s = d / 6, where the movement lasts d = ``duration`` /
-    ``speed`` (speed 1.5-3: the fast reaches of Fig 5.28).  The goal is drawn
+    ``speed`` (speed 1.5-3: the fast reaches of Fig 5.28).  With ``speed_max``
+    the speed is drawn each episode uniformly in [speed, speed_max] (the
+    thesis's "movements of varying speeds, ranging from 1.5 to 3 times those
+    used for the motor programs"), and output as ``speed``.  The goal is drawn
     each episode uniformly within ``goal_low`` .. ``goal_high`` (rad, per joint).
     """
 
@@ -186,26 +189,37 @@ class PlannedReach(Block):
         "onset": Option("float", 0.2, "when the movement starts, in s", minimum=0.0),
         "duration": Option("float", 1.0, "how long the movement takes at speed 1, in s", above=0.0),
         "speed": Option("float", 1.0, "speed-up of the movement (1: planned; 1.5-3: the fast reaches)", above=0.0),
+        "speed_max": Option("float", None, "draw the speed each episode uniformly in [speed, speed_max] (default: "
+                                           "speed, always)", above=0.0),
         "goal_low": Option("floats", [-1.0, 0.2], "lowest goal of each joint, rad"),
         "goal_high": Option("floats", [1.0, 2.0], "highest goal of each joint, rad"),
     }
 
     def __init__(self, **config):
         super().__init__(**config)
-        _check_goals(self.config)
+        c = self.config
+        _check_goals(c)
+        if c["speed_max"] is not None and c["speed_max"] <= c["speed"]:
+            raise BlockError("speed_max", f"expected speed_max > speed (= {c['speed']:g}), found {c['speed_max']:g}; "
+                                          "leave it out for one speed")
         self.declare_input("start", 2, "the arm's joint angles at t = 0", unit="rad")
         self.declare_random("g", 2, parse_initialiser("uniform(0, 1)", "g"), "episode",
                             doc="the goal, scaled onto [0, 1] over the goal ranges", unit="1")
         self.declare_output("q", 2, "the planned joint angles", unit="rad")
         self.declare_output("goal", 2, "the goal's joint angles", unit="rad")
+        if c["speed_max"] is not None:
+            self.declare_random("s", 1, parse_initialiser("uniform(0, 1)", "s"), "episode",
+                                doc="the speed, scaled onto [0, 1] over [speed, speed_max]", unit="1")
+        self.declare_output("speed", 1, "the movement's speed-up", unit="1")
 
     def output(self, t, x, u, p):
         c = self.config
         lo, hi = ca.DM(c["goal_low"]), ca.DM(c["goal_high"])
         goal = lo + (hi - lo) * u["g"]
-        d = c["duration"] / c["speed"]
+        speed = ca.DM(c["speed"]) if c["speed_max"] is None else c["speed"] + (c["speed_max"] - c["speed"]) * u["s"]
+        d = c["duration"] / speed
         phi = 0.5 * (1 + ca.erf((t - c["onset"] - d / 2) / (d / 6) / 2 ** 0.5))
-        return {"q": u["start"] + (goal - u["start"]) * phi, "goal": goal}
+        return {"q": u["start"] + (goal - u["start"]) * phi, "goal": goal, "speed": speed}
 
 
 @register

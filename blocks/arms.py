@@ -14,6 +14,7 @@ import casadi as ca
 from motorblocks.core.errors import BlockError
 
 from ._core import Block, Option, register
+from ._functions import stop_gradient
 
 
 def chain(px, py, links, q, heading=0.0) -> list:
@@ -215,6 +216,13 @@ class TwoLinkArm(Block):
     draws random starts per episode (5.12's CPG training).  ``qddot`` (the
     plant model's target in 5.12) depends directly on tau, the other outputs
     do not, so the arm closes a feedback loop through q, qdot or the endpoint.
+
+    ``distal = true`` is distal learning through the dynamics (thesis 5.12):
+    an input ``qddot_model`` takes a plant model's q'' for the arm's q, q' and
+    ``torque`` (the torques in N.m, an output), and the arm integrates
+    ``qddot_model + stop_gradient(q'' - qddot_model)``: its motion is the
+    exact arm's, its derivatives the model's (blocks.Distal, for a plant
+    without states).  ``qddot`` stays the exact q''.
     """
 
     summary = "dynamic two-link arm in a vertical plane with gravity; torques in, joint states and endpoint out"
@@ -232,6 +240,8 @@ class TwoLinkArm(Block):
                                             "or one per joint)", minimum=0.0),
         "torque_range": Option("floats", None, "[low, high] in N.m: tau in [0, 1] maps linearly onto it (default: "
                                                "tau in N.m)"),
+        "distal": Option("bool", False, "learn through a plant model: an input qddot_model (the model's q'' for "
+                                        "this q, q', torque) gives q'' its derivatives, the arm its value"),
     }
 
     def __init__(self, **config):
@@ -252,6 +262,9 @@ class TwoLinkArm(Block):
 
     def _declare(self) -> None:
         self._tau_port()
+        if self.config["distal"]:
+            self.declare_input("qddot_model", 2, "a plant model's q'' for this q, q' and torque (its derivatives are "
+                                                 "the arm's)", unit="rad/s2")
         self.declare_state("q", 2, 0.0, "joint angles: upper arm from its heading, forearm relative to the "
                                         "upper arm", unit="rad")
         self.declare_state("qdot", 2, 0.0, "joint angular velocities", unit="rad/s")
@@ -260,6 +273,7 @@ class TwoLinkArm(Block):
         self.declare_output("qddot", 2, "joint angular accelerations (depend directly on tau)", unit="rad/s2")
         self.declare_output("endpoint", 2, "position of the hand (the forearm's tip)", unit="m")
         self.declare_output("elbow", 2, "position of the elbow", unit="m")
+        self.declare_output("torque", 2, "the joint torques (tau, or tau mapped onto torque_range)", unit="N.m")
 
     def _links(self):
         """m1, m2, l1, l2, d1, d2, I1, I2."""
@@ -308,13 +322,16 @@ class TwoLinkArm(Block):
         return ca.vertcat(M22 * r1 - M12 * r2, M11 * r2 - M12 * r1) / det
 
     def ode(self, t, x, u, p):
-        return {"q": x["qdot"], "qdot": self.acceleration(x["q"], x["qdot"], self.torque(u["tau"]))}
+        qdd = self.acceleration(x["q"], x["qdot"], self.torque(u["tau"]))
+        if self.config["distal"]:
+            qdd = u["qddot_model"] + stop_gradient(qdd - u["qddot_model"])
+        return {"q": x["qdot"], "qdot": qdd}
 
     def output(self, t, x, u, p):
-        q = x["q"]
+        q, tau = x["q"], self.torque(u["tau"])
         points = chain(0.0, 0.0, self.config["lengths"], [q[0], q[1]], self.config["heading"])
-        return {"q": q, "qdot": x["qdot"], "qddot": self.acceleration(q, x["qdot"], self.torque(u["tau"])),
-                "endpoint": ca.vertcat(*points[4:6]), "elbow": ca.vertcat(*points[2:4])}
+        return {"q": q, "qdot": x["qdot"], "qddot": self.acceleration(q, x["qdot"], tau),
+                "endpoint": ca.vertcat(*points[4:6]), "elbow": ca.vertcat(*points[2:4]), "torque": tau}
 
 
 @register
@@ -328,6 +345,8 @@ class TwoLinkDynamics(TwoLinkArm):
     """
 
     summary = "the two-link arm's accelerations from (q, q', tau), without states (for its plant model)"
+
+    options = {k: v for k, v in TwoLinkArm.options.items() if k != "distal"}
 
     def _declare(self) -> None:
         self.declare_input("q", 2, "joint angles", unit="rad")

@@ -7,7 +7,8 @@ from motorblocks.core import limits
 from motorblocks.core.units import TIME_UNIT, unit_problem
 from motorblocks.core.errors import BlockError
 
-from ._core import ACTIVATIONS, Block, Option, register, sigmoid
+from ._core import Block, Option, register
+from ._functions import ACTIVATIONS, sigmoid
 
 
 @register

@@ -1,4 +1,4 @@
-"""Signal blocks: gain, sum, mux, demux, selector, nearest, saturation, zero-order hold, integrator.
+"""Signal blocks: gain, sum, mux, demux, selector, nearest, saturation, zero-order hold, integrator, distal.
 
 All of them are unit-transparent (``Block.unit_transparent``): they declare
 no units, and their outputs (and the held sample) take the unit their
@@ -17,6 +17,7 @@ from motorblocks.core.errors import BlockError
 from motorblocks.core.units import unit_problem
 
 from ._core import Block, Option, register
+from ._functions import stop_gradient
 
 
 @register
@@ -200,8 +201,9 @@ class Saturation(Block):
 class ZeroOrderHold(Block):
     """y = u sampled every ``period`` time units (from t = 0) and held in between.
 
-    A discrete state: the hold breaks algebraic loops (y does not depend on
-    u directly) and makes any controller behind it a sampled one."""
+    A discrete state ``h``: the hold breaks algebraic loops (y does not
+    depend on u directly) and makes any controller behind it a sampled one.
+    Before the first sample it holds 0, or its start: ``start = { h = 0.5 }``."""
 
     summary = "sample u every period and hold it (discrete state)"
     unit_transparent = True
@@ -209,7 +211,6 @@ class ZeroOrderHold(Block):
     options = {
         "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
         "period": Option("float", required=True, above=0.0, doc="sample period (a multiple of the experiment's dt)"),
-        "start": Option("float", 0.0, "held value before the first sample"),
     }
 
     def __init__(self, **config):
@@ -217,7 +218,7 @@ class ZeroOrderHold(Block):
         c = self.config
         self.declare_input("u", c["size"])
         self.declare_output("y", c["size"])
-        self.declare_discrete("h", c["size"], c["period"], c["start"], "the held sample")
+        self.declare_discrete("h", c["size"], c["period"], 0.0, "the held sample")
 
     def update(self, t, x, u, p):
         return {"h": u["u"]}
@@ -228,7 +229,8 @@ class ZeroOrderHold(Block):
 
 @register
 class Integrator(Block):
-    """x' = u, y = x (elementwise), starting at ``start``.
+    """x' = u, y = x (elementwise), from x = 0 or the diagram's ``start = { x = ... }`` (a number, one per
+    element, or an initialiser such as "uniform(-1, 1)" for a random start per episode).
 
     Two in a row turn a plant model's accelerations back into velocities and
     positions (thesis 5.12: the two-link arm simulated through its MLP
@@ -238,19 +240,16 @@ class Integrator(Block):
     summary = "y = the integral of u (a state per element)"
     options = {
         "size": Option("int", 1, "size of u and y", minimum=1, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
-        "start": Option("floats", [0.0], "the state at t = 0: one number, or one per element"),
         "unit": Option("str", "", "unit of y, e.g. \"rad\" (default: none stated)"),
     }
 
     def __init__(self, **config):
         super().__init__(**config)
-        n, start = self.config["size"], self.config["start"]
-        if len(start) not in (1, n):
-            raise BlockError("start", f"expected 1 or size = {n} numbers, found {len(start)}")
+        n = self.config["size"]
         if unit_problem(self.config["unit"]):
             raise BlockError("unit", unit_problem(self.config["unit"]))
         self.declare_input("u", n)
-        self.declare_state("x", n, start[0] if len(start) == 1 else start, "the integral", unit=self.config["unit"])
+        self.declare_state("x", n, 0.0, "the integral", unit=self.config["unit"])
         self.declare_output("y", n, unit=self.config["unit"])
 
     def ode(self, t, x, u, p):
@@ -258,4 +257,38 @@ class Integrator(Block):
 
     def output(self, t, x, u, p):
         return {"y": x["x"]}
+
+
+
+@register
+class Distal(Block):
+    """Distal learning (Jordan and Rumelhart 1992): y has the value of ``actual`` and the derivatives of
+    ``model``.
+
+    ``y = model + stop_gradient(actual - model)``: simulation sees the real
+    plant (``actual``, e.g. a PlanarArm's endpoint), while every derivative
+    of the loss reaches the controller through the frozen plant model
+    (``model``, the MLP fitted by system identification) alone: the thesis's
+    "the model transforms error derivatives in the space of the plant outputs
+    to that of the plant inputs".  Feed both the same plant input.  For a
+    plant with dynamics, put Distal on its accelerations (the exact arm's and
+    the model's q'') ahead of two Integrators.  A derivative check against
+    finite differences of such a diagram differs by design: it matches the
+    model's derivatives.
+    """
+
+    summary = "the actual plant's value with the plant model's derivatives (distal learning)"
+    unit_transparent = True
+    options = {"size": Option("int", 2, "size of actual, model and y", minimum=1, maximum=limits.MAX_SIZE,
+                              env="MAX_SIZE")}
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        n = self.config["size"]
+        self.declare_input("actual", n, "the real plant's output (its value is y's)")
+        self.declare_input("model", n, "the plant model's output for the same input (its derivatives are y's)")
+        self.declare_output("y", n)
+
+    def output(self, t, x, u, p):
+        return {"y": u["model"] + stop_gradient(u["actual"] - u["model"])}
 

@@ -205,7 +205,10 @@ def not_learned(run, meta: dict) -> str | None:
     """The warning line for a run whose final error is not below that of a constant output (None if it learned)."""
     if meta.get("learned") is not False:
         return None
-    E, flat = (meta.get(k) if isinstance(meta.get(k), (int, float)) else float("nan") for k in ("E_final_smoothed", "E_flat"))
+    E, flat, thr = (meta.get(k) if isinstance(meta.get(k), (int, float)) else float("nan")
+                    for k in ("E_final_smoothed", "E_flat", "threshold"))
+    if flat == 0:  # a constant output meets the targets: the diagram's threshold is the measure
+        return f"warning: run {run} did not learn (final smoothed E {E:.4g} >= its threshold {thr:.4g})"
     return (f"warning: run {run} did not learn (final smoothed E {E:.4g} >= E_flat {flat:.4g}, "
             "the error of a constant output)")
 
@@ -305,7 +308,11 @@ def run_params_path(spec: str, runs_dir: str | Path) -> Path:
 
 
 def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = None, require_all: bool = False) -> np.ndarray:
-    """``system``'s flat parameters from a params.npz (keys ``prefix.name``); the rest from ``base``."""
+    """``system``'s flat parameters from a params.npz (keys ``prefix.name``); the rest from ``base``.
+
+    ``require_all``: refuse a file that lacks a parameter whose value would otherwise be drawn at random (one
+    with a value given or loaded by the diagram, or a constant initialiser, may be missing: an FMU's start
+    parameter, say)."""
     try:
         values = read_params(path)
     except (FileNotFoundError, ValueError) as e:
@@ -314,7 +321,8 @@ def params_from(system, path: Path, prefix: str = "", base: np.ndarray | None = 
     mine = {k[len(pre):]: v for k, v in values.items() if k.startswith(pre) and k[len(pre):] in {p.name for p in system.params}}
     if not mine:
         raise MotorblocksError(f"{path}: holds no parameter of {system.name} (looked for {pre}{system.params[0].name} and the like)")
-    missing = [v.name for v in system.params if v.name not in mine]
+    missing = [v.name for v in system.params if v.name not in mine and v.value is None
+               and (v.init is None or v.init.random)]
     if require_all and missing:
         raise MotorblocksError(f"{path}: has no values for {[pre + m for m in missing]}; export the run of the diagram that trained them")
     base = base if base is not None else system.initial_params(np.random.default_rng(0))

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from motorblocks.blocks import REGISTRY
-from motorblocks.blocks._core import BlockErrors
+from motorblocks.blocks._core import RESERVED_KEYS, BlockErrors
 from motorblocks.core import limits
 from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hint
 
@@ -32,7 +32,7 @@ from .system import System
 __all__ = ["LIBRARY", "Diagram", "find_diagram", "library_names", "apply_overrides", "load_diagram"]
 TOP_KEYS = ("diagram", "blocks")
 DIAGRAM_KEYS = ("name", "doc", "inputs", "outputs", "connect")
-RESERVED = ("type", "diagram", "init", "values", "freeze", "load", "start", "doc")
+RESERVED = tuple(k for k in RESERVED_KEYS if k != "connect")
 
 
 @dataclass(frozen=True)

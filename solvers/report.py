@@ -109,7 +109,9 @@ def _metadata(result: "TrainResult", overrides, sm: np.ndarray, finals: dict) ->
         "seconds_per_epoch": result.seconds / max(n, 1), "learner": tr.learner, "learner_options": tr.learner_options,
         "E_first": float(result.history[0]), "E_final": float(result.history[-1]),
         "E_final_smoothed": float(sm[-1]), "E_flat": result.E_flat, "threshold": result.threshold,
-        "learned": bool(float(sm[-1]) < result.E_flat),
+        # learned: below the error of a constant output; where a constant meets the targets (E_flat 0, a goal
+        # held through each episode), below the diagram's threshold instead
+        "learned": bool(float(sm[-1]) < (result.E_flat if result.E_flat > 0 else result.threshold)),
         "smoothing": tr.smoothing, "convergence_epoch": result.convergence_epoch,
         "E_eval": finals, "experiment": {k: v for k, v in vars(exp).items() if k != "inputs"},
         "optimizer": vars(tr.optimizer), "gradient": tr.gradient, "versions": runs.versions(),

@@ -86,6 +86,8 @@ class Training:
     eval_inputs: tuple[float, ...] = (0.0, 0.5, 1.0)
     #: give up when E exceeds this (or is not finite)
     diverge_above: float = 1e6
+    #: the largest gradient norm a step uses (a larger gradient is scaled down to it); None or 0: no clipping
+    clip: float | None = None
     loss: str = "squared_error"
     #: which learner trains (LEARNERS), and its own options
     learner: str = "gradient"
@@ -130,6 +132,10 @@ def training_schema() -> dict[str, Option]:
         "eval_inputs": Option("floats", (0.0, 0.5, 1.0), "random task input values shown in the final plots",
                               expect="a non-empty list of numbers", max_items=limits.MAX_PLOTS, items_env="MAX_PLOTS"),
         "diverge_above": Option("float", 1e6, "give up when E exceeds this", above=0.0, expect=POSITIVE),
+        "clip": Option("float", None, "the largest gradient norm a step uses: a larger gradient is scaled down to "
+                                      "it, its direction kept (gradient clipping, for learning through dynamics "
+                                      "whose gradients explode; default and 0: none)", minimum=0.0,
+                       expect="a non-negative number"),
         "learner": Option("str", "gradient", "what trains: gradient descent on the rollout, system identification, ...",
                           choices=tuple(_learners()), noun="learner"),
         "engine": Option("str", "auto", "what evaluates loss and gradient: the lane kernels (K nets side by side in "

@@ -204,11 +204,72 @@ def test_a_planned_reach_goes_from_the_arms_start_to_its_goal_on_a_cumulative_ga
     np.testing.assert_allclose(q[-1], goal, atol=1e-9)  # long after the movement: the goal
 
 
+
+def test_a_planned_reachs_speed_is_drawn_per_episode_within_its_range(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text(PLANNED.format(period=3.0, speed="1.5\nspeed_max = 3.0"))
+    s = load_diagram(f).system
+    p = s.initial_params(np.random.default_rng(0))
+    speeds = []
+    for seed in range(20):
+        traj = simulate(s, p, dt=0.01, steps=200, method="rk4", rng=np.random.default_rng(seed))
+        v = traj.signal(s, "plan.speed")[:, 0]
+        assert np.all(v == v[0])  # once per episode
+        q, start, goal = traj.signal(s, "plan.q"), traj.signal(s, "hold.y")[1], traj.signal(s, "plan.goal")[0]
+        half = 0.2 + 0.5 / v[0]  # the middle of the movement: half way
+        k = int(round(half / 0.01))
+        frac = (q[k] - start) / (goal - start)
+        np.testing.assert_allclose(frac, 0.5, atol=0.05 * v[0])
+        speeds.append(v[0])
+    assert 1.5 <= min(speeds) < 1.8 and 2.7 < max(speeds) <= 3.0
+    f.write_text(PLANNED.format(period=3.0, speed="2.0\nspeed_max = 1.5"))
+    with pytest.raises(DiagramError, match="speed_max: expected speed_max > speed"):
+        load_diagram(f)
+
 def test_an_integrator_integrates_exactly_what_it_is_fed():
     from motorblocks.blocks import Integrator
 
-    s = wrap(Integrator(size=2, start=[1.0, -1.0]))
+    b = Integrator(size=2)
+    b.set_start("x", [1.0, -1.0])
+    s = wrap(b)
     traj = simulate(s, [], dt=0.01, steps=100, method="rk4", u=[2.0, 0.5])
     np.testing.assert_allclose(traj.signal(s, "b.y")[-1], [1.0 + 2.0, -1.0 + 0.5], rtol=1e-12)
-    with pytest.raises(BlockError, match="start"):
-        Integrator(size=3, start=[1.0, 2.0])
+
+
+def test_an_integrators_start_is_the_diagrams_start_table_fixed_or_random(tmp_path):
+    f = tmp_path / "i.toml"
+    f.write_text("""
+[diagram]
+name = "i"
+connect = ["c.y -> i.u", "c.y -> hold.u"]
+[blocks.c]
+type = "Constant"
+value = [1.0, 2.0]
+[blocks.i]
+type = "Integrator"
+size = 2
+start = { x = "uniform(-1, 1)" }
+[blocks.hold]
+type = "ZeroOrderHold"
+size = 2
+period = 0.5
+start = { h = [0.25, 0.75] }
+[experiment]
+method = "rk4"
+dt = 0.01
+steps = 10
+""")
+    d = load_diagram(str(f))
+    s = d.system
+    starts = []
+    for seed in (0, 1):
+        traj = simulate(s, [], dt=0.01, steps=10, method="rk4", rng=np.random.default_rng(seed))
+        y = traj.signal(s, "i.y")
+        np.testing.assert_allclose(y[-1] - y[0], [0.1, 0.2], rtol=1e-12)
+        assert np.all(np.abs(y[0]) <= 1.0)
+        np.testing.assert_allclose(traj.signal(s, "hold.y")[0], [1.0, 2.0])  # sampled at t = 0
+        starts.append(y[0])
+    assert not np.allclose(*starts)  # a random start per episode
+    f.write_text(f.read_text().replace('start = { x = "uniform(-1, 1)" }', "start = [0.5]"))
+    with pytest.raises(DiagramError, match=r"blocks\.i\.start: expected a table of state = start"):
+        load_diagram(str(f))

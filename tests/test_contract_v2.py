@@ -287,3 +287,12 @@ def test_a_thousand_random_starts_in_one_call(tmp_path):
     for j in (0, 499, 999):
         one = simulate(s, p, dt=0.01, steps=100, method="rk4", x0=X0[:, j])
         np.testing.assert_array_equal(X[j], one.x)
+
+
+def test_a_block_option_may_not_take_a_key_the_diagram_language_reserves():
+    from motorblocks.blocks import Block, Option
+    from motorblocks.blocks._core import ContractError
+
+    with pytest.raises(ContractError, match="option 'start' is a key the diagram language gives every block"):
+        class Held(Block):  # noqa: F841 (refused at its definition)
+            options = {"start": Option("float", 0.0, "held value")}

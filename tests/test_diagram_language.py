@@ -225,7 +225,7 @@ def runs_with_cpg_mean(tmp_path_factory):
     arm_sysid, vf_cpg: toy_vf's frozen system), parameters of the right shapes."""
     runs = tmp_path_factory.mktemp("runs")
     for name in ("cpg_mean", "arm_sysid", "two_arm_sysid", "vf_cpg", "buttons_cpg", "buttons_speed_cpg",
-                 "buttons_position_cpg", "reach_cpg_two_arm", "reach_cpg_dynamic"):
+                 "buttons_position_cpg", "reach_cpg_two_arm", "two_link_model_sysid", "reach_cpg_dynamic"):
         # each after the runs it loads (vf_cpg: cpg_mean; buttons_cpg: arm_sysid; buttons_*_cpg: both of those)
         s = load_diagram(name, runs_dir=runs).system
         save(runs / name / "20240101-000000-s1" / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(1))))
@@ -245,7 +245,8 @@ def test_shipped_diagram_loads(name, runs_with_cpg_mean):
     for v in d.system.params:
         if v.origin.startswith("loaded from"):
             assert ("cpg_mean" in v.origin or "arm_sysid" in v.origin or (name == "ch4/toy_vf" and "vf_cpg" in v.origin)
-                    or (name.startswith("ch5/") and ("buttons_" in v.origin or "reach_cpg" in v.origin)))
+                    or (name.startswith("ch5/") and ("buttons_" in v.origin or "reach_cpg" in v.origin
+                                                     or "two_link_model_sysid" in v.origin)))
 
 
 @pytest.mark.parametrize("name", library_names())

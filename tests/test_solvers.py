@@ -11,7 +11,7 @@ from helpers import wrap
 
 from motorblocks.blocks import Block
 from motorblocks.solvers import Experiment, load_diagram
-from motorblocks.core.errors import SolverError
+from motorblocks.core.errors import DiagramError, SolverError
 from motorblocks.solvers import INTEGRATORS, Rollout, simulate
 from motorblocks.solvers.optimizers import SGD, Adam, DeltaBarDelta
 
@@ -290,3 +290,23 @@ def test_compiled_chunked_rollout_equals_the_plain_casadi_one(chunk):
     assert E1 == pytest.approx(E0, rel=1e-12)
     np.testing.assert_allclose(g1, g0, rtol=1e-11, atol=1e-13)
     assert 0 < (plain.weights > 0).sum() < 300
+
+
+@pytest.mark.parametrize("engine", ["casadi", "lanes"])
+def test_gradient_clipping_scales_a_long_step_down_and_keeps_its_direction(engine):
+    from motorblocks.solvers.learners.gradient import clip
+    from motorblocks.solvers.train import train
+
+    sets = ['training.optimizer={ type = "sgd", lr = 1.0 }', f'training.engine="{engine}"']
+    free = train(load_diagram("single_oscillation", overrides=sets), epochs=1, seed=0, progress=False)
+    step = free.params - free.initial
+    for largest in (1e-3, 0.0, 1e9):  # shorter than the gradient; 0: none; longer: none either
+        d = load_diagram("single_oscillation", overrides=[*sets, f"training.clip={largest}"])
+        r = train(d, epochs=1, seed=0, progress=False)
+        assert d.training.clip == largest
+        want = step * (largest / np.linalg.norm(step)) if largest == 1e-3 else step
+        np.testing.assert_allclose(r.params - r.initial, want, rtol=1e-9, atol=1e-15)
+    G = np.array([[3.0, 0.3, 0.0], [4.0, 0.4, 0.0]])
+    np.testing.assert_allclose(clip(G, 1.0), [[0.6, 0.3, 0.0], [0.8, 0.4, 0.0]])  # per column; a zero one stays
+    with pytest.raises(DiagramError, match="training.clip: expected a non-negative number"):
+        load_diagram("single_oscillation", overrides=["training.clip=-1.0"])

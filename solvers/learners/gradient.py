@@ -78,7 +78,7 @@ class Gradient(Learner):
         E, G = self._evaluate(X0, U, P)
         ok = alive & np.isfinite(E) & np.all(np.isfinite(G), axis=0) & (E <= self.limit)
         E_used, G_used = np.where(ok, E, 0.0), np.where(ok[None, :], G, 0.0)
-        theta = self.opt.step(P[self.mask], G_used[self.mask], E_used)
+        theta = self.opt.step(P[self.mask], clip(G_used[self.mask], self.training.clip), E_used)
         new = clamp(theta, self.lower, self.upper)
         P[np.ix_(self.mask, ok)] = new[:, ok]
         E = np.where(np.isfinite(G).all(axis=0), E, np.nan)  # a non-finite gradient counts as divergence
@@ -98,3 +98,11 @@ class Gradient(Learner):
 
     def restore(self, state):
         self.opt.restore(state)
+
+
+def clip(G: np.ndarray, largest: float | None) -> np.ndarray:
+    """Each column of ``G`` scaled down to norm ``largest`` where it is longer (None or 0: ``G`` as it is)."""
+    if not largest:
+        return G
+    norm = np.sqrt(np.sum(G * G, axis=0))
+    return G * np.minimum(1.0, largest / np.maximum(norm, np.finfo(float).tiny))
