@@ -61,6 +61,11 @@ def _c_array(name: str, values) -> str:
     return f"static const double {name}[{len(values) + 1}] = {{{body}}};"
 
 
+def _c_ints(name: str, values) -> str:
+    body = ", ".join(str(int(v)) for v in values) + (", " if len(values) else "") + "-1"
+    return f"static const int {name}[{len(values) + 1}] = {{{body}}};"
+
+
 def _c_strings(name: str, values: list[str]) -> str:
     body = ", ".join('"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"' for v in values)
     return f"static const char *const {name}[{len(values) + 1}] = {{{body}{', ' if values else ''}\"\"}};"
@@ -130,6 +135,7 @@ def write_sources(system: System, directory: Path, *, identifier: str, token: st
         f"#define MB_ADJ {prefix}adj", f"#define MB_ADJ_WORK {prefix}adj_work",
         f"#define MB_STEP {prefix}step", f"#define MB_STEP_WORK {prefix}step_work",
         _c_array("MB_X_START", x0), _c_array("MB_U_START", np.zeros(system.nu)), _c_array("MB_P_START", pvec),
+        _c_ints("MB_X_FROM_P", lay.x_from_p or [-1] * system.nx),
         _c_array("MB_MIN", lo), _c_array("MB_MAX", hi), _c_strings("MB_NAMES", names),
         "#endif", ""])
     (directory / CONFIG).write_text(config)

@@ -60,6 +60,8 @@ class Layout:
     vr_u: int
     vr_y: int
     vr_p: int
+    #: per state element: the index of the parameter it starts from (a diagram's start = { x = "param" }), or -1
+    x_from_p: tuple[int, ...] = ()
 
     def by_name(self) -> dict[str, FmuVariable]:
         return {v.name: v for v in self.variables}
@@ -123,9 +125,24 @@ def _depends(expr: ca.SX, knowns: list[tuple[int, ca.SX]], params: ca.SX) -> lis
     return out
 
 
+def start_parameters(system: System) -> list[int]:
+    """Per state element, the flat index of the parameter it starts from (``start = { x = "param" }``), else -1."""
+    out = []
+    for v in system.states:
+        if v.param is None:
+            out += [-1] * v.size
+        else:
+            out += list(range(system.param(v.param).offset, system.param(v.param).offset + v.size))
+    return out
+
+
 def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     """The FMU variables of ``system`` with parameter values ``pvec`` and
-    initial states ``x0`` as start values."""
+    initial states ``x0`` as start values.
+
+    A state that starts from a parameter is ``calculated``: the FMU sets it
+    from that parameter when initialization ends (and while it lasts), so an
+    importer chooses the start by setting the parameter."""
     _check_names(system)
     nx, nu, ny, np_ = system.nx, system.nu, system.ny, system.np
     vr_x, vr_dx = 1, 1 + nx
@@ -148,7 +165,11 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
         return [(getattr(v, "lower", None), getattr(v, "upper", None)) for v in vars_ for _ in range(v.size)]
 
     variables = [FmuVariable("time", 0, "independent", "continuous", description="simulation time", unit=TIME_UNIT)]
+    from_p = start_parameters(system)
     variables += [FmuVariable(n, vr_x + i, "local", "continuous", "exact", float(x0[i]), description=d, unit=un_)
+                  if from_p[i] < 0 else
+                  FmuVariable(n, vr_x + i, "local", "continuous", "calculated", description=f"{d} (starts at "
+                              f"parameter {pn[from_p[i]]})", unit=un_)
                   for i, (n, (d, un_)) in enumerate(zip(xn, docs(system.states, "state")))]
     variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i,
                               description=f"time derivative of {n}", unit=per_time(un_))
@@ -169,7 +190,16 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     # knowns in Continuous-Time Mode: time, states, inputs; at initialization also the parameters
     t_known = [(0, system.t)] if ca.depends_on(ca.vertcat(system.xdot, system.y), system.t) else []
     run_knowns = t_known + [(vr_x + i, system.x[i]) for i in range(nx)] + [(vr_u + i, system.u[i]) for i in range(nu)]
-    init_knowns = run_knowns + [(vr_p + i, system.p[i]) for i in range(np_)]
+    # at initialization a calculated state is its parameter: the knowns are the other states, inputs, parameters
+    calc = [i for i in range(nx) if from_p[i] >= 0]
+    init_knowns = (t_known + [(vr_x + i, system.x[i]) for i in range(nx) if from_p[i] < 0]
+                   + [(vr_u + i, system.u[i]) for i in range(nu)] + [(vr_p + i, system.p[i]) for i in range(np_)])
+
+    def at_init(expr):
+        if not calc:
+            return expr
+        return ca.substitute(expr, ca.vertcat(*[system.x[i] for i in calc]),
+                             ca.vertcat(*[system.p[from_p[i]] for i in calc]))
 
     def unknowns(expr, vr0, knowns, with_kinds=True):
         deps = _depends(expr, knowns, system.p)
@@ -177,6 +207,8 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
 
     outputs = unknowns(system.y, vr_y, run_knowns)
     derivatives = unknowns(system.xdot, vr_dx, run_knowns)
-    # ordered by value reference: derivatives come before outputs
-    initial = unknowns(system.xdot, vr_dx, init_knowns, False) + unknowns(system.y, vr_y, init_knowns, False)
-    return Layout(tuple(variables), outputs, derivatives, initial, vr_x, vr_dx, vr_u, vr_y, vr_p)
+    # ordered by value reference: calculated states, derivatives, outputs
+    states = tuple(Unknown(vr_x + i, (vr_p + from_p[i],)) for i in calc)
+    initial = (states + unknowns(at_init(system.xdot), vr_dx, init_knowns, False)
+               + unknowns(at_init(system.y), vr_y, init_knowns, False))
+    return Layout(tuple(variables), outputs, derivatives, initial, vr_x, vr_dx, vr_u, vr_y, vr_p, tuple(from_p))

@@ -270,3 +270,52 @@ def test_the_cli_exports_fmi2_co_simulation_and_cosims_it(tmp_path, capsys):
 def test_the_second_checker_passes_fmi2_too(tmp_path):
     r = export_fmu(SYSTEM, P, tmp_path / "tb.fmu", dt=DT, steps=30, options=ExportOptions(fmi=2, cvode=False))
     assert r.problems == () and r.toolbox_problems == ()  # validate_fmu and fmu-manipulation-toolbox: clean
+
+
+START_PARAM = """
+[diagram]
+name = "startp"
+outputs = { y = "net.x" }
+[blocks.net]
+type = "CTRNN"
+n = 2
+start = { x = "param" }
+values = { x0 = [0.2, 0.6] }
+[experiment]
+method = "rk4"
+dt = 0.01
+steps = 40
+"""
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_state_that_starts_from_a_parameter_is_calculated_from_it(fmi, tmp_path):
+    """``start = { x = "param" }``: the state is initial="calculated", an InitialUnknown depending on its
+    parameter, and an importer that sets the parameter starts the FMU (ME and CS) there, as native."""
+    from motorblocks.solvers import load_diagram
+
+    f = tmp_path / "startp.toml"
+    f.write_text(START_PARAM)
+    s = load_diagram(str(f)).system
+    p = s.initial_params(np.random.default_rng(4))
+    path = tmp_path / "startp.fmu"
+    export_fmu(s, p, path, dt=0.01, steps=40, options=ExportOptions(fmi=fmi, method="rk4", toolbox_check=False))
+    md = read_model_description(str(path))
+    by = {v.name: v for v in md.modelVariables}
+    assert by["net.x[0]"].initial == "calculated" and by["net.x[0]"].start is None
+    unknowns = {u.variable.name: [d.name for d in u.dependencies] for u in md.initialUnknowns}
+    assert unknowns["net.x[1]"] == ["net.x0[1]"]
+    x0 = [0.9, -0.3]
+    q = s.param("net.x0")
+    p2 = p.copy()
+    p2[q.slice] = x0
+    nat = simulate(s, p2, dt=0.01, steps=40, method="rk4").y
+    for fmi_type, kw in (("ModelExchange", {"solver": "Euler"}), ("CoSimulation", {})):
+        res = simulate_fmu(str(path), fmi_type=fmi_type, stop_time=0.4, output_interval=0.01, step_size=0.01,
+                           start_values={"net.x0[0]": x0[0], "net.x0[1]": x0[1]}, output=["y[0]", "y[1]"], **kw)
+        got = np.c_[res["y[0]"], res["y[1]"]]
+        np.testing.assert_allclose(got[0], x0, rtol=0, atol=1e-15)
+        if fmi_type == "CoSimulation":  # the diagram's rk4 at its step: the native run
+            np.testing.assert_allclose(got, nat, atol=1e-12)
+    with pytest.raises(Exception, match="could not be set|cannot be set"):
+        simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=0.1, start_values={"net.x[0]": 0.5})

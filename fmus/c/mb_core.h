@@ -15,6 +15,9 @@
  *     VR_Y  .. +NY     outputs                       (computed)
  *     VR_P  .. +NP     tunable parameters
  *
+ * A state that starts from a parameter (MB_X_FROM_P[i] >= 0: initial="calculated") is that parameter's
+ * value throughout the initialization mode, so an importer chooses the start by setting the parameter.
+ *
  * Statuses use FMI's numbering, the same in both versions: OK 0, Warning 1, Discard 2, Error 3.
  *
  * A live instance is one in the registry (mb_find): a pointer that was freed, or never was an
@@ -282,9 +285,21 @@ static void point_args(Instance *s) {
     s->arg[3] = &s->v[VR_P];
 }
 
+/* in the initialization mode: the states that start from parameters, from their parameters */
+static void mb_calculated_starts(Instance *s) {
+    int i;
+    if (s->mode != ModeInitialization) return;
+    for (i = 0; i < MB_NX; i++)
+        if (MB_X_FROM_P[i] >= 0 && s->v[VR_X + i] != s->v[VR_P + MB_X_FROM_P[i]]) {
+            s->v[VR_X + i] = s->v[VR_P + MB_X_FROM_P[i]];
+            s->dirty = 1;
+        }
+}
+
 /* derivatives and outputs at the current point; a non-finite value is an error */
 static int mb_update(Instance *s) {
     unsigned i;
+    mb_calculated_starts(s);
     if (!s->dirty) return MB_OK;
     point_args(s);
     s->res[0] = &s->v[VR_DX];
@@ -317,6 +332,7 @@ static int mb_get(Instance *s, const char *fn, const unsigned vrs[], size_t n, d
     for (i = 0; i < n; i++)
         if (vrs[i] >= VR_END)
             return MB_FAIL(s, "%s: no Float64 variable has value reference %u (valid: 0..%u)", fn, vrs[i], VR_END - 1u);
+    mb_calculated_starts(s);
     for (i = 0; i < n; i++)
         if (is_computed(vrs[i])) {
             if (s->mode == ModeInstantiated)
@@ -332,6 +348,8 @@ static int mb_get(Instance *s, const char *fn, const unsigned vrs[], size_t n, d
 /* may the variable with this value reference be set in the current mode? */
 static int settable(Instance *s, unsigned vr) {
     Mode live = (Mode)(ModeInstantiated | ModeInitialization | ModeEvent | ModeContinuousTime | ModeStep);
+    if (vr >= VR_X && vr < VR_DX && MB_X_FROM_P[vr - VR_X] >= 0)  /* calculated: from its parameter until then */
+        return s->mode & (s->cs ? 0 : (ModeEvent | ModeContinuousTime));
     if (vr >= VR_X && vr < VR_DX) return s->mode & (s->cs ? (ModeInstantiated | ModeInitialization) : live);
     if (vr >= VR_U && vr < VR_Y) return s->mode & live;
     if (vr >= VR_P && vr < VR_END) return s->mode & (ModeInstantiated | ModeInitialization | ModeEvent | ModeStep);
@@ -348,8 +366,9 @@ static int mb_set(Instance *s, const char *fn, const unsigned vrs[], size_t n, c
             return MB_FAIL(s, "%s: no Float64 variable has value reference %u (valid: 0..%u)", fn, vr, VR_END - 1u);
         if (!settable(s, vr))
             return MB_FAIL(s, "%s: value reference %u (%s) is %s, which cannot be set in %s (parameters: not in "
-                              "Continuous-Time Mode; Co-Simulation states: only before initialization ends; "
-                              "time: SetTime; derivatives and outputs: never)",
+                              "Continuous-Time Mode; Co-Simulation states: only before initialization ends; a state that "
+                              "starts from a parameter: set the parameter; time: SetTime; derivatives and outputs: "
+                              "never)",
                            fn, vr, MB_NAMES[vr], vr_kind(vr), mode_name(s->mode));
         if (!isfinite(values[i]))
             return MB_FAIL(s, "%s: %s %s set to %g; expected a finite number", fn, vr_kind(vr), MB_NAMES[vr], values[i]);
@@ -384,6 +403,7 @@ static int mb_get_block(Instance *s, const char *fn, unsigned vr0, double out[],
     size_t i;
     if (n != MB_NX) return MB_FAIL(s, "%s: array of %zu given, expected %d (the number of states)", fn, n, MB_NX);
     if (MB_NX > 0 && !out) return MB_FAIL(s, "%s: the array is NULL", fn);
+    mb_calculated_starts(s);
     if (compute && mb_update(s) != MB_OK) return MB_ERROR;
     for (i = 0; i < n; i++) out[i] = s->v[vr0 + i];
     return MB_OK;
