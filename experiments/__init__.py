@@ -132,9 +132,18 @@ class TwoArm(Experiment):
 
 
 @EXPERIMENTS.register
+class DynamicArm(Experiment):
+    name = "5.12"
+    summary = ("the dynamic two-link arm: feedback CPGs by distal learning, higher controllers on planned reaches "
+               "at 1x and 1.5-3x, the virtual target (Fig 5.28)")
+    module = "ch5_dynamic"
+
+
+@EXPERIMENTS.register
 class ChapterFive(Experiment):
     name = "ch5"
-    summary = "the chapter-5 experiments above (5.6 with the exact arm, 5.7, 5.10) and the report docs/reproduction/ch5.md"
+    summary = ("the chapter-5 experiments above (5.6 with the exact arm, 5.7, 5.10, 5.12 with the exact arm) and the "
+               "report docs/reproduction/ch5.md")
     module = "ch5_all"
 
 

@@ -10,7 +10,7 @@ import argparse
 from .ch4_all import add_arguments as _add_arguments
 from .ch4_all import run_plan
 
-PLAN = [("5.6", ["--exact"]), ("5.7", []), ("5.10", [])]
+PLAN = [("5.6", ["--exact"]), ("5.7", []), ("5.10", []), ("5.12", ["--exact"])]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -226,3 +226,26 @@ def arm_animation(path: Path, t: np.ndarray, joints: np.ndarray, *, targets: np.
         return [links, base, path_line, stamp, *rings]
 
     FuncAnimation(fig, frame, frames=frames, blit=False).save(path, writer=PillowWriter(fps=fps))
+
+
+def joint_traces(path: Path, t: np.ndarray, columns: list[tuple[str, dict[str, np.ndarray], np.ndarray]], *,
+                 title: str, joint_names: tuple[str, ...] = ("joint 1", "joint 2"), unit: str = "rad") -> None:
+    """Joint-space traces (thesis Fig 5.28: the virtual target against the planned and actual reach): one
+    column per (title, {label: values (len(t), joints)}, goal (joints,)), one row per joint, the goal dotted."""
+    fig = _figure(4.2 * len(columns), 2.2 * len(joint_names) + 0.6)
+    axes = fig.subplots(len(joint_names), len(columns), sharex=True, squeeze=False)
+    for c, (name, traces, goal) in enumerate(columns):
+        for j, joint in enumerate(joint_names):
+            ax = axes[j, c]
+            for k, (label, values) in enumerate(traces.items()):
+                ax.plot(t, np.asarray(values)[:, j], lw=1.3, color=f"C{k}", label=label)
+            ax.axhline(float(goal[j]), color="0.4", lw=0.8, ls=":", label="goal")
+            ax.set_ylabel(unit_label(joint, unit), fontsize=7)
+            ax.tick_params(labelsize=6)
+            if j == 0:
+                ax.set_title(textwrap.fill(name, 50), fontsize=8)
+        axes[-1, c].set_xlabel(TIME_LABEL)
+    axes[0, -1].legend(loc="best", fontsize=6, frameon=False)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)

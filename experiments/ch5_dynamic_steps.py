@@ -1,0 +1,168 @@
+"""The measurements, figures and report rows of ``reproduce 5.12`` (see ch5_dynamic)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .reporting import arm, censored_epochs, compare, describe, record, report_dir
+
+#: the test reaches: episode k of a measurement draws from default_rng(TEST_SEED + k), so every controller
+#: meets the same starts, goals and speeds
+TEST_SEED = 100_000
+#: reaches shorter than this (rad, in joint space) are left out of the virtual target's progress
+MIN_REACH = 0.3
+THESIS = {
+    "cpg": "Fig 5.27: learning curves of 20 feedback controllers (random starts and goals, 5000 epochs)",
+    "virtual": "Fig 5.28: for reaches 1.5-3x faster than the CPG's, the virtual target is moved beyond the "
+               "actual target, then back; at the CPG's own speed the inputs broadly resemble step functions",
+}
+
+
+def _prepare(args, row: dict, sets: list[str]):
+    """The controller of run ``row`` in planned_reach_dynamic with ``sets``: (diagram, parameters, the CPG's
+    goal ranges: its goal input is the goal scaled onto [0, 1] over the plan's goal ranges)."""
+    from motorblocks.solvers import load_diagram
+
+    from .ch5_buttons_steps import _net_params
+
+    d = load_diagram("planned_reach_dynamic", overrides=sets, runs_dir=args.runs)
+    p = d.system.pack(_net_params(row, d.system), d.system.initial_params(np.random.default_rng(0)))
+    plan = d.data["blocks"]["plan"]
+    return d, p, np.asarray(plan.get("goal_low", [-1.0, 0.2])), np.asarray(plan.get("goal_high", [1.0, 2.0]))
+
+
+def _simulate(prepared, k: int) -> dict:
+    """Test reach ``k`` of a prepared controller: the signals Fig 5.28 and the measurements need."""
+    from motorblocks.solvers import simulate
+
+    d, p, lo, hi = prepared
+    s, exp = d.system, d.experiment
+    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, rng=np.random.default_rng(TEST_SEED + k))
+    return {"t": traj.t, "q": traj.signal(s, "arm.q"), "plan": traj.signal(s, "plan.q"),
+            "goal": traj.signal(s, "plan.goal")[0], "start": traj.signal(s, "hold.y")[-1],
+            "virtual": lo + (hi - lo) * traj.signal(s, "ctrl.x")[:, :2],
+            "speed": float(traj.signal(s, "plan.speed")[0, 0]),
+            "elbow": traj.signal(s, "arm.elbow"), "endpoint": traj.signal(s, "arm.endpoint")}
+
+
+def measure(args, row: dict, sets: list[str], n: int) -> dict:
+    """A trained higher controller (its run ``row``) on the ``n`` test reaches of the diagram with ``sets``:
+    the virtual target's furthest progress along each reach (1: the goal), RMS tracking error (rad), and the
+    error at the end (rad)."""
+    progress, rms, final = [], [], []
+    prepared = _prepare(args, row, sets)
+    for k in range(n):
+        r = _simulate(prepared, k)
+        if np.linalg.norm(r["goal"] - r["start"]) >= MIN_REACH:
+            progress.append(furthest_progress(r["virtual"], r["start"], r["goal"]))
+        rms.append(float(np.sqrt(np.mean((r["q"] - r["plan"]) ** 2))))
+        final.append(float(np.sqrt(np.mean((r["q"][-1] - r["goal"]) ** 2))))
+    return {"seed": row["seed"], "overshoot": float(np.mean(progress)) if progress else float("nan"),
+            "rms": float(np.mean(rms)), "final": float(np.mean(final)), "reaches": len(progress)}
+
+
+def furthest_progress(path: np.ndarray, start: np.ndarray, goal: np.ndarray) -> float:
+    """How far ``path`` ((steps, joints)) gets along the reach from ``start`` to ``goal``, at most: its largest
+    projection onto the reach, in units of the reach (0: the start, 1: the goal, above 1: beyond it)."""
+    reach = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
+    return float(np.max((np.asarray(path, dtype=float) - start) @ reach / (reach @ reach)))
+
+
+def figures(args, protocol: str, steps: dict, sets: list[str], pin: list[str], speeds: dict, out: Path) -> list:
+    """Learning curves of every step; Fig 5.28 for the first seed (the 1x and the fast controller on a reach
+    of their own speed); the first fast reach as stick figures and a GIF."""
+    from motorblocks.solvers import plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    figs = []
+    what = {"cpg": "feedback CPGs (distal)", "cpg_exact": "feedback CPGs (exact arm)",
+            "1x": "higher controllers, 1x reaches", "fast": "higher controllers, 1.5-3x reaches"}
+    for k, rows in steps.items():
+        plots.learning_curve(out / f"curves_{k}.png", [r["history"] for r in rows], smoothing=10,
+                             title=f"5.12 {what[k]} ({protocol}): {len(rows)} nets", threshold=rows[0]["threshold"],
+                             E_flat=None)
+        figs.append((out / f"curves_{k}.png", f"5.12 ({protocol}): learning curves, {what[k]}",
+                     THESIS["cpg"] if k.startswith("cpg") else "Fig 5.27 (our higher controllers' curves)"))
+    prepared = {speed: _prepare(args, steps[speed][0], [*sets, *extra, *pin]) for speed, extra in speeds.items()}
+    runs = {speed: _simulate(prep, _a_long_reach(prep)) for speed, prep in prepared.items()}
+    cols = [(f"{speed} controller, seed {steps[speed][0]['seed']}: a {r['speed']:.2g}x reach",
+             {"planned": r["plan"], "actual": r["q"], "virtual target": r["virtual"]}, r["goal"])
+            for speed, r in runs.items()]
+    plots.joint_traces(out / "virtual_target.png", runs["1x"]["t"], cols,
+                       title=f"5.12 ({protocol}): the higher controller's virtual target (the CPG's goal input)")
+    figs.append((out / "virtual_target.png", f"5.12 ({protocol}): virtual target against planned and actual "
+                                             "joint angles", THESIS["virtual"]))
+    fast = runs["fast"]
+    joints = np.hstack([np.zeros_like(fast["elbow"]), fast["elbow"], fast["endpoint"]])
+    title = f"5.12 ({protocol}): a {fast['speed']:.2g}x reach, the goal ringed"
+    goal_xy = _endpoint_of(fast["goal"])
+    times = [0.0, 0.2 + 0.25 / fast["speed"], 0.2 + 0.5 / fast["speed"], 0.2 + 1.0 / fast["speed"], fast["t"][-1]]
+    plots.arm_poses(out / "arm_fast.png", fast["t"], joints, times, targets=goal_xy[None], title=title)
+    plots.arm_animation(out / "arm_fast.gif", fast["t"], joints, targets=goal_xy[None], title=title)
+    figs += [(out / "arm_fast.png", f"5.12 ({protocol}): the fast controller's reach, stick figures",
+              "(not in the thesis)"), (out / "arm_fast.gif", f"5.12 ({protocol}): the same, moving",
+                                       "(an animation; not in the thesis)")]
+    return figs
+
+
+def _a_long_reach(prepared, tries: int = 10) -> int:
+    """The first test reach at least 0.8 rad long (a clear picture), else the longest of the first ``tries``."""
+    lengths = []
+    for k in range(tries):
+        r = _simulate(prepared, k)
+        lengths.append(float(np.linalg.norm(r["goal"] - r["start"])))
+        if lengths[-1] >= 0.8:
+            return k
+    return int(np.argmax(lengths))
+
+
+def _endpoint_of(q: np.ndarray) -> np.ndarray:
+    """The two-link arm's hand at joint angles q (the shipped lengths and heading)."""
+    from math import pi
+
+    l1, l2, h = 0.30, 0.33, -pi / 2
+    a1, a2 = h + q[0], h + q[0] + q[1]
+    return np.array([l1 * np.cos(a1) + l2 * np.cos(a2), l1 * np.sin(a1) + l2 * np.sin(a2)])
+
+
+def report(args, summary: dict, figs: list) -> None:
+    sz, rows = summary["sizes"], []
+    model = summary["model"]
+    rows.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
+                                       "held-out error", "",
+                         arm("held-out", [model["E_holdout_best"] or float("nan")], unit="(rad/s^2)^2 per sample"),
+                         thesis={"text": "a feedforward net of 50 hidden units, trained until learning was convergent"}))
+    for protocol, res in summary["protocols"].items():
+        st, m = res["steps"], res["measured"]
+        for k, budget, text in (("cpg", "cpg_epochs", "feedback CPGs by distal learning, random starts and goals"),
+                                ("1x", "epochs", "higher controllers on planned reaches at the CPG's speed"),
+                                ("fast", "epochs", "higher controllers on planned reaches at 1.5-3x")):
+            vals, cens = censored_epochs([r["convergence_epoch"] for r in st[k]], sz[budget])
+            rows.append(describe(f"5.12 {k}", text, protocol, arm(k, vals, censored=cens),
+                                 thesis={"text": THESIS["cpg"] if k == "cpg" else "Fig 5.27: learning curves"}))
+        if "cpg_exact" in st:
+            d_vals, d_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
+            e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg_exact"]], sz["cpg_epochs"])
+            rows.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
+                                               "exact arm's", protocol, arm("distal", d_vals, censored=d_cens),
+                                arm("exact arm", e_vals, censored=e_cens),
+                                thesis={"text": "(ours: the thesis learns through the model only)"}, claim=False))
+        fast, slow = m["fast"]["fast"], m["1x"]["1x"]
+        rows.append(compare("5.12 virtual target", "the virtual target's furthest progress along the reach (1 = "
+                                                   "the goal): fast controllers on fast reaches vs 1x on 1x",
+                            protocol, arm("fast", [x["overshoot"] for x in fast], unit="of the reach"),
+                            arm("1x", [x["overshoot"] for x in slow], unit="of the reach"),
+                            thesis={"text": "fast: beyond the goal, then back; 1x: near-step inputs"},
+                            lower_is_better=False))
+        rows.append(compare("5.12 fast reaches", "RMS error from the plan on the fast reaches: controllers trained "
+                                                 "on them vs on 1x", protocol,
+                            arm("trained fast", [x["rms"] for x in m["fast"]["fast"]], unit="rad"),
+                            arm("trained 1x", [x["rms"] for x in m["1x"]["fast"]], unit="rad"),
+                            thesis={"text": "(no claim: \"not a very effective method for generating fast "
+                                            "movements\")"}, claim=False))
+    record(report_dir(args), "ch5", "5.12", rows, figures=figs,
+           meta={"wall_seconds": summary["wall_seconds"],
+                 "notes": f"Sizes: {sz}; plant model {model['epochs']} epochs. Test reaches: episodes "
+                          f"{TEST_SEED}.. of the diagram, the same for every controller; reaches under {MIN_REACH} "
+                          "rad left out of the virtual target's progress."})
