@@ -25,7 +25,7 @@
 Both protocols: thesis (plain gradient descent at 0.2 / 0.1, SPEC; the thesis
 gives no rates for 5.12) and tuned (the shipped Adam 0.01).  Sizes: the
 default is the thesis's 20 seeds, CPGs 5000 epochs, controllers 2000, the
-plant model 3000 epochs; ``--full`` fits the model up to 20 000.
+plant model 10 000 epochs (held-out E 3.1 against E_flat 26 837); ``--full`` fits it up to 20 000 (1.6).
 """
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ from motorblocks.core.rundir import save_json
 from . import add_executor_arguments, load_override
 from .reporting import add_report_argument
 
-DEFAULT = {"seeds": 20, "cpg_epochs": 5000, "epochs": 2000, "model_epochs": 3000, "test_reaches": 20}
+DEFAULT = {"seeds": 20, "cpg_epochs": 5000, "epochs": 2000, "model_epochs": 10_000, "test_reaches": 20}
 FULL = {**DEFAULT, "model_epochs": 20_000}
 PROTOCOLS = {"thesis": ['training.optimizer={ type = "sgd", lr = { weight = 0.2, time_constant = 0.1 } }',
                         "training.clip=0.0"],
@@ -48,7 +48,7 @@ SPEEDS = {"1x": [], "fast": ["blocks.plan.speed=1.5", "blocks.plan.speed_max=3.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--full", action="store_true", help="fit the plant model up to 20 000 epochs (default 3000)")
+    p.add_argument("--full", action="store_true", help="fit the plant model up to 20 000 epochs (default 10 000)")
     for name, help_ in (("seeds", "CPGs (and controllers per speed), seeds SEED.."),
                         ("cpg-epochs", "epochs of each feedback CPG"), ("epochs", "epochs of each higher controller"),
                         ("model-epochs", "epochs of the plant model"),

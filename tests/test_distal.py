@@ -154,3 +154,17 @@ def test_a_model_without_derivatives_gives_no_gradient(tmp_path):
     p = d.system.initial_params(np.random.default_rng(3))
     _, (E, g) = _loss_and_gradient(d, p)
     assert E > 0 and np.all(g == 0)
+
+
+def test_the_lane_kernels_take_the_same_distal_step_as_casadi(tmp_path):
+    from motorblocks.solvers.train import train
+
+    text = DYNAMIC.format(model=EXACT_PLUS, distal=MODEL + OFFSET.format("25.0, -40.0"))
+    steps = []
+    for engine in ("casadi", "lanes"):
+        f = tmp_path / f"{engine}.toml"
+        f.write_text(text.replace("epochs = 2", f'epochs = 2\nengine = "{engine}"\noptimizer = {{ type = "sgd", lr = 0.1 }}'))
+        r = train(load_diagram(str(f)), epochs=1, seed=2, progress=False)
+        steps.append(r.params - r.initial)
+    assert np.linalg.norm(steps[0]) > 0
+    np.testing.assert_allclose(steps[1], steps[0], rtol=1e-9, atol=1e-13)
