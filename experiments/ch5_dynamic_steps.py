@@ -12,6 +12,9 @@ from .reporting import arm, censored_epochs, compare, describe, record, report_d
 TEST_SEED = 100_000
 #: reaches shorter than this (rad, in joint space) are left out of the virtual target's progress
 MIN_REACH = 0.3
+#: a controller "tracks" when its RMS error from the plan on its own speed's reaches is below this (rad); the
+#: virtual target is compared over the pairs (1x, fast; CPG k) where both track
+TRACKS = 0.25
 THESIS = {
     "cpg": "Fig 5.27: learning curves of 20 feedback controllers (random starts and goals, 5000 epochs)",
     "virtual": "Fig 5.28: for reaches 1.5-3x faster than the CPG's, the virtual target is moved beyond the "
@@ -135,12 +138,17 @@ def report(args, summary: dict, figs: list) -> None:
                          thesis={"text": "a feedforward net of 50 hidden units, trained until learning was convergent"}))
     for protocol, res in summary["protocols"].items():
         st, m = res["steps"], res["measured"]
-        for k, budget, text in (("cpg", "cpg_epochs", "feedback CPGs by distal learning, random starts and goals"),
-                                ("1x", "epochs", "higher controllers on planned reaches at the CPG's speed"),
-                                ("fast", "epochs", "higher controllers on planned reaches at 1.5-3x")):
-            vals, cens = censored_epochs([r["convergence_epoch"] for r in st[k]], sz[budget])
-            rows.append(describe(f"5.12 {k}", text, protocol, arm(k, vals, censored=cens),
-                                 thesis={"text": THESIS["cpg"] if k == "cpg" else "Fig 5.27: learning curves"}))
+        vals, cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
+        rows.append(describe("5.12 cpg", "feedback CPGs by distal learning, random starts and goals: epochs to "
+                                         "convergence", protocol, arm("cpg", vals, censored=cens),
+                             thesis={"text": THESIS["cpg"]}))
+        for k, text in (("1x", "at the CPG's speed"), ("fast", "at 1.5-3x")):
+            done = sum(r["convergence_epoch"] is not None for r in st[k])
+            rows.append(describe(f"5.12 {k}", f"higher controllers on planned reaches {text}: RMS error from the "
+                                              f"plan on their own speed's test reaches ({done}/{len(st[k])} reach "
+                                              f"the threshold within {sz['epochs']} epochs)", protocol,
+                                 arm(k, [x["rms"] for x in m[k][k]], unit="rad"),
+                                 thesis={"text": "Fig 5.27: learning curves of 20 controllers, 2000 epochs"}))
         if "cpg_exact" in st:
             d_vals, d_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
             e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg_exact"]], sz["cpg_epochs"])
@@ -149,12 +157,18 @@ def report(args, summary: dict, figs: list) -> None:
                                 arm("exact arm", e_vals, censored=e_cens),
                                 thesis={"text": "(ours: the thesis learns through the model only)"}, claim=False))
         fast, slow = m["fast"]["fast"], m["1x"]["1x"]
-        rows.append(compare("5.12 virtual target", "the virtual target's furthest progress along the reach (1 = "
-                                                   "the goal): fast controllers on fast reaches vs 1x on 1x",
-                            protocol, arm("fast", [x["overshoot"] for x in fast], unit="of the reach"),
-                            arm("1x", [x["overshoot"] for x in slow], unit="of the reach"),
-                            thesis={"text": "fast: beyond the goal, then back; 1x: near-step inputs"},
-                            lower_is_better=False))
+        both = [(f, w) for f, w in zip(fast, slow) if f["rms"] < TRACKS and w["rms"] < TRACKS]
+        what = (f"the virtual target's furthest progress along the reach (1 = the goal): fast controllers on fast "
+                f"reaches vs 1x on 1x; the {len(both)} of {len(fast)} pairs where both track (RMS < {TRACKS} rad)")
+        thesis = {"text": "fast: beyond the goal, then back; 1x: near-step inputs"}
+        if len(both) >= 2:
+            rows.append(compare("5.12 virtual target", what, protocol,
+                                arm("fast", [f["overshoot"] for f, _ in both], unit="of the reach"),
+                                arm("1x", [w["overshoot"] for _, w in both], unit="of the reach"),
+                                thesis=thesis, lower_is_better=False))
+        else:
+            rows.append(describe("5.12 virtual target", what + ": too few to compare", protocol,
+                                 arm("fast, all", [f["overshoot"] for f in fast], unit="of the reach"), thesis=thesis))
         rows.append(compare("5.12 fast reaches", "RMS error from the plan on the fast reaches: controllers trained "
                                                  "on them vs on 1x", protocol,
                             arm("trained fast", [x["rms"] for x in m["fast"]["fast"]], unit="rad"),
