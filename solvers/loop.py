@@ -40,6 +40,8 @@ class Learner:
     options: ClassVar[Schema] = {}
     objective: str | None = "E"
     limit: float = np.inf
+    #: whether [training] gives this learner targets (the loss's); False for one with its own reward
+    takes_targets: ClassVar[bool] = True
 
     def __init__(self, system, mask: np.ndarray):
         self.system = system
@@ -58,6 +60,11 @@ class Learner:
 
     def finish(self, P: np.ndarray) -> None:
         """Called once after the last epoch (e.g. to restore the best parameters seen)."""
+
+    def companions(self) -> list["Learner"]:
+        """Learners that train other parameters in the same loop, on this one's data (an agent's plant
+        model); they follow it in every epoch."""
+        return []
 
     def state(self) -> dict[str, np.ndarray]:
         return {}
@@ -110,14 +117,16 @@ class Loop:
 
     def __init__(self, learners: Sequence[Learner], epochs: int, *, key: str, desc: str = "train",
                  progress: bool = True, checkpoint: Path | None = None, checkpoint_every: float = 60.0,
-                 resume: bool = False):
+                 resume: bool = False, labels: Sequence[str] | None = None):
         if epochs < 1:
             raise SolverError(f"epochs: expected an integer >= 1, found {epochs}")
         check_disjoint(learners)
         self.learners, self.epochs, self.key, self.desc = list(learners), epochs, key, desc
         names = [ln.name for ln in self.learners]
-        #: history prefix of each learner ("" for a single one; the name, made unique, for several)
-        self.labels = [""] if len(names) == 1 else [f"{n}." if names.count(n) == 1 else f"{n}{i}." for i, n in enumerate(names)]
+        #: history prefix of each learner ("" for a single one; the name, made unique, for several; or ``labels``:
+        #: a learner with companions names its metrics apart, so they share the prefix "")
+        self.labels = list(labels) if labels is not None else [""] if len(names) == 1 else [
+            f"{n}." if names.count(n) == 1 else f"{n}{i}." for i, n in enumerate(names)]
         self.progress, self.checkpoint, self.every, self.resume = progress, checkpoint, checkpoint_every, resume
         if resume and checkpoint is None:
             raise SolverError("resume needs a checkpoint path")

@@ -219,7 +219,12 @@ class TrainingSection:
         kw["loss"] = kw.get("loss", "squared_error") if loss is not None else "squared_error"
         if "eval_inputs" in kw:
             kw["eval_inputs"] = tuple(kw["eval_inputs"])
-        if loss is not None:
+        if learner is not None and not getattr(learner, "takes_targets", True):
+            for key in ("targets", "weight", "times", "hold"):
+                if key in data:  # a learner with its own reward: a loss's keys would be silently unused
+                    ctx.problem(sec + (key,), f"learner {raw_learner!r} takes no {key}: it learns from its own "
+                                              "reward; remove the key", ctx.line(*sec, key))
+        elif loss is not None:
             kw.update(loss.parse(data, ctx, ctx.settings.get("experiment")))
         kw["optimizer"] = read_optimizer(data.get("optimizer", {"type": "sgd"}), ctx)
         kw.setdefault("targets", ())

@@ -128,8 +128,9 @@ def train(diagram: Diagram, *, epochs: int | None = None, seed: int | None = Non
     learner = make_learner(diagram, compile=compile, **({"executor": executor} if executor is not None else {}))
     if not learner.mask.any():
         raise SolverError(f"{diagram.path}: every parameter is frozen; nothing to train")
-    loop = Loop([learner], epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,
-                checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)
+    learners = [learner, *learner.companions()]
+    loop = Loop(learners, epochs, key=_key(diagram, epochs, seed, params), desc=f"train {s.name}", progress=progress,
+                checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume, labels=[""] * len(learners))
     K = getattr(learner, "population", 1)  # a population learner (the GA) trains K columns, one generator each
     rngs = [rng] + [np.random.default_rng([seed, k]) for k in range(1, K)]
     P0 = np.column_stack([p] + [s.initial_params(r) for r in rngs[1:]]) if K > 1 else p[:, None]
@@ -167,10 +168,16 @@ def train_batch(diagram: Diagram, seeds: list[int], *, epochs: int | None = None
     epochs = tr.epochs if epochs is None else epochs
     rngs = [np.random.default_rng(sd) for sd in seeds]
     P = np.column_stack([dj.system.initial_params(r) for dj, r in zip(diagrams, rngs)])
-    if tr.learner != "gradient":
-        raise SolverError(f"train_batch trains with the gradient learner; {diagram.path} names {tr.learner!r}")
-    learner = Gradient(s, exp, tr, compile=compile, threads=threads)
-    loop = Loop([learner], epochs, key="batch", desc=f"train {s.name} x{len(seeds)}", progress=progress)
+    if tr.learner == "gradient":
+        learner = Gradient(s, exp, tr, compile=compile, threads=threads)
+    elif getattr(LEARNERS.get_class(tr.learner, "training.learner"), "batched", False):
+        learner = make_learner(diagram, compile=compile)
+    else:
+        raise SolverError(f"train_batch trains with the gradient learner or one whose columns are independent "
+                          f"(srv); {diagram.path} names {tr.learner!r}")
+    learners = [learner, *learner.companions()]
+    loop = Loop(learners, epochs, key="batch", desc=f"train {s.name} x{len(seeds)}", progress=progress,
+                labels=[""] * len(learners))
     res = loop.run(P, rngs)
     out = []
     for j, sd in enumerate(seeds):
@@ -220,6 +227,8 @@ def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
         p = res.P[:, j].copy()
         if hasattr(learner, "fit_data"):  # a learner that fits data: E_flat is the targets' variance
             fit, E_flat = learner.fit_data(p), learner.flat_error()
+        elif hasattr(learner, "flat_error"):  # a learner without targets (a reward) states its own scale
+            E_flat = learner.flat_error()
         else:
             evaluations = evaluate(diagram, p)
             E_flat = flat_error(diagram, evaluations)

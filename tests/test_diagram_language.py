@@ -241,7 +241,10 @@ def test_shipped_diagram_loads(name, runs_with_cpg_mean):
     d = load_diagram(name, runs_dir=runs_with_cpg_mean)
     assert (d.system.nx > 0 or d.system.randoms or d.system.inputs) and (d.system.np > 0 or d.training is None)
     if d.training is not None:
-        assert d.training.targets and d.system.trainable_mask().any()
+        from motorblocks.solvers.learners import LEARNERS
+
+        takes = getattr(LEARNERS.get_class(d.training.learner), "takes_targets", True)
+        assert (bool(d.training.targets) == takes) and d.system.trainable_mask().any()
     for v in d.system.params:
         if v.origin.startswith("loaded from"):
             assert ("cpg_mean" in v.origin or "arm_sysid" in v.origin or (name == "ch4/toy_vf" and "vf_cpg" in v.origin)
@@ -255,7 +258,7 @@ def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_m
     training (on a shortened window) that move its trainable parameters."""
     from motorblocks.solvers.train import train
 
-    short = ["experiment.steps=40", *_windows(name, 0.4)]
+    short = ["experiment.steps=40", *_windows(name, 0.4), *_settle(name)]
     d = load_diagram(name, overrides=short, runs_dir=runs_with_cpg_mean)
     s, exp = d.system, d.experiment
     p = s.initial_params(np.random.default_rng(0))
@@ -274,6 +277,16 @@ def test_shipped_diagram_simulates_and_trains_a_few_epochs(name, runs_with_cpg_m
     assert len(res.history) == 3 and np.all(np.isfinite(res.history))
     mask = d.system.trainable_mask()
     assert not np.array_equal(res.params[mask], res.initial[mask])
+
+
+def _settle(name: str) -> list[str]:
+    """A learner that measures after a settling time (srv): a settling time inside the shortened window."""
+    import tomllib
+
+    from motorblocks.diagrams._store import LIBRARY
+
+    files = [f for f in (LIBRARY / f"{name}.toml", *LIBRARY.glob(f"*/{name}.toml")) if name and f.is_file()]
+    return ["training.settle=0.05"] if files and "settle" in tomllib.loads(files[0].read_text()).get("training", {}) else []
 
 
 def _windows(name: str, window: float) -> list[str]:

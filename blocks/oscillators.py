@@ -1,0 +1,272 @@
+"""Stein neural oscillators (thesis chapter 6, after Collins and Richmond 1994).
+
+``Stein``: one cell.  ``CoupledOscillators``: n cells coupled through their
+drives, the locomotion CPG of chapter 6.  Both share the cell's equations
+(``stein_rates``) and the choice of where the drive a, f, k1, k2 comes from:
+trainable parameters (``drive = "params"``) or an input port ``drive`` of
+size 4 that another block (an agent, thesis 6.8) sets.
+"""
+from __future__ import annotations
+
+import numbers
+
+import casadi as ca
+
+from motorblocks.core import limits
+from motorblocks.core.errors import BlockError
+
+from ._core import Block, Option, register
+from ._functions import sigmoid
+
+#: the drive's parameters: name -> (default, doc, unit, lower bound); the defaults oscillate (see Stein)
+DRIVE = {
+    "a": (5.0, "rate of the activity x", "1/s", 0.0),
+    "f": (150.0, "drive strength", "1", None),
+    "k1": (0.0, "amplitude of the periodic drive, relative to f (0: none)", "1", None),
+    "k2": (2.0, "angular frequency of the periodic drive", "rad/s", None),
+}
+
+#: the options both blocks share
+_CELL = {
+    "b": Option("float", 50.0, "weight of y (self-excitation) and z (adaptation) in the sigmoid"),
+    "p": Option("float", 1.0, "decay rate of the fast variable y (1/s)"),
+    "q": Option("float", 0.1, "decay rate of the slow variable z (1/s)"),
+    "drive": Option("str", "params", "where a, f, k1, k2 come from: 'params' (trainable parameters) or 'inputs' "
+                                     "(an input port drive = (a, f, k1, k2))", choices=("params", "inputs")),
+}
+
+
+def stein_rates(x, y, z, fc, a, b, p, q):
+    """dx/dt, dy/dt, dz/dt of Stein cells with net drives ``fc`` (elementwise):
+
+        x' = a [-x + 1 / (1 + exp(-fc - b y + b z))],  y' = x - p y,  z' = x - q z."""
+    return a * (-x + sigmoid(fc + b * (y - z))), x - p * y, x - q * z
+
+
+def _declare_drive(block: Block) -> None:
+    """The drive a, f, k1, k2: four parameters (group "oscillator") or one input port ``drive``."""
+    if block.config["drive"] == "inputs":
+        block.declare_input("drive", 4, "a, f, k1, k2 of the drive (see the parameters of drive = 'params')")
+        return
+    for name, (init, doc, unit, lower) in DRIVE.items():
+        block.declare_param(name, 1, f"constant({init!r})", "oscillator", lower=lower, doc=doc, unit=unit)
+
+
+def _drive(block: Block, u: dict, p: dict) -> tuple:
+    """a, f, k1, k2 as CasADi scalars, from the parameters or the input port."""
+    if block.config["drive"] == "inputs":
+        d = u["drive"]
+        return d[0], d[1], d[2], d[3]
+    return p["a"], p["f"], p["k1"], p["k2"]
+
+
+def _declare_cells(block: Block, n: int, x0) -> None:
+    """States and outputs x, y, z of ``n`` cells (x starting at ``x0``, y and z at 0)."""
+    block.declare_state("x", n, x0, "activity of each cell", unit="1")
+    block.declare_state("y", n, 0.0, "fast self-excitation variable of each cell")
+    block.declare_state("z", n, 0.0, "slow adaptation variable of each cell")
+    block.declare_output("x", n, "activity of each cell", unit="1")
+    block.declare_output("y", n, "fast variable of each cell")
+    block.declare_output("z", n, "slow variable of each cell")
+
+
+@register
+class Stein(Block):
+    """One Stein neural oscillator (Collins and Richmond 1994; thesis ch. 6):
+
+        x' = a [-x + 1 / (1 + exp(-fc - b y + b z))]
+        y' = x - p y
+        z' = x - q z
+        fc = f [1 + k1 sin(k2 t + phase)]
+
+    x is the cell's activity (the output a CPG passes on), y a fast
+    self-excitation and z a slow adaptation variable; all start at 0.  The
+    drive a, f, k1, k2 is four trainable parameters (group "oscillator") or,
+    with ``drive = "inputs"``, one input port ``drive`` = (a, f, k1, k2) that
+    another block sets.  a is bounded below by 0 (a negative a is unstable).
+
+    The thesis gives the regime a = 5, p = 1, q = 0.1, b about 50, f about
+    110-340, but not one set; chosen here as the defaults: a = 5, b = 50,
+    p = 1, q = 0.1, f = 150, no periodic drive (k1 = 0; k2 = 2 rad/s is used
+    once k1 is set).  From rest this oscillates: after 30 s (RK4, dt = 0.005)
+    x swings between about 0.02 and 0.82 with a period of 2.72 s (measured;
+    test_oscillators).  Alone, a cell oscillates for f from about 80 to 340
+    at these a, b, p, q; below and above it settles to a fixed point.
+
+    Units: time in s, so a, p, q are rates (1/s) and k2 an angular frequency
+    (rad/s); x, f and k1 are dimensionless; y and z state no unit.
+    """
+
+    summary = "Stein neural oscillator: one cell, activity x out; drive a, f, k1, k2 as parameters or an input"
+    options = {**_CELL, "phase": Option("float", 0.0, "phase of the periodic drive, rad")}
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        _declare_drive(self)
+        _declare_cells(self, 1, 0.0)
+
+    def ode(self, t, x, u, p):
+        c = self.config
+        a, f, k1, k2 = _drive(self, u, p)
+        fc = f * (1 + k1 * ca.sin(k2 * t + c["phase"]))
+        dx, dy, dz = stein_rates(x["x"], x["y"], x["z"], fc, a, c["b"], c["p"], c["q"])
+        return {"x": dx, "y": dy, "z": dz}
+
+    def output(self, t, x, u, p):
+        return {"x": x["x"], "y": x["y"], "z": x["z"]}
+
+
+def ring(n: int) -> list[tuple[int, int]]:
+    """The ring of neighbours 1-2, 2-3, ..., (n-1)-n, n-1 (1-based; for n = 2 the one pair 1-2)."""
+    pairs = [(i, i + 1) for i in range(1, n)]
+    return pairs + [(n, 1)] if n > 2 else pairs
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def connections(coupling, n: int, directed: bool) -> list[tuple[int, int]]:
+    """The checked connections of ``coupling`` (a list of 1-based pairs; None: the ring), 0-based.
+
+    BlockError (key "coupling") for anything but a non-empty list of pairs of
+    distinct cell numbers 1..n, and for a connection given twice (undirected:
+    [1, 2] and [2, 1] are one)."""
+    if coupling is None:
+        coupling = ring(n)
+    if not isinstance(coupling, (list, tuple)) or not coupling:
+        raise BlockError("coupling", f"expected a non-empty list of pairs of cells such as [[1, 2], [2, 3]], found "
+                                     f"{limits.shown(repr(coupling))}")
+    if len(coupling) > limits.MAX_ITEMS:
+        raise BlockError("coupling", f"expected at most {limits.MAX_ITEMS:_} pairs, found {len(coupling):_}; "
+                                     f"{limits.raise_hint('MAX_ITEMS')}")
+    seen: dict[tuple[int, int], int] = {}
+    out = []
+    for k, pair in enumerate(coupling, start=1):
+        where = f"pair {k} ({limits.shown(repr(pair), 40)})"
+        if not (isinstance(pair, (list, tuple)) and len(pair) == 2 and all(_is_int(i) for i in pair)):
+            raise BlockError("coupling", f"{where}: expected two cell numbers [i, j], e.g. [1, 2]")
+        i, j = int(pair[0]), int(pair[1])
+        if not (1 <= i <= n and 1 <= j <= n):
+            raise BlockError("coupling", f"{where}: cells are numbered 1 to n = {n}")
+        if i == j:
+            raise BlockError("coupling", f"{where}: a cell is not coupled to itself; expected two different cells")
+        key = (i, j) if directed else (min(i, j), max(i, j))
+        if key in seen:
+            raise BlockError("coupling", f"{where}: the connection {key[0]}{'->' if directed else '-'}{key[1]} is "
+                                         f"already pair {seen[key]}")
+        seen[key] = k
+        out.append((i - 1, j - 1))
+    return out
+
+
+def _per_cell(key: str, values: list, n: int) -> list[float]:
+    """A per-cell option: one number for every cell, or one each."""
+    if len(values) == 1:
+        return values * n
+    if len(values) != n:
+        raise BlockError(key, f"expected one number or one per cell ({n}), found {len(values)}")
+    return values
+
+
+@register
+class CoupledOscillators(Block):
+    """n Stein cells coupled through their drives: the locomotion CPG of thesis ch. 6.
+
+        x_i' = a [-x_i + 1 / (1 + exp(-fc_i - b y_i + b z_i))]
+        y_i' = x_i - p y_i
+        z_i' = x_i - q z_i
+        fc_i = f [1 + k1 sin(k2 t + phase_i) + sum_j lambda_ji x_j]
+
+    lambda_ji is cell j's effect on cell i.  a, b, p, q, f, k1, k2 are the
+    same for every cell (a Stein cell's, with the same defaults and bounds);
+    ``phase`` is one number or one per cell.  The drive a, f, k1, k2 is four
+    parameters or, with ``drive = "inputs"``, an input port ``drive``.
+
+    Topology: ``coupling`` lists the connections as 1-based pairs of cells;
+    by default the ring of neighbours 1-2, 2-3, ..., n-1.  For the thesis's
+    four legs the cells are 1 front-left, 2 back-left, 3 back-right and 4
+    front-right, so the ring joins the ipsilateral (1-2, 3-4) and the
+    contralateral (2-3, 4-1) neighbours, and the diagonals 1-3, 2-4 are not
+    coupled.  A pair is undirected (lambda_ji = lambda_ij, both directions)
+    unless ``directed = true``, where [j, i] is j's effect on i only (an
+    asymmetric lambda lists both [j, i] and [i, j]).
+
+    The coupling strengths are one per connection, in the order of
+    ``coupling``: the parameter ``lam`` (group "coupling", every element
+    starting at ``strength``, -0.2: mutual inhibition) or, with
+    ``coupling_input = true``, an input port ``lam`` of that size that an
+    agent sets (thesis 6.8).  The thesis writes lambda as a matrix; per
+    connection is chosen here because a parameter's initial value is one
+    distribution for all its elements, and an n x n parameter would hold
+    entries that do nothing (the cells not connected).
+
+    Starts: x_1 = 0.1, every other x, y and z at 0.  Identical starts stay
+    synchronous, and with the mutual inhibition the synchronous cells settle
+    to a fixed point (at the defaults), so a start must differ between cells.
+
+    The documented oscillating set is the defaults (a = 5, b = 50, p = 1,
+    q = 0.1, f = 150, k1 = 0, lambda = -0.2 on the ring) from the default
+    start: after 30 s (RK4, dt = 0.005) every x swings between about 0.0
+    and 0.99 with a period of 3.86 s (measured; test_oscillators), in a trot:
+    the diagonal cells 1 and 3 (and 2 and 4) in phase, the two diagonals half
+    a period apart.  Units as the Stein cell's; lambda is dimensionless.
+    """
+
+    summary = "n coupled Stein oscillators (the ch. 6 CPG), activities x out; couplings as parameters or an input"
+    example = {"n": 4}
+    options = {
+        "n": Option("int", 4, "number of cells", minimum=2, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
+        "coupling": Option("any", None, "connections as 1-based pairs of cells, e.g. [[1, 2], [2, 3]] (default: "
+                                        "the ring 1-2, 2-3, ..., n-1)"),
+        "directed": Option("bool", False, "each pair [j, i] is j's effect on i only (default: both directions)"),
+        "strength": Option("float", -0.2, "initial coupling strength of every connection (negative: inhibition)"),
+        "coupling_input": Option("bool", False, "the strengths come from an input port lam (one per connection) "
+                                                "instead of the parameter lam"),
+        **_CELL,
+        "phase": Option("floats", [0.0], "phase of the periodic drive in rad: one number or one per cell"),
+        "random_phase": Option("bool", False, "add a phase drawn per episode uniformly in [0, 2 pi) to the drive's "
+                                              "(thesis 6.5.2: the evaluation depends on it; the 6.7 model's input)"),
+    }
+
+    def __init__(self, **config):
+        super().__init__(**config)
+        c = self.config
+        n = c["n"]
+        if c["random_phase"]:
+            self.declare_random("drive_phase", 1, "uniform(0, 6.283185307179586)", "episode",
+                                doc="the periodic drive's phase this episode", unit="rad")
+        self.declare_output("phase", 1, "the periodic drive's phase (of cell 1)", unit="rad")
+        self.connections = connections(c["coupling"], n, c["directed"])
+        self.phase = _per_cell("phase", c["phase"], n)
+        m = len(self.connections)
+        doc = f"coupling strength of each connection, in the order of coupling ({m})"
+        if c["coupling_input"]:
+            self.declare_input("lam", m, doc, unit="1")
+        else:
+            self.declare_param("lam", m, f"constant({c['strength']!r})", "coupling", doc=doc, unit="1")
+        _declare_drive(self)
+        _declare_cells(self, n, [0.1] + [0.0] * (n - 1))
+
+    def coupling_sum(self, x: ca.SX, lam: ca.SX) -> ca.SX:
+        """sum_j lambda_ji x_j for every cell i, from the strengths ``lam`` (one per connection)."""
+        terms: list[list] = [[] for _ in range(self.config["n"])]
+        for k, (j, i) in enumerate(self.connections):
+            terms[i].append(lam[k] * x[j])
+            if not self.config["directed"]:
+                terms[j].append(lam[k] * x[i])
+        return ca.vertcat(*[sum(ts[1:], ts[0]) if ts else ca.SX(0) for ts in terms])
+
+    def ode(self, t, x, u, p):
+        c = self.config
+        a, f, k1, k2 = _drive(self, u, p)
+        lam = u["lam"] if c["coupling_input"] else p["lam"]
+        fc = f * (1 + k1 * ca.sin(k2 * t + self._phase(u)) + self.coupling_sum(x["x"], lam))
+        dx, dy, dz = stein_rates(x["x"], x["y"], x["z"], fc, a, c["b"], c["p"], c["q"])
+        return {"x": dx, "y": dy, "z": dz}
+
+    def _phase(self, u):
+        return ca.DM(self.phase) + (u["drive_phase"] if self.config["random_phase"] else 0)
+
+    def output(self, t, x, u, p):
+        return {"x": x["x"], "y": x["y"], "z": x["z"], "phase": self._phase(u)[0]}
