@@ -235,6 +235,7 @@ class _Signals:
     def __init__(self, instances: list[Instance], flat: _Flat, eqs: dict[str, _Equations], inbound: Inbound,
                  units: Units, sym: type = ca.SX):
         self.instances, self.flat, self.eqs, self.inbound, self.units = instances, flat, eqs, inbound, units
+        self.blocks = {inst.name: inst.block for inst in instances}
         self.sym = sym
         #: every output as an expression of t, x, u, p (no free input symbols left)
         self.resolved: dict[Node, ca.SX] = {}
@@ -259,6 +260,12 @@ class _Signals:
             expr, feeds = e.outputs[oport], e.feed[oport]
             if feeds:
                 expr = ca.substitute([expr], [e.u[i] for i in feeds], [self.assemble(blk, i) for i in feeds])[0]
+            rest = [e.u[i] for i in self.blocks[blk].inputs if i not in feeds] if self.sym is ca.MX else []
+            if rest:
+                # in MX a sub-diagram's outputs are slices of one inlined call, which names every input of
+                # the block though this output does not depend on them (its feeds say so): zeros, for the
+                # value they do not change
+                expr = ca.substitute([expr], rest, [ca.MX.zeros(r.sparsity()) for r in rest])[0]
             self.resolved[(blk, oport)] = expr
 
     def system(self, name: str, doc: str, out_src: dict[str, Source], source: dict,

@@ -166,3 +166,27 @@ def test_the_mx_twin_of_every_shipped_diagram_computes_what_the_system_computes(
     path.write_text(NOISY.format(method="euler"))
     s = load_diagram(path).system  # discrete states, random inputs
     _same(s, s.mx, rng)
+
+
+OUTER = """
+[diagram]
+name = "outer"
+connect = ["sub.q -> ctrl.fb", "ctrl.x -> sub.tau"]
+[blocks.ctrl]
+type = "CTRNN"
+n = 2
+drive = false
+inputs = {{ fb = 2 }}
+[blocks.sub]
+diagram = "{inner}"
+"""
+
+
+def test_the_mx_twin_of_a_sub_diagram_whose_outputs_share_one_call(tmp_path):
+    """A sub-diagram's outputs are slices of one inlined call in MX: an output that does not depend on an
+    input (sub.q on sub.tau) must not leave that input's symbol free in the twin."""
+    inner = (Path(__file__).resolve().parents[1] / "diagrams" / "library" / "ch5" / "two_link_arm_distal.toml").read_text()
+    (tmp_path / "inner.toml").write_text(inner.replace('load = "run:two_link_model_sysid"\n', ""))  # a fresh model
+    (tmp_path / "outer.toml").write_text(OUTER.format(inner=(tmp_path / "inner.toml").as_posix()))
+    s = load_diagram(tmp_path / "outer.toml").system
+    _same(s, s.mx, np.random.default_rng(2))
