@@ -18,7 +18,7 @@ import numpy as np
 from motorblocks.core.errors import SolverError
 
 from .compile import compiled
-from .integrate import step_function
+from .integrators import integrator
 
 
 class Trials:
@@ -29,14 +29,29 @@ class Trials:
         v = system.signal(signal)
         self.size = v.size
         steps, dt = exp.steps, exp.dt
+        # only the parameters the dynamics and the signal read (an agent's plant model, say, is not passed
+        # through every step), and no discrete states (a hold would need the states in effect)
+        if any(st.period is not None for st in system.states):
+            raise SolverError(f"trials of {system.name}: discrete states are not supported; use simulate")
+        t, x, u, p = system.t, system.x, system.u, system.p
+        out = system.s[v.slice]
+        used = [i for i in range(system.np) if ca.depends_on(ca.vertcat(system.xdot, out), p[i])]
+        self.used = np.array(used, dtype=int)
+        q = ca.SX.sym("q", len(used))
+        xdot = system.xdot
+        if used:
+            xdot, out = ca.substitute([xdot, out], [ca.vertcat(*[p[i] for i in used])], [q])
+        ode = ca.Function("ode", [t, x, u, q], [xdot])
+        m = integrator(exp.method, "experiment.method")
+        if not m.fixed_step:
+            raise SolverError(f"trials need a fixed-step method; [experiment] method = {exp.method!r}")
+        step = ca.Function("step", [x, t, u, q], [m.step(ode, t, x, u, q, dt)])
         tgrid = dt * np.arange(steps + 1)
-        x0, U, p = ca.MX.sym("x0", system.nx), ca.MX.sym("U", system.nu, steps + 1), ca.MX.sym("p", system.np)
-        roll = step_function(system, exp.method, dt).mapaccum("roll", steps)
-        X = ca.horzcat(x0, roll(x0, ca.DM(tgrid[None, :-1]), U[:, :-1], p))
-        # the one signal alone (an SX function of its own expression: nothing else is computed per step)
-        sel = ca.Function("signal", [system.t, system.x, system.u, system.p], [system.s[v.slice]])
-        S = sel.map(steps + 1)(ca.DM(tgrid[None, :]), X, U, p)
-        one = ca.Function("trial", [x0, U, p], [S])
+        x0, U, pq = ca.MX.sym("x0", system.nx), ca.MX.sym("U", system.nu, steps + 1), ca.MX.sym("q", len(used))
+        X = ca.horzcat(x0, step.mapaccum("roll", steps)(x0, ca.DM(tgrid[None, :-1]), U[:, :-1], pq))
+        sel = ca.Function("signal", [t, x, u, q], [out])
+        S = sel.map(steps + 1)(ca.DM(tgrid[None, :]), X, U, pq)
+        one = ca.Function("trial", [x0, U, pq], [S])
         many = one.map(K, "thread", min(K, threads or os.cpu_count() or 1)) if K > 1 else one
         self.fn = compiled(many) if compile else many
 
@@ -46,7 +61,8 @@ class Trials:
         if U.shape != (K, self.system.nu, steps + 1):
             raise SolverError(f"trials: expected inputs ({K}, {self.system.nu}, {steps + 1}), found {U.shape}")
         S = np.asarray(self.fn(np.asarray(X0, dtype=float).reshape(self.system.nx, K),
-                               np.hstack(list(U)) if K > 1 else U[0], np.asarray(P, dtype=float).reshape(-1, K)))
+                               np.hstack(list(U)) if K > 1 else U[0],
+                               np.asarray(P, dtype=float).reshape(-1, K)[self.used]))
         return S.reshape(self.size, K, steps + 1).transpose(1, 2, 0)
 
     @property
