@@ -147,6 +147,22 @@ class ChapterFive(Experiment):
     module = "ch5_all"
 
 
+@EXPERIMENTS.register
+class GaitsByReinforcement(Experiment):
+    name = "6.6"
+    summary = ("gaits of four coupled Stein oscillators: our baseline search (Fig 6.3), SRV agents setting a, f, k1, "
+               "k2 with a plant model trained alongside (6.6-6.7)")
+    module = "ch6_gaits"
+
+
+@EXPERIMENTS.register
+class GaitsWithCouplings(Experiment):
+    name = "6.8"
+    summary = "as 6.6, the agents also setting the four couplings (8 outputs, a 21-input plant model)"
+    module = "ch6_gaits"
+    function = "run_couplings"
+
+
 def load_override(block: str, params, prefix: str = "") -> str:
     """The ``--set`` override that loads ``block``'s parameters from the params file ``params`` (names under
     ``prefix``): how an experiment pins a trained CPG, plant model or system into the next diagram."""

@@ -37,9 +37,9 @@ PROTOCOLS = {
 }
 ALPHA = 0.05
 #: the order of the experiments on a chapter's page
-ORDER = ["4.4", "4.4.2", "4.5", "4.7", "4.7-vs-4.5", "4.8", "4.9", "4.9-toy", "5.4", "5.6", "5.7", "5.10", "5.12"]
+ORDER = ["4.4", "4.4.2", "4.5", "4.7", "4.7-vs-4.5", "4.8", "4.9", "4.9-toy", "5.4", "5.6", "5.7", "5.10", "5.12", "6.3", "6.6", "6.8"]
 #: SPEC: the moving mean of time to convergence, per chapter
-SMOOTHING = {"ch4": 300, "ch5": 10}
+SMOOTHING = {"ch4": 300, "ch5": 10, "ch6": 100}
 
 
 def arm(name: str, values, *, censored: int = 0, unit: str = "epochs") -> dict:

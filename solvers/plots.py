@@ -43,9 +43,11 @@ def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothing: int, threshold: float | None = None,
-                   E_flat: float | None = None, labels: list[str] | None = None) -> None:
+                   E_flat: float | None = None, labels: list[str] | None = None,
+                   ylabel: str = "E (integral of squared error)", log: bool = True) -> None:
     """E per epoch (faint) and its moving mean over ``smoothing`` epochs, one colour per run (legend up to
-    ten runs, a colour bar beyond), with the threshold and E_flat (the best constant output) marked."""
+    ten runs, a colour bar beyond), with the threshold and E_flat (the best constant output) marked;
+    ``ylabel`` and ``log`` for another quantity (a reward, a model's RMS error)."""
     import matplotlib
 
     fig = _figure(7, 4)
@@ -66,9 +68,10 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
         sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(1, len(curves)))
         fig.colorbar(sm, ax=ax, label="run")
     ax.legend(loc="upper right", fontsize=7)
-    ax.set_yscale("log")
+    if log:
+        ax.set_yscale("log")
     ax.set_xlabel("epoch")
-    ax.set_ylabel("E (integral of squared error)")
+    ax.set_ylabel(ylabel)
     ax.set_title(textwrap.fill(title + f"  (bold: mean over {smoothing} epochs; faint: each epoch)", 80), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
@@ -247,5 +250,32 @@ def joint_traces(path: Path, t: np.ndarray, columns: list[tuple[str, dict[str, n
         axes[-1, c].set_xlabel(TIME_LABEL)
     axes[0, -1].legend(loc="best", fontsize=6, frameon=False)
     fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def gait_diagram(path: Path, t: np.ndarray, X: np.ndarray, *, title: str,
+                 names: tuple[str, ...] = ("1 front-left", "2 back-left", "3 back-right", "4 front-right")) -> None:
+    """The oscillators' outputs over time (``X`` (len(t), n)) and, below, the footfall pattern: a bar where
+    each is above the midpoint of its range over the record (its "stance")."""
+    X = np.asarray(X, dtype=float)
+    n = X.shape[1]
+    fig = _figure(8, 4.6)
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for i in range(n):
+        top.plot(t, X[:, i], lw=1.3 if i < 2 else 1.0, ls=("-", "--", "-.", ":")[i % 4],
+                 label=names[i] if i < len(names) else f"cell {i + 1}")  # cells in phase stay visible
+        mid = 0.5 * (X[:, i].min() + X[:, i].max())
+        on = X[:, i] > mid
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+        bottom.broken_barh([(t[a], t[min(b, len(t) - 1)] - t[a]) for a, b in zip(edges[::2], edges[1::2])],
+                           (n - 1 - i + 0.15, 0.7), color=f"C{i}")
+    top.set_ylabel("x", fontsize=8)
+    top.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7, frameon=False)
+    bottom.set_yticks([n - 1 - i + 0.5 for i in range(n)], [names[i].split()[0] if i < len(names) else str(i + 1)
+                                                            for i in range(n)], fontsize=7)
+    bottom.set_xlabel(TIME_LABEL)
+    bottom.set_title("footfalls (above the midpoint)", fontsize=8, loc="left")
+    top.set_title(textwrap.fill(title, 90), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
