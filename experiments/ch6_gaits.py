@@ -13,6 +13,9 @@
    (Fig 6.6, 6.9).
 3. **Greedy performance** (Fig 6.5, 6.8): each agent with exploration off over
    ``--starts`` random starts; a gait diagram of the first agent per gait.
+4. **The learned gait as an FMU**: the best agent's greedy drive (and
+   couplings) as the parameters of ``gait_system``, exported through the
+   export gate (fmpy Euler, CVode and Co-Simulation against native).
 
 Default: 3 agents, 5000 epochs, 200 search sets, 1000 starts; ``--full``:
 the thesis's 50 000 epochs.
@@ -82,11 +85,15 @@ def run(args: argparse.Namespace, couplings: bool = False) -> int:
         rows = [{"seed": r.seed, "run": str(write_run(r, args.runs, sets)), "history": r.history,
                  "model_rms": r.metrics.get("model_rms")} for r in results]
         greedy = st.greedy(args, name, rows, g, sizes, sets)
+        best = max(range(len(rows)), key=lambda j: greedy[j]["mean"])
+        fmu = st.export_gait(args, name, rows[best], sets, out / f"fmu_{g}")
         summary["gaits"][g] = {"agents": [{k: v for k, v in r.items() if k not in ("history", "model_rms")}
-                                          for r in rows], "greedy": greedy}
+                                          for r in rows], "greedy": greedy, "fmu": {"agent": rows[best]["seed"], **fmu}}
         _figures(args, key, name, g, rows, sets, out)
         print(f"  [{g}] greedy: " + "; ".join(f"mean {x['mean']:.3f}, {x['percent_correct']:.1f}% correct"
                                              for x in greedy))
+        print(f"  [{g}] agent {rows[best]['seed']}'s gait as an FMU: {fmu['fmu']} (fmpy Euler "
+              f"{fmu['euler_deviation']:.2g}, CVode {fmu['cvode_deviation']:.2g}, CS {fmu['cs_deviation']:.2g} from native)")
     summary["wall_seconds"] = time.perf_counter() - t0
     save_json(out / f"reproduce_{key}.json", summary)
     _report(args, key, summary, out)

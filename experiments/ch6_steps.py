@@ -101,3 +101,30 @@ def draw_gait(args, name: str, row: dict, overrides: list[str], path: Path, titl
                   method=exp.method, rng=np.random.default_rng(args.seed + 4), fixed={"agent.noise": 0.0})
     keep = tr.t >= max(0.0, tr.t[-1] - 4.0)  # the last 4 s: a few settled cycles
     plots.gait_diagram(path, tr.t[keep], tr.signal(s, "osc.x")[keep], title=title)
+
+
+def export_gait(args, name: str, row: dict, overrides: list[str], out: Path) -> dict:
+    """The agent's greedy outputs (its drive a, f, k1, k2, and for 6.8 its couplings) as the parameters of
+    ``gait_system``, written as a params file and exported as an FMU through the export gate."""
+    from motorblocks.core.rundir import read_params
+    from motorblocks.fmus import export_fmu
+    from motorblocks.solvers import load_diagram, simulate
+
+    d = load_diagram(name, overrides=overrides, runs_dir=args.runs)
+    s = d.system
+    vals = {k: v for k, v in read_params(Path(row["run"]) / "params.npz").items() if k in {p.name for p in s.params}}
+    tr = simulate(s, s.pack(vals, s.initial_params(np.random.default_rng(0))), dt=d.experiment.dt, steps=1,
+                  method="rk4", fixed={"agent.noise": 0.0})
+    y = tr.signal(s, "agent.y")[0]
+    part = load_diagram("gait_system", runs_dir=args.runs)
+    ps = part.system
+    values = {f"osc.{n}": [float(v)] for n, v in zip(DRIVE, y[:4])}
+    if y.size > 4:  # 6.8: the couplings too
+        values["osc.lam"] = [float(v) for v in y[4:8]]
+    p = ps.pack(values, ps.initial_params(np.random.default_rng(0)))
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "params.npz", **ps.unpack(p))
+    rep = export_fmu(ps, p, out / "gait.fmu", dt=part.experiment.dt, steps=part.experiment.steps)
+    return {"params": str(out / "params.npz"), "fmu": str(rep.path), "values": values,
+            "euler_deviation": rep.euler_deviation, "cvode_deviation": rep.cvode_deviation,
+            "cs_deviation": rep.cs_deviation}

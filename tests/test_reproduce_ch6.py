@@ -36,6 +36,13 @@ def test_66_searches_a_baseline_and_trains_agents_with_their_models(runs):
         assert len(hist) == 30 and "model_rms" in hist.dtype.names  # the plant model trained in the same loop
     for f in ("reward_trot.png", "model_trot.png", "gait_trot.png"):
         assert (out / f).is_file(), f
+    fmu = s["gaits"]["trot"]["fmu"]
+    assert fmu["euler_deviation"] < 1e-9 and fmu["cs_deviation"] < 1e-9
+    from fmpy import read_model_description
+
+    md = read_model_description(fmu["fmu"])
+    tunable = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    assert {"osc.a", "osc.f", "osc.k1", "osc.k2", "osc.lam[0]"} <= tunable
 
 
 def test_68_sets_the_couplings_too_and_the_page_has_both(runs):
