@@ -6,7 +6,8 @@
    its held-out error is reported.
 2. **Single nets** (5.4): ``buttons_single_speed`` (Task 1, one input scales
    the touch times) and ``buttons_single_position`` (Task 2, two inputs move
-   the buttons), 12-unit CTRNNs learning through the frozen model; with
+   the buttons), 12-unit CTRNNs learning by distal learning (the exact arm moves, the
+   frozen model gives the derivatives); with
    ``--exact`` also through the exact arm (distal against exact learning).
 3. **Through CPGs** (5.6, ``reproduce 5.6`` only): for seed k a CPG
    (``buttons_cpg``, 8 units, autonomous, the fixed task, 5000 epochs; the same

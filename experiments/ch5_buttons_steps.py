@@ -160,13 +160,13 @@ def report(args, name: str, summary: dict, out: Path) -> None:
         for task, t in res["tasks"].items():
             s_vals, s_cens = censored_epochs([r["convergence_epoch"] for r in t["single"]], budget)
             single = arm("single net", s_vals, censored=s_cens)
-            rows.append(describe(f"5.4 {task}", f"12-unit single nets through the plant model, {task} task", protocol,
+            rows.append(describe(f"5.4 {task}", f"12-unit single nets by distal learning (the exact arm, the plant model's derivatives), {task} task", protocol,
                                  single, thesis={"text": f"mean {THESIS[task]['b']} epochs"}))
             if "exact" in t:
                 e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in t["exact"]], budget)
-                rows.append(compare(f"5.4 {task} distal", "single nets: through the plant model vs the exact arm",
+                rows.append(compare(f"5.4 {task} distal", "single nets: distal learning vs the exact arm's derivatives",
                                     protocol, single, arm("exact arm", e_vals, censored=e_cens),
-                                    thesis={"text": "(ours: the thesis learns through the model only)"}, claim=False))
+                                    thesis={"text": "(ours: the thesis learns by distal learning only)"}, claim=False))
             if "cpg" in t:
                 c_vals, c_cens = censored_epochs([r["convergence_epoch"] for r in t["cpg"]], budget)
                 cpg_cost, _ = censored_epochs(cpg_epochs, summary["sizes"]["cpg_epochs"])

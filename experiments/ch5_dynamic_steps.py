@@ -155,7 +155,7 @@ def report(args, summary: dict, figs: list) -> None:
             rows.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
                                                "exact arm's", protocol, arm("distal", d_vals, censored=d_cens),
                                 arm("exact arm", e_vals, censored=e_cens),
-                                thesis={"text": "(ours: the thesis learns through the model only)"}, claim=False))
+                                thesis={"text": "(ours: the thesis learns by distal learning only)"}, claim=False))
         fast, slow = m["fast"]["fast"], m["1x"]["1x"]
         both = [(f, w) for f, w in zip(fast, slow) if f["rms"] < TRACKS and w["rms"] < TRACKS]
         what = (f"the virtual target's furthest progress along the reach (1 = the goal): fast controllers on fast "
