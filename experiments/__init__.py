@@ -171,6 +171,20 @@ def load_override(block: str, params, prefix: str = "") -> str:
     return f'blocks.{block}.load={{ from = "{Path(params).resolve().as_posix()}", prefix = "{prefix}" }}'
 
 
+def sizes_from(args: argparse.Namespace, default: dict, full: dict, least: dict | None = None) -> dict:
+    """An experiment's sizes: ``full`` with --full, else ``default``, each overridden by its own option
+    (``--name`` for the key ``name``); each at least 1 (or ``least[key]``), else a MotorblocksError."""
+    base = full if getattr(args, "full", False) else default
+    out = {k: getattr(args, k) if getattr(args, k, None) is not None else v for k, v in base.items()}
+    for k, v in out.items():
+        low = (least or {}).get(k, 1)
+        if isinstance(v, int) and v < low:
+            raise MotorblocksError(f"--{k.replace('_', '-')} {v}: expected a whole number >= {low}")
+    if getattr(args, "steps", None) is not None and args.steps < 10:
+        raise MotorblocksError(f"--steps {args.steps}: expected a whole number >= 10")
+    return out
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """--scheduler and --workers: where the experiment's independent jobs run."""
     p.add_argument("--scheduler", metavar="ADDRESS",

@@ -44,7 +44,7 @@ import numpy as np
 
 from motorblocks.core.rundir import save_json
 
-from . import add_executor_arguments
+from . import add_executor_arguments, sizes_from
 from .ch4_ga_report import report
 from .ch4_ga_steps import one_protocol
 from .reporting import add_report_argument
@@ -81,17 +81,10 @@ def sizes_of(args: argparse.Namespace, default: dict = DEFAULT, full: dict = FUL
     """The sizes this run uses: --full or the default, each overridden by its own option; checked."""
     from motorblocks.core.errors import MotorblocksError
 
-    base = full if args.full else default
-    out = {k: (getattr(args, k, None) if getattr(args, k, None) is not None else v) for k, v in base.items()}
-    for k, v in out.items():
-        if v < (0 if k == "per_kind" else 1) or (k == "population" and v < 2):
-            least = 2 if k == "population" else (0 if k == "per_kind" else 1)
-            raise MotorblocksError(f"--{k.replace('_', '-')} {v}: expected a whole number >= {least}")
+    out = sizes_from(args, default, full, least={"per_kind": 0, "population": 2})
     if out["fitness_epochs"] < 50:
         raise MotorblocksError(f"--fitness-epochs {out['fitness_epochs']}: expected at least 50 (the cost averages "
                                "the last 50 epochs)")
-    if args.steps is not None and args.steps < 10:
-        raise MotorblocksError(f"--steps {args.steps}: expected a whole number >= 10")
     return out
 
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 from motorblocks.core.rundir import save_json
 
-from . import add_executor_arguments
+from . import add_executor_arguments, sizes_from
 from .ch5_buttons_steps import PROTOCOLS, TASKS
 from .reporting import add_report_argument
 
@@ -61,16 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def sizes_of(args) -> dict:
-    from motorblocks.core.errors import MotorblocksError
-
-    base = FULL if args.full else DEFAULT
-    out = {k: getattr(args, k) if getattr(args, k, None) is not None else v for k, v in base.items()}
-    for k, v in out.items():
-        if v < 1:
-            raise MotorblocksError(f"--{k.replace('_', '-')} {v}: expected a whole number >= 1")
-    if args.steps is not None and args.steps < 10:
-        raise MotorblocksError(f"--steps {args.steps}: expected a whole number >= 10")
-    return out
+    return sizes_from(args, DEFAULT, FULL)
 
 
 def run(args: argparse.Namespace, with_cpgs: bool = True) -> int:

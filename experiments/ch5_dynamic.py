@@ -35,7 +35,7 @@ from pathlib import Path
 
 from motorblocks.core.rundir import save_json
 
-from . import add_executor_arguments, load_override
+from . import add_executor_arguments, load_override, sizes_from
 from .reporting import add_report_argument
 
 DEFAULT = {"seeds": 20, "cpg_epochs": 5000, "epochs": 2000, "model_epochs": 10_000, "test_reaches": 20}
@@ -67,14 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def sizes_of(args) -> dict:
-    from motorblocks.core.errors import MotorblocksError
-
-    base = FULL if args.full else DEFAULT
-    out = {k: getattr(args, k) if getattr(args, k, None) is not None else v for k, v in base.items()}
-    for k, v in out.items():
-        if v < 1:
-            raise MotorblocksError(f"--{k.replace('_', '-')} {v}: expected a whole number >= 1")
-    return out
+    return sizes_from(args, DEFAULT, FULL)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from motorblocks.core.rundir import save_json
 
+from . import sizes_from
 from .reporting import add_report_argument
 
 GAITS = ("walk", "trot", "bound")
@@ -48,14 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def sizes_of(args) -> dict:
-    from motorblocks.core.errors import MotorblocksError
-
-    base = FULL if args.full else DEFAULT
-    out = {k: getattr(args, k) if getattr(args, k, None) is not None else v for k, v in base.items()}
-    for k, v in out.items():
-        if v < 1:
-            raise MotorblocksError(f"--{k} {v}: expected a whole number >= 1")
-    return out
+    return sizes_from(args, DEFAULT, FULL)
 
 
 def run(args: argparse.Namespace, couplings: bool = False) -> int:
