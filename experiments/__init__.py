@@ -105,7 +105,7 @@ class ChapterFour(Experiment):
 @EXPERIMENTS.register
 class ButtonsSingle(Experiment):
     name = "5.4"
-    summary = "the button tasks (variable speed, variable position) with 12-unit single nets through a plant model"
+    summary = "the button tasks (variable speed, variable position) with 12-unit single nets, by distal learning through a plant model"
     module = "ch5_buttons"
     function = "run_singles"
 
@@ -152,6 +152,13 @@ class GaitsByReinforcement(Experiment):
     name = "6.6"
     summary = ("gaits of four coupled Stein oscillators: our baseline search (Fig 6.3), SRV agents setting a, f, k1, "
                "k2 with a plant model trained alongside (6.6-6.7)")
+    module = "ch6_gaits"
+
+
+@EXPERIMENTS.register
+class GaitsPlantModel(Experiment):
+    name = "6.7"
+    summary = "6.6 with its plant models (Fig 6.6: they train in the agents' loop, so this runs 6.6 and records it as 6.6)"
     module = "ch6_gaits"
 
 
