@@ -23,7 +23,9 @@ class SRVAgent(Block):
     Unit i has a mean weight theta_i and an expectation weight phi_i (the
     bias input is 1): the expected reward is r_hat_i = phi_i, the spread
     sigma_i = max((1 - r_hat_i) / 5, 0), and the activation a_i = theta_i +
-    sigma_i n_i, where n_i is a standard normal drawn once per episode (the
+    sigma_i n_i (sigma as a standard deviation, as in Gullapalli's rule,
+    whose update divides a - mu by it; the thesis's text calls it the
+    variance), where n_i is a standard normal drawn once per episode (the
     random input ``noise``; pin it to 0 for the greedy agent, exploration
     off).  The output y_i = low_i + (high_i - low_i) / (1 + exp(-a_i)): the
     thesis's sigmoid, onto the range of what the unit sets (``ranges``, one
