@@ -85,6 +85,7 @@ def test_trials_side_by_side_are_the_single_simulations():
     X0, U, _ = episodes(s, rngs, exp.steps)
     P = np.column_stack([s.initial_params(np.random.default_rng(0))] * 3)
     S = Trials(s, exp, "osc.x", 3, compile=False)(X0, U, P)
+    np.testing.assert_allclose(Trials(s, exp, "osc.x", 3)(X0, U, P), S, rtol=1e-12, atol=1e-14)  # compiled C
     for j in range(3):
         one = simulate(s, P[:, j], dt=exp.dt, steps=exp.steps, method="rk4", x0=X0[:, j], u=U[j].T)
         np.testing.assert_allclose(S[j], one.signal(s, "osc.x"), rtol=1e-12, atol=1e-14)
