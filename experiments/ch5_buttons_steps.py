@@ -113,11 +113,12 @@ def draw_arm(args, name: str, row: dict, sets: list[str], stem: Path, title: str
              animate: bool = False) -> None:
     """A trained net (its run ``row``) in diagram ``name`` with ``sets`` (the exact arm), simulated at
     I = 0.5: stick figures at the touch times (``stem``.png) and, with ``animate``, a GIF."""
+    from motorblocks.core.rundir import params_from
     from motorblocks.solvers import load_diagram, plots, simulate
 
     d = load_diagram(name, overrides=sets, runs_dir=args.runs)
     s, exp = d.system, d.experiment
-    p = s.pack(_net_params(row, s), s.initial_params(np.random.default_rng(0)))
+    p = params_from(s, Path(row["run"]) / "params.npz")
     fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
     traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed, rng=np.random.default_rng(0))
     touch = traj.signal(s, "task.touch")[:, 0]
@@ -130,15 +131,6 @@ def draw_arm(args, name: str, row: dict, sets: list[str], stem: Path, title: str
     plots.arm_poses(stem.with_suffix(".png"), traj.t, joints, times, targets=buttons, title=title, arms=arms)
     if animate:
         plots.arm_animation(stem.with_suffix(".gif"), traj.t, joints, targets=buttons, touch=touch, title=title)
-
-
-def _net_params(row: dict, system) -> dict:
-    """The trained net's parameters from its run (names under net.), for a diagram with the exact arm."""
-    from motorblocks.core.rundir import read_params
-
-    vals = read_params(Path(row["run"]) / "params.npz")
-    names = {v.name for v in system.params}
-    return {k: v for k, v in vals.items() if k in names}
 
 
 def touch_midpoints(t: np.ndarray, touch: np.ndarray) -> list[float]:

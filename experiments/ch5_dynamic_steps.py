@@ -25,12 +25,11 @@ THESIS = {
 def _prepare(args, row: dict, sets: list[str]):
     """The controller of run ``row`` in planned_reach_dynamic with ``sets``: (diagram, parameters, the CPG's
     goal ranges: its goal input is the goal scaled onto [0, 1] over the plan's goal ranges)."""
+    from motorblocks.core.rundir import params_from
     from motorblocks.solvers import load_diagram
 
-    from .ch5_buttons_steps import _net_params
-
     d = load_diagram("planned_reach_dynamic", overrides=sets, runs_dir=args.runs)
-    p = d.system.pack(_net_params(row, d.system), d.system.initial_params(np.random.default_rng(0)))
+    p = params_from(d.system, Path(row["run"]) / "params.npz")
     plan = d.data["blocks"]["plan"]
     return d, p, np.asarray(plan.get("goal_low", [-1.0, 0.2])), np.asarray(plan.get("goal_high", [1.0, 2.0]))
 
@@ -88,7 +87,7 @@ def figures(args, protocol: str, steps: dict, sets: list[str], pin: list[str], s
         figs.append((out / f"curves_{k}.png", f"5.12 ({protocol}): learning curves, {what[k]}",
                      THESIS["cpg"] if k.startswith("cpg") else "Fig 5.27 (our higher controllers' curves)"))
     prepared = {speed: _prepare(args, steps[speed][0], [*sets, *extra, *pin]) for speed, extra in speeds.items()}
-    runs = {speed: _simulate(prep, _a_long_reach(prep)) for speed, prep in prepared.items()}
+    runs = {speed: _a_long_reach(prep) for speed, prep in prepared.items()}
     cols = [(f"{speed} controller, seed {steps[speed][0]['seed']}: a {r['speed']:.2g}x reach",
              {"planned": r["plan"], "actual": r["q"], "virtual target": r["virtual"]}, r["goal"])
             for speed, r in runs.items()]
@@ -109,24 +108,24 @@ def figures(args, protocol: str, steps: dict, sets: list[str], pin: list[str], s
     return figs
 
 
-def _a_long_reach(prepared, tries: int = 10) -> int:
+def _a_long_reach(prepared, tries: int = 10) -> dict:
     """The first test reach at least 0.8 rad long (a clear picture), else the longest of the first ``tries``."""
-    lengths = []
+    best = None
     for k in range(tries):
         r = _simulate(prepared, k)
-        lengths.append(float(np.linalg.norm(r["goal"] - r["start"])))
-        if lengths[-1] >= 0.8:
-            return k
-    return int(np.argmax(lengths))
+        r["length"] = float(np.linalg.norm(r["goal"] - r["start"]))
+        if r["length"] >= 0.8:
+            return r
+        best = r if best is None or r["length"] > best["length"] else best
+    return best
 
 
 def _endpoint_of(q: np.ndarray) -> np.ndarray:
-    """The two-link arm's hand at joint angles q (the shipped lengths and heading)."""
-    from math import pi
+    """The two-link arm's hand at joint angles q: ``blocks.arms.chain`` with the TwoLinkArm's lengths and heading."""
+    from motorblocks.blocks.arms import TwoLinkArm, chain
 
-    l1, l2, h = 0.30, 0.33, -pi / 2
-    a1, a2 = h + q[0], h + q[0] + q[1]
-    return np.array([l1 * np.cos(a1) + l2 * np.cos(a2), l1 * np.sin(a1) + l2 * np.sin(a2)])
+    c = TwoLinkArm().config
+    return np.array([float(v) for v in chain(0.0, 0.0, c["lengths"], [float(q[0]), float(q[1])], c["heading"])[4:6]])
 
 
 def report(args, summary: dict, figs: list) -> None:

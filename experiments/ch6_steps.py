@@ -73,15 +73,13 @@ def baseline(args, sizes: dict, gaits: list[str]) -> dict:
 
 def greedy(args, name: str, rows: list, gait: str, sizes: dict, overrides: list[str]) -> list[dict]:
     """Each trained agent with exploration off (noise 0) over ``starts`` random starts: Fig 6.5 / 6.8."""
-    from motorblocks.core.rundir import read_params
+    from motorblocks.core.rundir import params_from
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.gaits import summarise
 
     d = load_diagram(name, overrides=overrides, runs_dir=args.runs)
     s = d.system
-    P = np.column_stack([s.pack({k: v for k, v in read_params(Path(r["run"]) / "params.npz").items()
-                                 if k in {p.name for p in s.params}}, s.initial_params(np.random.default_rng(0)))
-                         for r in rows])
+    P = np.column_stack([params_from(s, Path(r["run"]) / "params.npz") for r in rows])
     ph, ok = evaluate_sets(s, d.experiment, P, sizes["starts"], seed=args.seed + 3, settle=sizes["settle"],
                            fixed={"agent.noise": 0.0})
     ev = scores(ph, ok, gait)
@@ -91,13 +89,12 @@ def greedy(args, name: str, rows: list, gait: str, sizes: dict, overrides: list[
 
 def draw_gait(args, name: str, row: dict, overrides: list[str], path: Path, title: str) -> None:
     """The first trained agent, greedy, from one random start: its gait diagram."""
-    from motorblocks.core.rundir import read_params
+    from motorblocks.core.rundir import params_from
     from motorblocks.solvers import load_diagram, plots, simulate
 
     d = load_diagram(name, overrides=overrides, runs_dir=args.runs)
     s, exp = d.system, d.experiment
-    vals = {k: v for k, v in read_params(Path(row["run"]) / "params.npz").items() if k in {p.name for p in s.params}}
-    tr = simulate(s, s.pack(vals, s.initial_params(np.random.default_rng(0))), dt=exp.dt, steps=exp.steps,
+    tr = simulate(s, params_from(s, Path(row["run"]) / "params.npz"), dt=exp.dt, steps=exp.steps,
                   method=exp.method, rng=np.random.default_rng(args.seed + 4), fixed={"agent.noise": 0.0})
     keep = tr.t >= max(0.0, tr.t[-1] - 4.0)  # the last 4 s: a few settled cycles
     plots.gait_diagram(path, tr.t[keep], tr.signal(s, "osc.x")[keep], title=title)
@@ -106,14 +103,13 @@ def draw_gait(args, name: str, row: dict, overrides: list[str], path: Path, titl
 def export_gait(args, name: str, row: dict, overrides: list[str], out: Path) -> dict:
     """The agent's greedy outputs (its drive a, f, k1, k2, and for 6.8 its couplings) as the parameters of
     ``gait_system``, written as a params file and exported as an FMU through the export gate."""
-    from motorblocks.core.rundir import read_params
+    from motorblocks.core.rundir import params_from
     from motorblocks.fmus import export_fmu
     from motorblocks.solvers import load_diagram, simulate
 
     d = load_diagram(name, overrides=overrides, runs_dir=args.runs)
     s = d.system
-    vals = {k: v for k, v in read_params(Path(row["run"]) / "params.npz").items() if k in {p.name for p in s.params}}
-    tr = simulate(s, s.pack(vals, s.initial_params(np.random.default_rng(0))), dt=d.experiment.dt, steps=1,
+    tr = simulate(s, params_from(s, Path(row["run"]) / "params.npz"), dt=d.experiment.dt, steps=1,
                   method="rk4", fixed={"agent.noise": 0.0})
     y = tr.signal(s, "agent.y")[0]
     part = load_diagram("gait_system", runs_dir=args.runs)
