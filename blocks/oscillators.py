@@ -11,6 +11,7 @@ from __future__ import annotations
 import numbers
 
 import casadi as ca
+import numpy as np
 
 from motorblocks.core import limits
 from motorblocks.core.errors import BlockError
@@ -122,18 +123,35 @@ def ring(n: int) -> list[tuple[int, int]]:
     return pairs + [(n, 1)] if n > 2 else pairs
 
 
+#: the thesis's four directed inhibitory couplings (SPEC, chapter 6; Fig 6.1) as pairs [j, i], j inhibiting i:
+#: the cycle 1 -> 3 -> 4 -> 2 -> 1 of front-left, back-right, front-right, back-left
+DIRECTED_CYCLE = [(1, 3), (3, 4), (4, 2), (2, 1)]
+
+#: the named topologies of option ``topology``
+TOPOLOGIES = ("directed-cycle", "ring")
+
+
+def topology(name: str, n: int) -> tuple[list[tuple[int, int]], bool]:
+    """The 1-based pairs of the named topology for ``n`` cells, and whether they are directed."""
+    if name == "ring":
+        return ring(n), False
+    if n != 4:
+        raise BlockError("topology", f"'directed-cycle' is the four legs' cycle 1->3->4->2->1 and needs n = 4, found "
+                                     f"n = {n}; for {n} cells choose topology = \"ring\" or list the connections "
+                                     f"in coupling")
+    return list(DIRECTED_CYCLE), True
+
+
 def _is_int(v) -> bool:
     return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
 def connections(coupling, n: int, directed: bool) -> list[tuple[int, int]]:
-    """The checked connections of ``coupling`` (a list of 1-based pairs; None: the ring), 0-based.
+    """The checked connections of ``coupling`` (a list of 1-based pairs), 0-based.
 
     BlockError (key "coupling") for anything but a non-empty list of pairs of
     distinct cell numbers 1..n, and for a connection given twice (undirected:
     [1, 2] and [2, 1] are one)."""
-    if coupling is None:
-        coupling = ring(n)
     if not isinstance(coupling, (list, tuple)) or not coupling:
         raise BlockError("coupling", f"expected a non-empty list of pairs of cells such as [[1, 2], [2, 3]], found "
                                      f"{limits.shown(repr(coupling))}")
@@ -178,48 +196,74 @@ class CoupledOscillators(Block):
         z_i' = x_i - q z_i
         fc_i = f [1 + k1 sin(k2 t + phase_i) + sum_j lambda_ji x_j]
 
-    lambda_ji is cell j's effect on cell i.  a, b, p, q, f, k1, k2 are the
-    same for every cell (a Stein cell's, with the same defaults and bounds);
-    ``phase`` is one number or one per cell.  The drive a, f, k1, k2 is four
-    parameters or, with ``drive = "inputs"``, an input port ``drive``.
+    lambda_ji is cell j's effect on cell i (thesis eq. 6.2).  a, b, p, q, f,
+    k1, k2 are the same for every cell (a Stein cell's, with the same
+    defaults and bounds); ``phase`` is one number or one per cell.  The drive
+    a, f, k1, k2 is four parameters or, with ``drive = "inputs"``, an input
+    port ``drive``.
 
-    Topology: ``coupling`` lists the connections as 1-based pairs of cells;
-    by default the ring of neighbours 1-2, 2-3, ..., n-1.  For the thesis's
-    four legs the cells are 1 front-left, 2 back-left, 3 back-right and 4
-    front-right, so the ring joins the ipsilateral (1-2, 3-4) and the
-    contralateral (2-3, 4-1) neighbours, and the diagonals 1-3, 2-4 are not
-    coupled.  A pair is undirected (lambda_ji = lambda_ij, both directions)
-    unless ``directed = true``, where [j, i] is j's effect on i only (an
-    asymmetric lambda lists both [j, i] and [i, j]).
+    Topology.  For the thesis's four legs the cells are 1 front-left, 2
+    back-left, 3 back-right and 4 front-right (Fig 6.1).  ``topology`` names
+    the connections:
 
-    The coupling strengths are one per connection, in the order of
-    ``coupling``: the parameter ``lam`` (group "coupling", every element
-    starting at ``strength``, -0.2: mutual inhibition) or, with
-    ``coupling_input = true``, an input port ``lam`` of that size that an
-    agent sets (thesis 6.8).  The thesis writes lambda as a matrix; per
+    - "directed-cycle" (the default; n = 4): four directed inhibitory
+      couplings around the cycle 1 -> 3 -> 4 -> 2 -> 1, each cell inhibiting
+      the next: lambda_13, lambda_34, lambda_42, lambda_21, every other
+      lambda 0.  This is SPEC's reading of the thesis: Fig 6.1's caption
+      draws each coupling with "the filled circle next to the inhibited
+      oscillator" (directed), 6.8 sets "the four lambda_ij" (four couplings
+      in all) and 6.8.1's learned trot has "two positive values, and two
+      negative".  Its rotating waves are the gaits: a quarter cycle per step
+      along the cycle is the walk, half a cycle the bound.
+    - "ring": the undirected ring of neighbours 1-2, 2-3, ..., n-1 (mutual
+      inhibition, lambda_ji = lambda_ij: for four legs the ipsilateral 1-2,
+      3-4 and contralateral 2-3, 4-1 pairs, eight lambdas, four strengths).
+      Kept as a variant: at one drive for all cells it trots from every start
+      and can never bound (1 and 4 inhibit each other), the inverse of the
+      thesis's Fig 6.3.
+
+    ``coupling`` lists connections of one's own instead (1-based pairs of
+    cells; not together with ``topology``); each pair is undirected unless
+    ``directed = true``, where [j, i] is j's effect on i only (an asymmetric
+    lambda lists both [j, i] and [i, j]).  ``directed`` is read only with
+    ``coupling``: a named topology fixes its own directions.
+
+    The coupling strengths are one per connection, in the order of the
+    connections (for the directed cycle 1->3, 3->4, 4->2, 2->1): the
+    parameter ``lam`` (group "coupling", every element starting at
+    ``strength``, -0.2: inhibition) or, with ``coupling_input = true``, an
+    input port ``lam`` of that size that an agent sets (thesis 6.8).  The
+    thesis writes lambda as a matrix (``coupling_matrix`` gives it); per
     connection is chosen here because a parameter's initial value is one
     distribution for all its elements, and an n x n parameter would hold
     entries that do nothing (the cells not connected).
 
     Starts: x_1 = 0.1, every other x, y and z at 0.  Identical starts stay
-    synchronous, and with the mutual inhibition the synchronous cells settle
-    to a fixed point (at the defaults), so a start must differ between cells.
+    synchronous, and with inhibition the synchronous cells settle to a fixed
+    point (at the defaults), so a start must differ between cells.
 
     The documented oscillating set is the defaults (a = 5, b = 50, p = 1,
-    q = 0.1, f = 150, k1 = 0, lambda = -0.2 on the ring) from the default
-    start: after 30 s (RK4, dt = 0.005) every x swings between about 0.0
-    and 0.99 with a period of 3.86 s (measured; test_oscillators), in a trot:
-    the diagonal cells 1 and 3 (and 2 and 4) in phase, the two diagonals half
-    a period apart.  Units as the Stein cell's; lambda is dimensionless.
+    q = 0.1, f = 150, k1 = 0, lambda = -0.2 on the directed cycle) from the
+    default start: after 30 s (RK4, dt = 0.005) every x swings between about
+    0.0 and 0.98 with a period of 3.60 s (measured; test_oscillators), in a
+    bound: the front cells 1 and 4 (and the back cells 2 and 3) in phase, the
+    front and back half a period apart.  On the ring (topology = "ring") the
+    same set trots with a period of 3.86 s: the diagonal cells 1 and 3 (and
+    2 and 4) in phase.  Units as the Stein cell's; lambda is dimensionless.
     """
 
     summary = "n coupled Stein oscillators (the ch. 6 CPG), activities x out; couplings as parameters or an input"
     example = {"n": 4}
     options = {
         "n": Option("int", 4, "number of cells", minimum=2, maximum=limits.MAX_SIZE, env="MAX_SIZE"),
-        "coupling": Option("any", None, "connections as 1-based pairs of cells, e.g. [[1, 2], [2, 3]] (default: "
-                                        "the ring 1-2, 2-3, ..., n-1)"),
-        "directed": Option("bool", False, "each pair [j, i] is j's effect on i only (default: both directions)"),
+        "topology": Option("str", "directed-cycle", "the connections: 'directed-cycle' (n = 4: 1 inhibits 3, 3 "
+                                                    "inhibits 4, 4 inhibits 2, 2 inhibits 1; the thesis's) or 'ring' "
+                                                    "(undirected neighbours 1-2, 2-3, ..., n-1)",
+                           choices=TOPOLOGIES, noun="topology"),
+        "coupling": Option("any", None, "connections of one's own as 1-based pairs of cells, e.g. [[1, 2], [2, 3]], "
+                                        "in place of topology"),
+        "directed": Option("bool", False, "with coupling: each pair [j, i] is j's effect on i only (default: both "
+                                          "directions)"),
         "strength": Option("float", -0.2, "initial coupling strength of every connection (negative: inhibition)"),
         "coupling_input": Option("bool", False, "the strengths come from an input port lam (one per connection) "
                                                 "instead of the parameter lam"),
@@ -237,10 +281,11 @@ class CoupledOscillators(Block):
             self.declare_random("drive_phase", 1, "uniform(0, 6.283185307179586)", "episode",
                                 doc="the periodic drive's phase this episode", unit="rad")
         self.declare_output("phase", 1, "the periodic drive's phase (of cell 1)", unit="rad")
-        self.connections = connections(c["coupling"], n, c["directed"])
+        pairs, self.directed = self._pairs(config)
+        self.connections = connections(pairs, n, self.directed)
         self.phase = _per_cell("phase", c["phase"], n)
         m = len(self.connections)
-        doc = f"coupling strength of each connection, in the order of coupling ({m})"
+        doc = f"coupling strength of each connection ({m}): {self._named()}"
         if c["coupling_input"]:
             self.declare_input("lam", m, doc, unit="1")
         else:
@@ -248,12 +293,42 @@ class CoupledOscillators(Block):
         _declare_drive(self)
         _declare_cells(self, n, [0.1] + [0.0] * (n - 1))
 
+    def _pairs(self, given: dict) -> tuple[list, bool]:
+        """The connections as given (1-based pairs) and whether they are directed: ``coupling`` when it is
+        given, else the named ``topology``."""
+        c = self.config
+        if c["coupling"] is None:
+            if "directed" in given:
+                raise BlockError("directed", f"is read only with coupling; topology {c['topology']!r} fixes its own "
+                                             "directions (directed-cycle: directed, ring: both)")
+            return topology(c["topology"], c["n"])
+        if "topology" in given:
+            raise BlockError("coupling", "give topology (a named one) or coupling (connections of one's own), not both")
+        return c["coupling"], c["directed"]
+
+    def _named(self) -> str:
+        """The connections in order, 1-based ("1->3, 3->4, ..." or "1-2, 2-3, ..."), shortened past 8."""
+        arrow = "->" if self.directed else "-"
+        names = [f"{j + 1}{arrow}{i + 1}" for j, i in self.connections]
+        return ", ".join(names) if len(names) <= 8 else ", ".join(names[:8]) + f", ... ({len(names) - 8} more)"
+
+    def coupling_matrix(self, lam=None) -> np.ndarray:
+        """lambda as the thesis writes it (eq. 6.2), (n, n): entry [j, i] (0-based) is lambda_ji, cell j's effect on
+        cell i, from the strengths ``lam`` (one per connection; default every one at ``strength``)."""
+        lam = np.full(len(self.connections), self.config["strength"]) if lam is None else np.ravel(lam)
+        L = np.zeros((self.config["n"],) * 2)
+        for k, (j, i) in enumerate(self.connections):
+            L[j, i] = lam[k]
+            if not self.directed:
+                L[i, j] = lam[k]
+        return L
+
     def coupling_sum(self, x: ca.SX, lam: ca.SX) -> ca.SX:
         """sum_j lambda_ji x_j for every cell i, from the strengths ``lam`` (one per connection)."""
         terms: list[list] = [[] for _ in range(self.config["n"])]
         for k, (j, i) in enumerate(self.connections):
             terms[i].append(lam[k] * x[j])
-            if not self.config["directed"]:
+            if not self.directed:
                 terms[j].append(lam[k] * x[i])
         return ca.vertcat(*[sum(ts[1:], ts[0]) if ts else ca.SX(0) for ts in terms])
 

@@ -21,25 +21,13 @@ THESIS = {
 
 def evaluate_sets(system, exp, P: np.ndarray, starts: int, *, seed: int, settle: float,
                   fixed: dict[str, float] | None = None, chunk: int = 1000):
-    """Phases and validity of every parameter column of ``P`` (np, n) from ``starts`` random starts each
-    (start k of every column draws from default_rng([seed, k]): the same starts for every column), in
-    compiled batches of ``chunk`` trials.  Returns (phases (n, starts, 3), valid (n, starts))."""
+    """Phases (n, starts, 3) and validity (n, starts) of every parameter column of ``P`` from ``starts`` random
+    starts each (solvers.trials.over_starts: the same starts for every column)."""
     from motorblocks.solvers.gaits import phases
-    from motorblocks.solvers.trials import Trials, episodes
+    from motorblocks.solvers.trials import over_starts
 
-    n = P.shape[1]
-    cols = np.repeat(np.arange(n), starts)
-    ks = np.tile(np.arange(starts), n)
-    K = min(chunk, cols.size)
-    trials = Trials(system, exp, "osc.x", K)
-    ph, ok = np.full((cols.size, 3), np.nan), np.zeros(cols.size, dtype=bool)
-    for a in range(0, cols.size, K):
-        idx = np.arange(a, min(a + K, cols.size))
-        pad = np.concatenate([idx, np.repeat(idx[-1:], K - idx.size)])  # the last batch filled up
-        X0, U, _ = episodes(system, [np.random.default_rng([seed, int(k)]) for k in ks[pad]], exp.steps, fixed=fixed)
-        p_, v_ = phases(trials.t, trials(X0, U, P[:, cols[pad]]), settle=settle)
-        ph[idx], ok[idx] = p_[: idx.size], v_[: idx.size]
-    return ph.reshape(n, starts, 3), ok.reshape(n, starts)
+    return over_starts(system, exp, P, starts, lambda t, S: phases(t, S, settle=settle), seed=[seed], fixed=fixed,
+                       chunk=chunk)
 
 
 def scores(ph: np.ndarray, ok: np.ndarray, gait: str) -> np.ndarray:

@@ -5,7 +5,10 @@ reads (the gait evaluation of chapter 6 over 1000 random starts, an agent's tria
 ``exp`` (method, dt, steps) mapped over K columns on threads and compiled to
 C; a call ``trials(X0, U, P)`` (start states (nx, K), inputs (K, nu, steps+1),
 parameters (np, K)) returns the signal's values (K, steps + 1, size).
-``episodes(system, rngs, steps)`` draws the columns' random starts and inputs.
+``episodes(system, rngs, steps)`` draws the columns' random starts and inputs;
+``over_starts(system, exp, P, starts, metric, seed=...)`` runs every parameter
+column from the same ``starts`` random starts and applies a metric to the
+signals (chapter 6's gait phases over 1000 starts).
 """
 from __future__ import annotations
 
@@ -85,3 +88,27 @@ def episodes(system, rngs: Sequence[np.random.Generator], steps: int, P: np.ndar
             v = system.random(name)
             U[:, v.slice, :] = value
     return X0, U, drawn
+
+
+def over_starts(system, exp, P: np.ndarray, starts: int, metric, *, seed, signal: str = "osc.x",
+                fixed: dict[str, float] | None = None, chunk: int = 1000):
+    """``metric(t, S)`` of every parameter column of ``P`` (np, n) from ``starts`` random starts each.
+
+    Start k of every column draws from ``default_rng([*seed, k])`` (``seed`` an int or a sequence of ints): the
+    same starts for every column, so columns compare on equal terms.  The trials run in compiled batches of
+    ``chunk`` (the last filled up with copies).  ``metric`` maps times (steps+1,) and signals (K, steps+1, size)
+    to a tuple of arrays with K rows; each comes back shaped (n, starts, ...)."""
+    P = np.asarray(P, dtype=float).reshape(system.np, -1)
+    n = P.shape[1]
+    base = [int(seed)] if np.ndim(seed) == 0 else [int(v) for v in seed]
+    cols, ks = np.repeat(np.arange(n), starts), np.tile(np.arange(starts), n)
+    K = min(chunk, cols.size)
+    trials = Trials(system, exp, signal, K)
+    parts: list[list[np.ndarray]] = []
+    for a in range(0, cols.size, K):
+        idx = np.arange(a, min(a + K, cols.size))
+        pad = np.concatenate([idx, np.repeat(idx[-1:], K - idx.size)])
+        X0, U, _ = episodes(system, [np.random.default_rng([*base, int(k)]) for k in ks[pad]], exp.steps,
+                            fixed=fixed)
+        parts.append([np.asarray(m)[: idx.size] for m in metric(trials.t, trials(X0, U, P[:, cols[pad]]))])
+    return tuple(np.concatenate(col).reshape(n, starts, *col[0].shape[1:]) for col in zip(*parts))

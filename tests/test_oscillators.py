@@ -1,5 +1,6 @@
 """Stein oscillators: derivatives against hand-computed ones, RK4's order, AD against finite differences,
-the documented oscillating set (its period and the ring's trot), the input-port variants, bad options."""
+the documented oscillating set (its period; the directed cycle's bound and the ring's trot), the input-port variants,
+the named topologies, bad options."""
 from __future__ import annotations
 
 import importlib
@@ -13,7 +14,7 @@ from motorblocks.core.errors import BlockError
 from motorblocks.solvers import simulate, step_function
 
 #: the periods measured at the documented (default) sets, as the blocks' docstrings state them
-STEIN_PERIOD, RING_PERIOD = 2.72, 3.86
+STEIN_PERIOD, CYCLE_PERIOD, RING_PERIOD = 2.72, 3.60, 3.86
 
 
 @pytest.fixture(scope="module")
@@ -42,14 +43,17 @@ def test_declarations_and_defaults(osc):
     assert list(s.states) == ["x", "y", "z"] and list(s.outputs) == ["x", "y", "z"] and not s.inputs
     assert list(osc.Stein(drive="inputs").inputs) == ["drive"] and not osc.Stein(drive="inputs").params
     c = osc.CoupledOscillators()
-    assert c.connections == [(0, 1), (1, 2), (2, 3), (3, 0)]
+    # the default: the thesis's directed cycle 1 -> 3 -> 4 -> 2 -> 1, each cell inhibiting the next
+    assert c.connections == [(0, 2), (2, 3), (3, 1), (1, 0)] and c.directed
+    assert osc.CoupledOscillators(topology="ring").connections == [(0, 1), (1, 2), (2, 3), (3, 0)]
+    assert not osc.CoupledOscillators(topology="ring").directed
     assert (c.params["lam"].shape, str(c.params["lam"].init), c.params["lam"].group) == ((4, 1), "constant(-0.2)", "coupling")
     assert {n: st.size for n, st in c.states.items()} == {"x": 4, "y": 4, "z": 4}
     np.testing.assert_array_equal(wrap(c).x0(), [0.1] + [0.0] * 11)
     both = osc.CoupledOscillators(coupling_input=True, drive="inputs")
     assert {n: p.size for n, p in both.inputs.items()} == {"lam": 4, "drive": 4} and not both.params
     assert osc.ring(2) == [(1, 2)] and osc.ring(5) == [(1, 2), (2, 3), (3, 4), (4, 5), (5, 1)]
-    assert osc.CoupledOscillators(n=2).params["lam"].shape == (1, 1)
+    assert osc.CoupledOscillators(n=2, topology="ring").params["lam"].shape == (1, 1)
     assert osc.CoupledOscillators(coupling=[[1, 3]], strength=-0.5).params["lam"].init.args == (-0.5,)
 
 
@@ -77,7 +81,7 @@ def coupled_by_hand(M, X, t, a, f, k1, k2, b, p, q, phase):
 
 
 def test_coupled_derivatives_by_hand(osc, rng):
-    s = wrap(osc.CoupledOscillators(b=48.0, p=0.9, q=0.12, phase=[0.0, 0.5, 1.0, 1.5]))
+    s = wrap(osc.CoupledOscillators(b=48.0, p=0.9, q=0.12, phase=[0.0, 0.5, 1.0, 1.5], topology="ring"))
     lam = np.array([-0.1, -0.25, -0.3, -0.15])  # connections 1-2, 2-3, 3-4, 4-1
     l12, l23, l34, l41 = lam
     M = np.array([[0, l12, 0, l41],  # front-left feels back-left and front-right
@@ -94,6 +98,22 @@ def test_coupled_derivatives_by_hand(osc, rng):
         expect = coupled_by_hand(M, X, t, 4.5, 130.0, 0.2, 1.7, 48.0, 0.9, 0.12, [0.0, 0.5, 1.0, 1.5])
         np.testing.assert_allclose(expect[:4], 4.5 * (-x + sigmoid(r)), rtol=1e-9)
         np.testing.assert_allclose(ode(s, t, X, [], P), expect, rtol=1e-12, atol=1e-14)
+    # the default directed cycle: lam is lambda_13, lambda_34, lambda_42, lambda_21; M[i, j] = lambda_ji
+    c = wrap(osc.CoupledOscillators(b=48.0, p=0.9, q=0.12, phase=[0.0, 0.5, 1.0, 1.5]))
+    l13, l34, l42, l21 = lam
+    M = np.array([[0, l21, 0, 0],   # front-left feels only back-left (2 -> 1)
+                  [0, 0, 0, l42],   # back-left feels front-right (4 -> 2)
+                  [l13, 0, 0, 0],   # back-right feels front-left (1 -> 3)
+                  [0, 0, l34, 0]])  # front-right feels back-right (3 -> 4)
+    np.testing.assert_array_equal(osc.CoupledOscillators().coupling_matrix(lam), M.T)  # entry [j, i] is lambda_ji
+    P = params(c, lam=lam, a=4.5, f=130.0, k1=0.2, k2=1.7)
+    for _ in range(3):
+        x, y, t = rng.uniform(0, 1, 4), rng.uniform(-0.5, 1, 4), rng.uniform(0, 10)
+        r = rng.uniform(-3, 3, 4)
+        fc = 130.0 * (1 + 0.2 * np.sin(1.7 * t + np.array([0.0, 0.5, 1.0, 1.5])) + M @ x)
+        X = np.concatenate([x, y, y + (fc - r) / 48.0])
+        expect = coupled_by_hand(M, X, t, 4.5, 130.0, 0.2, 1.7, 48.0, 0.9, 0.12, [0.0, 0.5, 1.0, 1.5])
+        np.testing.assert_allclose(ode(c, t, X, [], P), expect, rtol=1e-12, atol=1e-14)
     # directed pairs [j, i]: j's effect on i only; here 1 -> 2 and 3 -> 1, among 3 cells
     d = wrap(osc.CoupledOscillators(n=3, coupling=[[1, 2], [3, 1]], directed=True))
     P = params(d, lam=[-0.4, -0.7], k1=0.1)
@@ -175,25 +195,46 @@ def test_the_documented_stein_cell_oscillates_with_a_stable_period(osc):
     assert np.ptp(X[-2000:, 0]) < 0.01, np.ptp(X[-2000:, 0])
 
 
-def test_the_documented_ring_oscillates_in_a_trot(osc):
-    t, X = settled(osc.CoupledOscillators())
+def _settled_cycle(osc, period, **options):
+    """The settled x of the default set on a topology, with every cell's period checked; and lag(i, j), the phase
+    of cell j behind cell i as a fraction of the period."""
+    t, X = settled(osc.CoupledOscillators(**options))
     ups = [crossings(t, X[:, i]) for i in range(4)]
     for x, up in zip(X.T, ups):
         periods = np.diff(up)
         assert len(periods) >= 6 and x.max() - x.min() > 0.9, (periods, x.min(), x.max())
         assert periods.std() < 0.002 * periods.mean(), periods
-        assert abs(periods.mean() - RING_PERIOD) < 0.01, periods.mean()  # measured: 3.863 s
+        assert abs(periods.mean() - period) < 0.01, periods.mean()
 
     def lag(i, j):
-        """Phase of cell j behind cell i, as a fraction of the period."""
-        return ((ups[j][-1] - ups[i][-1]) / RING_PERIOD) % 1.0
+        return ((ups[j][-1] - ups[i][-1]) / period) % 1.0
+    return lag
 
+
+def near(value, target, tol):
+    return min(abs(value - target), 1 - abs(value - target)) < tol
+
+
+def test_the_documented_directed_cycle_oscillates_in_a_bound(osc):
+    lag = _settled_cycle(osc, CYCLE_PERIOD)  # measured: 3.596 s
+    # bound: the front legs (1 front-left, 4 front-right) in phase, the back legs (2, 3) in phase, front and back
+    # half a period apart
+    assert near(lag(0, 3), 0.0, 0.01) and near(lag(1, 2), 0.0, 0.01), (lag(0, 3), lag(1, 2))
+    assert near(lag(0, 1), 0.5, 0.02), lag(0, 1)
+
+
+def test_the_documented_ring_oscillates_in_a_trot(osc):
+    lag = _settled_cycle(osc, RING_PERIOD, topology="ring")  # measured: 3.863 s
     # trot: the diagonals (front-left 1 with back-right 3, back-left 2 with front-right 4) in phase,
     # the two diagonals half a period apart
-    assert min(lag(0, 2), 1 - lag(0, 2)) < 0.01 and min(lag(1, 3), 1 - lag(1, 3)) < 0.01
+    assert near(lag(0, 2), 0.0, 0.01) and near(lag(1, 3), 0.0, 0.01)
     assert abs(lag(0, 1) - 0.5) < 0.02, lag(0, 1)
-    # identical starts stay synchronous, and the synchronous cells settle (the docstring's warning)
-    s = wrap(osc.CoupledOscillators())
+
+
+@pytest.mark.parametrize("topology", ["directed-cycle", "ring"])
+def test_identical_starts_stay_synchronous_and_settle(osc, topology):
+    """The docstring's warning: a start must differ between cells."""
+    s = wrap(osc.CoupledOscillators(topology=topology))
     tr = simulate(s, params(s), dt=0.005, steps=8000, method="rk4", x0=np.zeros(12))
     x = tr.signal(s, "b.x")[-2000:]
     assert np.ptp(x) < 1e-3 and np.all(x == x[:, :1])
@@ -206,7 +247,7 @@ def test_input_ports_give_the_parameters_trajectories(osc):
     ref = simulate(s, params(s, a=a, f=f, k1=k1, k2=k2), dt=0.005, steps=2000, method="rk4").x
     np.testing.assert_allclose(simulate(d, [], dt=0.005, steps=2000, method="rk4", u=drive).x, ref, rtol=1e-11, atol=1e-13)
     lam = [-0.1, -0.25, -0.3, -0.15]
-    s = wrap(osc.CoupledOscillators(phase=[0, 1, 2, 3]))
+    s = wrap(osc.CoupledOscillators(phase=[0, 1, 2, 3]))  # the directed cycle
     ref = simulate(s, params(s, lam=lam, a=a, f=f, k1=k1, k2=k2), dt=0.005, steps=2000, method="rk4").x
     assert np.ptp(ref[1000:, 0]) > 0.5  # the runs compared do move
     for opts, vals in [({"coupling_input": True}, {"a": a, "f": f, "k1": k1, "k2": k2}), ({"drive": "inputs"}, {"lam": lam}),
@@ -233,6 +274,10 @@ def test_input_ports_give_the_parameters_trajectories(osc):
     ({"phase": [0.0, 1.0, 2.0]}, r"phase: expected one number or one per cell \(4\), found 3"),
     ({"drive": "input"}, r"drive: unknown value 'input'; did you mean 'inputs'"),
     ({"cells": 4}, r"CoupledOscillators has no option 'cells'"),
+    ({"n": 3}, r"topology: 'directed-cycle' is the four legs' cycle 1->3->4->2->1 and needs n = 4, found n = 3"),
+    ({"topology": "cycle"}, r"topology: unknown topology 'cycle'; did you mean 'directed-cycle'"),
+    ({"topology": "ring", "coupling": [[1, 2]]}, r"coupling: give topology \(a named one\) or coupling"),
+    ({"directed": True}, r"directed: is read only with coupling"),
 ])
 def test_bad_options_are_refused(osc, config, message):
     with pytest.raises(BlockError, match=message):
