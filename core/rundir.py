@@ -114,7 +114,9 @@ def _jsonable(o):
 
 
 def copy_sources(files, dest: Path) -> None:
-    """Copy every diagram file a run read into ``dest`` (flat; names made unique)."""
+    """Copy every diagram file a run read into ``dest`` (flat; names made unique).  ``files``: paths, or a
+    mapping of file names (a DiagramSpec's keys) to the texts that were read (what trained, even if the files
+    have changed or gone since)."""
     dest.mkdir()
     seen = set()
     for f in files:
@@ -122,7 +124,10 @@ def copy_sources(files, dest: Path) -> None:
         while name in seen:
             name = "_" + name
         seen.add(name)
-        shutil.copy2(f, dest / name)
+        if isinstance(files, dict):
+            (dest / name).write_text(files[f], encoding="utf-8")
+        else:
+            shutil.copy2(f, dest / name)
 
 
 def command_line() -> str:

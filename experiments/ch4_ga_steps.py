@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import executor_for, load_override
-from .cpg_kind import classify
+from motorblocks.solvers.cpg_kind import classify
 from .reporting import censored_epochs
 
 #: the CPG's parameters in every diagram of 4.8 (ga_*, cpg_mean: block "cpg"; the controllers load them into net.)

@@ -52,15 +52,9 @@ def cmd_check(args) -> int:
     e = d.experiment
     print(f"  experiment: {e.method}, dt = {e.dt:g}, {e.steps} steps ({e.stop_time:g} time units)")
     if d.training:
-        t = d.training
-        if t.learner == "ga":
-            o, f = t.learner_options, t.learner_options.get("fitness") or {}
-            print(f"  training: genetic algorithm, population {o.get('population', 100)}, {t.epochs} generations, "
-                  f"seed {t.seed}; a string's cost: {f.get('epochs', 800)} epochs of {f.get('diagram', '?')} through "
-                  f"it, the mean E of the last {f.get('last', 50)}")
-        else:
-            print(f"  training: {len(t.targets)} target(s) [{'; '.join(x.text for x in t.targets)}], "
-                  f"{t.optimizer.type} lr {t.optimizer.lr}, {t.epochs} epochs, seed {t.seed}, gradient {t.gradient}")
+        from motorblocks.solvers.learners import LEARNERS
+
+        print("  " + LEARNERS.get_class(d.training.learner).describe_training(d.training))
     for reason in missing:  # not an error of the diagram: train, simulate and export need the run, check does not
         print(f"motorblocks check: note: {reason}; until then those parameters show their initialisers, and "
               f"train, simulate and export refuse the diagram", file=sys.stderr)
@@ -162,33 +156,25 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_train(args) -> int:
+    from motorblocks.diagrams import DiagramSpec
     from motorblocks.solvers.loop import Diverged
-    from motorblocks.solvers.train import train, write_run
+    from motorblocks.solvers.runs import run_training
 
-    d = _load(args)
+    from motorblocks.solvers import SECTIONS
+
+    d, spec = DiagramSpec.capture(args.diagram, args.overrides, args.runs, sections=SECTIONS)
     if d.training is None:
         raise MotorblocksError(f"{d.path}: no [training] section; add targets, optimizer and epochs (see docs in README)")
-    from motorblocks.core.rundir import checkpoint_path
-
     seed = d.training.seed if args.seed is None else args.seed
-    ck = checkpoint_path(args.runs, d.name, seed)
-    if ck.exists() and not args.resume:
-        raise MotorblocksError(f"a checkpoint of an unfinished training is at {ck}: continue it with --resume, "
-                               f"or delete it to start afresh")
-    if args.resume and not ck.exists():
-        _nothing_to_resume(args.runs, d.name, seed, ck)
-    executor = _ga_executor(args, d)
+    costs = _ga_executor(args, d)
     try:
-        res = train(d, epochs=args.epochs, seed=seed, progress=not args.no_progress, checkpoint=ck,
-                    checkpoint_every=args.checkpoint_every, resume=args.resume, executor=executor)
+        run_training(spec, [seed], runs_dir=args.runs, epochs=args.epochs, checkpoint_every=args.checkpoint_every,
+                     resume=args.resume, cost_executor=costs, progress=not args.no_progress)
     except Diverged as e:
-        _diverged(d, e, seed, ck, args)
+        raise MotorblocksError(str(e)) from None
     finally:
-        if executor is not None:
-            executor.close()
-    out = write_run(res, args.runs, args.overrides)
-    ck.unlink(missing_ok=True)
-    _summary(res, out)
+        if costs is not None:
+            costs.close()
     return 0
 
 
@@ -206,51 +192,6 @@ def _ga_executor(args, d):
     if scheduler and not is_scheduler_address(scheduler):
         raise MotorblocksError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
     return make_executor(scheduler, workers) if scheduler else make_executor("process", workers)
-
-
-def _diverged(d, e, seed: int, ck: Path, args) -> None:
-    """Keep the last good parameters as a run marked -diverged, clear the checkpoint, and say where."""
-    from motorblocks.solvers.report import LAST_GOOD, write_diverged
-
-    ck.unlink(missing_ok=True)  # a fresh training can start without deleting anything by hand
-    where = write_diverged(d, e, seed, args.runs, args.overrides)
-    kept = (f"the last good parameters (epoch {e.epoch - 1}) are kept in {where / LAST_GOOD}" if e.P is not None
-            else f"it diverged at its first epoch, so there is nothing to keep (record: {where})")
-    raise MotorblocksError(f"{e}; {kept}") from None
-
-
-def _nothing_to_resume(runs_dir, name: str, seed: int, ck: Path) -> None:
-    """--resume without a checkpoint: say whether the training diverged, and where its record is."""
-    import json
-
-    gone = sorted(Path(runs_dir, name).glob(f"*-s{seed}-diverged*"))
-    if gone:
-        meta = json.loads((gone[-1] / "metadata.json").read_text())
-        raise MotorblocksError(f"nothing to resume at {ck}: the training of {name} with seed {seed} "
-                               f"{meta['diverged']['message'].split(' ', 2)[-1]}; its record is {gone[-1]}. "
-                               "Start afresh (without --resume), e.g. with lower learning rates")
-    raise MotorblocksError(f"nothing to resume: no checkpoint at {ck}; start the training without --resume")
-
-
-def _summary(res, out) -> None:
-    h = res.history
-    conv = f"epoch {res.convergence_epoch}" if res.convergence_epoch else "not reached"
-    if "cost_mean" in res.metrics:  # a population (the GA): generations, the best and the mean cost
-        from motorblocks.experiments.cpg_kind import STOP_TIME, classify_cpg
-
-        m = res.metrics["cost_mean"]
-        print(f"evolved {res.diagram.name}: {len(h)} generations in {res.seconds:.1f} s ({res.seconds / len(h):.2f} "
-              f"s/generation); best cost {h[0]:.4g} -> {h[-1]:.4g}, mean cost {m[0]:.4g} -> {m[-1]:.4g}; "
-              f"E_flat of the cost {res.E_flat:.4g}, threshold {res.threshold:.4g}: {conv}")
-        units = [f"{t.signal}[{i}]" for t in res.diagram.training.targets for i in t.signal_index]
-        kind = classify_cpg(res.diagram, res.params, units)
-        print(f"best individual, run alone to t = {STOP_TIME:g}: {'a stable oscillator' if kind.kind == 'oscillator' else 'damped'} "
-              f"(amplitude of {', '.join(units)} in the last window: {', '.join(f'{a:.3g}' for a in kind.last)})")
-    else:
-        print(f"trained {res.diagram.name}: {len(h)} epochs in {res.seconds:.1f} s ({1e3 * res.seconds / len(h):.2f} "
-              f"ms/epoch); E {h[0]:.4g} -> {h[-1]:.4g} (mean of last 100: {h[-100:].mean():.4g}); E_flat "
-              f"{res.E_flat:.4g}, threshold {res.threshold:.4g}: {conv}")
-    print(f"run directory: {out}")
 
 
 def subsystem(d, block: str | None):

@@ -72,6 +72,65 @@ class Learner:
     def restore(self, state: dict[str, np.ndarray]) -> None:
         pass
 
+    # -- what the learner says of its result (train.py, report.py and the CLI ask it; they know no kinds) --
+    #: whether K columns are K independent trainings (seeds side by side in one call: ``train_batch``)
+    batched: ClassVar[bool] = False
+
+    def columns(self) -> int:
+        """How many columns one training of this learner has (1; a population learner: its population)."""
+        return 1
+
+    def result(self, diagram, res: "LoopResult", j: int) -> dict:
+        """Column ``j`` of the loop's result as this learner reports it: ``history`` (its objective per
+        epoch, lower is better), ``samples`` (task inputs drawn per epoch), ``metrics`` (its other per-epoch
+        metrics), ``params``, ``seconds`` (this column's share of the time), ``E_flat`` (the objective's
+        scale), and where it has them ``evaluations`` (simulations to plot), ``fit`` ((predicted, true) on
+        held-out data) and ``population`` (the last generation, best first, and its costs).  The default:
+        supervised learning of the diagram's targets, E_flat from simulations at the evaluation inputs."""
+        from .evaluation import evaluate, flat_error
+
+        out = column(self.system, res, j)
+        out["evaluations"] = evaluate(diagram, out["params"])
+        out["E_flat"] = flat_error(diagram, out["evaluations"])
+        return out
+
+    @classmethod
+    def artefacts(cls, result, out: Path) -> dict:
+        """Write this learner's own files and plots of ``result`` (a TrainResult) into the run directory
+        ``out``, beside the learning curve, history and parameters every run has; return what to add to
+        its metadata.json.  The default: the outputs against their targets at each evaluation input."""
+        from .report import plot_outputs
+
+        return {"E_eval": plot_outputs(result.diagram, result.evaluations, out / "outputs.png")
+                if result.evaluations else {}}
+
+    @classmethod
+    def summary_line(cls, result) -> str:
+        """One line saying what the training did (the CLI prints it)."""
+        h = result.history
+        conv = f"epoch {result.convergence_epoch}" if result.convergence_epoch else "not reached"
+        return (f"trained {result.diagram.name}: {len(h)} epochs in {result.seconds:.1f} s "
+                f"({1e3 * result.seconds / max(len(h), 1):.2f} ms/epoch); E {h[0]:.4g} -> {h[-1]:.4g} (mean of last "
+                f"100: {h[-100:].mean():.4g}); E_flat {result.E_flat:.4g}, threshold {result.threshold:.4g}: {conv}")
+
+    @classmethod
+    def describe_training(cls, training) -> str:
+        """What ``motorblocks check`` prints of a [training] section that names this learner."""
+        t = training
+        return (f"training: {len(t.targets)} target(s) [{'; '.join(x.text for x in t.targets)}], "
+                f"{t.optimizer.type} lr {t.optimizer.lr}, {t.epochs} epochs, seed {t.seed}, gradient {t.gradient}")
+
+
+def column(system, res: "LoopResult", j: int, objective: str = "E") -> dict:
+    """Column ``j`` of a loop's result: ``history`` (``objective`` per epoch), ``samples`` (the task inputs
+    drawn per epoch), ``metrics`` (the rest), ``params`` and this column's share of the ``seconds``."""
+    from .evaluation import task_inputs
+
+    samples = {v.name: res.history[v.name][:, j] for v in task_inputs(system) if v.size == 1 and v.name in res.history}
+    return {"history": res.history[objective][:, j], "samples": samples, "params": res.P[:, j].copy(),
+            "metrics": {k: v[:, j] for k, v in res.history.items() if k != objective and k not in samples},
+            "seconds": res.seconds / res.P.shape[1]}
+
 
 class Diverged(SolverError):
     """A single-column training diverged.  ``P`` holds the last good parameters

@@ -17,19 +17,21 @@ import numpy as np
 from motorblocks.core import rundir as runs
 
 from . import plots
+from .learners import LEARNERS
 from .losses import trajectory_weights
 
 if TYPE_CHECKING:
     from .train import TrainResult
 
 
-def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path:
-    """Write the run directory of ``result`` whole (or nothing); return its path."""
+def write_run(result: "TrainResult", runs_dir: str | Path, overrides=(), sources=None) -> Path:
+    """Write the run directory of ``result`` whole (or nothing); return its path.  ``sources``: the diagram
+    files' texts by name (a DiagramSpec's ``files``) to keep instead of copying ``result.diagram.files``."""
     d = result.diagram
     s, tr = d.system, d.training
     with runs.NewRun(runs_dir, s.name, result.seed) as run:
         out = run.path
-        runs.copy_sources(d.files, out / runs.DIAGRAM)
+        runs.copy_sources(d.files if sources is None else sources, out / runs.DIAGRAM)
         (out / runs.DIAGRAM / "overrides.txt").write_text("".join(f"{o}\n" for o in overrides))
         (out / runs.SYSTEM).write_text(s.describe() + "\n")
         runs.save_params(out / runs.PARAMS, s.unpack(result.params))
@@ -37,19 +39,8 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=()) -> Path
         sm = _history(result, out / runs.HISTORY)
         plots.learning_curve(out / "learning_curve.png", [result.history], title=": ".join(filter(None, (s.name, d.system.doc))),
                              smoothing=tr.smoothing, threshold=result.threshold, E_flat=result.E_flat)
-        if "cost_mean" in result.metrics:  # a population (the GA): its mean cost per generation (thesis Fig 4.15)
-            plots.learning_curve(out / "population.png", [result.metrics["cost_mean"]], smoothing=1,
-                                 title=f"{s.name}: mean population cost per generation", E_flat=result.E_flat,
-                                 labels=["mean cost"])
-        if result.population is not None:  # the last scored generation, best first: every individual's values
-            P, cost = result.population
-            cols = [s.unpack(P[:, j]) for j in range(P.shape[1])]
-            np.savez(out / POPULATION, cost=cost, **{k: np.stack([c[k] for c in cols]) for k in cols[0]})
-        finals = _plot_outputs(d, result.evaluations, out / "outputs.png") if result.evaluations else {}
-        if result.fit is not None:
-            names = [f"{t.text} [{i}]" if len(t.signal_index) > 1 else t.text for t in tr.targets for i in range(len(t.signal_index))]
-            plots.fit(out / "fit.png", *result.fit, names=names, title=f"{s.name}: held-out data")
-        runs.save_json(out / runs.METADATA, _metadata(result, overrides, sm, finals))
+        extra = LEARNERS.get_class(tr.learner).artefacts(result, out)  # the learner's own files and plots
+        runs.save_json(out / runs.METADATA, {**_metadata(result, overrides, sm), **extra, **result.extra})
     result.run_dir = run.final
     return run.final
 
@@ -62,14 +53,14 @@ POPULATION = "population.npz"
 LAST_GOOD = "params_last_good.npz"
 
 
-def write_diverged(diagram, err, seed: int, runs_dir: str | Path, overrides=()) -> Path:
+def write_diverged(diagram, err, seed: int, runs_dir: str | Path, overrides=(), sources=None) -> Path:
     """A completed run directory, marked ``-diverged``, of a training that diverged:
     the last good parameters (``params_last_good.npz``), the good epochs' history
     and what happened (``metadata.json``).  Returns its path."""
     s, tr = diagram.system, diagram.training
     with runs.NewRun(runs_dir, s.name, seed, kind="diverged") as run:
         out = run.path
-        runs.copy_sources(diagram.files, out / runs.DIAGRAM)
+        runs.copy_sources(diagram.files if sources is None else sources, out / runs.DIAGRAM)
         (out / runs.DIAGRAM / "overrides.txt").write_text("".join(f"{o}\n" for o in overrides))
         (out / runs.SYSTEM).write_text(s.describe() + "\n")
         if err.P is not None:
@@ -99,7 +90,7 @@ def _history(result: "TrainResult", path: Path) -> np.ndarray:
     return sm
 
 
-def _metadata(result: "TrainResult", overrides, sm: np.ndarray, finals: dict) -> dict:
+def _metadata(result: "TrainResult", overrides, sm: np.ndarray) -> dict:
     d = result.diagram
     s, exp, tr = d.system, d.experiment, d.training
     n = len(result.history)
@@ -113,7 +104,7 @@ def _metadata(result: "TrainResult", overrides, sm: np.ndarray, finals: dict) ->
         # held through each episode), below the diagram's threshold instead
         "learned": bool(float(sm[-1]) < (result.E_flat if result.E_flat > 0 else result.threshold)),
         "smoothing": tr.smoothing, "convergence_epoch": result.convergence_epoch,
-        "E_eval": finals, "experiment": {k: v for k, v in vars(exp).items() if k != "inputs"},
+        "experiment": {k: v for k, v in vars(exp).items() if k != "inputs"},
         "optimizer": vars(tr.optimizer), "gradient": tr.gradient, "versions": runs.versions(),
         "parameters": {v.name: {"group": v.group, "frozen": v.frozen, "trainable": v.trainable,
                                 "origin": v.origin} for v in s.params},
@@ -121,14 +112,15 @@ def _metadata(result: "TrainResult", overrides, sm: np.ndarray, finals: dict) ->
     for k, v in result.metrics.items():
         meta[f"{k}_final"] = float(v[-1])
         meta[f"{k}_best"] = float(np.nanmin(v))
-    return {**meta, **result.extra}
+    return meta
 
 
 def _fmt(v) -> str:
     return f"{v:.10g}" if isinstance(v, (float, np.floating)) else str(v)
 
 
-def _plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
+def plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
+    """The outputs against their targets at each evaluation input; returns E per evaluation."""
     s, exp, tr = d.system, d.experiment, d.training
     panels, finals, units = [], {}, {}
     masks = []

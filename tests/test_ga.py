@@ -224,7 +224,7 @@ def test_train_spreads_the_costs_over_workers_with_the_same_generations(tmp_path
 
 
 def test_a_cpg_is_classified_as_a_stable_oscillator_or_damped():
-    from motorblocks.experiments.cpg_kind import classify, classify_cpg
+    from motorblocks.solvers.cpg_kind import classify, classify_cpg
 
     t = np.linspace(0, 200, 20001)
     assert classify(t, 0.5 + 0.4 * np.sin(t)).kind == "oscillator"

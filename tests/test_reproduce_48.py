@@ -80,7 +80,7 @@ def test_bad_sizes_are_refused_before_any_work(flag, value, says, tmp_path, caps
 def test_the_pool_keeps_every_distinct_individual_with_its_kind(monkeypatch):
     """The last generation's distinct individuals, each classified; the figure's run alone is a damped one."""
     from motorblocks.experiments import ch4_ga_steps as steps
-    from motorblocks.experiments.cpg_kind import CpgKind
+    from motorblocks.solvers.cpg_kind import CpgKind
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.train import train
 

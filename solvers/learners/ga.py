@@ -172,6 +172,59 @@ class GeneticAlgorithm(Learner):
         flat = getattr(self.cost, "flat_error", None)
         return flat() if flat is not None else float("nan")
 
+    def columns(self) -> int:
+        return self.population
+
+    def result(self, diagram, res, j):
+        """The best cost per generation (a diverged individual counts not), the mean and worst among the
+        metrics; the parameters of the best of the last generation scored; the whole generation, best first."""
+        from ..evaluation import evaluate
+
+        cost = np.where(np.isfinite(res.history["cost"]), res.history["cost"], np.nan)
+        p = res.P[:, 0].copy()  # the best of the last generation scored (finish sorts it first)
+        last = cost[-1] if len(cost) else np.zeros(res.P.shape[1])
+        return {"history": np.nanmin(cost, axis=1), "samples": {}, "params": p, "seconds": res.seconds,
+                "metrics": {"cost_mean": np.nanmean(cost, axis=1), "cost_max": np.nanmax(cost, axis=1)},
+                "evaluations": evaluate(diagram, p), "E_flat": self.flat_error(),
+                "population": (res.P.copy(), np.sort(np.where(np.isfinite(last), last, np.inf), kind="stable"))}
+
+    @classmethod
+    def artefacts(cls, result, out):
+        """The mean cost per generation (thesis Fig 4.15), the last generation (every individual's values,
+        best first: population.npz), and the best individual's outputs."""
+        from .. import plots
+        from ..report import POPULATION
+
+        s = result.diagram.system
+        plots.learning_curve(out / "population.png", [result.metrics["cost_mean"]], smoothing=1,
+                             title=f"{s.name}: mean population cost per generation", E_flat=result.E_flat,
+                             labels=["mean cost"])
+        P, cost = result.population
+        cols = [s.unpack(P[:, j]) for j in range(P.shape[1])]
+        np.savez(out / POPULATION, cost=cost, **{k: np.stack([c[k] for c in cols]) for k in cols[0]})
+        return super().artefacts(result, out)
+
+    @classmethod
+    def summary_line(cls, result) -> str:
+        from ..cpg_kind import STOP_TIME, classify_cpg
+
+        h, m, n = result.history, result.metrics["cost_mean"], len(result.history)
+        conv = f"epoch {result.convergence_epoch}" if result.convergence_epoch else "not reached"
+        units = [f"{t.signal}[{i}]" for t in result.diagram.training.targets for i in t.signal_index]
+        kind = classify_cpg(result.diagram, result.params, units)
+        return (f"evolved {result.diagram.name}: {n} generations in {result.seconds:.1f} s ({result.seconds / n:.2f} "
+                f"s/generation); best cost {h[0]:.4g} -> {h[-1]:.4g}, mean cost {m[0]:.4g} -> {m[-1]:.4g}; E_flat of "
+                f"the cost {result.E_flat:.4g}, threshold {result.threshold:.4g}: {conv}\nbest individual, run alone to "
+                f"t = {STOP_TIME:g}: {'a stable oscillator' if kind.kind == 'oscillator' else 'damped'} (amplitude of "
+                f"{', '.join(units)} in the last window: {', '.join(f'{a:.3g}' for a in kind.last)})")
+
+    @classmethod
+    def describe_training(cls, training) -> str:
+        o, f = training.learner_options, training.learner_options.get("fitness") or {}
+        return (f"training: genetic algorithm, population {o.get('population', 100)}, {training.epochs} generations, "
+                f"seed {training.seed}; a string's cost: {f.get('epochs', 800)} epochs of {f.get('diagram', '?')} "
+                f"through it, the mean E of the last {f.get('last', 50)}")
+
     def state(self):
         return {} if self.strings is None else {"strings": self.strings.astype(np.uint8)}
 

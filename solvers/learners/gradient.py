@@ -30,6 +30,7 @@ from ._base import bounds, clamp
 class Gradient(Learner):
     name = "gradient"
     summary = "gradient descent on the rollout's loss (distal learning through frozen blocks)"
+    batched = True  # its columns are independent nets: train_batch runs them side by side
 
     def __init__(self, system, exp, training, mask=None, compile: bool = True, threads: int | None = None):
         super().__init__(system, system.trainable_mask() if mask is None else mask & system.trainable_mask())

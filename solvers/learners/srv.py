@@ -31,7 +31,7 @@ from motorblocks.core.errors import SolverError
 from motorblocks.core.options import Option
 
 from ..gaits import GAITS, evaluate, phases
-from ..loop import Learner
+from ..loop import Learner, column
 from ..trials import Trials, episodes
 from ._base import LEARNERS, bounds, clamp
 
@@ -117,6 +117,28 @@ class SRV(Learner):
     def flat_error(self) -> float:
         """E of a trial without reward (1): the scale of E."""
         return 1.0
+
+    def result(self, diagram, res, j):
+        """E = 1 - reward per trial; E_flat 1 (no reward); the plant model's RMS error among the metrics."""
+        return {**column(self.system, res, j), "E_flat": self.flat_error()}
+
+    @classmethod
+    def artefacts(cls, result, out):
+        return {"E_eval": {}}
+
+    @classmethod
+    def summary_line(cls, result) -> str:
+        r = 1.0 - result.history
+        return (f"trained {result.diagram.name}: {len(r)} trials in {result.seconds:.1f} s "
+                f"({1e3 * result.seconds / max(len(r), 1):.2f} ms/trial); reward {r[0]:.3g} -> mean of the last 100 "
+                f"{r[-100:].mean():.3g} (E = 1 - reward)")
+
+    @classmethod
+    def describe_training(cls, training) -> str:
+        o = training.learner_options
+        return (f"training: SRV reinforcement of the {o.get('gait', '?')} gait, alpha {o.get('alpha', 0.1)}, beta "
+                f"{o.get('beta', 0.1)}, momentum {o.get('momentum', 0.2)}, {training.epochs} trials, seed {training.seed}"
+                + (f"; plant model {o['model']} alongside" if o.get("model") else ""))
 
     def state(self):
         return {"v": self.v}

@@ -23,7 +23,7 @@ from motorblocks.core.options import Option
 
 from ..compile import compiled
 from ..losses import target_error, target_sides
-from ..loop import Learner
+from ..loop import Learner, column
 from ..optimizers import make_optimizer
 from ._base import LEARNERS
 from ._base import bounds, clamp
@@ -113,6 +113,21 @@ class SysId(Learner):
         """E of the best constant prediction on the held-out draws (the targets' variance): the scale of E."""
         _, b = self.fit_data(np.zeros(self.system.np))
         return float(((b - b.mean(axis=1, keepdims=True)) ** 2).sum(axis=0).mean())
+
+    def result(self, diagram, res, j):
+        """E on the fit draws per epoch; E_flat the held-out targets' variance; (predicted, true) held out."""
+        out = column(self.system, res, j)
+        return {**out, "E_flat": self.flat_error(), "fit": self.fit_data(out["params"])}
+
+    @classmethod
+    def artefacts(cls, result, out):
+        from .. import plots
+
+        tr = result.diagram.training
+        names = [f"{t.text} [{i}]" if len(t.signal_index) > 1 else t.text for t in tr.targets
+                 for i in range(len(t.signal_index))]
+        plots.fit(out / "fit.png", *result.fit, names=names, title=f"{result.diagram.system.name}: held-out data")
+        return {"E_eval": {}}
 
     def done(self) -> bool:
         return self.since >= self.patience
