@@ -3,6 +3,7 @@ from motorblocks.core.rundir import read_params
 
 from .compose import compose
 from .load import LIBRARY, Diagram, find_diagram, library_names, load_diagram
+from .overrides import overrides_text, toml_value
 from .refs import Ref, parse_ref
 from .sections import SectionContext, SectionReader
 from .spec import DiagramSpec
@@ -13,5 +14,5 @@ from .system import ParamVar, StateVar, System, Var
 __all__ = [
     "DiagramBlock", "compose", "LIBRARY", "Diagram", "find_diagram", "library_names", "load_diagram", "load_structure",
     "read_params", "Ref", "parse_ref", "SectionContext", "SectionReader",
-    "ParamVar", "StateVar", "System", "Var", "DiagramSpec",
+    "ParamVar", "StateVar", "System", "Var", "DiagramSpec", "overrides_text", "toml_value",
 ]

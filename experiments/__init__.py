@@ -30,10 +30,13 @@ class Experiment:
     module = ""
     #: the module's function that runs it (two entries may share a module)
     function = "run"
+    #: or the module's Study class (experiments/study.py): its sizes make the options, its plan the run
+    study = ""
 
     @classmethod
     def implementation(cls):
-        return importlib.import_module(f"{__name__}.{cls.module}")
+        mod = importlib.import_module(f"{__name__}.{cls.module}")
+        return getattr(mod, cls.study) if cls.study else mod
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -41,7 +44,8 @@ class Experiment:
 
     @classmethod
     def run(cls, args: argparse.Namespace) -> int:
-        return getattr(cls.implementation(), cls.function)(args)
+        impl = cls.implementation()
+        return impl.run(args) if cls.study else getattr(impl, cls.function)(args)
 
 
 @EXPERIMENTS.register
@@ -152,22 +156,21 @@ class GaitsByReinforcement(Experiment):
     name = "6.6"
     summary = ("gaits of four coupled Stein oscillators: our baseline search (Fig 6.3), SRV agents setting a, f, k1, "
                "k2 with a plant model trained alongside (6.6-6.7)")
-    module = "ch6_gaits"
+    module, study = "ch6_gaits", "Gaits"
 
 
 @EXPERIMENTS.register
 class GaitsPlantModel(Experiment):
     name = "6.7"
     summary = "6.6 with its plant models (Fig 6.6: they train in the agents' loop, so this runs 6.6 and records it as 6.6)"
-    module = "ch6_gaits"
+    module, study = "ch6_gaits", "GaitsPlantModel"
 
 
 @EXPERIMENTS.register
 class GaitsWithCouplings(Experiment):
     name = "6.8"
     summary = "as 6.6, the agents also setting the four couplings (8 outputs, a 21-input plant model)"
-    module = "ch6_gaits"
-    function = "run_couplings"
+    module, study = "ch6_gaits", "GaitsWithCouplings"
 
 
 def load_override(block: str, params, prefix: str = "") -> str:

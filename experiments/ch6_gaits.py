@@ -1,144 +1,269 @@
-"""Thesis 6.6-6.8: gaits of four coupled Stein oscillators by reinforcement (``motorblocks reproduce 6.6``,
-``6.8``).
+"""Thesis 6.6-6.8 as studies: gaits of four coupled Stein oscillators by reinforcement (``reproduce 6.6``,
+``6.7``, ``6.8``).
 
-1. **Our baseline in place of Fig 6.3** (6.6 only): Collins and Richmond's
-   parameter values are not available, so ``--search`` drive sets (a, f,
-   k1, k2) are drawn uniformly in the agent's ranges, each scored over 16
-   random starts; per gait the best is scored again over ``--starts`` fresh
-   starts (mean evaluation, s.d., percent correct).
-2. **SRV agents** (6.6; 6.8 with the couplings too): ``--agents`` agents per
-   gait (``gait_srv`` / ``gait_srv_couplings``), side by side, ``--epochs``
-   trials each, with the plant model of 6.7 trained in the same loop.
-   Learning curves of the reward (Fig 6.4, 6.7) and of the model's RMS error
-   (Fig 6.6, 6.9).
-3. **Greedy performance** (Fig 6.5, 6.8): each agent with exploration off over
-   ``--starts`` random starts; a gait diagram of the first agent per gait.
-4. **The learned gait as an FMU**: the best agent's greedy drive (and
-   couplings) as the parameters of ``gait_system``, exported through the
-   export gate (fmpy Euler, CVode and Co-Simulation against native).
+1. **Our baseline in place of Fig 6.3** (6.6): Collins and Richmond's
+   parameter values are not available, so ``search`` drive sets (a, f, k1,
+   k2) are drawn uniformly in the agent's ranges, each scored over 16 random
+   starts; per gait the best is scored again over ``starts`` fresh starts.
+2. **SRV agents** (6.6; 6.8 with the four couplings too): ``agents`` agents
+   per gait side by side, ``epochs`` trials each, with the plant model of
+   6.7 trained in the same loop.
+3. **Greedy performance** (Fig 6.5, 6.8): each agent with exploration off
+   over ``starts`` random starts (the same starts for every agent).
+4. **Pictures and the FMU**: learning curves of the reward (Fig 6.4, 6.7)
+   and of the model's RMS error (Fig 6.6, 6.9), the first agent's gait; the
+   best agent's greedy drive (and couplings) as the parameters of
+   ``gait_system``, exported through the export gate.
 
-Default: 3 agents, 5000 epochs, 200 search sets, 1000 starts; ``--full``:
-the thesis's 50 000 epochs.
+The rows: Fig 6.3's ordering (bound > walk > trot), per gait the greedy
+agents beside the thesis's (6.6: only the bound is learned), 6.7 the plant
+model per agent (it learns where the agent does), 6.8 against 6.6 (the trot
+improves greatly, the bound gets worse, the walk never correct) and 6.8.1
+the learned trot couplings (two positive and two negative, nearly the same
+in every agent).  Every gait number is higher-is-better.
 """
 from __future__ import annotations
 
-import argparse
-import time
+import json
 from pathlib import Path
 
-from motorblocks.core.rundir import save_json
+import numpy as np
 
-from . import sizes_from
-from .reporting import add_report_argument
+from .study import Choice, Config, Context, Evaluate, Export, Measure, Search, Size, Study, Train
 
 GAITS = ("walk", "trot", "bound")
-DEFAULT = {"agents": 3, "epochs": 5000, "search": 200, "starts": 1000}
-FULL = {**DEFAULT, "epochs": 50_000}
+#: the drive's names, as the oscillator block's parameters (gait_cpg) and the agent's first four outputs
+DRIVE = ("a", "f", "k1", "k2")
+#: the agent's greedy outputs are read after this many trials of its plant model's RMS (6.7's measure)
+MODEL_WINDOW = 0.1
+#: thesis Fig 6.3 (Collins and Richmond's parameters), 6.5 (SRV, 4 outputs) and 6.8 (SRV, 8 outputs):
+#: mean evaluation, s.d. and percent correct per gait (6.5 and 6.8: one number per agent)
+THESIS = {
+    "6.3": {"walk": (0.29, 0.33, 7.0), "trot": (0.10, 0.13, 0.0), "bound": (0.91, 0.16, 82.0)},
+    "6.5": {"walk": ([0.04, 0.13, 0.05], [0.0] * 3), "trot": ([0.16, 0.09, 0.14], [0.0] * 3),
+            "bound": ([0.95, 1.0, 1.0], [86.0, 99.0, 99.0])},
+    "6.8": {"walk": ([0.33, 0.30, 0.30], [0.0] * 3), "trot": ([0.98, 0.93, 0.92], [95.0, 90.0, 86.0]),
+            "bound": ([0.86, 0.92, 1.0], [18.0, 83.0, 100.0])},
+}
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--full", action="store_true", help="the thesis's 50 000 epochs per agent")
-    for name, help_ in (("agents", "agents per gait, seeds SEED.."), ("epochs", "trials per agent"),
-                        ("search", "drive sets of the baseline search (6.6)"),
-                        ("starts", "random starts of every final evaluation")):
-        p.add_argument(f"--{name}", type=int, help=f"{help_} (default {DEFAULT[name]}; --full {FULL[name]})")
-    p.add_argument("--gait", choices=[*GAITS, "all"], default="all", help="the gait(s) (default all three)")
-    p.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_report_argument(p)
+# -- the metric: gait evaluations over random starts ---------------------------------------------------------
 
 
-def sizes_of(args) -> dict:
-    return sizes_from(args, DEFAULT, FULL)
+def _phases(system, exp, P, starts: int, seed: int, settle: float, fixed=None):
+    from motorblocks.solvers.gaits import phases
+    from motorblocks.solvers.trials import over_starts
+
+    return over_starts(system, exp, P, starts, lambda t, S: phases(t, S, settle=settle), seed=[seed], fixed=fixed)
 
 
-def run(args: argparse.Namespace, couplings: bool = False) -> int:
-    from motorblocks.solvers import load_diagram
-    from motorblocks.solvers.train import train_batch, write_run
+def _scores(ph, ok, gait: str) -> np.ndarray:
+    from motorblocks.solvers.gaits import evaluate
 
-    from . import ch6_steps as st
-
-    sizes = sizes_of(args)
-    name, key = ("gait_srv_couplings", "6.8") if couplings else ("gait_srv", "6.6")
-    sizes["settle"] = load_diagram(name, runs_dir=args.runs).training.learner_options.get("settle", 6.0)
-    gaits = list(GAITS) if args.gait == "all" else [args.gait]
-    t0 = time.perf_counter()
-    out = Path(args.runs) / "experiments" / f"ch6_gaits-{key}-{time.strftime('%Y%m%d-%H%M%S')}"
-    out.mkdir(parents=True, exist_ok=True)
-    summary = {"experiment": key, "sizes": sizes, "gaits": {}}
-    if not couplings:
-        summary["baseline"] = st.baseline(args, sizes, gaits)
-        for g, b in summary["baseline"].items():
-            print(f"  baseline {g}: mean {b['mean']:.3f}, sd {b['sd']:.3f}, {b['percent_correct']:.1f}% correct "
-                  f"at {b['drive']}")
-    seeds = [args.seed + k for k in range(sizes["agents"])]
-    for g in gaits:
-        sets = [f'training.gait="{g}"']
-        d = load_diagram(name, overrides=sets, runs_dir=args.runs)
-        results = train_batch(d, seeds, epochs=sizes["epochs"], progress=not args.no_progress)
-        rows = [{"seed": r.seed, "run": str(write_run(r, args.runs, sets)), "history": r.history,
-                 "model_rms": r.metrics.get("model_rms")} for r in results]
-        greedy = st.greedy(args, name, rows, g, sizes, sets)
-        best = max(range(len(rows)), key=lambda j: greedy[j]["mean"])
-        fmu = st.export_gait(args, name, rows[best], sets, out / f"fmu_{g}")
-        summary["gaits"][g] = {"agents": [{k: v for k, v in r.items() if k not in ("history", "model_rms")}
-                                          for r in rows], "greedy": greedy, "fmu": {"agent": rows[best]["seed"], **fmu}}
-        _figures(args, key, name, g, rows, sets, out)
-        print(f"  [{g}] greedy: " + "; ".join(f"mean {x['mean']:.3f}, {x['percent_correct']:.1f}% correct"
-                                             for x in greedy))
-        print(f"  [{g}] agent {rows[best]['seed']}'s gait as an FMU: {fmu['fmu']} (fmpy Euler "
-              f"{fmu['euler_deviation']:.2g}, CVode {fmu['cvode_deviation']:.2g}, CS {fmu['cs_deviation']:.2g} from native)")
-    summary["wall_seconds"] = time.perf_counter() - t0
-    save_json(out / f"reproduce_{key}.json", summary)
-    _report(args, key, summary, out)
-    print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / f'reproduce_{key}.json'}")
-    return 0
+    return evaluate(ph.reshape(-1, 3), ok.ravel(), gait).reshape(ok.shape)
 
 
-def run_couplings(args: argparse.Namespace) -> int:
-    return run(args, couplings=True)
+def screen_all(gaits, settle: float):
+    """Search's screen: per gait, each candidate's mean evaluation over the screening starts."""
+    def screen(system, exp, P, starts, seed):
+        ph, ok = _phases(system, exp, P, starts, seed, settle)
+        return {g: _scores(ph, ok, g).mean(axis=1) for g in gaits}
+    return screen
 
 
-def _figures(args, key: str, name: str, gait: str, rows: list, sets: list[str], out: Path) -> None:
-    import numpy as np
+def final_summary(settle: float):
+    """Search's final: the chosen set over the fresh starts, as Fig 6.3 gives it."""
+    def final(system, exp, P, starts, seed, gait) -> dict:
+        from motorblocks.solvers.gaits import summarise
 
-    from motorblocks.solvers import plots
-
-    from . import ch6_steps as st
-
-    n = len(rows)
-    plots.learning_curve(out / f"reward_{gait}.png", [1.0 - np.asarray(r["history"]) for r in rows], smoothing=100,
-                         title=f"{key} {gait}: reward of {n} SRV agents", ylabel="reward r", log=False)
-    if rows[0]["model_rms"] is not None:
-        plots.learning_curve(out / f"model_{gait}.png", [np.asarray(r["model_rms"]) for r in rows], smoothing=100,
-                             title=f"{key} {gait}: RMS error of the plant models", ylabel="model RMS error", log=False)
-    st.draw_gait(args, name, rows[0], sets, out / f"gait_{gait}.png",
-                 f"{key} {gait}: agent {rows[0]['seed']}, exploration off, from a random start")
+        ph, ok = _phases(system, exp, P, starts, seed, settle)
+        return summarise(_scores(ph, ok, gait)[0])
+    return final
 
 
-def _report(args, key: str, summary: dict, out: Path) -> None:
-    from .ch6_steps import THESIS
-    from .reporting import arm, describe, record, report_dir
+def greedy_metric(gait: str, settle: float):
+    """Evaluate's metric: each agent with exploration off (noise 0), as Fig 6.5 / 6.8 give it."""
+    def greedy(system, exp, P, starts, seed):
+        from motorblocks.solvers.gaits import summarise
 
-    rows, figs = [], []
-    for g, b in summary.get("baseline", {}).items():
-        m, sd, pc = THESIS["6.3"][g]
-        rows.append(describe(f"6.3 {g}", f"our baseline (a drive set by random search): mean evaluation, s.d. "
-                                         f"{b['sd']:.2f}, {b['percent_correct']:.1f}% correct", "",
-                             arm("evaluation", [b["mean"]], unit="of 1"),
-                             thesis={"text": f"Collins and Richmond's parameters: mean {m}, s.d. {sd}, {pc}% correct"}))
-    fig = "6.5" if key == "6.6" else "6.8"
-    for g, res in summary["gaits"].items():
-        means, correct = THESIS[fig][g]
-        ours = res["greedy"]
-        rows.append(describe(f"{key} {g}", "greedy agents: mean evaluation each (percent correct: " +
-                             ", ".join(f"{x['percent_correct']:.1f}" for x in ours) + ")", "",
-                             arm("agents", [x["mean"] for x in ours], unit="of 1"),
-                             thesis={"text": f"Fig {fig}: mean {means}, percent correct {correct}"}))
-        figs += [(out / f"reward_{g}.png", f"{key} {g}: reward per trial", f"Fig {'6.4' if key == '6.6' else '6.7'}"),
-                 (out / f"gait_{g}.png", f"{key} {g}: the first agent's gait", "(not in the thesis)")]
-        if (out / f"model_{g}.png").is_file():
-            figs.append((out / f"model_{g}.png", f"{key} {g}: the plant model's RMS error per trial",
-                         f"Fig {'6.6' if key == '6.6' else '6.9'}"))
-    record(report_dir(args), "ch6", key, rows, figures=figs,
-           meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {summary['sizes']}."})
+        ph, ok = _phases(system, exp, P, starts, seed, settle, fixed={"agent.noise": 0.0})
+        ev = _scores(ph, ok, gait)
+        return [{**summarise(ev[j]), "median_phases": np.nanmedian(ph[j], axis=0).tolist()} for j in range(len(ev))]
+    greedy.__name__ = f"greedy {gait} evaluation"
+    return greedy
+
+
+# -- what the agents learnt ------------------------------------------------------------------------------------
+
+
+def greedy_outputs(diagram: str, sets: dict, run: str, runs_dir) -> np.ndarray:
+    """The agent's outputs with exploration off (its drive a, f, k1, k2 and, with 8 outputs, the couplings)."""
+    from motorblocks.core.rundir import params_from
+    from motorblocks.diagrams import overrides_text
+    from motorblocks.solvers import load_diagram, simulate
+
+    d = load_diagram(diagram, overrides=overrides_text(sets), runs_dir=runs_dir)
+    s = d.system
+    tr = simulate(s, params_from(s, Path(run) / "params.npz"), dt=d.experiment.dt, steps=1, method="rk4",
+                  fixed={"agent.noise": 0.0})
+    return tr.signal(s, "agent.y")[0]
+
+
+def history(run: str) -> dict[str, np.ndarray]:
+    """A run's history.csv by column."""
+    h = np.genfromtxt(Path(run) / "history.csv", delimiter=",", names=True)
+    return {n: np.atleast_1d(h[n]) for n in h.dtype.names}
+
+
+def model_learning(run: str) -> dict:
+    """6.7's measure of a plant model: its mean RMS error over the first and the last tenth of the trials (a
+    trial whose oscillation died has no phases to predict: its NaN is left out)."""
+    rms = history(run)["model_rms"]
+    w = max(1, int(len(rms) * MODEL_WINDOW))
+    first, last = (float(np.nanmean(x)) if np.isfinite(x).any() else float("nan") for x in (rms[:w], rms[-w:]))
+    return {"first": first, "last": last, "ratio": last / first if first > 0 else float("nan")}
+
+
+# -- the studies ------------------------------------------------------------------------------------------------
+
+
+class Gaits(Study):
+    """6.6 (and 6.7: its plant models): SRV agents set the drive; our baseline search first."""
+
+    key, chapter = "6.6", "ch6"
+    summary = ("gaits of four coupled Stein oscillators: our baseline search (Fig 6.3), SRV agents setting a, f, k1, "
+               "k2 with a plant model trained alongside (6.6-6.7)")
+    diagram = "gait_srv"
+    couplings = False
+    sizes = {"agents": Size(3, 3, "agents per gait, seeds SEED.."),
+             "epochs": Size(5000, 50_000, "trials per agent"),
+             "search": Size(200, 200, "drive sets of the baseline search (the thesis had Collins and Richmond's)"),
+             "starts": Size(1000, 1000, "random starts of every final evaluation")}
+    choices = {"gait": Choice("all", (*GAITS, "all"), "the gait(s)")}
+    #: named random streams (offsets from the first seed): the search's candidates, its screening starts, the
+    #: final starts of the baseline, the greedy agents' starts and the gait picture's start
+    streams = {"search": 0, "screen": 1, "final": 2, "greedy": 3, "draw": 4}
+
+    def gaits(self, cfg: Config) -> list[str]:
+        return list(GAITS) if cfg["gait"] == "all" else [cfg["gait"]]
+
+    def plan(self, cfg: Config):
+        from motorblocks.solvers import load_diagram
+
+        stages = []
+        agent = load_diagram(self.diagram, runs_dir=cfg.runs)
+        settle = agent.training.learner_options.get("settle", 6.0)  # the agents' reward reads the same window
+        if not self.couplings:
+            ranges = agent.data["blocks"]["agent"]["ranges"][:4]
+            stages.append(Search("baseline", diagram="gait_cpg", ranges={f"osc.{n}": tuple(r) for n, r in
+                                                                         zip(DRIVE, ranges)},
+                                 candidates=cfg["search"], screen=16, starts=cfg["starts"],
+                                 score=screen_all(self.gaits(cfg), settle), final=final_summary(settle)))
+        for g in self.gaits(cfg):
+            sets = {"training": {"gait": g}}
+            stages += [
+                Train(f"agents_{g}", diagram=self.diagram, seeds=self.seeds(cfg, cfg["agents"]),
+                      epochs=cfg["epochs"], sets=sets),
+                Evaluate(f"greedy_{g}", diagram=self.diagram, runs_of=f"agents_{g}", metric=greedy_metric(g, settle),
+                         starts=cfg["starts"], stream="greedy", sets=sets),
+                Measure(f"learnt_{g}", fn=_learnt(self.diagram, g, sets),
+                        doc=f"what the {g} agents learnt: greedy outputs, the plant models' errors, pictures"),
+                Export(f"fmu_{g}", diagram="gait_system", values=_gait_values(g), name="gait.fmu"),
+            ]
+        return stages
+
+    def summarise(self, cfg: Config, results: dict) -> dict:
+        out = {"gaits": {}}
+        if "baseline" in results:
+            out["baseline"] = {g: {"drive": b["values"], **{k: v for k, v in b.items() if k != "values"}}
+                               for g, b in results["baseline"].items()}
+        for g in self.gaits(cfg):
+            learnt = results[f"learnt_{g}"]
+            out["gaits"][g] = {"agents": [{"seed": r["seed"], "run": r["run"]} for r in results[f"agents_{g}"]],
+                               "greedy": results[f"greedy_{g}"], "learnt": learnt["agents"],
+                               "figures": learnt["figures"],
+                               "fmu": {"agent": learnt["best_seed"], **results[f"fmu_{g}"]}}
+        return out
+
+    def report(self, cfg: Config, results: dict, out: Path):
+        from . import ch6_report
+
+        return ch6_report.rows(self, cfg, self.summarise(cfg, results), out)
+
+
+class GaitsPlantModel(Gaits):
+    """6.7: the plant models of 6.6 train in the agents' loop, so 6.7 is 6.6 (its rows are in 6.6's record)."""
+
+    summary = "6.6 with its plant models (Fig 6.6: they train in the agents' loop, so this runs 6.6 and records it as 6.6)"
+
+
+class GaitsWithCouplings(Gaits):
+    """6.8: the agents also set the four couplings (8 outputs, a 21-input plant model)."""
+
+    key = "6.8"
+    summary = "as 6.6, the agents also setting the four couplings (8 outputs, a 21-input plant model)"
+    diagram = "gait_srv_couplings"
+    couplings = True
+
+
+def _learnt(diagram: str, gait: str, sets: dict):
+    def learnt(ctx: Context) -> dict:
+        from motorblocks.solvers import plots
+
+        runs, greedy = ctx.results[f"agents_{gait}"], ctx.results[f"greedy_{gait}"]
+        agents = []
+        for r in runs:
+            y = greedy_outputs(diagram, sets, r["run"], ctx.cfg.runs)
+            a = {"seed": r["seed"], "drive": dict(zip(DRIVE, map(float, y[:4])))}
+            if y.size > 4:
+                a["couplings"] = [float(v) for v in y[4:8]]
+            a["model"] = model_learning(r["run"])
+            agents.append(a)
+        best = max(range(len(runs)), key=lambda j: greedy[j]["mean"])
+        key, n = ctx.study.key, len(runs)
+        hs = [history(r["run"]) for r in runs]
+        figs = {"reward": ctx.out / f"reward_{gait}.png", "model": ctx.out / f"model_{gait}.png",
+                "gait": ctx.out / f"gait_{gait}.png"}
+        plots.learning_curve(figs["reward"], [1.0 - h["E"] for h in hs], smoothing=100,
+                             title=f"{key} {gait}: reward of {n} SRV agents", ylabel="reward r", log=False,
+                             labels=[f"s{r['seed']}" for r in runs])
+        plots.learning_curve(figs["model"], [h["model_rms"] for h in hs], smoothing=100,
+                             title=f"{key} {gait}: RMS error of the plant models", ylabel="model RMS error",
+                             log=False, labels=[f"s{r['seed']}" for r in runs])
+        _draw_gait(ctx, diagram, sets, runs[0], figs["gait"],
+                   f"{key} {gait}: agent {runs[0]['seed']}, exploration off, from a random start")
+        return {"agents": agents, "best": best, "best_seed": runs[best]["seed"],
+                "figures": {k: str(v) for k, v in figs.items()}}
+    learnt.__name__ = f"learnt {gait}"
+    return learnt
+
+
+def _draw_gait(ctx: Context, diagram: str, sets: dict, run: dict, path: Path, title: str) -> None:
+    from motorblocks.core.rundir import params_from
+    from motorblocks.diagrams import overrides_text
+    from motorblocks.solvers import load_diagram, plots, simulate
+
+    d = load_diagram(diagram, overrides=overrides_text(sets), runs_dir=ctx.cfg.runs)
+    s, exp = d.system, d.experiment
+    tr = simulate(s, params_from(s, Path(run["run"]) / "params.npz"), dt=exp.dt, steps=exp.steps, method=exp.method,
+                  rng=np.random.default_rng(ctx.stream("draw")), fixed={"agent.noise": 0.0})
+    keep = tr.t >= max(0.0, tr.t[-1] - 4.0)  # the last 4 s: a few settled cycles
+    plots.gait_diagram(path, tr.t[keep], tr.signal(s, "osc.x")[keep], title=title)
+
+
+def _gait_values(gait: str):
+    """Export's values: the best agent's greedy drive (and couplings) as gait_system's parameters."""
+    def values(ctx: Context) -> dict:
+        learnt = ctx.results[f"learnt_{gait}"]
+        a = learnt["agents"][learnt["best"]]
+        out = {f"osc.{n}": [v] for n, v in a["drive"].items()}
+        if "couplings" in a:
+            out["osc.lam"] = list(a["couplings"])
+        return out
+    return values
+
+
+def load_record(report_dir, key: str) -> dict | None:
+    """Another chapter-6 study's stored record (6.8's rows compare with 6.6's), if it is in the report."""
+    path = Path(report_dir) / "ch6" / key / "record.json"
+    return json.loads(path.read_text()) if path.is_file() else None

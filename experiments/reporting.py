@@ -96,7 +96,7 @@ def _current(row: dict) -> dict:
     """A stored row under today's rules (a record made before a rule changed is shown by the new one)."""
     if len(row["arms"]) == 2 and _all_censored(*row["arms"]):
         return {**row, "test": None, "ordering": "n/a (every run censored)"}
-    if len(row["arms"]) == 2 and row["ordering"] not in ("n/a",):
+    if len(row["arms"]) == 2 and row["ordering"] not in ("n/a",) and not row.get("judged"):
         return {**row, "ordering": _ordering_of(row)}
     return row
 
@@ -118,10 +118,13 @@ def _test(test: str, x: np.ndarray, y: np.ndarray) -> dict | None:
     return result
 
 
-def describe(id: str, what: str, protocol: str, a: dict, *, thesis: dict) -> dict:
-    """A row without a comparison (one arm; e.g. 4.4's 20 nets): the thesis's words beside our numbers."""
-    return {"id": id, "what": what, "protocol": protocol, "arms": [a], "test": None, "thesis": thesis,
-            "lower_is_better": True, "ordering": "n/a"}
+def describe(id: str, what: str, protocol: str, a: dict, *more: dict, thesis: dict, lower_is_better: bool = True,
+             ordering: str = "n/a") -> dict:
+    """A row without a test (one arm, e.g. 4.4's 20 nets, or several measured side by side): the thesis's words
+    beside our numbers; ``ordering`` the verdict on the thesis's claim where the row judges one ("holds",
+    "reversed", ...)."""
+    return {"id": id, "what": what, "protocol": protocol, "arms": [a, *more], "test": None, "thesis": thesis,
+            "lower_is_better": lower_is_better, "ordering": ordering, "judged": True}
 
 
 def ordering(a: dict, b: dict, test: dict | None, lower_is_better: bool = True) -> str:
@@ -262,6 +265,8 @@ def _num(x) -> str:
     if x is None:
         return "-"
     x = float(x)
+    if not np.isfinite(x):
+        return str(x)
     if x == int(x) and abs(x) >= 10:
         return f"{int(x)}"
     return f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"

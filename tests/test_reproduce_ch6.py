@@ -21,7 +21,7 @@ def runs(tmp_path_factory):
 
 
 def _summary(runs, key):
-    (path,) = list((runs / "experiments").glob(f"ch6_gaits-{key}-*/reproduce_{key}.json"))
+    (path,) = list((runs / "experiments").glob(f"{key}-*/reproduce_{key}.json"))
     return path.parent, json.loads(path.read_text())
 
 
@@ -51,5 +51,32 @@ def test_68_sets_the_couplings_too_and_the_page_has_both(runs):
     with np.load(f"{s['gaits']['trot']['agents'][0]['run']}/params.npz") as p:
         assert p["agent.theta"].size == 8 and p["model.W1"].shape == (32, 21)
     page = (runs / "reproduction" / "ch6.md").read_text()
-    for row in ("| 6.3 trot:", "| 6.6 trot:", "| 6.8 trot:"):
+    for row in ("| 6.3 trot:", "| 6.6 trot:", "| 6.8 trot:", "| 6.7 trot model:", "| 6.8 vs 6.6 trot:",
+                "| 6.8.1 trot couplings:"):
         assert row in page, row
+    learnt = s["gaits"]["trot"]["learnt"]
+    assert [len(a["couplings"]) for a in learnt] == [4, 4] and set(learnt[0]["drive"]) == {"a", "f", "k1", "k2"}
+    assert all(np.isfinite(a["model"]["last"]) for a in learnt)
+
+
+def test_a_study_resumes_its_finished_stages_and_refuses_another_config(runs, capsys):
+    from motorblocks.core.errors import MotorblocksError
+
+    out, before = _summary(runs, "6.6")
+    (out / "reproduce_6.6.json").rename(out / "was.json")  # as if it had stopped before its summary
+    (out / "stages" / "fmu_trot.json").unlink()  # and before its last stage
+    assert main(["reproduce", "6.6", "--runs", str(runs), *TINY, "--resume"]) == 0
+    said = capsys.readouterr().out
+    assert "[agents_trot] done before: kept" in said and "[fmu_trot] export" in said
+    _, after = _summary(runs, "6.6")
+    assert after["gaits"]["trot"]["greedy"] == before["gaits"]["trot"]["greedy"]
+    assert after["gaits"]["trot"]["fmu"]["values"] == before["gaits"]["trot"]["fmu"]["values"]
+    assert main(["reproduce", "6.6", "--runs", str(runs), *TINY, "--resume"]) == 2  # nothing unfinished
+    assert "no unfinished run of 6.6" in capsys.readouterr().err
+
+
+def test_the_plan_is_listed_without_training(tmp_path, capsys):
+    assert main(["reproduce", "6.8", "--runs", str(tmp_path), "--full", "--plan"]) == 0
+    said = capsys.readouterr().out
+    assert "train gait_srv_couplings x3 (seeds 0..2), 50000 epochs" in said and "over 1000 random starts" in said
+    assert "baseline" not in said and not (tmp_path / "experiments").exists()

@@ -1,0 +1,427 @@
+"""A thesis experiment as data: its sizes, protocols and stages, and one runner for all of them.
+
+A ``Study`` declares
+
+- ``sizes``: ``{name: Size(default, thesis, doc)}``.  The CLI's options
+  (``--NAME``), their checks and ``--help`` come from it; ``--full`` takes the
+  thesis's value of every size, and the sizes land in the summary and the
+  report's rows;
+- ``choices``: named options with a fixed set of values (``--gait trot``);
+- ``protocols``: ``{name: overrides}`` as nested dicts (``{"training":
+  {"optimizer": {"type": "sgd"}}}``), written as ``--set`` text by one
+  function (``motorblocks.diagrams.overrides_text``);
+- ``plan(cfg)``: its stages, from a small vocabulary (``Train``,
+  ``Evaluate``, ``Search``, ``Export``, ``Measure``), each run by its own
+  runner; a stage reads earlier stages' results by key.  The plan can be
+  listed (``reproduce KEY --plan``) without training anything;
+- ``report(cfg, results, out)``: its report rows and figures.
+
+``run_study`` owns everything else once: the seeds (``cfg.seed + k`` for
+runs, named streams for the rest), a unique output folder under
+``RUNS/experiments/``, each stage's result saved as it completes (a
+``--resume``d study skips finished stages and continues the interrupted
+training from its checkpoint), the summary JSON, and the report record.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, ClassVar
+
+from motorblocks.core.errors import MotorblocksError
+
+
+@dataclass(frozen=True)
+class Size:
+    """One size of a study: our default, the thesis's value (``--full``), what it counts, and its least value."""
+
+    default: int
+    thesis: int
+    doc: str
+    minimum: int = 1
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A named option with a fixed set of values."""
+
+    default: str
+    values: tuple[str, ...]
+    doc: str
+
+
+@dataclass
+class Config:
+    """What a study runs with: every size and choice by name, the first seed, the protocol, where to write."""
+
+    values: dict[str, Any]
+    seed: int = 0
+    protocol: str = ""
+    full: bool = False
+    runs: Path = Path("runs")
+    report: Path | None = None
+    progress: bool = True
+
+    def __getitem__(self, name: str):
+        return self.values[name]
+
+    def describe(self) -> dict:
+        return {**self.values, "seed": self.seed, **({"protocol": self.protocol} if self.protocol else {}),
+                "full": self.full}
+
+
+# -- the stages --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Stage:
+    """One step of a plan; ``key`` names its result for later stages and the summary."""
+
+    key: str
+    kind: ClassVar[str] = ""
+
+    def describe(self) -> str:
+        return self.key
+
+    def run(self, ctx: "Context") -> Any:
+        raise NotImplementedError
+
+
+@dataclass
+class Train(Stage):
+    """Train ``diagram`` from each seed (``solvers.runs.run_training``), with ``sets`` (overrides, a nested dict)
+    and ``pins``: ``{block: (stage key, prefix)}`` loads that block's parameters from the earlier stage's run of
+    the same position (controller j on CPG j; a stage of one run pins it for every seed).  The result: one
+    record per seed (seed, run directory, convergence epoch, E_flat, threshold, seconds, diverged)."""
+
+    diagram: str = ""
+    seeds: list[int] = field(default_factory=list)
+    epochs: int | None = None
+    sets: dict = field(default_factory=dict)
+    pins: dict[str, tuple[str, str]] = field(default_factory=dict)
+    kind: ClassVar[str] = "train"
+
+    def describe(self) -> str:
+        pins = "".join(f", {b} from {k}" for b, (k, _) in self.pins.items())
+        return (f"train {self.diagram} x{len(self.seeds)} (seeds {_span(self.seeds)}), "
+                f"{self.epochs if self.epochs is not None else 'the diagram''s'} epochs{pins}")
+
+    def overrides(self, ctx: "Context", j: int) -> list[str]:
+        from motorblocks.diagrams import overrides_text
+
+        out = overrides_text(self.sets)
+        for block, (stage, prefix) in self.pins.items():
+            runs = ctx.results[stage]
+            out.append(load_override(block, Path(runs[j if len(runs) > 1 else 0]["run"]) / "params.npz", prefix))
+        return out
+
+    def run(self, ctx: "Context") -> list[dict]:
+        from motorblocks.diagrams import DiagramSpec
+        from motorblocks.solvers.runs import run_training
+
+        specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
+                 for j in range(len(self.seeds))]
+        runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
+                            progress=ctx.cfg.progress, echo=None)
+        return [{"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch, "E_flat": r.E_flat,
+                 "threshold": r.threshold, "seconds": r.seconds, "epochs": int(len(r.history)),
+                 "diverged": r.diverged} for r in runs]
+
+
+@dataclass
+class Evaluate(Stage):
+    """A metric of an earlier train stage's runs over ``starts`` random starts (the same starts for every run):
+    ``metric(system, experiment, P, starts, seed)`` -> one JSON-ready dict per column of P."""
+
+    diagram: str = ""
+    runs_of: str = ""
+    metric: Callable | None = None
+    starts: int = 1
+    stream: str = "evaluate"
+    sets: dict = field(default_factory=dict)
+    kind: ClassVar[str] = "evaluate"
+
+    def describe(self) -> str:
+        return f"evaluate the runs of {self.runs_of} over {self.starts} random starts ({_name(self.metric)})"
+
+    def run(self, ctx: "Context") -> list[dict]:
+        import numpy as np
+
+        from motorblocks.core.rundir import params_from
+        from motorblocks.diagrams import overrides_text
+        from motorblocks.solvers import load_diagram
+
+        d = load_diagram(self.diagram, overrides=overrides_text(self.sets), runs_dir=ctx.cfg.runs)
+        runs = ctx.results[self.runs_of]
+        P = np.column_stack([params_from(d.system, Path(r["run"]) / "params.npz") for r in runs])
+        out = self.metric(d.system, d.experiment, P, self.starts, ctx.stream(self.stream))
+        return [{"seed": r["seed"], **o} for r, o in zip(runs, out)]
+
+
+@dataclass
+class Search(Stage):
+    """Random search: ``candidates`` parameter sets drawn uniformly in ``ranges`` ({parameter: (low, high)}) of
+    ``diagram``, each scored over ``screen`` starts by ``score(system, experiment, P, starts, seed)`` -> {target:
+    (n,) scores}; per target the best is scored again by ``final`` over ``starts`` fresh starts."""
+
+    diagram: str = ""
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    candidates: int = 1
+    screen: int = 16
+    starts: int = 1
+    score: Callable | None = None
+    final: Callable | None = None
+    kind: ClassVar[str] = "search"
+
+    def describe(self) -> str:
+        return (f"search {self.candidates} sets of {', '.join(self.ranges)} in {self.diagram}, each over "
+                f"{self.screen} starts; the best per target over {self.starts}")
+
+    def run(self, ctx: "Context") -> dict:
+        import numpy as np
+
+        from motorblocks.solvers import load_diagram
+
+        d = load_diagram(self.diagram, runs_dir=ctx.cfg.runs)
+        s = d.system
+        lo, hi = (np.array([r[i] for r in self.ranges.values()]) for i in (0, 1))
+        cand = lo + (hi - lo) * np.random.default_rng(ctx.stream("search")).uniform(size=(self.candidates, len(lo)))
+        P = np.tile(s.initial_params(np.random.default_rng(0))[:, None], (1, len(cand)))
+        for j, name in enumerate(self.ranges):
+            P[s.param(name).slice] = cand[:, j]
+        scores = self.score(s, d.experiment, P, self.screen, ctx.stream("screen"))
+        out = {}
+        for target, sc in scores.items():
+            best = int(np.argmax(sc))
+            out[target] = {"values": {n.split(".")[-1]: float(v) for n, v in zip(self.ranges, cand[best])},
+                           **self.final(s, d.experiment, P[:, [best]], self.starts, ctx.stream("final"), target)}
+        return out
+
+
+@dataclass
+class Export(Stage):
+    """Export ``diagram`` with the parameters ``values(ctx)`` gives ({qualified name: values}) as an FMU through
+    the export gate (fmpy Euler, CVode and Co-Simulation against the native simulation)."""
+
+    diagram: str = ""
+    values: Callable | None = None
+    name: str = "part.fmu"
+    kind: ClassVar[str] = "export"
+
+    def describe(self) -> str:
+        return f"export {self.diagram} as {self.name} through the gate"
+
+    def run(self, ctx: "Context") -> dict:
+        import numpy as np
+
+        from motorblocks.fmus import export_fmu
+        from motorblocks.solvers import load_diagram
+
+        part = load_diagram(self.diagram, runs_dir=ctx.cfg.runs)
+        s = part.system
+        values = self.values(ctx)
+        p = s.pack(values, s.initial_params(np.random.default_rng(0)))
+        out = ctx.out / self.key
+        out.mkdir(parents=True, exist_ok=True)
+        np.savez(out / "params.npz", **s.unpack(p))
+        rep = export_fmu(s, p, out / self.name, dt=part.experiment.dt, steps=part.experiment.steps)
+        return {"params": str(out / "params.npz"), "fmu": str(rep.path), "values": values,
+                "euler_deviation": rep.euler_deviation, "cvode_deviation": rep.cvode_deviation,
+                "cs_deviation": rep.cs_deviation}
+
+
+@dataclass
+class Measure(Stage):
+    """A thesis measure of earlier results: ``fn(ctx)`` -> a JSON-ready result (the science a stage does not
+    generalise: gait pictures, jumps, typical patterns)."""
+
+    fn: Callable | None = None
+    doc: str = ""
+    kind: ClassVar[str] = "measure"
+
+    def describe(self) -> str:
+        return f"{self.doc or _name(self.fn)}"
+
+    def run(self, ctx: "Context") -> Any:
+        return self.fn(ctx)
+
+
+def _name(fn) -> str:
+    return getattr(fn, "__name__", str(fn)).replace("_", " ")
+
+
+def _span(seeds: list[int]) -> str:
+    return f"{seeds[0]}..{seeds[-1]}" if len(seeds) > 2 else ", ".join(map(str, seeds))
+
+
+def load_override(block: str, params, prefix: str = "") -> str:
+    """The override that loads ``block``'s parameters from the params file ``params`` (names under ``prefix``)."""
+    return f'blocks.{block}.load={{ from = "{Path(params).resolve().as_posix()}", prefix = "{prefix}" }}'
+
+
+# -- the runner --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Context:
+    """What a running stage sees: the config, the study's folder, earlier stages' results by key."""
+
+    cfg: Config
+    out: Path
+    study: "Study"
+    results: dict[str, Any] = field(default_factory=dict)
+
+    def stream(self, name: str) -> int:
+        """The seed of a named random stream (the study's STREAMS: an offset from the first seed)."""
+        return self.cfg.seed + self.study.streams[name]
+
+
+class Study:
+    """A thesis experiment as data (see the module doc); subclasses set the class attributes and ``plan``."""
+
+    key: ClassVar[str] = ""
+    chapter: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    sizes: ClassVar[dict[str, Size]] = {}
+    choices: ClassVar[dict[str, Choice]] = {}
+    protocols: ClassVar[dict[str, dict]] = {}
+    #: named random streams: offsets from the first seed (runs use seed + k)
+    streams: ClassVar[dict[str, int]] = {}
+
+    def plan(self, cfg: Config) -> list[Stage]:
+        raise NotImplementedError
+
+    def report(self, cfg: Config, results: dict, out: Path) -> tuple[list[dict], list[tuple], str]:
+        """(report rows, figures (path, caption, the thesis's figure), notes)."""
+        return [], [], ""
+
+    def summarise(self, cfg: Config, results: dict) -> dict:
+        """The summary JSON beside the stage results (default: every stage's result)."""
+        return dict(results)
+
+    def seeds(self, cfg: Config, n: int) -> list[int]:
+        return [cfg.seed + k for k in range(n)]
+
+    # -- the CLI ------------------------------------------------------------------------------------------
+    @classmethod
+    def add_arguments(cls, p: argparse.ArgumentParser) -> None:
+        p.add_argument("--full", action="store_true", help="the thesis's size of everything: " + ", ".join(
+            f"{k} {s.thesis}" for k, s in cls.sizes.items()))
+        for name, s in cls.sizes.items():
+            p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=int, metavar="N",
+                           help=f"{s.doc} (default {s.default}; the thesis {s.thesis}; at least {s.minimum})")
+        for name, c in cls.choices.items():
+            p.add_argument(f"--{name.replace('_', '-')}", dest=name, choices=c.values, default=c.default,
+                           help=f"{c.doc} (default {c.default})")
+        if cls.protocols:
+            p.add_argument("--protocol", choices=list(cls.protocols), default=next(iter(cls.protocols)),
+                           help="SPEC's protocol: " + "; ".join(cls.protocols) + f" (default {next(iter(cls.protocols))})")
+        p.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
+        p.add_argument("--plan", action="store_true", help="list the stages with their sizes and stop")
+        p.add_argument("--resume", action="store_true",
+                       help="continue the latest unfinished run of this study (finished stages are kept)")
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+        p.add_argument("--report", metavar="DIR", help="the report's folder (default RUNS/reproduction; the "
+                                                       "project's pages: docs/reproduction)")
+
+    @classmethod
+    def config(cls, args: argparse.Namespace) -> Config:
+        """The Config of parsed arguments; a size below its least value is a MotorblocksError."""
+        values = {}
+        for name, s in cls.sizes.items():
+            v = getattr(args, name, None)
+            v = (s.thesis if args.full else s.default) if v is None else v
+            if v < s.minimum:
+                raise MotorblocksError(f"--{name.replace('_', '-')} {v}: expected a whole number >= {s.minimum}")
+            values[name] = v
+        values.update({name: getattr(args, name) for name in cls.choices})
+        if args.seed < 0:
+            raise MotorblocksError(f"--seed {args.seed}: expected a whole number >= 0")
+        runs = Path(args.runs)
+        return Config(values, args.seed, getattr(args, "protocol", "") or "", bool(args.full), runs,
+                      Path(args.report) if args.report else runs / "reproduction", not args.no_progress)
+
+    @classmethod
+    def run(cls, args: argparse.Namespace) -> int:
+        study, cfg = cls(), cls.config(args)
+        if args.plan:
+            for i, st in enumerate(study.plan(cfg), 1):
+                print(f"{i}. [{st.kind}] {st.key}: {st.describe()}")
+            return 0
+        run_study(study, cfg, resume=args.resume)
+        return 0
+
+
+def run_study(study: Study, cfg: Config, *, resume: bool = False) -> dict:
+    """Run every stage of ``study.plan(cfg)`` in order, saving each result as it completes; write the summary
+    and the report record.  ``resume``: continue the latest unfinished folder of this study with this config."""
+    from motorblocks.core.rundir import save_json
+
+    plan = study.plan(cfg)
+    keys = [st.key for st in plan]
+    if len(set(keys)) != len(keys):
+        raise MotorblocksError(f"study {study.key}: stage keys repeat ({keys})")
+    fingerprint = {"study": study.key, "config": cfg.describe(), "stages": keys}
+    out = _resumable(cfg.runs, study.key, fingerprint) if resume else None
+    if out is None:
+        out = _new_folder(cfg.runs / "experiments", study.key)
+        save_json(out / "plan.json", {**fingerprint, "described": [st.describe() for st in plan]})
+    ctx = Context(cfg, out, study)
+    t0, before = time.perf_counter(), 0.0
+    for st in plan:
+        done = out / "stages" / f"{st.key}.json"
+        if done.is_file():
+            saved = json.loads(done.read_text())
+            ctx.results[st.key], before = saved["result"], before + saved["seconds"]
+            print(f"  [{st.key}] done before: kept")
+            continue
+        t = time.perf_counter()
+        print(f"  [{st.key}] {st.describe()}")
+        ctx.results[st.key] = st.run(ctx)
+        save_json(done, {"result": ctx.results[st.key], "seconds": time.perf_counter() - t})
+    summary = {"experiment": study.key, "sizes": cfg.describe(), **study.summarise(cfg, ctx.results),
+               "wall_seconds": before + time.perf_counter() - t0}
+    path = out / f"reproduce_{study.key}.json"
+    save_json(path, summary)
+    if cfg.report is not None:
+        from .reporting import record
+
+        rows, figures, notes = study.report(cfg, ctx.results, out)
+        record(cfg.report, study.chapter, study.key, rows, figures=figures,
+               meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {cfg.describe()}. {notes}".strip()})
+    print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {path}")
+    return summary
+
+
+def _new_folder(root: Path, key: str) -> Path:
+    """A fresh folder ``root/KEY-STAMP`` (``-2``, ``-3`` ... on a clash: two studies never share one)."""
+    root.mkdir(parents=True, exist_ok=True)
+    base = f"{key}-{time.strftime('%Y%m%d-%H%M%S')}"
+    for i in range(1, 1000):
+        path = root / (base if i == 1 else f"{base}-{i}")
+        try:
+            path.mkdir()
+            (path / "stages").mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise MotorblocksError(f"could not make a fresh folder under {root} for {key}")
+
+
+def _resumable(runs: Path, key: str, fingerprint: dict) -> Path:
+    """The latest folder of study ``key`` without its summary, if it was planned with the same config."""
+    root = runs / "experiments"
+    folders = sorted((p for p in root.glob(f"{key}-*") if (p / "plan.json").is_file()
+                      and not (p / f"reproduce_{key}.json").is_file()), key=lambda p: p.stat().st_mtime)
+    if not folders:
+        raise MotorblocksError(f"--resume: no unfinished run of {key} under {root}; start it without --resume")
+    plan = json.loads((folders[-1] / "plan.json").read_text())
+    theirs = {k: plan.get(k) for k in fingerprint}
+    if theirs != json.loads(json.dumps(fingerprint)):
+        raise MotorblocksError(f"--resume: {folders[-1]} was started with {plan.get('config')}, not "
+                               f"{fingerprint['config']}; resume it with its own options or start afresh")
+    print(f"resuming {folders[-1]}")
+    return folders[-1]
