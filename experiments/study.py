@@ -64,6 +64,9 @@ class Config:
     runs: Path = Path("runs")
     report: Path | None = None
     progress: bool = True
+    #: where independent jobs run (a study with ``jobs = True``): local processes, or a Dask scheduler's address
+    workers: int | None = None
+    scheduler: str | None = None
 
     def __getitem__(self, name: str):
         return self.values[name]
@@ -102,6 +105,9 @@ class Train(Stage):
     epochs: int | None = None
     sets: dict = field(default_factory=dict)
     pins: dict[str, tuple[str, str]] = field(default_factory=dict)
+    #: "batched": seeds side by side in one call where the learner allows it; "pool": each seed one job on the
+    #: study's executor (--workers / --scheduler); the numbers are the same to the last bit
+    engine: str = "batched"
     kind: ClassVar[str] = "train"
 
     def describe(self) -> str:
@@ -124,8 +130,13 @@ class Train(Stage):
 
         specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
                  for j in range(len(self.seeds))]
-        runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
-                            progress=ctx.cfg.progress, echo=None)
+        if self.engine == "pool":
+            with ctx.executor(len(self.seeds)) as ex:
+                runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
+                                    progress=False, echo=None, executor=ex)
+        else:
+            runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
+                                progress=ctx.cfg.progress, echo=None)
         return [{"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch, "E_flat": r.E_flat,
                  "threshold": r.threshold, "seconds": r.seconds, "epochs": int(len(r.history)),
                  "diverged": r.diverged} for r in runs]
@@ -278,6 +289,21 @@ class Context:
         """The seed of a named random stream (the study's STREAMS: an offset from the first seed)."""
         return self.cfg.seed + self.study.streams[name]
 
+    def executor(self, jobs: int):
+        """The executor for ``jobs`` independent jobs: the Dask cluster at ``cfg.scheduler``, else ``cfg.workers``
+        local processes (default one per CPU, at most one per job; 1 runs them here, one after another)."""
+        import os
+
+        from motorblocks.solvers.executor import is_scheduler_address, make_executor
+
+        if self.cfg.scheduler:
+            if not is_scheduler_address(self.cfg.scheduler):
+                raise MotorblocksError(f"--scheduler {self.cfg.scheduler!r}: expected a Dask scheduler address such "
+                                       "as tcp://HOST:8786")
+            return make_executor(self.cfg.scheduler, self.cfg.workers)
+        n = min(self.cfg.workers or os.cpu_count() or 1, max(jobs, 1))
+        return make_executor("inline" if n == 1 else "process", n)
+
 
 class Study:
     """A thesis experiment as data (see the module doc); subclasses set the class attributes and ``plan``."""
@@ -290,6 +316,8 @@ class Study:
     protocols: ClassVar[dict[str, dict]] = {}
     #: named random streams: offsets from the first seed (runs use seed + k)
     streams: ClassVar[dict[str, int]] = {}
+    #: whether the study has independent jobs to spread (--workers, --scheduler)
+    jobs: ClassVar[bool] = False
 
     def plan(self, cfg: Config) -> list[Stage]:
         raise NotImplementedError
@@ -320,6 +348,10 @@ class Study:
             p.add_argument("--protocol", choices=list(cls.protocols), default=next(iter(cls.protocols)),
                            help="SPEC's protocol: " + "; ".join(cls.protocols) + f" (default {next(iter(cls.protocols))})")
         p.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
+        if cls.jobs:
+            from . import add_executor_arguments
+
+            add_executor_arguments(p)
         p.add_argument("--plan", action="store_true", help="list the stages with their sizes and stop")
         p.add_argument("--resume", action="store_true",
                        help="continue the latest unfinished run of this study (finished stages are kept)")
@@ -342,7 +374,8 @@ class Study:
             raise MotorblocksError(f"--seed {args.seed}: expected a whole number >= 0")
         runs = Path(args.runs)
         return Config(values, args.seed, getattr(args, "protocol", "") or "", bool(args.full), runs,
-                      Path(args.report) if args.report else runs / "reproduction", not args.no_progress)
+                      Path(args.report) if args.report else runs / "reproduction", not args.no_progress,
+                      getattr(args, "workers", None), getattr(args, "scheduler", None))
 
     @classmethod
     def run(cls, args: argparse.Namespace) -> int:
