@@ -77,6 +77,31 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
     fig.savefig(path)
 
 
+def fraction_converged(path: Path, arms: Mapping[str, tuple[list, int]], *, title: str) -> None:
+    """Time to convergence as survival data: per arm the fraction of its runs converged by each epoch (a step
+    at each run's convergence epoch; censored runs never step), up to its budget, marked; ``arms``: name ->
+    (convergence epochs, None for censored; the budget)."""
+    fig = _figure(6.5, 3.8)
+    ax = fig.subplots()
+    for k, (name, (times, budget)) in enumerate(arms.items()):
+        n = max(len(times), 1)
+        done = np.sort([t for t in times if t is not None])
+        x = np.concatenate([[0.0], np.repeat(done, 2), [budget]])
+        y = np.concatenate([[0.0, 0.0], np.repeat(np.arange(1, len(done) + 1) / n, 2)[:-1], [len(done) / n]]) \
+            if len(done) else np.zeros(2)
+        if not len(done):
+            x = np.array([0.0, budget])
+        ax.plot(x, y, color=f"C{k % 10}", lw=1.6, label=f"{name}: {len(done)}/{len(times)} converged")
+        ax.axvline(budget, color=f"C{k % 10}", ls=":", lw=0.8)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("fraction converged")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+    ax.set_title(textwrap.fill(title + " (dotted: each arm's budget)", 70), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
 def signal_label(names: list[str], units: Mapping[str, str] | None) -> str:
     """The y label of a panel of signals: ``"y1, y2 [1]"`` when they share a unit, else each with its own."""
     names = list(dict.fromkeys(names))

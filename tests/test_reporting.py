@@ -19,9 +19,9 @@ def test_a_paired_row_computes_the_test_and_the_ordering():
     close = rep.compare("x", "", "", rep.arm("a", [1, 2, 3]), rep.arm("b", [2, 1, 3.5]), thesis={})
     assert close["ordering"] == "same direction, not significant"
     censored = rep.compare("x", "", "", rep.arm("a", [50, 50], censored=2), rep.arm("b", [30, 30], censored=2), thesis={})
-    assert censored["test"] is None and censored["ordering"] == "n/a (every run censored)"
+    assert censored["test"] is None and censored["ordering"] == "failed (no run learned)"
     same = rep.compare("x", "", "", rep.arm("a", [5, 5]), rep.arm("b", [5, 5]), thesis={})
-    assert same["test"] is None and same["ordering"] == "tie"
+    assert same["test"] is None and same["ordering"] == "no difference"
 
 
 def test_success_counts_use_fishers_exact_test_and_higher_is_better():
