@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from motorblocks.core.rundir import PARAMS
+
 from .study import Choice, Config, Context, Evaluate, Export, Measure, Search, Size, Study, Train
 
 GAITS = ("walk", "trot", "bound")
@@ -104,7 +106,7 @@ def greedy_outputs(diagram: str, sets: dict, run: str, runs_dir) -> np.ndarray:
 
     d = load_diagram(diagram, overrides=overrides_text(sets), runs_dir=runs_dir)
     s = d.system
-    tr = simulate(s, params_from(s, Path(run) / "params.npz"), dt=d.experiment.dt, steps=1, method="rk4",
+    tr = simulate(s, params_from(s, Path(run) / PARAMS), dt=d.experiment.dt, steps=1, method="rk4",
                   fixed={"agent.noise": 0.0})
     return tr.signal(s, "agent.y")[0]
 
@@ -245,7 +247,7 @@ def _draw_gait(ctx: Context, diagram: str, sets: dict, run: dict, path: Path, ti
 
     d = load_diagram(diagram, overrides=overrides_text(sets), runs_dir=ctx.cfg.runs)
     s, exp = d.system, d.experiment
-    tr = simulate(s, params_from(s, Path(run["run"]) / "params.npz"), dt=exp.dt, steps=exp.steps, method=exp.method,
+    tr = simulate(s, params_from(s, Path(run["run"]) / PARAMS), dt=exp.dt, steps=exp.steps, method=exp.method,
                   rng=np.random.default_rng(ctx.stream("draw")), fixed={"agent.noise": 0.0})
     keep = tr.t >= max(0.0, tr.t[-1] - 4.0)  # the last 4 s: a few settled cycles
     plots.gait_diagram(path, tr.t[keep], tr.signal(s, "osc.x")[keep], title=title)

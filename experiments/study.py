@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Callable, ClassVar
 
 from motorblocks.core.errors import MotorblocksError
+from motorblocks.core.rundir import PARAMS
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,7 @@ class Train(Stage):
         out = overrides_text(self.sets)
         for block, (stage, prefix) in self.pins.items():
             runs = ctx.results[stage]
-            out.append(load_override(block, Path(runs[j if len(runs) > 1 else 0]["run"]) / "params.npz", prefix))
+            out.append(load_override(block, Path(runs[j if len(runs) > 1 else 0]["run"]) / PARAMS, prefix))
         return out
 
     def run(self, ctx: "Context") -> list[dict]:
@@ -167,7 +168,7 @@ class Evaluate(Stage):
 
         d = load_diagram(self.diagram, overrides=overrides_text(self.sets), runs_dir=ctx.cfg.runs)
         runs = ctx.results[self.runs_of]
-        P = np.column_stack([params_from(d.system, Path(r["run"]) / "params.npz") for r in runs])
+        P = np.column_stack([params_from(d.system, Path(r["run"]) / PARAMS) for r in runs])
         out = self.metric(d.system, d.experiment, P, self.starts, ctx.stream(self.stream))
         return [{"seed": r["seed"], **o} for r, o in zip(runs, out)]
 
@@ -228,6 +229,7 @@ class Export(Stage):
     def run(self, ctx: "Context") -> dict:
         import numpy as np
 
+        from motorblocks.core.rundir import save_params
         from motorblocks.fmus import export_fmu
         from motorblocks.solvers import load_diagram
 
@@ -237,9 +239,9 @@ class Export(Stage):
         p = s.pack(values, s.initial_params(np.random.default_rng(0)))
         out = ctx.out / self.key
         out.mkdir(parents=True, exist_ok=True)
-        np.savez(out / "params.npz", **s.unpack(p))
+        save_params(out / PARAMS, s.unpack(p))
         rep = export_fmu(s, p, out / self.name, dt=part.experiment.dt, steps=part.experiment.steps)
-        return {"params": str(out / "params.npz"), "fmu": str(rep.path), "values": values,
+        return {"params": str(out / PARAMS), "fmu": str(rep.path), "values": values,
                 "euler_deviation": rep.euler_deviation, "cvode_deviation": rep.cvode_deviation,
                 "cs_deviation": rep.cs_deviation}
 

@@ -80,3 +80,20 @@ def test_the_plan_is_listed_without_training(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "train gait_srv_couplings x3 (seeds 0..2), 50000 epochs" in said and "over 1000 random starts" in said
     assert "baseline" not in said and not (tmp_path / "experiments").exists()
+
+
+def test_a_study_runs_from_python_with_the_numbers_of_the_cli(runs, tmp_path):
+    """The notebook's way: a Config and run_study, no argv; the same numbers as the CLI's run."""
+    from motorblocks.experiments.ch6_gaits import Gaits
+    from motorblocks.experiments.study import Config, run_study
+
+    cfg = Config({"agents": 2, "epochs": 30, "search": 6, "starts": 20, "gait": "trot"}, runs=tmp_path / "runs",
+                 report=None, progress=False)
+    ours = run_study(Gaits(), cfg)
+    _, cli = _summary(runs, "6.6")
+    assert ours["sizes"] == cli["sizes"]
+    assert ours["baseline"] == cli["baseline"]
+    for key in ("greedy", "learnt"):
+        assert ours["gaits"]["trot"][key] == cli["gaits"]["trot"][key], key
+    assert ours["gaits"]["trot"]["fmu"]["values"] == cli["gaits"]["trot"]["fmu"]["values"]
+    assert not (tmp_path / "runs" / "reproduction").exists()  # report=None: no report written
