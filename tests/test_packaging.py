@@ -144,36 +144,52 @@ def test_the_wheel_holds_every_package_and_data_file(tmp_path):
     assert any(m.startswith("motorblocks/diagrams/library/ch4/") and m.endswith(".toml") for m in members)
 
 
-def _run_installed(target: Path, cwd: Path, *argv: str) -> subprocess.CompletedProcess:
-    """The CLI of the wheel installed in ``target``, from ``cwd``: the installed copy comes first on sys.path, so
-    the tree (an editable install of it, or the working directory) is not what runs."""
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import motorblocks, motorblocks.cli as c; "
-            "assert motorblocks.__file__.startswith(sys.argv[1]), motorblocks.__file__; "
-            "sys.exit(c.main(sys.argv[2:]))")
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    return subprocess.run([sys.executable, "-c", code, str(target), *argv], capture_output=True, text=True,
-                          timeout=600, cwd=cwd, env=env)
+def _fresh_venv(root: Path) -> Path:
+    """A new venv outside the tree whose own site-packages will hold the wheel; the dependencies (casadi, fmpy,
+    ...) come from this interpreter's site-packages through a path file, which adds the folder but runs none of
+    its .pth files, so the tree's editable install stays invisible.  Returns its python."""
+    import sysconfig
+    import venv
+
+    venv.EnvBuilder(with_pip=False).create(root)
+    py = root / "bin" / "python"
+    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
+    Path(site, "motorblocks_test_deps.pth").write_text("".join(f"{d}\n" for d in sorted(deps)))
+    return py
+
+
+def _run_installed(env: Path, cwd: Path, *argv: str) -> subprocess.CompletedProcess:
+    """The ``motorblocks`` console script of the venv ``env``, from ``cwd``."""
+    clean = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    return subprocess.run([str(env / "bin" / "motorblocks"), *argv], capture_output=True, text=True, timeout=600,
+                          cwd=cwd, env=clean)
 
 
 def test_the_installed_wheel_runs_from_an_empty_directory(tmp_path):
-    """The user's path after 'pip install .': list the library, train a shipped diagram briefly, export it."""
+    """The user's path after 'pip install .': a fresh venv outside the tree, the wheel installed non-editable;
+    its console script lists the library, trains a shipped diagram briefly and exports it, from an empty folder."""
     test_the_wheel_holds_every_package_and_data_file(tmp_path)
     (wheel,) = (tmp_path / "dist").glob("motorblocks-*.whl")
-    target = tmp_path / "site"
-    res = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index", "--target",
-                          str(target), str(wheel)], capture_output=True, text=True, timeout=300)
+    env = tmp_path / "venv"
+    py = _fresh_venv(env)
+    res = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
+                          "--no-index", str(wheel)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
+    where = subprocess.run([str(py), "-c", "import motorblocks; print(motorblocks.__file__)"], capture_output=True,
+                           text=True, cwd=tmp_path)
+    assert where.returncode == 0 and where.stdout.startswith(str(env)), where.stdout + where.stderr
     empty = tmp_path / "empty"
     empty.mkdir()
-    listed = _run_installed(target, empty, "check", "--list")
+    listed = _run_installed(env, empty, "check", "--list")
     assert listed.returncode == 0, listed.stdout + listed.stderr
     assert "ch4/cpg_mean" in listed.stdout and "ch6/gait_srv" in listed.stdout
-    trained = _run_installed(target, empty, "train", "ch4/cpg_mean", "--epochs", "3", "--no-progress",
-                             "--runs", "runs")
+    trained = _run_installed(env, empty, "train", "ch4/cpg_mean", "--epochs", "3", "--no-progress", "--runs", "runs")
     assert trained.returncode == 0, trained.stdout + trained.stderr
     (run,) = (empty / "runs" / "cpg_mean").glob("*-s*")
     assert (run / "params.npz").is_file()
-    exported = _run_installed(target, empty, "export", "ch4/cpg_mean", "--run", str(run), "--out", "cpg.fmu",
+    exported = _run_installed(env, empty, "export", "ch4/cpg_mean", "--run", str(run), "--out", "cpg.fmu",
                               "--set", 'diagram.outputs={ y1 = "cpg.x[4]" }')
     assert exported.returncode == 0, exported.stdout + exported.stderr
     assert zipfile.is_zipfile(empty / "cpg.fmu")
