@@ -59,7 +59,7 @@ class SingleOscillation(Experiment):
 class VariablePatterns(Experiment):
     name = "4.5"
     summary = "20 nine-unit nets on the variable-frequency and the variable-phase task (continuous and discrete I)"
-    module = "ch4_variable"
+    module, study = "ch4_variable", "VariablePatterns"
 
 
 @EXPERIMENTS.register

@@ -1,14 +1,14 @@
 """Thesis 4.4 and 4.4.2: 20 six-unit nets learn one oscillation, by plain gradient descent and by delta-bar-delta.
 
 Seeds S..S+N-1 (``--seed S``, ``--nets N``) are trained side by side, one
-batched training (``train_batch``) per arm, on the shipped diagrams:
+train stage per arm, on the shipped diagrams:
 
 * protocol **thesis** (SPEC): ``single_oscillation`` as shipped (plain
   gradient descent at 0.2 / 0.1) against ``single_oscillation_dbd`` (the
   delta-bar-delta rates of 4.4.2, lambda 0.01, alpha 0.1, phi 0.8), both the
   thesis's 10 000 epochs;
 * protocol **tuned**: ``single_oscillation`` under the optimiser ``cpg_mean``
-  ships, ``training.optimizer={type="adam", lr=0.01}``.
+  ships, Adam at lr 0.01.
 
 What "tuned" means here: SPEC's tuned protocol gives both arms of a comparison
 the same shipped optimiser, but in 4.4.2 the optimiser *is* the thing compared
@@ -35,102 +35,74 @@ over the seeds).  Figures: the learning curves of each arm (thesis Fig 4.1,
     motorblocks reproduce 4.4 --nets 5 --epochs 2000 --protocol thesis
     motorblocks reproduce 4.4 --report docs/reproduction
 
-Default runtime: measured once, 3 min 8 s (2026-12-15, 2 local processes on 2
-cores shared with another engineer's run; an arm of 20 nets x 10 000 epochs
-trains in 40 s alone, 120 s beside another arm).
+Default runtime: measured once (the old module, arms as two local processes),
+3 min 8 s (2026-12-15, 2 cores shared with another engineer's run; an arm of
+20 nets x 10 000 epochs trains in 40 s alone, 120 s beside another arm).
 
-``--steps`` shortens the window (default: the diagrams' 3000 samples, SPEC); it
-is for quick looks and tests: E, E_flat and the threshold shrink with the
-window, so such numbers are not the reproduction's (the report says so).
+``--steps`` shortens the window (SPEC's 3000 samples); it is for quick looks
+and tests: E, E_flat and the threshold shrink with the window, so such
+numbers are not the reproduction's (the report says so).
 
-The helpers below (options, arm training, measures, output directory) are
-shared with ``ch4_variable`` (4.5).
+The arms, their measures and figures are shared with ``ch4_variable`` (4.5).
 """
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from motorblocks.core.rundir import save_json
+from .ch4_stages import ENGINE, Ch4Study, TrainKept, Value, engine, history, metadata, optimizer, steps
+from .study import Choice, Config, Measure, Size
 
-from . import add_executor_arguments, executor_for
-from .reporting import add_report_argument, test_lines
-
-ADAM = 'training.optimizer={type="adam", lr=0.01}'
-#: protocol -> its arms: (key, label, diagram, overrides)
+#: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {
-    "thesis": [("plain", "plain gradient descent (SGD 0.2 / 0.1)", "single_oscillation", ()),
-               ("dbd", "delta-bar-delta", "single_oscillation_dbd", ())],
-    "tuned": [("adam", "Adam lr 0.01", "single_oscillation", (ADAM,))],
+    "thesis": [("plain", "plain gradient descent (SGD 0.2 / 0.1)", "single_oscillation", []),
+               ("dbd", "delta-bar-delta", "single_oscillation_dbd", [])],
+    "tuned": [("adam", "Adam lr 0.01", "single_oscillation", optimizer({"type": "adam", "lr": 0.01}))],
 }
-PROTOCOLS = ("thesis", "tuned")
+STEPS = Size(3000, 3000, "samples per window (SPEC's 3000); shorter for quick looks and tests only: E, E_flat and "
+                         "the threshold shrink with the window")
 
 
-# -- shared with ch4_variable ---------------------------------------------------------------------------
-
-def add_common_arguments(p: argparse.ArgumentParser, budget: str, tuned: str) -> None:
-    """The options both 4.4 and 4.5 take."""
-    p.add_argument("--nets", type=int, default=20, metavar="N",
-                   help="nets per arm, seeds SEED..SEED+N-1 (default 20, the thesis's)")
-    p.add_argument("--epochs", type=int, default=None, metavar="N", help=f"epochs of every net (default: the diagrams', {budget})")
-    p.add_argument("--protocol", choices=[*PROTOCOLS, "both"], default="both",
-                   help=f"thesis: the diagrams as shipped (the thesis's rates); tuned: {tuned}; both (default)")
-    p.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
-    p.add_argument("--steps", type=int, default=None, metavar="N",
-                   help="samples per window (default: the diagrams' 3000, SPEC); shorter for quick looks and tests "
-                        "only: E, E_flat and the threshold shrink with the window")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_report_argument(p)
-    add_executor_arguments(p)
+def protocols(cfg: Config) -> list[str]:
+    return ["thesis", "tuned"] if cfg["protocol"] == "both" else [cfg["protocol"]]
 
 
-def check_options(args: argparse.Namespace) -> None:
-    """Every count checked before anything is trained or written."""
-    from motorblocks.core.errors import MotorblocksError
+# -- shared with ch4_variable: an arm is a train stage and its measures ----------------------------------------
 
-    for flag, v, low in (("--nets", args.nets, 1), ("--epochs", args.epochs, 1), ("--steps", args.steps, 1),
-                         ("--seed", args.seed, 0)):
-        if v is not None and v < low:
-            raise MotorblocksError(f"{flag} {v}: expected a whole number >= {low}")
-    jump, window = getattr(args, "jump", None), getattr(args, "jump_window", None)
-    if jump is not None and not jump > 1:
-        raise MotorblocksError(f"--jump {jump}: expected a number > 1")
-    if window is not None and window < 1:
-        raise MotorblocksError(f"--jump-window {window}: expected a whole number >= 1")
+def arm_stages(cfg: Config, study, arms: dict[str, tuple]) -> list:
+    """One train stage per arm ({arm key: (label, diagram, sets)}), then the measures of every arm and figures."""
+    stages = {key: TrainKept(key.replace("/", "_"), diagram=diagram, seeds=study.seeds(cfg, cfg["nets"]),
+                             epochs=cfg["epochs"], sets=[*sets, steps(cfg["steps"])], engine=engine(cfg))
+              for key, (label, diagram, sets) in arms.items()}
+    return [*stages.values(), Measure("arms", fn=_measure(stages, arms, study), doc="the measures of every arm"),
+            Measure("figures", fn=study.figures, doc="learning curves and a typical net per arm")]
 
 
-def protocols(args: argparse.Namespace) -> list[str]:
-    return list(PROTOCOLS) if args.protocol == "both" else [args.protocol]
+def _measure(stages: dict, arms: dict, study):
+    def measure(ctx) -> dict:
+        from motorblocks.solvers import load_diagram
 
-
-def train_arm(diagram: str, sets: tuple[str, ...], seeds: list[int], epochs: int | None, runs_dir: str,
-              progress: bool, threads: int | None) -> dict:
-    """One arm (one job of an executor): the nets of ``seeds`` in one batched training, each written as a run."""
-    from motorblocks.core import rundir
-    from motorblocks.solvers import load_diagram
-    from motorblocks.solvers.train import train_batch, write_run
-
-    d = load_diagram(diagram, overrides=list(sets), runs_dir=runs_dir)
-    t0 = time.perf_counter()
-    rs = train_batch(d, list(seeds), epochs=epochs, progress=progress, threads=threads)
-    seconds = time.perf_counter() - t0
-    dirs = [write_run(r, runs_dir, list(sets)) for r in rs]
-    sm = d.training.smoothing
-    return {"diagram": diagram, "overrides": list(sets), "seeds": list(seeds),
-            "budget": int(d.training.epochs if epochs is None else epochs), "smoothing": int(sm),
-            "steps": int(d.experiment.steps),
-            "threshold": rs[0].threshold, "E_flat": rs[0].E_flat, "histories": [r.history for r in rs],
-            "convergence_epochs": [r.convergence_epoch for r in rs],
-            "final_E_smoothed": [_final(r.history, sm) for r in rs],
-            "E_eval": [json.loads((p / rundir.METADATA).read_text()).get("E_eval", {}) for p in dirs],
-            "diverged": {str(r.seed): r.extra["diverged"] for r in rs if "diverged" in r.extra},
-            "run_dirs": [str(p) for p in dirs], "train_seconds": seconds}
+        out = {}
+        for key, st in stages.items():
+            runs = ctx.results[st.key]
+            d = load_diagram(st.diagram, overrides=st.overrides(ctx, 0), runs_dir=ctx.cfg.runs)
+            sm, hs = d.training.smoothing, [history(r) for r in runs]
+            out[key] = {**study.arm_info(key), "label": arms[key][0], "diagram": st.diagram,
+                        "overrides": st.overrides(ctx, 0), "seeds": [r["seed"] for r in runs],
+                        "budget": int(st.epochs), "smoothing": int(sm), "steps": int(d.experiment.steps),
+                        "threshold": runs[0]["threshold"], "E_flat": runs[0]["E_flat"],
+                        "convergence_epochs": [r["convergence_epoch"] for r in runs],
+                        "final_E_smoothed": [_final(h, sm) for h in hs],
+                        "E_eval": [metadata(r).get("E_eval", {}) for r in runs],
+                        "diverged": {str(r["seed"]): r["diverged"] for r in runs if r["diverged"] is not None},
+                        "run_dirs": [r["run"] for r in runs], "train_seconds": max(r["seconds"] for r in runs),
+                        **study.arm_measures(ctx.cfg, hs)}
+            print(f"  {key}: {converged_text(out[key])}")
+        return out
+    measure.__name__ = "the measures of every arm"
+    return measure
 
 
 def _final(E: np.ndarray, n: int) -> float:
@@ -139,23 +111,15 @@ def _final(E: np.ndarray, n: int) -> float:
     return float(tail.mean()) if tail.size else float("nan")
 
 
-def run_arms(args: argparse.Namespace, specs: list[tuple], name: str) -> list[dict]:
-    """Train every arm of ``specs`` ((protocol, key, label, diagram, overrides)), one job each; in spec order."""
-    seeds = list(range(args.seed, args.seed + args.nets))
-    steps = (f"experiment.steps={args.steps}",) if args.steps else ()
-    with executor_for(args, len(specs)) as ex:
-        runs_dir = str(Path(args.runs).resolve()) if ex.kind == "dask" else str(args.runs)
-        threads = max(1, (os.cpu_count() or 1) // ex.workers) if ex.kind == "process" else None
-        jobs = [(diagram, tuple(sets) + steps, seeds, args.epochs, runs_dir, not args.no_progress and ex.kind == "inline",
-                 threads) for _, _, _, diagram, sets in specs]
-        labels = [f"{proto}: {label} ({diagram})" for proto, _, label, diagram, _ in specs]
-        print(f"{name}: {len(specs)} arm(s) of {args.nets} net(s) on {ex.describe()}; runs under {runs_dir}/")
+def learning_curves(ctx, key: str, title: str) -> Path:
+    """The learning curves of arm ``key`` (its histories as trained) in the study's folder."""
+    from motorblocks.solvers import plots
 
-        def report(i: int, r: dict) -> None:
-            conv = sum(c is not None for c in r["convergence_epochs"])
-            print(f"  {labels[i]}: {conv}/{len(r['seeds'])} converged ({r['train_seconds']:.0f} s)")
-
-        return ex.map(train_arm, jobs, labels=labels, on_done=report)
+    a = ctx.results["arms"][key]
+    path = ctx.out / f"learning_curves_{key.replace('/', '_')}.png"
+    plots.learning_curve(path, [history(r) for r in ctx.results[key.replace("/", "_")]], smoothing=a["smoothing"],
+                         threshold=a["threshold"], E_flat=a["E_flat"], title=title)
+    return path
 
 
 def jumps(E, ratio: float, window: int) -> int:
@@ -193,97 +157,93 @@ def converged_text(res: dict) -> str:
     return f"{k}/{n} converge within {res['budget']}; final smoothed E {fin:.3g}, E_flat {res['E_flat']:.3g}"
 
 
-def out_dir(args: argparse.Namespace, name: str) -> Path:
-    """A fresh ``RUNS/experiments/<name>-<stamp>/``."""
-    base = Path(args.runs) / "experiments" / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    out, k = base, 1
-    while out.exists():
-        k += 1
-        out = base.with_name(f"{base.name}-{k}")
-    out.mkdir(parents=True)
-    return out
+def short_window(cfg: Config) -> str:
+    return (f"A short window ({cfg['steps']} samples, not SPEC's 3000): not the reproduction's numbers."
+            if cfg["steps"] != STEPS.default else "")
 
 
-def command(args: argparse.Namespace, name: str, extra: str = "") -> str:
-    """The command line that reproduces this run (as the report shows it)."""
-    text = f"motorblocks reproduce {name} --nets {args.nets} --protocol {args.protocol} --seed {args.seed}"
-    text += f" --epochs {args.epochs}" if args.epochs else ""
-    text += f" --steps {args.steps}" if args.steps else ""
-    return text + extra
-
-
-def arm_summary(res: dict) -> dict:
-    """An arm's numbers for the summary JSON (the histories stay in the runs' history.csv)."""
-    return {k: v for k, v in res.items() if k != "histories"}
-
-
-def write_summary(out: Path, name: str, summary: dict) -> Path:
-    path = out / f"reproduce_{name}.json"
-    save_json(path, summary)
-    return path
-
-
-
-# -- 4.4 ------------------------------------------------------------------------------------------------
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_common_arguments(p, "10 000", "the same nets under Adam, lr 0.01 (cpg_mean's optimiser)")
-    p.add_argument("--jump", type=float, default=1.5,
-                   help="an upward jump: E above this factor x the mean E of the --jump-window epochs before (default 1.5)")
-    p.add_argument("--jump-window", type=int, default=10, metavar="N", help="epochs of that mean (default 10)")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Train every arm, write the summary and the figures, record the rows in the report."""
-    from .reporting import record, report_dir
-
-    check_options(args)
-    t0 = time.perf_counter()
-    specs = [(proto, *a) for proto in protocols(args) for a in ARMS[proto]]
-    arms = {}
-    for (proto, key, label, *_), res in zip(specs, run_arms(args, specs, "4.4")):
-        res["jumps"] = [jumps(E, args.jump, args.jump_window) for E in res["histories"]]
-        arms[f"{proto}/{key}"] = {"protocol": proto, "label": label, **res}
-    out = out_dir(args, "4.4")
-    figures = _figures(arms, out)
+def quiet_rows(fn, *args) -> list[dict]:
     with warnings.catch_warnings():  # a t-test against an all-censored arm (no variance) is still valid
         warnings.filterwarnings("ignore", message="Precision loss", category=RuntimeWarning)
-        rows = _rows(arms, args)
-    first = next(iter(arms.values()))
-    summary = {"experiment": "4.4", "nets": args.nets, "seeds": first["seeds"], "epochs": first["budget"],
-               "steps": first["steps"], "protocols": protocols(args), "jump_ratio": args.jump,
-               "jump_window": args.jump_window,
-               "threshold": first["threshold"], "E_flat": first["E_flat"],
-               "arms": {k: arm_summary(v) for k, v in arms.items()}, "rows": rows,
-               "figures": [str(f[0]) for f in figures],
-               "command": command(args, "4.4", f" --jump {args.jump:g} --jump-window {args.jump_window}"),
-               "wall_seconds": time.perf_counter() - t0}
-    path = write_summary(out, "4.4", summary)
-    _print(arms, summary, path)
-    meta = {"command": summary["command"], "wall_seconds": summary["wall_seconds"], "steps": summary["steps"],
-            "epochs_to_convergence": {k: {**_values(epochs_arm("", v)), "budget": v["budget"]} for k, v in arms.items()}}
-    if args.steps:
-        meta["notes"] = f"A short window ({args.steps} samples, not SPEC's 3000): not the reproduction's numbers."
-    page = record(report_dir(args), "ch4", "4.4", rows, figures=figures, meta=meta)
-    print(f"report: {page}")
-    return 0
+        return fn(*args)
 
 
-def _values(a: dict) -> dict:
-    return {"values": a["values"], "censored": a["censored"]}
+# -- 4.4 --------------------------------------------------------------------------------------------------------
+
+def _jump_ratio(x: float) -> str | None:
+    return None if x > 1 else "expected a number > 1"
 
 
-def _rows(arms: dict, args: argparse.Namespace) -> list[dict]:
+class SingleOscillation(Ch4Study):
+    """4.4 and 4.4.2: plain gradient descent and delta-bar-delta (thesis), Adam (tuned)."""
+
+    key = "4.4"
+    summary = "20 six-unit nets learn one oscillation, by plain gradient descent and by delta-bar-delta (4.4.2)"
+    sizes = {"nets": Size(20, 20, "nets per arm, seeds SEED..SEED+N-1"),
+             "epochs": Size(10_000, 10_000, "epochs of every net (the diagrams')"), "steps": STEPS,
+             "jump_window": Size(10, 10, "epochs of the mean an upward jump is measured against")}
+    values = {"jump": Value(1.5, "an upward jump: E above this factor x the mean E of the --jump-window epochs before",
+                            check=_jump_ratio)}
+    choices = {"protocol": Choice("both", ("thesis", "tuned", "both"),
+                                  "thesis: the diagrams as shipped (the thesis's rates); tuned: the same nets under "
+                                  "Adam, lr 0.01 (cpg_mean's optimiser); both"),
+               "engine": ENGINE}
+    jobs = True
+
+    def plan(self, cfg: Config):
+        return arm_stages(cfg, self, {f"{p}/{k}": (label, diagram, sets) for p in protocols(cfg)
+                                      for k, label, diagram, sets in ARMS[p]})
+
+    def arm_info(self, key: str) -> dict:
+        return {"protocol": key.split("/")[0]}
+
+    def arm_measures(self, cfg: Config, hs: list) -> dict:
+        return {"jumps": [jumps(E, cfg["jump"], cfg["jump_window"]) for E in hs]}
+
+    def figures(self, ctx) -> list:
+        arms, figs = ctx.results["arms"], []
+        for key, a in arms.items():
+            path = learning_curves(ctx, key, f"4.4 {a['protocol']}: {len(a['seeds'])} six-unit nets, {a['label']}")
+            figs.append((str(path), f"learning curves of the {len(a['seeds'])} nets, {a['label']} ({a['protocol']} "
+                                    "protocol)", THESIS_FIGURES[key]))
+        for key in ("thesis/plain", "tuned/adam"):
+            if key in arms:
+                a = arms[key]
+                j = typical(a)
+                figs.append((str(Path(a["run_dirs"][j]) / "outputs.png"),
+                             f"a typical net ({a['label']}, seed {a['seeds'][j]}): output (solid) and target",
+                             "Fig 4.2: performance of a typical trained network; the residual error is mainly at the "
+                             "extremal points"))
+        return figs
+
+    def summarise(self, cfg: Config, results: dict) -> dict:
+        from motorblocks.core.rundir import command_line
+
+        arms = results["arms"]
+        first = next(iter(arms.values()))
+        return {"nets": cfg["nets"], "seeds": first["seeds"], "epochs": first["budget"], "steps": first["steps"],
+                "protocols": protocols(cfg), "jump_ratio": cfg["jump"], "jump_window": cfg["jump_window"],
+                "threshold": first["threshold"], "E_flat": first["E_flat"], "arms": arms,
+                "rows": quiet_rows(_rows, arms, cfg), "figures": [f[0] for f in results["figures"]],
+                "command": command_line()}
+
+    def report(self, cfg: Config, results: dict, out: Path):
+        return quiet_rows(_rows, results["arms"], cfg), [tuple(f) for f in results["figures"]], short_window(cfg)
+
+
+def _rows(arms: dict, cfg: Config) -> list[dict]:
     from .reporting import arm, compare, describe
 
-    rows, n = [], args.nets
-    jump = f"upward jumps in E per net (E above {args.jump:g} x its mean over the {args.jump_window} epochs before)"
+    rows, n = [], cfg["nets"]
+    jump = (f"upward jumps in E per net (E above {cfg['jump']:g} x its mean over the {cfg['jump_window']} epochs "
+            "before)")
     for key in ("thesis/plain", "tuned/adam"):
         if key in arms:
             a = arms[key]
-            rows.append(describe("4.4", f"{n} six-unit nets, {a['label']}: epochs to convergence ({converged_text(a)})",
-                                 a["protocol"], epochs_arm(a["label"], a),
-                                 thesis={"text": "20 nets, 10 000 epochs: long training times, no numbers given (Fig 4.1)"}))
+            row = describe("4.4", f"{n} six-unit nets, {a['label']}: epochs to convergence ({converged_text(a)})",
+                           a["protocol"], epochs_arm(a["label"], a),
+                           thesis={"text": "20 nets, 10 000 epochs: long training times, no numbers given (Fig 4.1)"})
+            rows.append({**row, "budget": a["budget"], "steps": a["steps"]})  # 4.5 compares against these
             rows.append(describe("4.4", f"{a['label']}: {jump}", a["protocol"], arm(a["label"], a["jumps"], unit="jumps"),
                                  thesis={"text": "many uphill jumps in error (Fig 4.1)"}))
     if "thesis/dbd" in arms:
@@ -307,37 +267,3 @@ THESIS_FIGURES = {
                   "stable, one large spike",
     "tuned/adam": "no thesis figure (the thesis trains with plain gradient descent); set beside Fig 4.1",
 }
-
-
-def _figures(arms: dict, out: Path) -> list[tuple[Path, str, str]]:
-    from motorblocks.solvers import plots
-
-    figs = []
-    for key, a in arms.items():
-        path = out / f"learning_curves_{key.replace('/', '_')}.png"
-        plots.learning_curve(path, a["histories"], smoothing=a["smoothing"], threshold=a["threshold"], E_flat=a["E_flat"],
-                             title=f"4.4 {a['protocol']}: {len(a['histories'])} six-unit nets, {a['label']}")
-        figs.append((path, f"learning curves of the {len(a['histories'])} nets, {a['label']} ({a['protocol']} protocol)",
-                     THESIS_FIGURES[key]))
-    for key in ("thesis/plain", "tuned/adam"):
-        if key in arms:
-            a = arms[key]
-            j = typical(a)
-            figs.append((Path(a["run_dirs"][j]) / "outputs.png",
-                         f"a typical net ({a['label']}, seed {a['seeds'][j]}): output (solid) and target",
-                         "Fig 4.2: performance of a typical trained network; the residual error is mainly at the "
-                         "extremal points"))
-    return figs
-
-
-def _print(arms: dict, summary: dict, path: Path) -> None:
-    print(f"4.4: {summary['nets']} nets per arm, {summary['epochs']} epochs, threshold {summary['threshold']:.3g} "
-          f"(E_flat/4, E_flat {summary['E_flat']:.3g})")
-    print(f"  {'arm':<56} {'converged':>9} {'mean epochs':>11} {'final E':>8} {'jumps':>6}")
-    for key, a in arms.items():
-        ep = epochs_arm("", a)
-        print(f"  {key + ': ' + a['label']:<56} {len(a['seeds']) - ep['censored']:>5}/{len(a['seeds']):<3} "
-              f"{ep['mean']:>11.0f} {np.nanmean(a['final_E_smoothed']):>8.3g} {np.mean(a['jumps']):>6.1f}")
-    for line in test_lines(summary["rows"]):
-        print(line)
-    print(f"done in {summary['wall_seconds']:.0f} s; summary {path}")

@@ -1,17 +1,17 @@
 """Thesis 4.5: 20 nine-unit nets on the variable-frequency (T1) and the variable-phase (T2) task.
 
 Seeds S..S+N-1 (``--seed S``, ``--nets N``) are trained side by side, one
-batched training (``train_batch``) per arm, on ``vf_single`` and
-``phase_single`` (I ~ U[0, 1] drawn each epoch, fed to unit 0; targets on
-units 7 and 8), for the thesis's 20 000 epochs, under two protocols:
+train stage per arm, on ``vf_single`` and ``phase_single`` (I ~ U[0, 1]
+drawn each epoch, fed to unit 0; targets on units 7 and 8), for the thesis's
+20 000 epochs, under two protocols:
 
 * **thesis**: the diagrams as shipped, plain gradient descent at 0.2 / 0.1;
-* **tuned**: ``training.optimizer={type="adam", lr=0.003}``, the optimiser of
-  the "chosen" single net of ``ch4_shaping_vs_single`` (4.7-vs-4.5), so that
-  these nets are the ones that comparison uses.
+* **tuned**: Adam at lr 0.003, the optimiser of the "chosen" single net of
+  4.7-vs-4.5 (``ch4_shaping_vs_single``), so that these nets are the ones that
+  comparison uses.
 
 ``--variant discrete`` (or ``both``) trains the same arms with I drawn from
-{0, 1} (``--set 'blocks.task.sample="choice(0, 1)"'``), the thesis's test of
+{0, 1} (``blocks.task.sample="choice(0, 1)"``), the thesis's test of
 generalisation; with ``both``, a row compares E at the untrained I = 0.5 of the
 continuous-I and the discrete-I nets (paired over seeds).
 
@@ -39,17 +39,15 @@ x 20 nets x 20 000 epochs: about 9-12 minutes; ``--variant both`` doubles it.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .ch4_oscillation import (add_common_arguments, arm_summary, check_options, command, converged_text, epochs_arm,
-                              out_dir, protocols, run_arms, typical, write_summary)
-from .reporting import test_lines
+from .ch4_oscillation import (STEPS, arm_stages, converged_text, epochs_arm, learning_curves, protocols, quiet_rows,
+                              short_window, typical)
+from .ch4_stages import ENGINE, Ch4Study, optimizer
+from .study import Choice, Config, Measure, Size
 
 TASKS = {
     "frequency": {"id": "4.5 T1", "fig": "4.4", "diagram": "vf_single", "what": "variable frequency", "thesis_mean": 6265,
@@ -61,78 +59,101 @@ TASKS = {
               "outputs": "Fig 4.9-4.11: a typical trained network at small, medium and high relative phase (target "
                          "dotted), over a longer window; the output drifts, the fit slightly inaccurate"},
 }
-OPTIMISERS = {"thesis": (), "tuned": ('training.optimizer={type="adam", lr=0.003}',)}
+OPTIMISERS = {"thesis": [], "tuned": optimizer({"type": "adam", "lr": 0.003})}
 OPTIMISER_LABELS = {"thesis": "SGD 0.2 / 0.1", "tuned": "Adam lr 0.003"}
-VARIANTS = {"continuous": (), "discrete": ('blocks.task.sample="choice(0, 1)"',)}
+VARIANTS = {"continuous": [], "discrete": [{"blocks": {"task": {"sample": "choice(0, 1)"}}}]}
 #: the untrained input of the discrete variant, at which generalisation is measured (an eval_inputs value)
 MIDDLE = "I = 0.5"
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_common_arguments(p, "20 000", "Adam, lr 0.003 (the single net of 4.7-vs-4.5)")
-    p.add_argument("--task", choices=[*TASKS, "both"], default="both",
-                   help="variable frequency (T1), variable phase (T2) or both (default)")
-    p.add_argument("--variant", choices=[*VARIANTS, "both"], default="continuous",
-                   help="I ~ U[0, 1] (continuous, default), I in {0, 1} (discrete) or both")
 
 
 def _pick(value: str, names) -> list[str]:
     return list(names) if value == "both" else [value]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Train every arm, write the summary and the figures, record the rows in the report."""
-    from .reporting import record, report_dir
+class VariablePatterns(Ch4Study):
+    """4.5: single nets on the variable-frequency and variable-phase tasks, continuous or discrete I."""
 
-    check_options(args)
-    t0 = time.perf_counter()
-    specs = [(proto, f"{task}/{variant}", f"{TASKS[task]['what']}, {variant} I, {OPTIMISER_LABELS[proto]}",
-              TASKS[task]["diagram"], OPTIMISERS[proto] + VARIANTS[variant])
-             for proto in protocols(args) for task in _pick(args.task, TASKS) for variant in _pick(args.variant, VARIANTS)]
-    arms = {}
-    for (proto, key, label, *_), res in zip(specs, run_arms(args, specs, "4.5")):
-        task, variant = key.split("/")
-        arms[f"{proto}/{key}"] = {"protocol": proto, "task": task, "variant": variant, "label": label, **res}
-    out = out_dir(args, "4.5")
-    figures = _figures(arms, out)
-    single = _single_oscillation(report_dir(args), next(iter(arms.values()))["steps"])
-    with warnings.catch_warnings():  # a t-test against an all-censored arm (no variance) is still valid
-        warnings.filterwarnings("ignore", message="Precision loss", category=RuntimeWarning)
-        rows = _rows(arms, args, single)
-    first = next(iter(arms.values()))
-    summary = {"experiment": "4.5", "nets": args.nets, "seeds": first["seeds"], "epochs": first["budget"],
-               "steps": first["steps"], "protocols": protocols(args), "tasks": _pick(args.task, TASKS),
-               "variants": _pick(args.variant, VARIANTS),
-               "threshold": {k: a["threshold"] for k, a in arms.items()}, "E_flat": {k: a["E_flat"] for k, a in arms.items()},
-               "arms": {k: arm_summary(a) for k, a in arms.items()}, "rows": rows,
-               "single_oscillation_record": None if single is None else single["date"],
-               "figures": [str(f[0]) for f in figures],
-               "command": command(args, "4.5", f" --task {args.task} --variant {args.variant}"),
-               "wall_seconds": time.perf_counter() - t0}
-    path = write_summary(out, "4.5", summary)
-    _print(arms, summary, path)
-    meta = {"command": summary["command"], "wall_seconds": summary["wall_seconds"], "steps": summary["steps"]}
-    if args.steps:
-        meta["notes"] = f"A short window ({args.steps} samples, not SPEC's 3000): not the reproduction's numbers."
-    page = record(report_dir(args), "ch4", "4.5", rows, figures=figures, meta=meta)
-    print(f"report: {page}")
-    return 0
+    key = "4.5"
+    summary = "20 nine-unit nets on the variable-frequency and the variable-phase task (continuous and discrete I)"
+    sizes = {"nets": Size(20, 20, "nets per arm, seeds SEED..SEED+N-1"),
+             "epochs": Size(20_000, 20_000, "epochs of every net (the diagrams')"), "steps": STEPS}
+    choices = {"protocol": Choice("both", ("thesis", "tuned", "both"),
+                                  "thesis: the diagrams as shipped (the thesis's rates); tuned: Adam, lr 0.003 (the "
+                                  "single net of 4.7-vs-4.5); both"),
+               "task": Choice("both", (*TASKS, "both"), "variable frequency (T1), variable phase (T2) or both"),
+               "variant": Choice("continuous", ("continuous", "discrete", "both"),
+                                 "I ~ U[0, 1] (continuous), I in {0, 1} (discrete) or both"),
+               "engine": ENGINE}
+    jobs = True
+
+    def plan(self, cfg: Config):
+        arms = {f"{p}/{t}/{v}": (f"{TASKS[t]['what']}, {v} I, {OPTIMISER_LABELS[p]}", TASKS[t]["diagram"],
+                                 [*OPTIMISERS[p], *VARIANTS[v]])
+                for p in protocols(cfg) for t in _pick(cfg["task"], TASKS) for v in _pick(cfg["variant"], VARIANTS)}
+        return [*arm_stages(cfg, self, arms),
+                Measure("single_oscillation", fn=_single_oscillation,
+                        doc="the plain-GD nets of the report's 4.4 record, if made with this window")]
+
+    def arm_info(self, key: str) -> dict:
+        protocol, task, variant = key.split("/")
+        return {"protocol": protocol, "task": task, "variant": variant}
+
+    def arm_measures(self, cfg: Config, hs: list) -> dict:
+        return {}
+
+    def figures(self, ctx) -> list:
+        figs = []
+        for key, a in ctx.results["arms"].items():
+            t, n = TASKS[a["task"]], len(a["seeds"])
+            path = learning_curves(ctx, key, f"{t['id']} {a['protocol']}: {n} nine-unit nets, {a['label']}")
+            discrete = "no thesis figure: the thesis only reports the discrete-I nets' poor generalisation"
+            figs.append((str(path), f"learning curves of the {n} nets, {a['label']} ({a['protocol']} protocol)",
+                         t["curves"] if a["variant"] == "continuous" else discrete))
+            j = typical(a)
+            figs.append((str(Path(a["run_dirs"][j]) / "outputs.png"),
+                         f"a typical net ({a['label']}, {a['protocol']} protocol, seed {a['seeds'][j]}) at I = 0, 0.5, "
+                         "1: outputs (solid) and targets", t["outputs"] if a["variant"] == "continuous" else discrete))
+        return figs
+
+    def summarise(self, cfg: Config, results: dict) -> dict:
+        from motorblocks.core.rundir import command_line
+
+        arms, single = results["arms"], results["single_oscillation"]
+        first = next(iter(arms.values()))
+        return {"nets": cfg["nets"], "seeds": first["seeds"], "epochs": first["budget"], "steps": first["steps"],
+                "protocols": protocols(cfg), "tasks": _pick(cfg["task"], TASKS),
+                "variants": _pick(cfg["variant"], VARIANTS),
+                "threshold": {k: a["threshold"] for k, a in arms.items()},
+                "E_flat": {k: a["E_flat"] for k, a in arms.items()}, "arms": arms,
+                "rows": quiet_rows(_rows, arms, cfg, single),
+                "single_oscillation_record": None if single is None else single["date"],
+                "figures": [f[0] for f in results["figures"]], "command": command_line()}
+
+    def report(self, cfg: Config, results: dict, out: Path):
+        return (quiet_rows(_rows, results["arms"], cfg, results["single_oscillation"]),
+                [tuple(f) for f in results["figures"]], short_window(cfg))
 
 
-def _single_oscillation(report: Path, steps: int) -> dict | None:
-    """The plain-GD (thesis protocol) nets of the latest 4.4 record in ``report``, if made with this window."""
-    f = report / "ch4" / "4.4" / "record.json"
+def _single_oscillation(ctx) -> dict | None:
+    """The plain-GD (thesis protocol) nets of the latest 4.4 record in the report, if made with this window."""
+    f = Path(ctx.cfg.report) / "ch4" / "4.4" / "record.json"
+    steps = next(iter(ctx.results["arms"].values()))["steps"]
     try:
         rec = json.loads(f.read_text())
-        plain = rec["epochs_to_convergence"]["thesis/plain"]
+        row = next((r for r in rec["rows"] if r["id"] == "4.4" and r["protocol"] == "thesis" and "budget" in r), None)
+        if row is None:  # a record of the module before the study: the numbers in its meta
+            plain, made = rec["epochs_to_convergence"]["thesis/plain"], rec.get("steps")
+        else:
+            plain, made = {**row["arms"][0], "budget": row["budget"]}, row["steps"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if rec.get("steps") != steps:
+    if made != steps:
         return None
-    return {"date": rec.get("date", ""), **plain}
+    return {"date": rec.get("date", ""), "values": plain["values"], "censored": plain["censored"],
+            "budget": plain["budget"]}
 
 
-def _rows(arms: dict, args: argparse.Namespace, single: dict | None) -> list[dict]:
+def _rows(arms: dict, cfg: Config, single: dict | None) -> list[dict]:
     from .reporting import arm, compare, describe
 
     rows = []
@@ -141,10 +162,10 @@ def _rows(arms: dict, args: argparse.Namespace, single: dict | None) -> list[dic
         text = (f"slower than a single trajectory (Fig {t['fig']}); mean {t['thesis_mean']} epochs (its single nets "
                 "in 4.7's comparison, at its own threshold)" if a["variant"] == "continuous" else
                 "no numbers; poor generalisation: inputs other than 0 and 1 give mixtures of the two patterns")
-        rows.append(describe(t["id"], f"{args.nets} nine-unit nets, {a['label']}: epochs to convergence "
+        rows.append(describe(t["id"], f"{cfg['nets']} nine-unit nets, {a['label']}: epochs to convergence "
                                       f"({converged_text(a)})", a["protocol"], epochs_arm(a["label"], a),
                              thesis={"text": text}))
-    for proto in protocols(args):
+    for proto in protocols(cfg):
         for task, t in TASKS.items():
             c, d = arms.get(f"{proto}/{task}/continuous"), arms.get(f"{proto}/{task}/discrete")
             if c and d:
@@ -168,34 +189,3 @@ def _rows(arms: dict, args: argparse.Namespace, single: dict | None) -> list[dic
 
 def _at_middle(a: dict) -> np.ndarray:
     return np.array([e.get(MIDDLE, np.nan) for e in a["E_eval"]], dtype=float)
-
-
-def _figures(arms: dict, out: Path) -> list[tuple[Path, str, str]]:
-    from motorblocks.solvers import plots
-
-    figs = []
-    for key, a in arms.items():
-        t, n = TASKS[a["task"]], len(a["histories"])
-        path = out / f"learning_curves_{key.replace('/', '_')}.png"
-        plots.learning_curve(path, a["histories"], smoothing=a["smoothing"], threshold=a["threshold"], E_flat=a["E_flat"],
-                             title=f"{t['id']} {a['protocol']}: {n} nine-unit nets, {a['label']}")
-        discrete = "no thesis figure: the thesis only reports the discrete-I nets' poor generalisation"
-        figs.append((path, f"learning curves of the {n} nets, {a['label']} ({a['protocol']} protocol)",
-                     t["curves"] if a["variant"] == "continuous" else discrete))
-        j = typical(a)
-        figs.append((Path(a["run_dirs"][j]) / "outputs.png",
-                     f"a typical net ({a['label']}, {a['protocol']} protocol, seed {a['seeds'][j]}) at I = 0, 0.5, 1: "
-                     "outputs (solid) and targets", t["outputs"] if a["variant"] == "continuous" else discrete))
-    return figs
-
-
-def _print(arms: dict, summary: dict, path: Path) -> None:
-    print(f"4.5: {summary['nets']} nets per arm, {summary['epochs']} epochs; threshold E_flat/4")
-    print(f"  {'arm':<60} {'converged':>9} {'mean epochs':>11} {'final E':>8} {'E_flat':>7} {'E(' + MIDDLE + ')':>10}")
-    for key, a in arms.items():
-        ep = epochs_arm("", a)
-        print(f"  {key:<60} {len(a['seeds']) - ep['censored']:>5}/{len(a['seeds']):<3} {ep['mean']:>11.0f} "
-              f"{np.nanmean(a['final_E_smoothed']):>8.3g} {a['E_flat']:>7.3g} {np.nanmean(_at_middle(a)):>10.3g}")
-    for line in test_lines(summary["rows"], 70):
-        print(line)
-    print(f"done in {summary['wall_seconds']:.0f} s; summary {path}")

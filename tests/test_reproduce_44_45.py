@@ -1,5 +1,6 @@
-"""reproduce 4.4 (single oscillation, plain GD vs delta-bar-delta) and 4.5 (variable patterns) on tiny sizes:
-the pipeline, the summary JSON, the report page, option checks, and the upward-jump measure."""
+"""reproduce 4.4 (single oscillation, plain GD vs delta-bar-delta) and 4.5 (variable patterns): their plans
+without training, one tiny run of each (the pipeline, the summary JSON, the report page), option checks, and
+the upward-jump measure."""
 from __future__ import annotations
 
 import json
@@ -8,7 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.cli import main
-from motorblocks.experiments.ch4_oscillation import jumps, typical
+from motorblocks.experiments.ch4_oscillation import SingleOscillation, jumps, typical
+from motorblocks.experiments.ch4_stages import TrainKept
+from motorblocks.experiments.ch4_variable import VariablePatterns
+from motorblocks.experiments.study import Config
 
 TINY = ["--nets", "2", "--epochs", "60", "--steps", "300", "--no-progress", "--workers", "1"]
 
@@ -17,6 +21,30 @@ def _summary(runs, name: str) -> dict:
     (path,) = runs.rglob(f"reproduce_{name}.json")
     assert path.parent.parent == runs / "experiments" and path.parent.name.startswith(f"{name}-")
     return json.loads(path.read_text())
+
+
+def _trains(study, workers=None, **values) -> dict:
+    sizes = {"nets": 3, "epochs": 100, "steps": 3000, "jump_window": 10, "jump": 1.5, "protocol": "both",
+             "task": "both", "variant": "continuous", "engine": "auto", **values}
+    return {st.key: st for st in study.plan(Config(sizes, seed=2, workers=workers)) if isinstance(st, TrainKept)}
+
+
+def test_the_plans_train_one_stage_per_arm_under_the_protocols_optimiser():
+    t = _trains(SingleOscillation())
+    assert {k: st.diagram for k, st in t.items()} == {"thesis_plain": "single_oscillation",
+                                                      "thesis_dbd": "single_oscillation_dbd",
+                                                      "tuned_adam": "single_oscillation"}
+    assert all(st.seeds == [2, 3, 4] and st.epochs == 100 and st.engine == "batched" for st in t.values())
+    assert t["tuned_adam"].sets[-2:] == [{"training": {"optimizer": {"type": "adam", "lr": 0.01}}},
+                                         {"experiment": {"steps": 3000}}]
+    assert list(_trains(SingleOscillation(), protocol="thesis")) == ["thesis_plain", "thesis_dbd"]
+    assert all(st.engine == "pool" for st in _trains(SingleOscillation(), workers=2).values())  # --workers: jobs
+    v = _trains(VariablePatterns(), variant="both", protocol="tuned")
+    assert list(v) == ["tuned_frequency_continuous", "tuned_frequency_discrete", "tuned_phase_continuous",
+                       "tuned_phase_discrete"]
+    assert {"blocks": {"task": {"sample": "choice(0, 1)"}}} in v["tuned_phase_discrete"].sets
+    assert {"training": {"optimizer": {"type": "adam", "lr": 0.003}}} in v["tuned_phase_discrete"].sets
+    assert v["tuned_phase_continuous"].diagram == "phase_single" and v["tuned_frequency_discrete"].diagram == "vf_single"
 
 
 def test_reproduce_4_4_then_4_5_write_summaries_and_one_report_page(tmp_path, capsys):

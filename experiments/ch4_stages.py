@@ -1,0 +1,291 @@
+"""What the chapter-4 studies need beyond ``study.py`` (candidates to move there):
+
+- ``Value``: an option that is not a count (a float such as 4.4's ``--jump``, a text such as 4.9-toy's
+  ``--vf-run``), declared like a ``Size`` in a ``Ch4Study``'s ``values``;
+- ``ENGINE`` and ``engine(cfg)``: the ``--engine`` choice (batched, pool, or auto: pool when ``--workers`` or
+  ``--scheduler`` is given);
+- ``optimizer(table)``: a protocol's optimizer as a whole table (``overrides_text`` sets leaves, which would
+  keep the diagram's other optimizer keys: an Adam protocol over an SGD diagram would keep its momentum);
+- ``TrainKept``: ``Train`` with ``sets`` as a list of layers, pins from a given params file (a stage result
+  ``{"params": ...}``), and each run's history kept at full precision (``history.csv`` has ten digits) in the
+  study's folder, so measures of it (final smoothed E, jumps) are the training's own numbers;
+- ``CoSimulate``: a trained run's sub-diagram exported as an FMU and co-simulated (4.7).
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+
+from motorblocks.core.errors import MotorblocksError
+
+from .study import Choice, Config, Context, Stage, Study, Train, load_override
+
+
+# -- options ---------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Value:
+    """An option that is not a count: its default, what it is, its type, and a check (the error text or None)."""
+
+    default: Any
+    doc: str
+    type: Callable = float
+    check: Callable[[Any], str | None] | None = None
+
+
+class Ch4Study(Study):
+    """A chapter-4 study: a Study with ``values`` (``--NAME`` options that are not counts) too."""
+
+    chapter: ClassVar[str] = "ch4"
+    values: ClassVar[dict[str, Value]] = {}
+
+    @classmethod
+    def add_arguments(cls, p) -> None:
+        super().add_arguments(p)
+        for name, v in cls.values.items():
+            p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=v.type, default=v.default,
+                           help=f"{v.doc} (default {v.default})")
+
+    @classmethod
+    def config(cls, args) -> Config:
+        cfg = super().config(args)
+        for name, v in cls.values.items():
+            x = getattr(args, name)
+            problem = v.check(x) if v.check and x is not None else None
+            if problem:
+                raise MotorblocksError(f"--{name.replace('_', '-')} {x}: {problem}")
+            cfg.values[name] = x
+        return cfg
+
+
+ENGINE = Choice("auto", ("auto", "pool", "batched"),
+                "batched: the seeds side by side in one batched training per stage (the lane kernels); pool: each "
+                "seed a job of the executor; auto: pool when --scheduler or --workers is given, else batched (the "
+                "same numbers to the last bit)")
+
+
+def engine(cfg: Config) -> str:
+    if cfg["engine"] != "auto":
+        return cfg["engine"]
+    return "pool" if cfg.workers or cfg.scheduler else "batched"
+
+
+def optimizer(table: dict) -> list[dict]:
+    """The layers that set ``[training] optimizer`` to ``table`` whole: emptied first, then its keys."""
+    return [{"training": {"optimizer": {}}}, {"training": {"optimizer": table}}]
+
+
+def steps(n: int) -> dict:
+    return {"experiment": {"steps": n}}
+
+
+# -- training that keeps its histories -------------------------------------------------------------------------
+
+
+@dataclass
+class TrainKept(Train):
+    """``Train`` (see there), with ``sets`` a dict or a list of them (applied in order), pins from a stage whose
+    result gives ``params`` (a params file) instead of ``run``, and each run's history kept whole: the record's
+    ``history`` is its ``.npy`` under the study's folder (``history(record)`` reads it)."""
+
+    sets: dict | list = field(default_factory=dict)
+
+    def overrides(self, ctx: Context, j: int) -> list[str]:
+        from motorblocks.diagrams import overrides_text
+
+        out = [o for layer in (self.sets if isinstance(self.sets, list) else [self.sets]) for o in overrides_text(layer)]
+        for block, (stage, prefix) in self.pins.items():
+            runs = ctx.results[stage]
+            r = runs[j if len(runs) > 1 else 0]
+            out.append(load_override(block, r.get("params") or Path(r["run"]) / "params.npz", prefix))
+        return out
+
+    def run(self, ctx: Context) -> list[dict]:
+        from motorblocks.diagrams import DiagramSpec
+        from motorblocks.solvers.runs import run_training
+
+        specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
+                 for j in range(len(self.seeds))]
+        opts = dict(runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None, echo=None)
+        if self.engine == "pool":
+            with ctx.executor(len(self.seeds)) as ex:
+                runs = run_training(specs, self.seeds, progress=False, executor=ex, **opts)
+        else:
+            runs = run_training(specs, self.seeds, progress=ctx.cfg.progress, **opts)
+        keep = ctx.out / "histories" / self.key
+        keep.mkdir(parents=True, exist_ok=True)
+        out = []
+        for r in runs:
+            np.save(keep / f"s{r.seed}.npy", np.asarray(r.history, dtype=float))
+            out.append({"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch,
+                        "E_flat": r.E_flat, "threshold": r.threshold, "seconds": r.seconds,
+                        "epochs": int(len(r.history)), "diverged": r.diverged,
+                        "history": str(keep / f"s{r.seed}.npy")})
+        return out
+
+
+def history(record: dict) -> np.ndarray:
+    """A TrainKept record's E per epoch, as the training computed it."""
+    return np.load(record["history"])
+
+
+def metadata(record: dict) -> dict:
+    from motorblocks.core.rundir import read_metadata
+
+    return read_metadata(Path(record["run"]))
+
+
+def brief(record: dict) -> dict:
+    """A training in a few numbers: epochs, seconds, first E, mean E of the last 100 epochs, E_flat, threshold."""
+    h = history(record)
+    return {"epochs": len(h), "seconds": record["seconds"], "E_first": float(h[0]), "E_last100": float(h[-100:].mean()),
+            "E_flat": record["E_flat"], "threshold": record["threshold"],
+            "convergence_epoch": record["convergence_epoch"]}
+
+
+def given_run(params: Path) -> list[dict]:
+    """A stage result that pins an existing run's parameters (``TrainKept`` pins read ``params``)."""
+    return [{"seed": None, "run": str(Path(params).parent), "params": str(params)}]
+
+
+# -- export and co-simulation (4.7) ----------------------------------------------------------------------------
+
+
+SPLIT = """[diagram]
+name = "vf_split"
+doc = "vf_cpg as two FMUs: the task, and the trained controller with its CPG"
+connect = ["task.I -> {block}.I"]
+[blocks.task]
+fmu = "{task}.fmu"
+[blocks.{block}]
+fmu = "{net}"
+[inputs]
+"task.task.I" = {I}
+[experiment]
+dt = {dt}
+steps = {steps}
+"""
+
+
+@dataclass
+class CoSimulate(Stage):
+    """The first run of ``runs_of`` (a diagram trained with a sub-diagram ``block``, input I, outputs y1, y2):
+    ``block`` exported as the FMU ``name`` through the export gate, then simulated with fmpy (Euler) at each
+    task input of ``inputs`` against the native simulation, beside the task's targets (``cosim/cosim.png``);
+    and the FMU with the task ``task`` as a second FMU, wired by a co-simulation diagram and stepped by the
+    master at ``split`` against the whole native diagram (the wiring also as SSP).  Files under the study's
+    folder, in ``KEY/``."""
+
+    diagram: str = ""
+    runs_of: str = ""
+    block: str = "net"
+    task: str = "task_frequency"
+    inputs: tuple[float, ...] = (0.0, 0.5, 1.0)
+    split: float = 0.5
+    name: str = "part.fmu"
+    kind: ClassVar[str] = "cosimulate"
+
+    def describe(self) -> str:
+        return (f"export {self.block} of the first run of {self.runs_of} as {self.name}; fmpy at I = "
+                f"{', '.join(f'{i:g}' for i in self.inputs)} and two FMUs by the master at I = {self.split:g}, "
+                "against native")
+
+    def run(self, ctx: Context) -> dict:
+        from motorblocks.core.rundir import params_from
+        from motorblocks.fmus import ExportOptions, _record, export_fmu
+        from motorblocks.solvers import load_diagram
+
+        run = Path(ctx.results[self.runs_of][0]["run"])
+        d = load_diagram(self.diagram, overrides=metadata({"run": run}).get("overrides", []), runs_dir=ctx.cfg.runs)
+        out = ctx.out / self.key
+        out.mkdir(parents=True, exist_ok=True)
+        part, exp = d.system.subsystems[self.block], d.experiment
+        p = params_from(part, run / "params.npz", self.block, require_all=True)
+        p_all = params_from(d.system, run / "params.npz", require_all=True)
+        rep = export_fmu(part, p, out / self.name, dt=exp.dt, steps=exp.steps,
+                         options=ExportOptions(extra=_record.files(_record.for_run(d, run, self.block)),
+                                               method=exp.method))
+        print(rep)
+        table = _cosim_compare(part, p, out / self.name, exp, out, self.inputs, lambda I: _targets(d, p_all, I, self.block))
+        return {"fmu": str(out / self.name), "fmu_euler_deviation_check": rep.euler_deviation,
+                "fmu_cvode_deviation_check": rep.cvode_deviation, "cosim": table,
+                "split_cosim": self._split(d, p_all, out, ctx.cfg.runs)}
+
+    def _split(self, d, p: np.ndarray, out: Path, runs_dir) -> dict:
+        from motorblocks.fmus import ExportOptions, export_fmu
+        from motorblocks.fmus._master import read_cosim_diagram, run_master, write_results, write_ssp
+        from motorblocks.solvers import load_diagram, simulate
+
+        exp, I = d.experiment, self.split
+        task = load_diagram(self.task, runs_dir=runs_dir).system
+        export_fmu(task, np.zeros(task.np), out / f"{self.task}.fmu", dt=exp.dt, steps=min(exp.steps, 200),
+                   options=ExportOptions(kinds=("cs",), method=exp.method))
+        toml = out / f"{Path(self.name).stem}_split.toml"
+        toml.write_text(SPLIT.format(block=self.block, task=self.task, net=self.name, I=I, dt=exp.dt, steps=exp.steps))
+        cd = read_cosim_diagram(toml)
+        t, res = run_master(cd)
+        nat = simulate(d.system, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={"task.I": I})
+        dev = max(float(np.max(np.abs(res[f"{self.block}.{y}"] - nat.signal(d.system, f"{self.block}.{y}").ravel())))
+                  for y in ("y1", "y2"))
+        csv, _ = write_results(cd, t, res, out / "cosim-split")
+        ssp = write_ssp(cd, toml.with_suffix(".ssp"))
+        print(f"  two FMUs ({self.task}, {self.block}) stepped by the master at I = {I:g}: max |deviation| of y1, y2 "
+              f"from the whole native {d.name} = {dev:.3g}; {csv.parent}, SSP {ssp.name}")
+        return {"I": I, "max_deviation": dev, "diagram": str(toml), "ssp": str(ssp)}
+
+
+def _targets(d, p: np.ndarray, I: float, block: str) -> dict[str, np.ndarray]:
+    """The targets of ``block``'s outputs at task input ``I``, by output name, from a native simulation of the
+    whole diagram (its training targets ``block.y1 ~ task.y1``)."""
+    from motorblocks.solvers import simulate
+
+    s, exp = d.system, d.experiment
+    tasks = [v for v in s.randoms if v.per == "episode"]
+    if len(tasks) != 1:
+        raise MotorblocksError(f"{d.path}: expected one random task input to set to I, found "
+                               f"{[v.name for v in tasks] or 'none'}")
+    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method="euler", fixed={tasks[0].name: I})
+    out = {}
+    for t in d.training.targets:
+        if t.signal.startswith(f"{block}."):
+            values = traj.signal(s, t.target).reshape(len(traj.t), -1)
+            out[t.signal[len(block) + 1:]] = values[:, t.target_index[0]]
+    return out
+
+
+def _cosim_compare(system, p, fmu_path: Path, exp, out: Path, inputs, targets) -> list[dict]:
+    """fmpy Euler at each input against the native Euler rollout; one PNG of them all (``out/cosim/``)."""
+    from motorblocks.fmus import cosim
+    from motorblocks.solvers import plots, simulate
+
+    tmp = Path(tempfile.mkdtemp(prefix=".partial-cosim-", dir=out))
+    rows, panels, units = [], [], {}
+    try:
+        for I in inputs:
+            res = cosim(fmu_path, inputs={"I": I}, stop_time=exp.stop_time, step=exp.dt, solver="Euler",
+                        out_dir=tmp / f"I={I:g}")
+            nat = simulate(system, p, dt=exp.dt, steps=exp.steps, method="euler", u=[I])
+            target, dev, lines = targets(I), 0.0, []
+            for v in system.outputs:
+                fm = np.interp(nat.t, res.t, res[v.name])
+                dev = max(dev, float(np.max(np.abs(fm - nat.y[:, v.offset]))))
+                lines.append((f"{v.name} (FMU)", fm, target.get(v.name, np.full_like(nat.t, np.nan))))
+                units[f"{v.name} (FMU)"] = v.unit
+            rows.append({"I": I, "max_abs_deviation": dev})
+            print(f"  fmpy Euler vs native at I = {I:g}: max |deviation| of y1, y2 = {dev:.3g}")
+            panels.append((f"FMU co-simulation with fmpy, I = {I:g} (dotted: targets); |FMU - native| <= {dev:.2g}", lines))
+        plots.outputs_vs_targets(tmp / "cosim.png", nat.t, panels, units=units)
+        final = out / "cosim"
+        if final.exists():
+            shutil.rmtree(final)
+        tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return rows
