@@ -52,7 +52,7 @@ class Experiment:
 class SingleOscillation(Experiment):
     name = "4.4"
     summary = "20 six-unit nets learn one oscillation, by plain gradient descent and by delta-bar-delta (4.4.2)"
-    module = "ch4_oscillation"
+    module, study = "ch4_oscillation", "SingleOscillation"
 
 
 @EXPERIMENTS.register
