@@ -3,7 +3,10 @@
 ``overrides_text({"training": {"optimizer": {"type": "sgd", "lr": 0.1}}})`` is
 ``['training.optimizer.type="sgd"', 'training.optimizer.lr=0.1']``: every leaf
 is one item, so a protocol changes the keys it names and keeps the rest of a
-table.  ``load_diagram`` applies them as it applies the CLI's ``--set``.
+table; a ``Replace`` table is one item, so it replaces the diagram's table at
+its key whole (``{"blocks": {"arm": Replace(type="PlanarArm")}}`` is
+``['blocks.arm={ type = "PlanarArm" }']``: the exact arm in the place of a
+sub-diagram).  ``load_diagram`` applies them as it applies the CLI's ``--set``.
 """
 from __future__ import annotations
 
@@ -38,6 +41,11 @@ def toml_value(v: Any) -> str:
     raise TypeError(f"no TOML form for {type(v).__name__} {v!r}")
 
 
+class Replace(dict):
+    """A table that replaces the diagram's table at its key whole (one ``key={ ... }`` item), where a plain dict
+    changes only the keys it names."""
+
+
 def _key(k: str) -> str:
     return k if k and set(k) <= _BARE else json.dumps(k)
 
@@ -47,7 +55,7 @@ def overrides_text(tree: Mapping[str, Any], prefix: str = "") -> list[str]:
     out: list[str] = []
     for k, v in tree.items():
         key = f"{prefix}{_key(str(k))}"
-        if isinstance(v, Mapping) and v:
+        if isinstance(v, Mapping) and v and not isinstance(v, Replace):
             out += overrides_text(v, key + ".")
         else:
             out.append(f"{key}={toml_value(v)}")
