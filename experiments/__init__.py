@@ -89,7 +89,7 @@ class GeneticCpgs(Experiment):
 class StaticController(Experiment):
     name = "4.9"
     summary = "a static controller on the frozen CPG: how many learn at init sd 1.0 and at 0.2 (thesis 4.9.1)"
-    module = "ch4_static"
+    module, study = "ch4_static", "StaticController"
 
 
 @EXPERIMENTS.register

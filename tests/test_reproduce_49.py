@@ -1,4 +1,5 @@
-"""reproduce 4.9 (the static controller at two initial spreads) on tiny sizes: the pipeline, the pinned CPG."""
+"""reproduce 4.9 (the static controller at two initial spreads): its plan, and on tiny sizes the pipeline and the
+pinned CPG; 4.9-toy's reconstructed targets."""
 from __future__ import annotations
 
 import json
@@ -7,6 +8,20 @@ import numpy as np
 import pytest
 
 from motorblocks.cli import main
+
+
+def test_the_49_plan_trains_both_spreads_through_the_one_cpg():
+    from pathlib import Path
+
+    from motorblocks.experiments.ch4_static import StaticController
+    from motorblocks.experiments.study import Config
+
+    cfg = Config({"runs_per_sd": 3, "cpg_epochs": 10, "epochs": 20}, seed=4, runs=Path("unused"))
+    st = {s.key: s for s in StaticController().plan(cfg)}
+    assert st["cpg"].diagram == "cpg_mean" and st["cpg"].seeds == [4] and st["cpg"].epochs == 10
+    for key, diagram in (("sd1.0", "ff_cpg"), ("sd0.2", "ff_cpg_sd02")):
+        assert st[key].diagram == diagram and st[key].seeds == [4, 5, 6] and st[key].epochs == 20
+        assert st[key].pins == {"cpg": ("cpg", "cpg.")}  # a stage of one run: every controller on that CPG
 
 
 def test_reproduce_4_9_trains_both_spreads_through_one_pinned_cpg(tmp_path, capsys):
