@@ -59,7 +59,7 @@ from .study import Choice, Config, Measure, Size
 ARMS = {
     "thesis": [("plain", "plain gradient descent (SGD 0.2 / 0.1)", "single_oscillation", []),
                ("dbd", "delta-bar-delta", "single_oscillation_dbd", [])],
-    "tuned": [("adam", "Adam lr 0.01", "single_oscillation", optimizer({"type": "adam", "lr": 0.01}))],
+    "tuned": [("adam", "Adam lr 0.01", "single_oscillation", [optimizer({"type": "adam", "lr": 0.01})])],
 }
 STEPS = Size(3000, 3000, "samples per window (SPEC's 3000); shorter for quick looks and tests only: E, E_flat and "
                          "the threshold shrink with the window")

@@ -4,8 +4,8 @@
   ``--vf-run``), declared like a ``Size`` in a ``Ch4Study``'s ``values``;
 - ``ENGINE`` and ``engine(cfg)``: the ``--engine`` choice (batched, pool, or auto: pool when ``--workers`` or
   ``--scheduler`` is given);
-- ``optimizer(table)``: a protocol's optimizer as a whole table (``overrides_text`` sets leaves, which would
-  keep the diagram's other optimizer keys: an Adam protocol over an SGD diagram would keep its momentum);
+- ``optimizer(table)``: a protocol's optimizer as a whole table (a ``Replace``: a plain dict sets leaves and
+  would keep the diagram's other optimizer keys, an Adam protocol over an SGD diagram its momentum);
 - ``TrainKept``: ``Train`` with ``sets`` as a list of layers, pins from a given params file (a stage result
   ``{"params": ...}``), and each run's history kept at full precision (``history.csv`` has ten digits) in the
   study's folder, so measures of it (final smoothed E, jumps) are the training's own numbers;
@@ -76,9 +76,11 @@ def engine(cfg: Config) -> str:
     return "pool" if cfg.workers or cfg.scheduler else "batched"
 
 
-def optimizer(table: dict) -> list[dict]:
-    """The layers that set ``[training] optimizer`` to ``table`` whole: emptied first, then its keys."""
-    return [{"training": {"optimizer": {}}}, {"training": {"optimizer": table}}]
+def optimizer(table: dict) -> dict:
+    """The overrides that set ``[training] optimizer`` to ``table`` whole."""
+    from motorblocks.diagrams.overrides import Replace
+
+    return {"training": {"optimizer": Replace(table)}}
 
 
 def steps(n: int) -> dict:

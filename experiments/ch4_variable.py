@@ -59,7 +59,7 @@ TASKS = {
               "outputs": "Fig 4.9-4.11: a typical trained network at small, medium and high relative phase (target "
                          "dotted), over a longer window; the output drifts, the fit slightly inaccurate"},
 }
-OPTIMISERS = {"thesis": [], "tuned": optimizer({"type": "adam", "lr": 0.003})}
+OPTIMISERS = {"thesis": [], "tuned": [optimizer({"type": "adam", "lr": 0.003})]}
 OPTIMISER_LABELS = {"thesis": "SGD 0.2 / 0.1", "tuned": "Adam lr 0.003"}
 VARIANTS = {"continuous": [], "discrete": [{"blocks": {"task": {"sample": "choice(0, 1)"}}}]}
 #: the untrained input of the discrete variant, at which generalisation is measured (an eval_inputs value)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.cli import main
+from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch4_oscillation import SingleOscillation, jumps, typical
 from motorblocks.experiments.ch4_stages import TrainKept
 from motorblocks.experiments.ch4_variable import VariablePatterns
@@ -35,8 +36,9 @@ def test_the_plans_train_one_stage_per_arm_under_the_protocols_optimiser():
                                                       "thesis_dbd": "single_oscillation_dbd",
                                                       "tuned_adam": "single_oscillation"}
     assert all(st.seeds == [2, 3, 4] and st.epochs == 100 and st.engine == "batched" for st in t.values())
-    assert t["tuned_adam"].sets[-2:] == [{"training": {"optimizer": {"type": "adam", "lr": 0.01}}},
-                                         {"experiment": {"steps": 3000}}]
+    assert t["tuned_adam"].sets == [{"training": {"optimizer": {"type": "adam", "lr": 0.01}}},
+                                    {"experiment": {"steps": 3000}}]
+    assert isinstance(t["tuned_adam"].sets[0]["training"]["optimizer"], Replace)  # the whole table, not its leaves
     assert list(_trains(SingleOscillation(), protocol="thesis")) == ["thesis_plain", "thesis_dbd"]
     assert all(st.engine == "pool" for st in _trains(SingleOscillation(), workers=2).values())  # --workers: jobs
     v = _trains(VariablePatterns(), variant="both", protocol="tuned")
