@@ -110,15 +110,14 @@ class ChapterFour(Experiment):
 class ButtonsSingle(Experiment):
     name = "5.4"
     summary = "the button tasks (variable speed, variable position) with 12-unit single nets, by distal learning through a plant model"
-    module = "ch5_buttons"
-    function = "run_singles"
+    module, study = "ch5_buttons", "Buttons"
 
 
 @EXPERIMENTS.register
 class ButtonsCpg(Experiment):
     name = "5.6"
     summary = "the button tasks through CPGs trained on the fixed task, against single nets; paired t-test"
-    module = "ch5_buttons"
+    module, study = "ch5_buttons", "ButtonsCpg"
 
 
 @EXPERIMENTS.register
@@ -132,7 +131,7 @@ class ArmGeneticCpgs(Experiment):
 class TwoArm(Experiment):
     name = "5.10"
     summary = "the two-arm manipulator: the fixed buttons with the nearer arm (5.10), and through a reaching CPG (5.11)"
-    module = "ch5_two_arm"
+    module, study = "ch5_two_arm", "TwoArm"
 
 
 @EXPERIMENTS.register
@@ -140,7 +139,7 @@ class DynamicArm(Experiment):
     name = "5.12"
     summary = ("the dynamic two-link arm: feedback CPGs by distal learning, higher controllers on planned reaches "
                "at 1x and 1.5-3x, the virtual target (Fig 5.28)")
-    module = "ch5_dynamic"
+    module, study = "ch5_dynamic", "DynamicArm"
 
 
 @EXPERIMENTS.register

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .reporting import arm, censored_epochs, compare, describe, record, report_dir
+from .reporting import arm, censored_epochs, compare, describe
 
 #: the test reaches: episode k of a measurement draws from default_rng(TEST_SEED + k), so every controller
 #: meets the same starts, goals and speeds
@@ -22,14 +22,14 @@ THESIS = {
 }
 
 
-def _prepare(args, row: dict, sets: list[str]):
-    """The controller of run ``row`` in planned_reach_dynamic with ``sets``: (diagram, parameters, the CPG's
+def _prepare(run: str, overrides: list[str], runs_dir):
+    """The controller of ``run`` in planned_reach_dynamic with ``overrides``: (diagram, parameters, the CPG's
     goal ranges: its goal input is the goal scaled onto [0, 1] over the plan's goal ranges)."""
     from motorblocks.core.rundir import params_from
     from motorblocks.solvers import load_diagram
 
-    d = load_diagram("planned_reach_dynamic", overrides=sets, runs_dir=args.runs)
-    p = params_from(d.system, Path(row["run"]) / "params.npz")
+    d = load_diagram("planned_reach_dynamic", overrides=overrides, runs_dir=runs_dir)
+    p = params_from(d.system, Path(run) / "params.npz")
     plan = d.data["blocks"]["plan"]
     return d, p, np.asarray(plan.get("goal_low", [-1.0, 0.2])), np.asarray(plan.get("goal_high", [1.0, 2.0]))
 
@@ -48,12 +48,12 @@ def _simulate(prepared, k: int) -> dict:
             "elbow": traj.signal(s, "arm.elbow"), "endpoint": traj.signal(s, "arm.endpoint")}
 
 
-def measure(args, row: dict, sets: list[str], n: int) -> dict:
-    """A trained higher controller (its run ``row``) on the ``n`` test reaches of the diagram with ``sets``:
-    the virtual target's furthest progress along each reach (1: the goal), RMS tracking error (rad), and the
-    error at the end (rad)."""
+def measure(row: dict, overrides: list[str], n: int, runs_dir) -> dict:
+    """A trained higher controller (its run ``row``) on the ``n`` test reaches of planned_reach_dynamic with
+    ``overrides``: the virtual target's furthest progress along each reach (1: the goal), RMS tracking error
+    (rad), and the error at the end (rad)."""
     progress, rms, final = [], [], []
-    prepared = _prepare(args, row, sets)
+    prepared = _prepare(row["run"], overrides, runs_dir)
     for k in range(n):
         r = _simulate(prepared, k)
         if np.linalg.norm(r["goal"] - r["start"]) >= MIN_REACH:
@@ -64,6 +64,16 @@ def measure(args, row: dict, sets: list[str], n: int) -> dict:
             "rms": float(np.mean(rms)), "final": float(np.mean(final)), "reaches": len(progress)}
 
 
+def measured(speeds: dict, n: int):
+    """A Measure: every controller of each speed's stage on the ``n`` test reaches of both speeds (the
+    diagram of the test speed's stage for the same CPG): {trained at: {tested at: one dict per controller}}."""
+    def measured(ctx) -> dict:
+        return {trained: {test: [measure(row, tst.overrides(ctx, j), n, ctx.cfg.runs)
+                                 for j, row in enumerate(ctx.results[st.key])] for test, tst in speeds.items()}
+                for trained, st in speeds.items()}
+    return measured
+
+
 def furthest_progress(path: np.ndarray, start: np.ndarray, goal: np.ndarray) -> float:
     """How far ``path`` ((steps, joints)) gets along the reach from ``start`` to ``goal``, at most: its largest
     projection onto the reach, in units of the reach (0: the start, 1: the goal, above 1: beyond it)."""
@@ -71,41 +81,48 @@ def furthest_progress(path: np.ndarray, start: np.ndarray, goal: np.ndarray) -> 
     return float(np.max((np.asarray(path, dtype=float) - start) @ reach / (reach @ reach)))
 
 
-def figures(args, protocol: str, steps: dict, sets: list[str], pin: list[str], speeds: dict, out: Path) -> list:
-    """Learning curves of every step; Fig 5.28 for the first seed (the 1x and the fast controller on a reach
-    of their own speed); the first fast reach as stick figures and a GIF."""
-    from motorblocks.solvers import plots
+def figures(protocol: str, steps: dict):
+    """A Measure: learning curves of every step (its TrainNets stage); Fig 5.28 for the first seed (the 1x and
+    the fast controller on a reach of their own speed); the first fast reach as stick figures and a GIF."""
+    def figures(ctx) -> list[tuple]:
+        from motorblocks.solvers import plots
 
-    out.mkdir(parents=True, exist_ok=True)
-    figs = []
-    what = {"cpg": "feedback CPGs (distal)", "cpg_exact": "feedback CPGs (exact arm)",
-            "1x": "higher controllers, 1x reaches", "fast": "higher controllers, 1.5-3x reaches"}
-    for k, rows in steps.items():
-        plots.learning_curve(out / f"curves_{k}.png", [r["history"] for r in rows], smoothing=10,
-                             title=f"5.12 {what[k]} ({protocol}): {len(rows)} nets", threshold=rows[0]["threshold"],
-                             E_flat=None)
-        figs.append((out / f"curves_{k}.png", f"5.12 ({protocol}): learning curves, {what[k]}",
-                     THESIS["cpg"] if k.startswith("cpg") else "Fig 5.27 (our higher controllers' curves)"))
-    prepared = {speed: _prepare(args, steps[speed][0], [*sets, *extra, *pin]) for speed, extra in speeds.items()}
-    runs = {speed: _a_long_reach(prep) for speed, prep in prepared.items()}
-    cols = [(f"{speed} controller, seed {steps[speed][0]['seed']}: a {r['speed']:.2g}x reach",
-             {"planned": r["plan"], "actual": r["q"], "virtual target": r["virtual"]}, r["goal"])
-            for speed, r in runs.items()]
-    plots.joint_traces(out / "virtual_target.png", runs["1x"]["t"], cols,
-                       title=f"5.12 ({protocol}): the higher controller's virtual target (the CPG's goal input)")
-    figs.append((out / "virtual_target.png", f"5.12 ({protocol}): virtual target against planned and actual "
-                                             "joint angles", THESIS["virtual"]))
-    fast = runs["fast"]
-    joints = np.hstack([np.zeros_like(fast["elbow"]), fast["elbow"], fast["endpoint"]])
-    title = f"5.12 ({protocol}): a {fast['speed']:.2g}x reach, the goal ringed"
-    goal_xy = _endpoint_of(fast["goal"])
-    times = [0.0, 0.2 + 0.25 / fast["speed"], 0.2 + 0.5 / fast["speed"], 0.2 + 1.0 / fast["speed"], fast["t"][-1]]
-    plots.arm_poses(out / "arm_fast.png", fast["t"], joints, times, targets=goal_xy[None], title=title)
-    plots.arm_animation(out / "arm_fast.gif", fast["t"], joints, targets=goal_xy[None], title=title)
-    figs += [(out / "arm_fast.png", f"5.12 ({protocol}): the fast controller's reach, stick figures",
-              "(not in the thesis)"), (out / "arm_fast.gif", f"5.12 ({protocol}): the same, moving",
-                                       "(an animation; not in the thesis)")]
-    return figs
+        from .ch5_stages import learning_curves
+
+        out = ctx.out / protocol
+        out.mkdir(parents=True, exist_ok=True)
+        figs = []
+        what = {"cpg": "feedback CPGs (distal)", "cpg_exact": "feedback CPGs (exact arm)",
+                "1x": "higher controllers, 1x reaches", "fast": "higher controllers, 1.5-3x reaches"}
+        for k, st in steps.items():
+            rows = ctx.results[st.key]
+            learning_curves(out / f"curves_{k}.png", rows, f"5.12 {what[k]} ({protocol}): {len(rows)} nets",
+                            E_flat=False)
+            figs.append((str(out / f"curves_{k}.png"), f"5.12 ({protocol}): learning curves, {what[k]}",
+                         THESIS["cpg"] if k.startswith("cpg") else "Fig 5.27 (our higher controllers' curves)"))
+        first = {speed: ctx.results[steps[speed].key][0] for speed in ("1x", "fast")}
+        runs = {speed: _a_long_reach(_prepare(row["run"], steps[speed].overrides(ctx, 0), ctx.cfg.runs))
+                for speed, row in first.items()}
+        cols = [(f"{speed} controller, seed {first[speed]['seed']}: a {r['speed']:.2g}x reach",
+                 {"planned": r["plan"], "actual": r["q"], "virtual target": r["virtual"]}, r["goal"])
+                for speed, r in runs.items()]
+        plots.joint_traces(out / "virtual_target.png", runs["1x"]["t"], cols,
+                           title=f"5.12 ({protocol}): the higher controller's virtual target (the CPG's goal input)")
+        figs.append((str(out / "virtual_target.png"), f"5.12 ({protocol}): virtual target against planned and "
+                                                      "actual joint angles", THESIS["virtual"]))
+        fast = runs["fast"]
+        joints = np.hstack([np.zeros_like(fast["elbow"]), fast["elbow"], fast["endpoint"]])
+        title = f"5.12 ({protocol}): a {fast['speed']:.2g}x reach, the goal ringed"
+        goal_xy = _endpoint_of(fast["goal"])
+        times = [0.0, 0.2 + 0.25 / fast["speed"], 0.2 + 0.5 / fast["speed"], 0.2 + 1.0 / fast["speed"], fast["t"][-1]]
+        plots.arm_poses(out / "arm_fast.png", fast["t"], joints, times, targets=goal_xy[None], title=title)
+        plots.arm_animation(out / "arm_fast.gif", fast["t"], joints, targets=goal_xy[None], title=title)
+        return figs + [(str(out / "arm_fast.png"), f"5.12 ({protocol}): the fast controller's reach, stick figures",
+                        "(not in the thesis)"),
+                       (str(out / "arm_fast.gif"), f"5.12 ({protocol}): the same, moving",
+                        "(an animation; not in the thesis)")]
+    figures.__name__ = f"figures {protocol}"
+    return figures
 
 
 def _a_long_reach(prepared, tries: int = 10) -> dict:
@@ -128,22 +145,24 @@ def _endpoint_of(q: np.ndarray) -> np.ndarray:
     return np.array([float(v) for v in chain(0.0, 0.0, c["lengths"], [float(q[0]), float(q[1])], c["heading"])[4:6]])
 
 
-def report(args, summary: dict, figs: list) -> None:
-    sz, rows = summary["sizes"], []
+def rows(cfg, summary: dict) -> list[dict]:
+    """The rows: the plant model, per protocol the CPGs, the controllers, distal against exact, the virtual
+    target (Fig 5.28) and the fast reaches."""
+    sz, out = cfg, []
     model = summary["model"]
-    rows.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
+    out.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
                                        "held-out error", "",
                          arm("held-out", [model["E_holdout_best"] or float("nan")], unit="(rad/s^2)^2 per sample"),
                          thesis={"text": "a feedforward net of 50 hidden units, trained until learning was convergent"}))
     for protocol, res in summary["protocols"].items():
         st, m = res["steps"], res["measured"]
         vals, cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
-        rows.append(describe("5.12 cpg", "feedback CPGs by distal learning, random starts and goals: epochs to "
+        out.append(describe("5.12 cpg", "feedback CPGs by distal learning, random starts and goals: epochs to "
                                          "convergence", protocol, arm("cpg", vals, censored=cens),
                              thesis={"text": THESIS["cpg"]}))
         for k, text in (("1x", "at the CPG's speed"), ("fast", "at 1.5-3x")):
             done = sum(r["convergence_epoch"] is not None for r in st[k])
-            rows.append(describe(f"5.12 {k}", f"higher controllers on planned reaches {text}: RMS error from the "
+            out.append(describe(f"5.12 {k}", f"higher controllers on planned reaches {text}: RMS error from the "
                                               f"plan on their own speed's test reaches ({done}/{len(st[k])} reach "
                                               f"the threshold within {sz['epochs']} epochs)", protocol,
                                  arm(k, [x["rms"] for x in m[k][k]], unit="rad"),
@@ -151,7 +170,7 @@ def report(args, summary: dict, figs: list) -> None:
         if "cpg_exact" in st:
             d_vals, d_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
             e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg_exact"]], sz["cpg_epochs"])
-            rows.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
+            out.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
                                                "exact arm's", protocol, arm("distal", d_vals, censored=d_cens),
                                 arm("exact arm", e_vals, censored=e_cens),
                                 thesis={"text": "(ours: the thesis learns by distal learning only)"}, claim=False))
@@ -161,21 +180,17 @@ def report(args, summary: dict, figs: list) -> None:
                 f"reaches vs 1x on 1x; the {len(both)} of {len(fast)} pairs where both track (RMS < {TRACKS} rad)")
         thesis = {"text": "fast: beyond the goal, then back; 1x: near-step inputs"}
         if len(both) >= 2:
-            rows.append(compare("5.12 virtual target", what, protocol,
+            out.append(compare("5.12 virtual target", what, protocol,
                                 arm("fast", [f["overshoot"] for f, _ in both], unit="of the reach"),
                                 arm("1x", [w["overshoot"] for _, w in both], unit="of the reach"),
                                 thesis=thesis, lower_is_better=False))
         else:
-            rows.append(describe("5.12 virtual target", what + ": too few to compare", protocol,
+            out.append(describe("5.12 virtual target", what + ": too few to compare", protocol,
                                  arm("fast, all", [f["overshoot"] for f in fast], unit="of the reach"), thesis=thesis))
-        rows.append(compare("5.12 fast reaches", "RMS error from the plan on the fast reaches: controllers trained "
+        out.append(compare("5.12 fast reaches", "RMS error from the plan on the fast reaches: controllers trained "
                                                  "on them vs on 1x", protocol,
                             arm("trained fast", [x["rms"] for x in m["fast"]["fast"]], unit="rad"),
                             arm("trained 1x", [x["rms"] for x in m["1x"]["fast"]], unit="rad"),
                             thesis={"text": "(no claim: \"not a very effective method for generating fast "
                                             "movements\")"}, claim=False))
-    record(report_dir(args), "ch5", "5.12", rows, figures=figs,
-           meta={"wall_seconds": summary["wall_seconds"],
-                 "notes": f"Sizes: {sz}; plant model {model['epochs']} epochs. Test reaches: episodes "
-                          f"{TEST_SEED}.. of the diagram, the same for every controller; reaches under {MIN_REACH} "
-                          "rad left out of the virtual target's progress."})
+    return out

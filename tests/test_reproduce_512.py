@@ -18,7 +18,7 @@ TINY = ["--seeds", "2", "--cpg-epochs", "15", "--epochs", "10", "--model-epochs"
 def tiny(tmp_path_factory):
     runs = tmp_path_factory.mktemp("r512") / "runs"
     assert main(["reproduce", "5.12", "--runs", str(runs), *TINY]) == 0
-    (path,) = list((runs / "experiments").glob("ch5_dynamic-*/reproduce_5.12.json"))
+    (path,) = list((runs / "experiments").glob("5.12-*/reproduce_5.12.json"))
     return runs, path.parent, json.loads(path.read_text())
 
 

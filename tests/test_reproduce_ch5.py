@@ -16,7 +16,7 @@ TINY = ["--seeds", "1", "--epochs", "12", "--cpg-epochs", "11", "--model-epochs"
 def tiny(tmp_path_factory):
     runs = tmp_path_factory.mktemp("r56") / "runs"
     assert main(["reproduce", "5.6", "--runs", str(runs), *TINY]) == 0
-    (path,) = list((runs / "experiments").glob("ch5_buttons-5.6-*/reproduce_5.6.json"))
+    (path,) = list((runs / "experiments").glob("5.6-*/reproduce_5.6.json"))
     return runs, path.parent, json.loads(path.read_text())
 
 
@@ -43,6 +43,24 @@ def test_the_chapter_5_page_has_the_comparisons(tiny):
     assert "# Reproduction report: chapter 5" in page and "smoothed over a full window of 10 epochs" in page
     assert "| 5.6 speed: epochs to convergence: CPG method (CPG epochs included) vs single net | thesis | 2862.5 vs 8695 |" in page
     assert "| 5.6 position:" in page and "| 5.6 model:" in page
+
+
+def test_reproduce_5_4_learns_through_a_given_plant_model_and_through_the_exact_arm(tiny):
+    runs, out, s = tiny
+    model = s["model"]["run"]
+    argv = [a for a in TINY if a not in ("--cpg-epochs", "11")]  # 5.4 trains no CPG
+    assert main(["reproduce", "5.4", "--runs", str(runs), "--model-run", model, "--task", "speed", "--exact",
+                 *argv]) == 0
+    (path,) = list((runs / "experiments").glob("5.4-*/reproduce_5.4.json"))
+    s4 = json.loads(path.read_text())
+    assert s4["model"]["run"] == model and s4["model"]["E_holdout_best"] == s["model"]["E_holdout_best"]
+    t = s4["protocols"]["thesis"]
+    assert set(t) == {"tasks"} and set(t["tasks"]) == {"speed"} and set(t["tasks"]["speed"]) == {"single", "exact"}
+    (single,), (exact,) = t["tasks"]["speed"]["single"], t["tasks"]["speed"]["exact"]
+    assert single["E_last10"] == s["protocols"]["thesis"]["tasks"]["speed"]["single"][0]["E_last10"]  # as in 5.6
+    with np.load(f"{exact['run']}/params.npz") as p:
+        assert not any(k.startswith("arm.") for k in p.files)  # the exact arm: no model
+    assert (path.parent / "thesis" / "speed" / "arm_exact.png").is_file()
 
 
 def test_reproduce_5_4_trains_single_nets_only_and_refuses_bad_sizes(tmp_path, capsys):
@@ -81,7 +99,7 @@ def test_the_trained_cpg_with_its_arm_exports_and_an_fmpy_script_draws_it(tiny, 
 def test_reproduce_5_10_trains_the_two_arm_steps_and_records_them(tmp_path):
     runs = tmp_path / "runs"
     assert main(["reproduce", "5.10", "--runs", str(runs), *TINY]) == 0
-    (path,) = list((runs / "experiments").glob("ch5_two_arm-*/reproduce_5.10.json"))
+    (path,) = list((runs / "experiments").glob("5.10-*/reproduce_5.10.json"))
     s = json.loads(path.read_text())["protocols"]["thesis"]
     assert {k: len(v) for k, v in s.items()} == {"fixed": 1, "reach": 1, "position": 1}
     (through,), (reach,) = s["position"], s["reach"]

@@ -1,0 +1,196 @@
+"""What chapter 5's studies (5.4, 5.6, 5.10, 5.12) share: distal learning through a plant model.
+
+- ``PlantModel`` (a stage, kind ``sysid``): the plant model the controllers
+  learn through, fitted from its diagram's own seed (a system-identification
+  learner), or the run ``--model-run`` names; its record is the run with its
+  best held-out error.  Every controller pins it (``pins={"arm": ("model",
+  "")}``): a stage of one run pins it for every seed.
+- ``TrainNets``: ``Train`` whose records also carry ``E_last10`` (the mean E
+  of the last 10 epochs, as chapter 5's summaries give it; ``Train`` keeps no
+  history); on the study's executor when ``--workers`` or ``--scheduler`` is
+  given (the numbers are the same).
+- ``ArmStudy``: the common options (``--exact``, ``--model-run``; ``--protocol
+  both``, the default, runs thesis then tuned).
+- plain functions: ``merged`` (nested override dicts), ``window`` (``--steps``),
+  learning curves from the runs' histories, a trained net drawn as the exact
+  arm it drives.
+"""
+from __future__ import annotations
+
+from contextlib import nullcontext
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from .study import Config, Context, Size, Study, Train
+
+#: the plant model's seed: its diagram's own (0), whatever --seed, so one model serves every seed's nets
+MODEL_SEED = 0
+#: the button tasks' window: the diagrams' 3000 samples (fewer only for quick trials: --steps)
+STEPS = Size(3000, 3000, "samples per window (the diagrams' 3000; fewer only for quick trials)", minimum=10)
+#: every controller learns through the plant model of the stage "model"
+THROUGH_MODEL = {"arm": ("model", "")}
+
+
+@dataclass
+class TrainNets(Train):
+    """``Train``, each record with ``E_last10`` (the mean E over the last 10 epochs)."""
+
+    def run(self, ctx: Context) -> list[dict]:
+        from motorblocks.diagrams import DiagramSpec
+        from motorblocks.solvers.runs import run_training
+
+        specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
+                 for j in range(len(self.seeds))]
+        pool = self.engine == "pool"
+        with (ctx.executor(len(self.seeds)) if pool else nullcontext()) as ex:
+            runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
+                                progress=ctx.cfg.progress and not pool, echo=None, executor=ex)
+        return [{"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch,
+                 "E_last10": float(np.mean(r.history[-10:])), "threshold": r.threshold, "E_flat": r.E_flat,
+                 "seconds": r.seconds, "epochs": int(len(r.history)), "diverged": r.diverged} for r in runs]
+
+
+@dataclass
+class PlantModel(TrainNets):
+    """The plant model: ``diagram`` (a sysid learner) fitted here, or the run ``model_run`` names.  One record:
+    its run, best held-out error, E_flat, epochs and the fit's picture."""
+
+    model_run: str | None = None
+    kind: ClassVar[str] = "sysid"
+
+    def describe(self) -> str:
+        if self.model_run:
+            return f"the plant model {self.model_run}"
+        return f"fit the plant model {self.diagram} (seed {self.seeds[0]}), {self.epochs} epochs at most"
+
+    def run(self, ctx: Context) -> list[dict]:
+        from motorblocks.core.rundir import read_metadata, run_dir
+
+        run = run_dir(self.model_run, ctx.cfg.runs) if self.model_run else Path(super().run(ctx)[0]["run"])
+        meta = read_metadata(run)
+        return [{"run": str(run), "E_holdout_best": meta.get("E_holdout_best"), "E_flat": meta.get("E_flat"),
+                 "epochs": meta.get("epochs"), "fit_png": str(run / "fit.png")}]
+
+
+def plant_model(diagram: str, epochs: int, *, runs: Path, model_run: str | None = None, progress: bool = True,
+                out: Path | None = None) -> dict:
+    """The ``PlantModel`` stage alone (for an experiment that is not a study yet): its record."""
+    st = PlantModel("model", diagram=diagram, seeds=[MODEL_SEED], epochs=epochs, model_run=model_run)
+    return st.run(Context(Config({}, runs=Path(runs), progress=progress), Path(out or runs), Study()))[0]
+
+
+class ArmStudy(Study):
+    """A chapter-5 study: a plant model first (``model``, the sysid diagram), then nets by distal learning."""
+
+    chapter = "ch5"
+    #: the plant model's sysid diagram
+    model: ClassVar[str] = ""
+    #: --exact's help (the nets also learn through the exact arm); "" for none
+    exact: ClassVar[str] = ""
+    jobs = True
+
+    @classmethod
+    def add_arguments(cls, p) -> None:
+        super().add_arguments(p)
+        if cls.exact:
+            p.add_argument("--exact", action="store_true", help=cls.exact)
+        p.add_argument("--model-run", metavar="RUN", help=f"a run of {cls.model} to use as the plant model "
+                                                          "(default: fit one)")
+
+    @classmethod
+    def config(cls, args) -> Config:
+        cfg = super().config(args)
+        cfg.values.update({"exact": args.exact} if cls.exact else {}, model_run=args.model_run)
+        return cfg
+
+    def exact_on(self, cfg: Config) -> bool:
+        """--exact (False in a Config made in Python without it)."""
+        return bool(cfg.values.get("exact"))
+
+    def protocol_names(self, cfg: Config) -> list[str]:
+        """``both`` (the first protocol, overriding nothing): each of the others in turn."""
+        return [p for p in self.protocols if p != "both"] if cfg.protocol == "both" else [cfg.protocol]
+
+    def model_stage(self, cfg: Config) -> PlantModel:
+        return PlantModel("model", diagram=self.model, seeds=[MODEL_SEED], epochs=cfg["model_epochs"],
+                          model_run=cfg.values.get("model_run"))
+
+    def nets(self, key: str, diagram: str, cfg: Config, epochs: int, sets: dict, pins: dict) -> TrainNets:
+        """``cfg["seeds"]`` nets of ``diagram`` (seeds SEED..), on the executor when --workers/--scheduler."""
+        return TrainNets(key, diagram=diagram, seeds=self.seeds(cfg, cfg["seeds"]), epochs=epochs, sets=sets,
+                         pins=pins, engine="pool" if cfg.workers or cfg.scheduler else "batched")
+
+
+def merged(*trees: dict) -> dict:
+    """Nested override dicts merged, a later one winning (a ``Replace`` table is a value, not merged into)."""
+    from motorblocks.diagrams.overrides import Replace
+
+    out: dict = {}
+    for tree in trees:
+        for k, v in tree.items():
+            mergeable = isinstance(v, dict) and not isinstance(v, Replace)
+            if mergeable and isinstance(out.get(k), dict) and not isinstance(out[k], Replace):
+                out[k] = merged(out[k], v)
+            else:
+                out[k] = v
+    return out
+
+
+def window(steps: int) -> dict:
+    """``--steps``: the window and the task's idea of it (nothing at the diagrams' own 3000)."""
+    if steps == STEPS.default:
+        return {}
+    return {"experiment": {"steps": steps}, "blocks": {"task": {"window": float(f"{steps * 0.01:g}")}}}
+
+
+def history(run: str) -> np.ndarray:
+    """A run's E per epoch (history.csv)."""
+    return np.atleast_1d(np.genfromtxt(Path(run) / "history.csv", delimiter=",", names=True)["E"])
+
+
+def learning_curves(path: Path, rows: list[dict], title: str, *, E_flat: bool = True) -> None:
+    """The runs' E per epoch, smoothed over chapter 5's 10 epochs, with the threshold (and E_flat)."""
+    from motorblocks.solvers import plots
+
+    plots.learning_curve(path, [history(r["run"]) for r in rows], smoothing=10, title=title,
+                         threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"] if E_flat else None)
+
+
+def converged(rows: list[dict]) -> str:
+    return f"{sum(r['convergence_epoch'] is not None for r in rows)}/{len(rows)} converged"
+
+
+def draw_arm(diagram: str, overrides: list[str], run: str, stem: Path, title: str, runs_dir: Path, *,
+             arms: int = 1, animate: bool = False) -> list[Path]:
+    """The trained net of ``run`` in ``diagram`` with ``overrides`` (the exact arm), simulated at I = 0.5:
+    stick figures at the touch times (``stem``.png) and, with ``animate``, a GIF; the files written."""
+    from motorblocks.core.rundir import params_from
+    from motorblocks.solvers import load_diagram, plots, simulate
+
+    d = load_diagram(diagram, overrides=overrides, runs_dir=runs_dir)
+    s, exp = d.system, d.experiment
+    p = params_from(s, Path(run) / "params.npz")
+    fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
+    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed, rng=np.random.default_rng(0))
+    touch = traj.signal(s, "task.touch")[:, 0]
+    times = touch_midpoints(traj.t, touch)
+    if "task.buttons" in {v.name for v in s.signals}:
+        buttons = traj.signal(s, "task.buttons")[0].reshape(4, 2)
+    else:  # a reach task: its points at their touch times
+        buttons = traj.signal(s, "task.target")[[int(np.argmin(np.abs(traj.t - tk))) for tk in times]]
+    joints = traj.signal(s, "arm.joints")
+    plots.arm_poses(stem.with_suffix(".png"), traj.t, joints, times, targets=buttons, title=title, arms=arms)
+    if not animate:
+        return [stem.with_suffix(".png")]
+    plots.arm_animation(stem.with_suffix(".gif"), traj.t, joints, targets=buttons, touch=touch, title=title)
+    return [stem.with_suffix(".png"), stem.with_suffix(".gif")]
+
+
+def touch_midpoints(t: np.ndarray, touch: np.ndarray) -> list[float]:
+    """The middle of each run of samples where ``touch`` is on."""
+    on = np.asarray(touch) > 0.5
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    return [float(0.5 * (t[a] + t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
