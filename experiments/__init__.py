@@ -74,7 +74,7 @@ class StructuralShaping(Experiment):
 class ShapingVsSingle(Experiment):
     name = "4.7-vs-4.5"
     summary = "epochs to convergence through a CPG built by shaping (4.7) against a single net (4.5); paired t-test"
-    module = "ch4_shaping_vs_single"
+    module, study = "ch4_shaping_vs_single", "ShapingVsSingle"
 
 
 @EXPERIMENTS.register

@@ -9,6 +9,7 @@
 - ``TrainKept``: ``Train`` with ``sets`` as a list of layers, pins from a given params file (a stage result
   ``{"params": ...}``), and each run's history kept at full precision (``history.csv`` has ten digits) in the
   study's folder, so measures of it (final smoothed E, jumps) are the training's own numbers;
+- ``shaping``: the two train stages of structural shaping (4.7, 4.7-vs-4.5, 4.9-toy);
 - ``CoSimulate``: a trained run's sub-diagram exported as an FMU and co-simulated (4.7).
 """
 from __future__ import annotations
@@ -130,6 +131,16 @@ class TrainKept(Train):
                         "epochs": int(len(r.history)), "diverged": r.diverged,
                         "history": str(keep / f"s{r.seed}.npy")})
         return out
+
+
+def shaping(seeds: list[int], controller: str, cpg_epochs: int, ctrl_epochs: int, *, cpg_sets=(), ctrl_sets=(),
+            engine: str = "batched", prefix: str = "") -> list[TrainKept]:
+    """Structural shaping (4.7): a CPG on the mean pattern (``cpg_mean``) from each seed, then ``controller``
+    (vf_cpg, phase_cpg) through the CPG of its seed, frozen (pinned); stages ``PREFIXcpgs``, ``PREFIXcontrollers``."""
+    return [TrainKept(f"{prefix}cpgs", diagram="cpg_mean", seeds=seeds, epochs=cpg_epochs, sets=list(cpg_sets),
+                      engine=engine),
+            TrainKept(f"{prefix}controllers", diagram=controller, seeds=seeds, epochs=ctrl_epochs,
+                      sets=list(ctrl_sets), pins={"net": (f"{prefix}cpgs", "")}, engine=engine)]
 
 
 def history(record: dict) -> np.ndarray:

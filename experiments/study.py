@@ -332,6 +332,11 @@ class Study:
         """The summary JSON beside the stage results (default: every stage's result)."""
         return dict(results)
 
+    def variant(self, cfg: Config) -> str:
+        """The report record's variant: a study run in several variants into one report (4.7-vs-4.5 per task and
+        protocol) keeps one record, and one section of the page, per variant (default: one record)."""
+        return ""
+
     def seeds(self, cfg: Config, n: int) -> list[int]:
         return [cfg.seed + k for k in range(n)]
 
@@ -425,7 +430,7 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False) -> dict:
         from .reporting import record
 
         rows, figures, notes = study.report(cfg, ctx.results, out)
-        record(cfg.report, study.chapter, study.key, rows, figures=figures,
+        record(cfg.report, study.chapter, study.key, rows, figures=figures, variant=study.variant(cfg),
                meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {cfg.describe()}. {notes}".strip()})
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {path}")
     return summary

@@ -134,21 +134,6 @@ def test_reproduce_lists_the_experiments_of_the_registry(capsys):
     assert "--scheduler 'nowhere': expected a Dask scheduler address such as tcp://HOST:8786" in capsys.readouterr().err
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # scipy's t-test on identical (all censored) epochs
-def test_reproduce_shaping_vs_single_on_tiny_epochs(tmp_path, capsys):
-    runs = tmp_path / "runs"
-    assert main(["reproduce", "4.7-vs-4.5", "--pairs", "2", "--cpg-epochs", "5", "--epochs", "5", "--workers", "1",
-                 "--runs", str(runs)]) == 0
-    out = capsys.readouterr().out
-    assert "on this process (inline)" in out and "[4/4]" in out and "paired t-test" in out
-    (summary,) = list((runs / "experiments").glob("ch4_shaping_vs_single-*/summary.json"))
-    s = json.loads(summary.read_text())
-    assert s["single_net_epochs"] == [5, 5] and s["censored"]["single"] == 2 and len(s["runs"]["cpg"]) == 2
-    page = (runs / "reproduction" / "ch4.md").read_text()
-    assert "| 4.7 vs 4.5 frequency: epochs to convergence: CPG by shaping (CPG epochs included) vs single net | tuned " \
-           "| 4328 vs 6265 | 10 vs 5 |" in page and "4.7-vs-4.5 (frequency-tuned)" in page
-
-
 def test_an_experiment_module_runs_without_the_cli():
     r = subprocess.run([sys.executable, "-m", "motorblocks.experiments.ch4_shaping_vs_single", "--help"],
                        capture_output=True, text=True)
@@ -188,18 +173,25 @@ def test_export_a_sub_diagram_from_the_cli(tmp_path, capsys):
         assert float(names["ctrl.W[0,1]"].start) == z["net.ctrl.W"][0, 1]
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # scipy's t-test on identical (all censored) epochs
-def test_shaping_vs_single_batched_gives_the_histories_of_the_jobs(tmp_path):
-    """Without --workers / --scheduler, 4.7-vs-4.5 trains side by side in the lane kernels: every run's
-    history is the one its own job gives."""
+def test_shaping_vs_single_batched_gives_the_histories_of_the_jobs(tmp_path, capsys):
+    """4.7-vs-4.5 end to end, with --workers 1 (each seed a job, here) and without (side by side in the lane
+    kernels): its summary and page, and every run's history is the one its own job gives."""
     hist = {}
     for name, extra in (("jobs", ["--workers", "1"]), ("batched", [])):
         runs = tmp_path / name
         assert main(["reproduce", "4.7-vs-4.5", "--pairs", "2", "--cpg-epochs", "4", "--epochs", "6", "--runs",
-                     str(runs), *extra]) == 0
+                     str(runs), "--no-progress", *extra]) == 0
         hist[name] = {d: [np.genfromtxt(r / "history.csv", delimiter=",", names=True)["E"]
                           for r in sorted((runs / d).iterdir(), key=lambda r: json.loads((r / "metadata.json").read_text())["seed"])]
                       for d in ("cpg_mean", "vf_cpg", "vf_single")}
+    assert "paired t-test" in capsys.readouterr().out
+    (summary,) = list((runs / "experiments").glob("4.7-vs-4.5-*/reproduce_4.7-vs-4.5.json"))
+    s = json.loads(summary.read_text())
+    assert s["single_net_epochs"] == [6, 6] and s["censored"]["single"] == 2 and len(s["runs"]["cpg"]) == 2
+    assert s["cpg_method_epochs_including_cpg"] == [10, 10]
+    page = (runs / "reproduction" / "ch4.md").read_text()
+    assert "| 4.7 vs 4.5 frequency: epochs to convergence: CPG by shaping (CPG epochs included) vs single net | tuned " \
+           "| 4328 vs 6265 | 10 vs 6 |" in page and "4.7-vs-4.5 (frequency-tuned)" in page
     for d in ("cpg_mean", "vf_cpg", "vf_single"):
         assert len(hist["jobs"][d]) == 2
         for a, b in zip(hist["jobs"][d], hist["batched"][d]):
