@@ -20,6 +20,10 @@ LEARNT = 50.0
 MODEL_LEARNT = 0.5
 #: 6.8.1: the learned trot couplings are "nearly identical" across agents when each one's s.d. is below this
 SAME = 0.1
+#: Fig 6.3's ordering: a step between two gaits counts when the means differ by at least this much (and Welch's
+#: p < 0.05); over 1000 starts a difference of 0.0003 is "significant" and means nothing (two gaits at the
+#: synchronous solution's 1/9, say); the thesis's smallest step is 0.19
+MARGIN = 0.05
 
 
 def _verdict(holds: bool | None) -> str:
@@ -40,12 +44,7 @@ def rows(study, cfg, summary: dict, out: Path):
                               arm("evaluation", [b["mean"]], unit="of 1"), lower_is_better=False,
                               thesis={"text": f"Collins and Richmond's parameters: mean {m}, s.d. {sd}, {pc}% correct"}))
     if set(base) == set(GAITS):
-        ours = sorted(GAITS, key=lambda g: -base[g]["mean"])
-        rows_.append(describe("6.3 ordering", "the baseline's gaits from best to worst: " + " > ".join(
-            f"{g} {base[g]['mean']:.2f}" for g in ours), "",
-            *[arm(g, [base[g]["mean"]], unit="of 1") for g in ("bound", "walk", "trot")], lower_is_better=False,
-            thesis={"text": "Fig 6.3: bound 0.91 > walk 0.29 > trot 0.10"},
-            ordering=_verdict(base["bound"]["mean"] > base["walk"]["mean"] > base["trot"]["mean"])))
+        rows_.append(_fig63_ordering(base))
     gaits = summary["gaits"]
     learnt = {g: [x["percent_correct"] >= LEARNT for x in res["greedy"]] for g, res in gaits.items()}
     for g, res in gaits.items():
@@ -67,6 +66,33 @@ def rows(study, cfg, summary: dict, out: Path):
     return rows_, [f for f in figs if f[0] is not None and Path(f[0]).is_file()], (
         f"An agent has learnt when its greedy percent correct is at least {LEARNT:.0f}; a plant model when its "
         f"RMS error over the last tenth of the trials is below {MODEL_LEARNT} of the first tenth's.")
+
+
+def _fig63_ordering(base: dict) -> dict:
+    """Fig 6.3's ordering bound > walk > trot: each step by Welch's t on the evaluations over the random starts
+    (from their means and s.d.s) and a difference of at least MARGIN; "holds" where both steps are real in the
+    thesis's direction, "reversed" where one is real against it, else "partly" with the step that is not."""
+    from scipy.stats import ttest_ind_from_stats
+
+    from .reporting import ALPHA
+
+    steps = []
+    for hi, lo in (("bound", "walk"), ("walk", "trot")):
+        a, b = base[hi], base[lo]
+        r = ttest_ind_from_stats(a["mean"], a["sd"], a["n"], b["mean"], b["sd"], b["n"], equal_var=False)
+        p = float(r.pvalue) if np.isfinite(r.pvalue) else 1.0
+        d = a["mean"] - b["mean"]
+        real = abs(d) >= MARGIN and p < ALPHA
+        steps.append((hi, lo, d, p, "holds" if real and d > 0 else "reversed" if real else
+                      f"no real difference (|d| < {MARGIN} or p >= {ALPHA})"))
+    verdicts = [v for *_, v in steps]
+    ordering = ("holds" if verdicts == ["holds", "holds"] else "reversed" if "reversed" in verdicts else
+                "partly: " + "; ".join(f"{hi} > {lo} {v}" for hi, lo, _, _, v in steps))
+    what = ("the baseline's gaits: " + "; ".join(f"{hi} - {lo} = {d:+.3g} (Welch p = {p:.2g})"
+                                                 for hi, lo, d, p, _ in steps))
+    return describe("6.3 ordering", what, "", *[arm(g, [base[g]["mean"]], unit="of 1") for g in ("bound", "walk", "trot")],
+                    lower_is_better=False, thesis={"text": "Fig 6.3: bound 0.91 > walk 0.29 > trot 0.10"},
+                    ordering=ordering)
 
 
 def res_fig(res: dict, name: str):

@@ -362,6 +362,10 @@ class Study:
         p.add_argument("--plan", action="store_true", help="list the stages with their sizes and stop")
         p.add_argument("--resume", action="store_true",
                        help="continue the latest unfinished run of this study (finished stages are kept)")
+        p.add_argument("--again", metavar="DIR",
+                       help="the study's folder DIR (RUNS/experiments/KEY-STAMP) once more with the options it was "
+                            "run with: its finished stages are kept, the rest run, the summary and the report are "
+                            "written again (a report rule changed, or the report failed)")
         p.add_argument("--no-progress", action="store_true", help="no progress bars")
         p.add_argument("--report", metavar="DIR", help="the report's folder (default RUNS/reproduction; the "
                                                        "project's pages: docs/reproduction)")
@@ -391,13 +395,14 @@ class Study:
             for i, st in enumerate(study.plan(cfg), 1):
                 print(f"{i}. [{st.kind}] {st.key}: {st.describe()}")
             return 0
-        run_study(study, cfg, resume=args.resume)
+        run_study(study, cfg, resume=args.resume, folder=Path(args.again) if getattr(args, "again", None) else None)
         return 0
 
 
-def run_study(study: Study, cfg: Config, *, resume: bool = False) -> dict:
+def run_study(study: Study, cfg: Config, *, resume: bool = False, folder: Path | None = None) -> dict:
     """Run every stage of ``study.plan(cfg)`` in order, saving each result as it completes; write the summary
-    and the report record.  ``resume``: continue the latest unfinished folder of this study with this config."""
+    and the report record.  ``resume``: continue the latest unfinished folder of this study with this config;
+    ``folder``: that folder of this study (finished or not) with this config."""
     from motorblocks.core.rundir import save_json
 
     plan = study.plan(cfg)
@@ -406,6 +411,8 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False) -> dict:
         raise MotorblocksError(f"study {study.key}: stage keys repeat ({keys})")
     fingerprint = {"study": study.key, "config": cfg.describe(), "stages": keys}
     out = _resumable(cfg.runs, study.key, fingerprint) if resume else None
+    if folder is not None:
+        out = _same_plan(folder, fingerprint)
     if out is None:
         out = _new_folder(cfg.runs / "experiments", study.key)
         save_json(out / "plan.json", {**fingerprint, "described": [st.describe() for st in plan]})
@@ -458,10 +465,20 @@ def _resumable(runs: Path, key: str, fingerprint: dict) -> Path:
                       and not (p / f"reproduce_{key}.json").is_file()), key=lambda p: p.stat().st_mtime)
     if not folders:
         raise MotorblocksError(f"--resume: no unfinished run of {key} under {root}; start it without --resume")
-    plan = json.loads((folders[-1] / "plan.json").read_text())
+    return _same_plan(folders[-1], fingerprint, "--resume")
+
+
+def _same_plan(folder: Path, fingerprint: dict, flag: str = "--again") -> Path:
+    """``folder`` if a study's plan.json there has this fingerprint, else a MotorblocksError saying how to match it."""
+    path = Path(folder) / "plan.json"
+    if not path.is_file():
+        raise MotorblocksError(f"{flag} {folder}: no plan.json there; expected a study's folder "
+                               f"RUNS/experiments/{fingerprint['study']}-STAMP")
+    plan = json.loads(path.read_text())
     theirs = {k: plan.get(k) for k in fingerprint}
     if theirs != json.loads(json.dumps(fingerprint)):
-        raise MotorblocksError(f"--resume: {folders[-1]} was started with {plan.get('config')}, not "
-                               f"{fingerprint['config']}; resume it with its own options or start afresh")
-    print(f"resuming {folders[-1]}")
-    return folders[-1]
+        raise MotorblocksError(f"{flag}: {folder} was run as study {plan.get('study')} with {plan.get('config')}, "
+                               f"not {fingerprint['study']} with {fingerprint['config']}; give its own options "
+                               f"(see its plan.json) or start afresh")
+    print(f"continuing {folder}")
+    return Path(folder)

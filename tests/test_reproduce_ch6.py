@@ -97,3 +97,16 @@ def test_a_study_runs_from_python_with_the_numbers_of_the_cli(runs, tmp_path):
         assert ours["gaits"]["trot"][key] == cli["gaits"]["trot"][key], key
     assert ours["gaits"]["trot"]["fmu"]["values"] == cli["gaits"]["trot"]["fmu"]["values"]
     assert not (tmp_path / "runs" / "reproduction").exists()  # report=None: no report written
+
+
+def test_again_rewrites_a_finished_studys_report_without_training(runs, capsys):
+    out, before = _summary(runs, "6.8")
+    stamp = {p.name: p.stat().st_mtime_ns for p in (out / "stages").iterdir()}
+    assert main(["reproduce", "6.8", "--runs", str(runs), *TINY, "--again", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert f"continuing {out}" in said and "[agents_trot] done before: kept" in said
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "stages").iterdir()} == stamp  # nothing ran again
+    _, after = _summary(runs, "6.8")
+    assert after["gaits"] == before["gaits"]
+    assert main(["reproduce", "6.8", "--runs", str(runs), *TINY, "--agents", "3", "--again", str(out)]) == 2
+    assert "was run as study 6.8 with" in capsys.readouterr().err
