@@ -96,7 +96,7 @@ class StaticController(Experiment):
 class ReconstructedTargets(Experiment):
     name = "4.9-toy"
     summary = "the toy problem of Fig 4.31-4.32: targets reconstructed at a 1-in 1-out controller of a frozen VF system"
-    module = "ch4_toy"
+    module, study = "ch4_toy", "ReconstructedTargets"
 
 
 @EXPERIMENTS.register

@@ -136,6 +136,32 @@ def test_dE_dx_matches_finite_differences_and_the_trainers_gradient(tmp_path):
     assert g0[b1][0] == pytest.approx(G[0].sum(), rel=1e-9)
 
 
+def test_the_toy_plan_freezes_the_vf_system_in_every_controller_and_swaps_only_the_optimiser(tmp_path):
+    from motorblocks.diagrams.overrides import Replace
+    from motorblocks.experiments.ch4_toy import ReconstructedTargets
+    from motorblocks.experiments.ch4_stages import TrainKept
+    from motorblocks.experiments.study import Config
+
+    values = {"cpg_epochs": 10, "vf_epochs": 20, "controllers": 3, "epochs": 30, "steps": 500, "vf_run": None,
+              "small_sd": 0.3, "tuned_optimizer": '{ type = "adam", lr = 0.02 }', "alive": 0.1}
+    st = {s.key: s for s in ReconstructedTargets().plan(Config(values, seed=1, runs=tmp_path))}
+    assert (st["vf_cpgs"].diagram, st["vf_cpgs"].seeds, st["vf_controllers"].seeds) == ("cpg_mean", [1], [1])
+    assert st["vf_controllers"].pins == {"net": ("vf_cpgs", "")}
+    toys = [s for s in st.values() if isinstance(s, TrainKept) and s.diagram == "toy_vf"]
+    assert sorted(s.key for s in toys) == ["thesis_sd0.3", "thesis_sd1.0", "tuned_sd0.3", "tuned_sd1.0"]
+    for s in toys:
+        assert s.pins == {"net": ("vf_controllers", "net")} and s.seeds == [1, 2, 3] and s.epochs == 30
+        assert {"experiment": {"steps": 500}} in s.sets
+    assert {"blocks": {"ctrl": {"init": "normal(0, 0.3)"}}} in st["tuned_sd0.3"].sets
+    (opt,) = [x["training"]["optimizer"] for x in st["tuned_sd1.0"].sets if "training" in x]
+    assert isinstance(opt, Replace) and opt == {"type": "adam", "lr": 0.02}
+    assert not any("training" in x for x in st["thesis_sd1.0"].sets)  # the diagram's own SGD
+    np.savez(tmp_path / "vf.npz", x=np.zeros(1))
+    given = ReconstructedTargets().plan(Config({**values, "vf_run": str(tmp_path / "vf.npz")}, runs=tmp_path))
+    assert "vf_cpgs" not in [s.key for s in given]  # a given VF system: nothing trained for it
+    assert given[0].key == "vf_controllers" and given[0].fn(None)[0]["params"] == str(tmp_path / "vf.npz")
+
+
 def test_reproduce_4_9_toy_end_to_end_on_a_short_window(tmp_path, capsys):
     runs, report = tmp_path / "runs", tmp_path / "report"
     assert main(["reproduce", "4.9-toy", "--cpg-epochs", "20", "--vf-epochs", "20", "--controllers", "2", "--epochs", "20",
