@@ -22,20 +22,33 @@ from motorblocks.core.errors import SolverError
 
 from .compile import compiled
 from .integrators import integrator
+from .kernels.trials import TrialKernel
+
+#: what runs the trials: "lanes" (the forward lane kernel, ``kernels.trials``), "casadi" (CasADi's map of the
+#: rollout, compiled to C unless ``compile=False``), or "auto" (the kernel when compiling and it can be built)
+ENGINES = ("auto", "lanes", "casadi")
 
 
 class Trials:
     """K trials of ``system`` per call, returning ``signal`` over time (see the module doc)."""
 
-    def __init__(self, system, exp, signal: str, K: int, *, compile: bool = True, threads: int | None = None):
+    def __init__(self, system, exp, signal: str, K: int, *, compile: bool = True, threads: int | None = None,
+                 engine: str = "auto", math: str = "libm"):
         self.system, self.exp, self.K = system, exp, K
         v = system.signal(signal)
         self.size = v.size
-        steps, dt = exp.steps, exp.dt
         # only the parameters the dynamics and the signal read (an agent's plant model, say, is not passed
         # through every step), and no discrete states (a hold would need the states in effect)
         if any(st.period is not None for st in system.states):
             raise SolverError(f"trials of {system.name}: discrete states are not supported; use simulate")
+        if engine not in ENGINES:
+            raise SolverError(f"trials: engine {engine!r}; expected one of {', '.join(ENGINES)}")
+        self.kernel = self._kernel(signal, engine, compile, threads, math)
+        if self.kernel is not None:
+            self.used, self.engine = self.kernel.used, "lanes"
+            return
+        self.engine = "casadi"
+        steps, dt = exp.steps, exp.dt
         t, x, u, p = system.t, system.x, system.u, system.p
         out = system.s[v.slice]
         used = [i for i in range(system.np) if ca.depends_on(ca.vertcat(system.xdot, out), p[i])]
@@ -58,7 +71,21 @@ class Trials:
         many = one.map(K, "thread", min(K, threads or os.cpu_count() or 1)) if K > 1 else one
         self.fn = compiled(many) if compile else many
 
+    def _kernel(self, signal: str, engine: str, compile: bool, threads: int | None, math: str):
+        """The forward lane kernel (``kernels.trials``) where it applies: engine "lanes", or "auto" with
+        ``compile``; None for CasADi's map (engine "casadi", no compiling, or a kernel that cannot be built)."""
+        if engine == "casadi" or (engine == "auto" and not compile):
+            return None
+        try:
+            return TrialKernel(self.system, self.exp, signal, self.K, math=math, threads=threads)
+        except (SolverError, OSError) as e:  # an operation without a lane form, no compiler, a failed build
+            if engine == "lanes":
+                raise SolverError(f"trials: engine \"lanes\": {e}; use engine \"auto\" or \"casadi\"") from None
+            return None
+
     def __call__(self, X0: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
+        if self.kernel is not None:
+            return self.kernel(X0, U, P)
         K, steps = self.K, self.exp.steps
         U = np.asarray(U, dtype=float)
         if U.shape != (K, self.system.nu, steps + 1):
@@ -70,7 +97,11 @@ class Trials:
 
     @property
     def t(self) -> np.ndarray:
-        return self.exp.dt * np.arange(self.exp.steps + 1)
+        """The sample times (steps + 1,), k dt (one array, read-only)."""
+        if getattr(self, "_t", None) is None:
+            self._t = self.exp.dt * np.arange(self.exp.steps + 1)
+            self._t.flags.writeable = False
+        return self._t
 
 
 def episodes(system, rngs: Sequence[np.random.Generator], steps: int, P: np.ndarray | None = None,

@@ -53,31 +53,32 @@ def _compiler_version(cc: str) -> str:
         return cc
 
 
-def library_path(source: str, name: str = "lanes") -> Path:
+def library_path(source: str, name: str = "lanes", extra: tuple[str, ...] = ()) -> Path:
     cc = compiler()
     cpu = f"{platform.machine()} {_cpu_model()} {_compiler_version(cc)}"
-    key = hashlib.sha256((source + " ".join(FLAGS) + cpu).encode()).hexdigest()[:20]
+    key = hashlib.sha256((source + " ".join(FLAGS + extra) + cpu).encode()).hexdigest()[:20]
     return cache_dir() / f"{name}-{key}.so"
 
 
-def load(source: str, name: str = "lanes") -> ctypes.CDLL:
-    """The compiled library of ``source`` (compiled now unless cached), loaded once per process."""
-    lib = library_path(source, name)
+def load(source: str, name: str = "lanes", extra: tuple[str, ...] = ()) -> ctypes.CDLL:
+    """The compiled library of ``source`` (compiled now unless cached), loaded once per process; ``extra``:
+    flags after ``FLAGS`` (part of the cache key)."""
+    lib = library_path(source, name, extra)
     with _LOCK:
         if str(lib) in _LOADED:
             return _LOADED[str(lib)]
         if not lib.exists():
-            _compile(source, lib)
+            _compile(source, lib, extra)
         dll = ctypes.CDLL(str(lib))
         _LOADED[str(lib)] = dll
         return dll
 
 
-def _compile(source: str, lib: Path) -> None:
+def _compile(source: str, lib: Path, extra: tuple[str, ...] = ()) -> None:
     global COMPILES
     cc = compiler()
     with tempfile.TemporaryDirectory() as tmp:
         c = Path(tmp) / (lib.stem + ".c")
         c.write_text(source)
         COMPILES += 1
-        build_library(cc, [*FLAGS, str(c), "-lm"], lib, f"the lane kernel {lib.stem}")
+        build_library(cc, [*FLAGS, *extra, str(c), "-lm"], lib, f"the lane kernel {lib.stem}")

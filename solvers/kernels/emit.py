@@ -115,13 +115,17 @@ def _uniform_and_tape(ins: list[_Ins], fwd: list[bool], inputs: list[Arg]) -> tu
 
 
 def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: list[Arg], outputs: list[Arg],
-               n_forward: int, where: str, tape: str = "tape") -> tuple[str, str, int]:
-    """(forward C, reverse C, tape size): ``fn`` cut after its first ``n_forward`` outputs (see the module doc)."""
+               n_forward: int, where: str, tape: str = "tape", forward: list[bool] | None = None
+               ) -> tuple[str, str, int]:
+    """(forward C, reverse C, tape size): ``fn`` cut after its first ``n_forward`` outputs (see the module doc).
+
+    ``forward``: the cut given instead, one flag per instruction (True: the first function computes it);
+    the forward-only trial kernels (``kernels.trials``) cut there what does not change over the steps."""
     ins = instructions(fn)
     for a in ins:
         if a.op not in OPS and a.op not in (ca.OP_CONST, ca.OP_INPUT, ca.OP_OUTPUT):
             raise unsupported(a.op, where)
-    fwd = forward_set(ins, n_forward, lambda a: OPS[a.op][0])
+    fwd = forward_set(ins, n_forward, lambda a: OPS[a.op][0]) if forward is None else list(forward)
     uniform, tape_of = _uniform_and_tape(ins, fwd, inputs)
     rows_in = [fn.sparsity_in(i).row() for i in range(fn.n_in())]
     rows_out = [fn.sparsity_out(i).row() for i in range(fn.n_out())]

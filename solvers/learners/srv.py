@@ -30,7 +30,9 @@ import numpy as np
 from motorblocks.core.errors import SolverError
 from motorblocks.core.options import Option
 
-from ..gaits import GAITS, evaluate, phases
+from ..gaits import GAITS, _window, evaluate, phases
+from ..kernels.forward import ForwardMap
+from ..kernels.phases import PhaseScan
 from ..loop import Learner, column
 from ..trials import Trials, episodes
 from ._base import LEARNERS, bounds, clamp
@@ -81,6 +83,9 @@ class SRV(Learner):
                               f"{exp.steps} steps of {exp.dt:g} ({window:g} time units); shorten [training] settle "
                               "or lengthen the experiment (several cycles of the oscillators after settle)")
         self.exp, self.compile, self.gait, self.signal, self.settle = exp, compile, gait, signal, settle
+        #: [training] engine: "casadi" keeps CasADi's map of the trials, numpy's gait phases and CasADi's call of
+        #: the plant model; "auto" (compiling) and "lanes" run them compiled (kernels.trials, .phases, .forward)
+        self.engine = getattr(training, "engine", "auto")
         self.alpha, self.beta, self.momentum, self.eps = alpha, beta, momentum, eps
         self.theta, self.phi = system.param(f"{agent}.theta").slice, system.param(f"{agent}.phi").slice
         self.noise = system.random(f"{agent}.noise").slice
@@ -93,15 +98,28 @@ class SRV(Learner):
 
     def setup(self, P):
         K = P.shape[1]
-        self.trials = Trials(self.system, self.exp, self.signal, K, compile=self.compile)
+        self.trials = Trials(self.system, self.exp, self.signal, K, compile=self.compile, engine=self.engine)
         self.v = np.zeros((int(self.mask.sum()), K))
         self.lower, self.upper = bounds(self.system, self.mask)
+        self.scan = None
+        if self.trials.engine == "lanes":  # the gait phases in C too (equal to numpy's bit for bit)
+            try:
+                self.scan, self.start = PhaseScan(), _window(self.trials.t, self.settle, 0.5)
+            except (SolverError, OSError):
+                self.scan = None
+
+    def evaluate(self, S):
+        """The gait phases, validity and evaluation of the trials' signals S (``gaits.phases`` after ``settle``,
+        ``gaits.evaluate``)."""
+        if self.scan is not None:
+            return self.scan(self.trials.t, S, self.start, self.gait)
+        ph, valid = phases(self.trials.t, S, settle=self.settle)
+        return ph, valid, evaluate(ph, valid, self.gait)
 
     def step(self, k, P, rngs, alive):
         X0, U, _ = episodes(self.system, rngs, self.exp.steps, P)
         S = self.trials(X0, U, P)
-        ph, valid = phases(self.trials.t, S, settle=self.settle)
-        r = evaluate(ph, valid, self.gait)
+        ph, valid, r = self.evaluate(S)
         phi, noise = P[self.phi], U[:, self.noise, 0].T
         sigma = np.maximum((1.0 - phi) / 5.0, 0.0)
         d_theta = self.alpha * (r - phi) * sigma * noise / (sigma + self.eps)
@@ -168,8 +186,17 @@ class OnlineModel(Learner):
         self.source, self.lr, self.momentum = source, lr, momentum
 
     def setup(self, P):
-        self.many = self.fn.map(P.shape[1])
-        self.v = np.zeros((int(self.mask.sum()), P.shape[1]))
+        K = P.shape[1]
+        self.many = None
+        if self.source.engine == "lanes" or (self.source.engine == "auto" and self.source.compile):
+            try:  # the same evaluation as CasADi's, bit for bit, without its Python call
+                self.many = ForwardMap(self.fn, K)
+            except (SolverError, OSError):
+                if self.source.engine == "lanes":
+                    raise
+        if self.many is None:
+            self.many = self.fn.map(K)
+        self.v = np.zeros((int(self.mask.sum()), K))
 
     def step(self, k, P, rngs, alive):
         ep = self.source.episode

@@ -1,0 +1,303 @@
+"""Forward-only lane kernels: K trials of one System (``solvers.trials.Trials``) in one compiled call.
+
+The trials are those of ``Trials``: the same fixed-step rollout, each column
+with its own parameters, start state and input grid, returning a signal at
+every sample.  The pieces are the CasADi SX Functions ``Trials`` itself maps
+(``trial_pieces``: one step of the method at the experiment's dt, and the
+signal), after common subexpressions are merged (``ca.cse``: the same
+operations on the same operands, so the same values).  Each is emitted by
+``emit.emit_split`` cut in two: what depends neither on the state nor on the
+time (an agent's drive from its parameters and its exploration, a sigmoid's
+bounds) is computed once and cached, again only when a column's inputs change
+from one step to the next (compared bit for bit), and the rest every step.
+
+Lanes are columns (structure of arrays, as the gradient kernels); the driver
+reads the caller's arrays in place (start states (nx, K), inputs (K, nu,
+steps+1), parameters (np, K)) and writes the signals as (K, steps+1, size),
+blocks of L lanes split over POSIX threads.
+
+``math``: "libm" calls the C library's exp, sin, ... per lane (every other
+operation is one IEEE operation, no fused multiply-adds: ``build.FLAGS``), so
+a trial equals CasADi's own evaluation of the same Function (``Trials(...,
+compile=False)``) bit for bit; "lanes" uses the vectorisable functions of
+``clib`` (within 1 ulp of libm; faster where many columns share a block).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import threading
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from motorblocks.core.errors import SolverError
+
+from ..integrators import integrator
+from .build import load
+from .clib import library
+from .build import compiler
+from .emit import Arg, emit_split, instructions
+from .ops import OPS
+
+_P = ctypes.c_void_p
+_L = ctypes.c_long
+
+#: the C parameters of every emitted piece (the first function fills ``cache``, the second reads it)
+PARAMS = ("const double *restrict x, const double *restrict p, const double *restrict u, double t, "
+          "double *restrict cache, double *restrict y")
+
+#: the math of the lanes: "libm" (bit for bit CasADi's) or "lanes" (clib's vectorised functions)
+MATHS = ("libm", "lanes")
+
+#: after ``build.FLAGS``: FP operations may be computed where their result is not used (no trap is ever read;
+#: values unchanged), so that gcc if-converts clib's selects and vectorises them without AVX-512's masks
+EXTRA_FLAGS = ("-fno-trapping-math",)
+
+LIBM = "\n".join(f"#define mb_{f}(a) {f}(a)" for f in ("exp", "expm1", "tanh", "sin", "cos")) + "\n"
+
+
+def trial_pieces(system, exp, signal: str):
+    """(step, sig, used): the Functions ``Trials`` maps, ``step(x, q, u, t)`` -> x at t + dt and ``sig(x, q, u, t)``
+    -> the signal, q the parameters they read (``used``, indices into p); common subexpressions merged."""
+    if any(st.period is not None for st in system.states):
+        raise SolverError(f"trials of {system.name}: discrete states are not supported; use simulate")
+    v = system.signal(signal)
+    t, x, u, p = system.t, system.x, system.u, system.p
+    out = system.s[v.slice]
+    used = [i for i in range(system.np) if ca.depends_on(ca.vertcat(system.xdot, out), p[i])]
+    q = ca.SX.sym("q", len(used))
+    xdot = system.xdot
+    if used:
+        xdot, out = ca.substitute([xdot, out], [ca.vertcat(*[p[i] for i in used])], [q])
+    ode = ca.Function("ode", [t, x, u, q], [xdot])
+    m = integrator(exp.method, "experiment.method")
+    if not m.fixed_step:
+        raise SolverError(f"trials need a fixed-step method; [experiment] method = {exp.method!r}")
+    x_next = ca.cse(ca.densify(m.step(ode, t, x, u, q, exp.dt)))
+    step = ca.Function("step", [x, q, u, t], [x_next])
+    sig = ca.Function("sig", [x, q, u, t], [ca.cse(ca.densify(out))])
+    return step, sig, np.array(used, dtype=int)
+
+
+def varying(fn: ca.Function, inputs: tuple[int, ...]) -> list[bool]:
+    """Per instruction of ``fn``: does it depend on one of the inputs numbered ``inputs``?  (Outputs: True.)"""
+    ins = instructions(fn)
+    writer: dict[int, bool] = {}
+    out = []
+    for a in ins:
+        if a.op == ca.OP_OUTPUT:
+            out.append(True)
+            continue
+        if a.op == ca.OP_INPUT:
+            v = a.i[0] in inputs
+        elif a.op == ca.OP_CONST:
+            v = False
+        else:
+            v = any(writer[j] for j in a.i[: OPS[a.op][0]])
+        writer[a.o[0]] = v
+        out.append(v)
+    return out
+
+
+def pieces_source(step: ca.Function, sig: ca.Function, where: str) -> tuple[str, int, int]:
+    """The C of mb_step_pre, mb_step, mb_sig_pre, mb_sig and the sizes of their caches (per lane)."""
+    ins = [Arg("x"), Arg("p"), Arg("u"), Arg("t", False)]
+    text, caches = "", []
+    for fn, name in ((step, "mb_step"), (sig, "mb_sig")):
+        keep = [not v for v in varying(fn, (0, 3))]  # not on x, not on t: the cached part
+        pre, body, n = emit_split(fn, (name + "_pre", name), PARAMS, ins, [Arg("y")], 0, where, "cache", keep)
+        text += pre + body
+        caches.append(n)
+    return text, caches[0], caches[1]
+
+
+@lru_cache(maxsize=None)
+def native_width() -> int:
+    """Doubles per vector register of the code gcc -march=native writes here: 8 (AVX-512), 4 (AVX), 2 (SSE2)."""
+    try:
+        res = subprocess.run([compiler(), "-march=native", "-dM", "-E", "-x", "c", os.devnull], capture_output=True,
+                             text=True, timeout=60)
+        macros = set(line.split()[1] for line in res.stdout.splitlines() if line.startswith("#define "))
+    except (OSError, subprocess.SubprocessError):
+        return 1
+    return 8 if "__AVX512F__" in macros else 4 if "__AVX__" in macros else 2 if "__SSE2__" in macros else 1
+
+
+def lanes_for(K: int, width: int) -> int:
+    """Lanes per block for K trials: one vector of doubles (``width``), fewer when K is smaller."""
+    L = 1
+    while L < min(K, width):
+        L *= 2
+    return L
+
+
+class TrialKernel:
+    """``kernel(X0, U, P)`` -> signals (K, steps + 1, size): K trials of ``system`` under ``exp`` (see the module doc).
+
+    Construction emits and compiles the C (once per machine: ``build.load``) and refuses with a SolverError
+    what the kernels cannot run (the caller then keeps CasADi's map).  ``lanes``: per block (None: from the
+    vector width and K); ``threads``: POSIX threads the blocks are split over (None: the CPUs, at most one
+    per block)."""
+
+    def __init__(self, system, exp, signal: str, K: int, *, math: str = "libm", lanes: int | None = None,
+                 threads: int | None = None):
+        if math not in MATHS:
+            raise SolverError(f"trial kernel: math {math!r}; expected one of {', '.join(MATHS)}")
+        self.system, self.exp, self.K, self.math = system, exp, K, math
+        cache = system.__dict__.setdefault("_functions", {})
+        key = ("trial-lanes", exp.method, float(exp.dt), signal)
+        if key not in cache:
+            step, sig, used = trial_pieces(system, exp, signal)
+            cache[key] = (*pieces_source(step, sig, f"the trials of {system.name}"), used, sig.size1_out(0))
+        self._pieces, self._nc_step, self._nc_sig, self.used, self.size = cache[key]
+        self.width = native_width()
+        self.lanes = lanes or lanes_for(K, self.width)
+        self.nblocks = -(-K // self.lanes)
+        self.threads = max(1, min(threads or os.cpu_count() or 1, self.nblocks))
+        self.lib = self._library(self.lanes)
+        self._lock = threading.Lock()
+
+    def source(self, lanes: int) -> str:
+        s = self.system
+        head = (f"#define NX {s.nx}\n#define NU {s.nu}\n#define NQ {len(self.used)}\n#define NS {self.size}\n"
+                f"#define L {lanes}\n#define NCS {self._nc_step}\n#define NCG {self._nc_sig}\n")
+        lib = library() + (LIBM if self.math == "libm" else "")
+        return "#include <pthread.h>\n#include <stdint.h>\n#include <string.h>\n" + lib + head + self._pieces + _DRIVER
+
+    def _library(self, lanes: int) -> ctypes.CDLL:
+        lib = load(self.source(lanes), "trials", EXTRA_FLAGS)
+        lib.mb_trials_run.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_double, _P, _P, _P, _P]
+        lib.mb_trials_run.restype = ctypes.c_int
+        lib.mb_trials_isa.restype = ctypes.c_char_p
+        lib.mb_trials_width.restype = ctypes.c_int
+        return lib
+
+    def isa(self) -> str:
+        """The vector instruction set the kernel was compiled for (gcc -march=native here)."""
+        return self.lib.mb_trials_isa().decode()
+
+    def __call__(self, X0, U, P) -> np.ndarray:
+        s, K, steps = self.system, self.K, self.exp.steps
+        X0 = np.ascontiguousarray(X0, dtype=float).reshape(s.nx, K)
+        U = np.ascontiguousarray(U, dtype=float)
+        if U.shape != (K, s.nu, steps + 1):
+            raise SolverError(f"trials: expected inputs ({K}, {s.nu}, {steps + 1}), found {U.shape}")
+        Q = np.ascontiguousarray(np.asarray(P, dtype=float).reshape(-1, K)[self.used])
+        S = np.empty((K, steps + 1, self.size))
+        with self._lock:
+            self.lib.mb_trials_run(self.threads, K, self.nblocks, steps, float(self.exp.dt), _ptr(X0), _ptr(U),
+                                   _ptr(Q), _ptr(S))
+        return S
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.__array_interface__["data"][0]
+
+
+_DRIVER = r"""
+#define NXL (NX * L)
+#define MB_MAX1(n) ((n) > 0 ? (n) : 1)
+
+/* the kernel's vector instruction set and its width in doubles, as the compiler was told (-march=native) */
+const char *mb_trials_isa(void) {
+#if defined(__AVX512F__)
+    return "avx512f";
+#elif defined(__AVX2__) && defined(__FMA__)
+    return "avx2+fma";
+#elif defined(__AVX2__)
+    return "avx2";
+#elif defined(__AVX__)
+    return "avx";
+#elif defined(__SSE2__)
+    return "sse2";
+#else
+    return "scalar";
+#endif
+}
+
+int mb_trials_width(void) {
+#if defined(__AVX512F__)
+    return 8;
+#elif defined(__AVX__)
+    return 4;
+#elif defined(__SSE2__)
+    return 2;
+#else
+    return 1;
+#endif
+}
+
+/* block b: lanes l = 0..L-1 are columns b*L + l (past K: column K-1 again, its results not written) */
+static void mb_block(long b, long K, long steps, double dt, const double *X0, const double *U, const double *Q,
+                     double *S) {
+    double xa[NXL], xb[NXL], u[MB_MAX1(NU * L)], up[MB_MAX1(NU * L)], q[MB_MAX1(NQ * L)], s[MB_MAX1(NS * L)];
+    double cs[MB_MAX1(NCS * L)], cg[MB_MAX1(NCG * L)];
+    long col[L];
+    int live = 0;
+    for (int l = 0; l < L; ++l) {
+        long c = b * L + l;
+        live += c < K;
+        col[l] = c < K ? c : K - 1;
+    }
+    for (int i = 0; i < NX; ++i)
+        for (int l = 0; l < L; ++l) xa[i * L + l] = X0[(long)i * K + col[l]];
+    for (int i = 0; i < NQ; ++i)
+        for (int l = 0; l < L; ++l) q[i * L + l] = Q[(long)i * K + col[l]];
+    double *x = xa, *xn = xb;
+    const long S1 = steps + 1;
+    for (long k = 0; k <= steps; ++k) {
+        int changed = k == 0;
+        for (int i = 0; i < NU; ++i)
+            for (int l = 0; l < L; ++l) u[i * L + l] = U[((long)col[l] * NU + i) * S1 + k];
+        if (!changed && NU > 0) changed = memcmp(u, up, sizeof(double) * NU * L) != 0;  /* bit for bit */
+        if (changed) {
+            mb_step_pre(x, q, u, 0.0, cs, NULL);
+            mb_sig_pre(x, q, u, 0.0, cg, NULL);
+            memcpy(up, u, sizeof(double) * NU * L);
+        }
+        double t = (double)k * dt;
+        mb_sig(x, q, u, t, cg, s);
+        for (int l = 0; l < live; ++l)
+            for (int i = 0; i < NS; ++i) S[((long)col[l] * S1 + k) * NS + i] = s[i * L + l];
+        if (k < steps) {
+            mb_step(x, q, u, t, cs, xn);
+            double *w = x; x = xn; xn = w;
+        }
+    }
+}
+
+struct mb_job { long b0, b1, K, steps; double dt; const double *X0, *U, *Q; double *S; };
+
+static void *mb_thread(void *arg) {
+    struct mb_job *j = arg;
+    for (long b = j->b0; b < j->b1; ++b) mb_block(b, j->K, j->steps, j->dt, j->X0, j->U, j->Q, j->S);
+    return NULL;
+}
+
+/* the nblocks blocks of K columns split over `threads` POSIX threads (this one among them) */
+int mb_trials_run(int threads, long K, long nblocks, long steps, double dt, const double *X0, const double *U,
+                  const double *Q, double *S) {
+    pthread_t tid[64];
+    struct mb_job job[64];
+    if (nblocks <= 0) return 0;
+    if (threads < 1) threads = 1;
+    if (threads > 64) threads = 64;
+    if (threads > nblocks) threads = (int)nblocks;
+    long b = 0;
+    for (int i = 0; i < threads; ++i) {
+        long n = (nblocks - b) / (threads - i);
+        job[i] = (struct mb_job){b, b + n, K, steps, dt, X0, U, Q, S};
+        b += n;
+    }
+    int started = 0;
+    for (int i = 1; i < threads; ++i)
+        if (pthread_create(&tid[i], NULL, mb_thread, &job[i]) == 0) started = i; else break;
+    for (int i = started + 1; i < threads; ++i) mb_thread(&job[i]);
+    mb_thread(&job[0]);
+    for (int i = 1; i <= started; ++i) pthread_join(tid[i], NULL);
+    return 0;
+}
+"""
