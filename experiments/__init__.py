@@ -67,7 +67,7 @@ class StructuralShaping(Experiment):
     name = "4.7"
     summary = ("train the mean-task CPG, then the variable-frequency controller through it; "
                "export and co-simulate the first pair")
-    module = "ch4_shaping"
+    module, study = "ch4_shaping", "StructuralShaping"
 
 
 @EXPERIMENTS.register

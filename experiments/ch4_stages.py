@@ -55,7 +55,12 @@ class Ch4Study(Study):
 
     @classmethod
     def config(cls, args) -> Config:
+        from motorblocks.solvers.executor import is_scheduler_address
+
         cfg = super().config(args)
+        if cfg.scheduler and not is_scheduler_address(cfg.scheduler):  # before the study's folder is made
+            raise MotorblocksError(f"--scheduler {cfg.scheduler!r}: expected a Dask scheduler address such as "
+                                   "tcp://HOST:8786")
         for name, v in cls.values.items():
             x = getattr(args, name)
             problem = v.check(x) if v.check and x is not None else None
@@ -171,8 +176,8 @@ def given_run(params: Path) -> list[dict]:
 
 
 SPLIT = """[diagram]
-name = "vf_split"
-doc = "vf_cpg as two FMUs: the task, and the trained controller with its CPG"
+name = "{name}"
+doc = "{diagram} as two FMUs: the task, and the trained {block}"
 connect = ["task.I -> {block}.I"]
 [blocks.task]
 fmu = "{task}.fmu"
@@ -228,6 +233,7 @@ class CoSimulate(Stage):
         table = _cosim_compare(part, p, out / self.name, exp, out, self.inputs, lambda I: _targets(d, p_all, I, self.block))
         return {"fmu": str(out / self.name), "fmu_euler_deviation_check": rep.euler_deviation,
                 "fmu_cvode_deviation_check": rep.cvode_deviation, "cosim": table,
+                "cosim_figure": str(out / "cosim" / "cosim.png"),
                 "split_cosim": self._split(d, p_all, out, ctx.cfg.runs)}
 
     def _split(self, d, p: np.ndarray, out: Path, runs_dir) -> dict:
@@ -239,8 +245,9 @@ class CoSimulate(Stage):
         task = load_diagram(self.task, runs_dir=runs_dir).system
         export_fmu(task, np.zeros(task.np), out / f"{self.task}.fmu", dt=exp.dt, steps=min(exp.steps, 200),
                    options=ExportOptions(kinds=("cs",), method=exp.method))
-        toml = out / f"{Path(self.name).stem}_split.toml"
-        toml.write_text(SPLIT.format(block=self.block, task=self.task, net=self.name, I=I, dt=exp.dt, steps=exp.steps))
+        toml = out / f"{d.name}_split.toml"
+        toml.write_text(SPLIT.format(name=toml.stem, diagram=d.name, block=self.block, task=self.task, net=self.name,
+                                     I=I, dt=exp.dt, steps=exp.steps))
         cd = read_cosim_diagram(toml)
         t, res = run_master(cd)
         nat = simulate(d.system, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={"task.I": I})

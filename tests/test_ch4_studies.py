@@ -5,7 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from motorblocks.diagrams.overrides import Replace
+from motorblocks.experiments.ch4_shaping import StructuralShaping
 from motorblocks.experiments.ch4_shaping_vs_single import ShapingVsSingle
+from motorblocks.experiments.ch4_stages import CoSimulate
 from motorblocks.experiments.study import Config
 
 
@@ -36,3 +38,18 @@ def test_47_vs_45_thesis_protocol_replaces_every_optimiser_by_plain_gradient_des
         assert st[k].engine == "pool"  # --workers: each seed a job of the executor
     assert ShapingVsSingle().variant(cfg) == "frequency-thesis"
     assert ShapingVsSingle().variant(_cfg(optimizer="chosen")) == "frequency-tuned"
+
+
+def test_47_pins_controller_j_to_cpg_j_and_exports_the_first_pair():
+    stages = StructuralShaping().plan(_cfg())
+    st = {s.key: s for s in stages}
+    assert [s.key for s in stages] == ["cpgs", "controllers", "curves", "fmu"]
+    assert (st["cpgs"].diagram, st["controllers"].diagram) == ("cpg_mean", "vf_cpg")
+    assert st["cpgs"].seeds == st["controllers"].seeds == [5, 6, 7]
+    assert (st["cpgs"].epochs, st["controllers"].epochs) == (10, 20)
+    assert st["controllers"].pins == {"net": ("cpgs", "")}  # controller j on CPG j's run
+    assert st["cpgs"].sets == st["controllers"].sets == []  # the shipped optimisers (tuned)
+    assert isinstance(st["fmu"], CoSimulate) and st["fmu"].runs_of == "controllers" and st["fmu"].block == "net"
+    assert {s.engine for s in stages[:2]} == {"batched"}
+    assert {s.engine for s in StructuralShaping().plan(_cfg(workers=1))[:2]} == {"pool"}
+    assert {s.engine for s in StructuralShaping().plan(_cfg(workers=1, engine="batched"))[:2]} == {"batched"}

@@ -95,18 +95,21 @@ def test_reproduce_4_7_pipeline_on_tiny_epochs(tmp_path, capsys):
     out = capsys.readouterr().out
     (vf,) = list((runs / "vf_cpg").iterdir())
     (cpg,) = list((runs / "cpg_mean").iterdir())
-    assert (vf / "cpg_controller.fmu").is_file()
-    assert {"I=0", "I=0.5", "I=1", "cosim.png"} <= {p.name for p in (vf / "cosim").iterdir()}
-    summary = json.loads((vf / "reproduce_4.7.json").read_text())
+    (study,) = list((runs / "experiments").glob("4.7-*"))
+    fmu = study / "fmu"
+    assert (fmu / "cpg_controller.fmu").is_file()
+    assert {"I=0", "I=0.5", "I=1", "cosim.png"} <= {p.name for p in (fmu / "cosim").iterdir()}
+    summary = json.loads((study / "reproduce_4.7.json").read_text())
     assert all(row["max_abs_deviation"] < 1e-9 for row in summary["cosim"])
     assert summary["fmu_euler_deviation_check"] < 1e-9
+    assert summary["runs"] == [[str(cpg), str(vf)]] and len(summary["ctrl_final_E_smoothed"]) == 1
     assert "fmpy Euler vs native at I = 0.5" in out
     # the split: the task and the trained net as two FMUs, stepped by the master, against the whole native vf_cpg
-    assert summary["split_cosim"]["max_deviation"] < 1e-12 and "two FMUs (task, net)" in out
-    assert {"vf_split.toml", "vf_split.ssp", "task_frequency.fmu", "cosim-split"} <= {p.name for p in vf.iterdir()}
+    assert summary["split_cosim"]["max_deviation"] < 1e-12 and "two FMUs (task_frequency, net)" in out
+    assert {"vf_cpg_split.toml", "vf_cpg_split.ssp", "task_frequency.fmu", "cosim-split"} <= {p.name for p in fmu.iterdir()}
     # the controller run used exactly this pair's CPG, frozen
     meta = json.loads((vf / "metadata.json").read_text())
-    assert meta["cpg_run"] == str(cpg)
+    assert any(str(cpg / "params.npz") in o for o in meta["overrides"])
     with np.load(cpg / "params.npz") as a, np.load(vf / "params.npz") as b:
         np.testing.assert_array_equal(a["cpg.W"], b["net.cpg.W"])
         np.testing.assert_array_equal(a["cpg.T"], b["net.cpg.T"])
