@@ -28,7 +28,7 @@ from pathlib import Path
 
 from motorblocks.diagrams.overrides import Replace
 
-from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, merged, window
+from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, merged, net_figures, window
 from .study import Choice, Config, Measure, Size
 
 #: per task: the single net's diagram and the controller's through a CPG
@@ -36,6 +36,8 @@ TASKS = {"speed": ("buttons_single_speed", "buttons_speed_cpg"),
          "position": ("buttons_single_position", "buttons_position_cpg")}
 #: the exact arm in the place of the distal one (the arm moves and gives its own derivatives)
 EXACT = {"blocks": {"arm": Replace(type="PlanarArm")}}
+#: the thesis's figures beside each arm's learning curves and beside its first net drawn
+FIGURES = ("Fig 5.4-5.5 (single nets), 5.10-5.12 (through CPGs)", "Fig 5.2, 5.6-5.9: the arm at the four touch times")
 
 
 class Buttons(ArmStudy):
@@ -62,8 +64,6 @@ class Buttons(ArmStudy):
         return ["single", *(["exact"] if self.exact_on(cfg) else []), *(["cpg"] if self.with_cpgs else [])]
 
     def plan(self, cfg: Config):
-        from .ch5_buttons_steps import figures
-
         stages = [self.model_stage(cfg)]
         for p in self.protocol_names(cfg):
             sets = merged(self.protocols[p], window(cfg["steps"]))
@@ -77,9 +77,11 @@ class Buttons(ArmStudy):
                 if self.with_cpgs:  # controller k through CPG k, and the plant model
                     arms["cpg"] = self.nets(f"{p}_{task}_cpg", through, cfg, cfg["epochs"], sets,
                                             {**THROUGH_MODEL, "net": (f"{p}_cpgs", "")})
-                stages += [*arms.values(),
-                           Measure(f"{p}_{task}_figures", fn=figures(task, p, arms),
-                                   doc=f"learning curves of the {task} nets, the first of each as the exact arm")]
+                figures = net_figures(f"{p}/{task}", f"{task} ({p})", arms, EXACT, {k: FIGURES for k in arms},
+                                      animated={"cpg" if self.with_cpgs else "single"},  # one GIF per task
+                                      moving="the same, moving (the buttons ringed red while one is to be touched)")
+                stages += [*arms.values(), Measure(f"{p}_{task}_figures", fn=figures, doc=f"learning curves of the "
+                                                   f"{task} nets, the first of each as the exact arm")]
         return stages
 
     def summarise(self, cfg: Config, results: dict) -> dict:

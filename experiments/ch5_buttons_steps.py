@@ -1,4 +1,4 @@
-"""The figures and report rows of ``reproduce 5.4`` / ``5.6`` (see ch5_buttons), and 5.7's plant model."""
+"""The report rows of ``reproduce 5.4`` / ``5.6`` (see ch5_buttons), and 5.7's plant model."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,36 +9,6 @@ THESIS = {"speed": {"a": 2862.5, "b": 8695, "test": "the thesis gives the means;
                     "figure": "Fig 5.10-5.11: learning curves through a CPG; Fig 5.4: single nets"},
           "position": {"a": 4440, "b": 14670, "test": "the thesis gives the means; 20 runs each",
                        "figure": "Fig 5.12: learning curves through a CPG; Fig 5.5: single nets"}}
-
-
-def figures(task: str, protocol: str, arms: dict):
-    """A Measure: learning curves per arm (its TrainNets stage), and the first net of each drawn as the exact
-    arm at the touch times (one animation per task and protocol); the figures (path, caption, thesis)."""
-    def figures(ctx) -> list[tuple]:
-        from motorblocks.diagrams import overrides_text
-
-        from .ch5_buttons import EXACT
-        from .ch5_stages import draw_arm, learning_curves
-
-        out = ctx.out / protocol / task
-        out.mkdir(parents=True, exist_ok=True)
-        figs = []
-        for k, st in arms.items():
-            rows = ctx.results[st.key]
-            learning_curves(out / f"curves_{k}.png", rows, f"{task} task ({protocol}): {len(rows)} {k} nets")
-            title = f"{task} task ({protocol}): {k} net, seed {rows[0]['seed']}, as the exact arm (I = 0.5)"
-            drawn = draw_arm(st.diagram, st.overrides(ctx, 0) + overrides_text(EXACT), rows[0]["run"], out / f"arm_{k}",
-                             title, ctx.cfg.runs, animate=k == ("cpg" if "cpg" in arms else "single"))
-            figs += [(str(out / f"curves_{k}.png"), f"{task} ({protocol}): learning curves, {k}",
-                      "Fig 5.4-5.5 (single nets), 5.10-5.12 (through CPGs)"),
-                     (str(drawn[0]), f"{task} ({protocol}): the first {k} net as the exact arm at the touch times",
-                      "Fig 5.2, 5.6-5.9: the arm at the four touch times")]
-            if len(drawn) > 1:
-                figs.append((str(drawn[1]), f"{task} ({protocol}): the same, moving (the buttons ringed red while "
-                                            "one is to be touched)", "(an animation; not in the thesis)"))
-        return figs
-    figures.__name__ = f"figures {task} {protocol}"
-    return figures
 
 
 def cpg_method(cpgs: list[dict], controllers: list[dict], cpg_budget: int, budget: int) -> dict:
@@ -80,11 +50,13 @@ def rows(key: str, cfg, summary: dict) -> list[dict]:
 
 
 def plant_model(args, sizes: dict, out: Path, diagram: str = "arm_sysid") -> dict:
-    """5.7's plant model: ch5_stages.PlantModel alone (this takes 5.7's parsed options until it is a study)."""
-    from .ch5_stages import plant_model as fit
+    """5.7's plant model: the PlantModel stage alone (this takes 5.7's parsed options until it is a study)."""
+    from .ch5_stages import MODEL_SEED, PlantModel
+    from .study import Config, Context, Study
 
-    return fit(diagram, sizes["model_epochs"], runs=Path(args.runs), model_run=args.model_run,
-               progress=not args.no_progress, out=out)
+    st = PlantModel("model", diagram=diagram, seeds=[MODEL_SEED], epochs=sizes["model_epochs"],
+                    model_run=args.model_run)
+    return st.run(Context(Config({}, runs=Path(args.runs), progress=not args.no_progress), Path(out), Study()))[0]
 
 
 def _pin_model(model: dict) -> str:

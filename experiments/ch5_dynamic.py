@@ -88,9 +88,9 @@ class DynamicArm(ArmStudy):
                                   "measured": results[f"{p}_measured"]} for p in self.protocol_names(cfg)}}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from .ch5_dynamic_steps import MIN_REACH, TEST_SEED, rows
+        from .ch5_dynamic_steps import MIN_REACH, TEST_SEED, report_rows
 
         figs = [f for p in self.protocol_names(cfg) for f in results[f"{p}_figures"]]
-        return rows(cfg, self.summarise(cfg, results)), figs, (
+        return report_rows(cfg, self.summarise(cfg, results)), figs, (
             f"Plant model {results['model'][0]['epochs']} epochs. Test reaches: episodes {TEST_SEED}.. of the diagram, "
             f"the same for every controller; reaches under {MIN_REACH} rad left out of the virtual target's progress.")

@@ -145,24 +145,24 @@ def _endpoint_of(q: np.ndarray) -> np.ndarray:
     return np.array([float(v) for v in chain(0.0, 0.0, c["lengths"], [float(q[0]), float(q[1])], c["heading"])[4:6]])
 
 
-def rows(cfg, summary: dict) -> list[dict]:
+def report_rows(cfg, summary: dict) -> list[dict]:
     """The rows: the plant model, per protocol the CPGs, the controllers, distal against exact, the virtual
     target (Fig 5.28) and the fast reaches."""
-    sz, out = cfg, []
+    sz, rows = cfg, []
     model = summary["model"]
-    out.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
+    rows.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
                                        "held-out error", "",
                          arm("held-out", [model["E_holdout_best"] or float("nan")], unit="(rad/s^2)^2 per sample"),
                          thesis={"text": "a feedforward net of 50 hidden units, trained until learning was convergent"}))
     for protocol, res in summary["protocols"].items():
         st, m = res["steps"], res["measured"]
         vals, cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
-        out.append(describe("5.12 cpg", "feedback CPGs by distal learning, random starts and goals: epochs to "
+        rows.append(describe("5.12 cpg", "feedback CPGs by distal learning, random starts and goals: epochs to "
                                          "convergence", protocol, arm("cpg", vals, censored=cens),
                              thesis={"text": THESIS["cpg"]}))
         for k, text in (("1x", "at the CPG's speed"), ("fast", "at 1.5-3x")):
             done = sum(r["convergence_epoch"] is not None for r in st[k])
-            out.append(describe(f"5.12 {k}", f"higher controllers on planned reaches {text}: RMS error from the "
+            rows.append(describe(f"5.12 {k}", f"higher controllers on planned reaches {text}: RMS error from the "
                                               f"plan on their own speed's test reaches ({done}/{len(st[k])} reach "
                                               f"the threshold within {sz['epochs']} epochs)", protocol,
                                  arm(k, [x["rms"] for x in m[k][k]], unit="rad"),
@@ -170,7 +170,7 @@ def rows(cfg, summary: dict) -> list[dict]:
         if "cpg_exact" in st:
             d_vals, d_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
             e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg_exact"]], sz["cpg_epochs"])
-            out.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
+            rows.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
                                                "exact arm's", protocol, arm("distal", d_vals, censored=d_cens),
                                 arm("exact arm", e_vals, censored=e_cens),
                                 thesis={"text": "(ours: the thesis learns by distal learning only)"}, claim=False))
@@ -180,17 +180,17 @@ def rows(cfg, summary: dict) -> list[dict]:
                 f"reaches vs 1x on 1x; the {len(both)} of {len(fast)} pairs where both track (RMS < {TRACKS} rad)")
         thesis = {"text": "fast: beyond the goal, then back; 1x: near-step inputs"}
         if len(both) >= 2:
-            out.append(compare("5.12 virtual target", what, protocol,
+            rows.append(compare("5.12 virtual target", what, protocol,
                                 arm("fast", [f["overshoot"] for f, _ in both], unit="of the reach"),
                                 arm("1x", [w["overshoot"] for _, w in both], unit="of the reach"),
                                 thesis=thesis, lower_is_better=False))
         else:
-            out.append(describe("5.12 virtual target", what + ": too few to compare", protocol,
+            rows.append(describe("5.12 virtual target", what + ": too few to compare", protocol,
                                  arm("fast, all", [f["overshoot"] for f in fast], unit="of the reach"), thesis=thesis))
-        out.append(compare("5.12 fast reaches", "RMS error from the plan on the fast reaches: controllers trained "
+        rows.append(compare("5.12 fast reaches", "RMS error from the plan on the fast reaches: controllers trained "
                                                  "on them vs on 1x", protocol,
                             arm("trained fast", [x["rms"] for x in m["fast"]["fast"]], unit="rad"),
                             arm("trained 1x", [x["rms"] for x in m["1x"]["fast"]], unit="rad"),
                             thesis={"text": "(no claim: \"not a very effective method for generating fast "
                                             "movements\")"}, claim=False))
-    return out
+    return rows

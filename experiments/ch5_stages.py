@@ -13,7 +13,8 @@
   both``, the default, runs thesis then tuned).
 - plain functions: ``merged`` (nested override dicts), ``window`` (``--steps``),
   learning curves from the runs' histories, a trained net drawn as the exact
-  arm it drives.
+  arm it drives, and ``net_figures``: both for each training stage, as a
+  ``Measure``.
 """
 from __future__ import annotations
 
@@ -75,13 +76,6 @@ class PlantModel(TrainNets):
                  "epochs": meta.get("epochs"), "fit_png": str(run / "fit.png")}]
 
 
-def plant_model(diagram: str, epochs: int, *, runs: Path, model_run: str | None = None, progress: bool = True,
-                out: Path | None = None) -> dict:
-    """The ``PlantModel`` stage alone (for an experiment that is not a study yet): its record."""
-    st = PlantModel("model", diagram=diagram, seeds=[MODEL_SEED], epochs=epochs, model_run=model_run)
-    return st.run(Context(Config({}, runs=Path(runs), progress=progress), Path(out or runs), Study()))[0]
-
-
 class ArmStudy(Study):
     """A chapter-5 study: a plant model first (``model``, the sysid diagram), then nets by distal learning."""
 
@@ -106,8 +100,7 @@ class ArmStudy(Study):
         cfg.values.update({"exact": args.exact} if cls.exact else {}, model_run=args.model_run)
         return cfg
 
-    def exact_on(self, cfg: Config) -> bool:
-        """--exact (False in a Config made in Python without it)."""
+    def exact_on(self, cfg: Config) -> bool:  # False in a Config made in Python without it
         return bool(cfg.values.get("exact"))
 
     def protocol_names(self, cfg: Config) -> list[str]:
@@ -131,11 +124,8 @@ def merged(*trees: dict) -> dict:
     out: dict = {}
     for tree in trees:
         for k, v in tree.items():
-            mergeable = isinstance(v, dict) and not isinstance(v, Replace)
-            if mergeable and isinstance(out.get(k), dict) and not isinstance(out[k], Replace):
-                out[k] = merged(out[k], v)
-            else:
-                out[k] = v
+            both = all(isinstance(x, dict) and not isinstance(x, Replace) for x in (out.get(k), v))
+            out[k] = merged(out[k], v) if both else v
     return out
 
 
@@ -159,8 +149,29 @@ def learning_curves(path: Path, rows: list[dict], title: str, *, E_flat: bool = 
                          threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"] if E_flat else None)
 
 
-def converged(rows: list[dict]) -> str:
-    return f"{sum(r['convergence_epoch'] is not None for r in rows)}/{len(rows)} converged"
+def net_figures(folder: str, label: str, stages: dict, exact: dict, thesis: dict, *, arms: int = 1,
+                animated=(), moving: str = "the same, moving"):
+    """A Measure: per stage (by name) its nets' learning curves and its first net drawn as the exact arm
+    (``exact``: a Replace of the arm) at the touch times, animated for the names in ``animated``; the figures
+    (path, caption, ``thesis[name]``: the thesis's figures beside the curves and beside the drawing)."""
+    def figures(ctx) -> list[tuple]:
+        from motorblocks.diagrams import overrides_text
+
+        out = ctx.out / folder
+        out.mkdir(parents=True, exist_ok=True)
+        figs = []
+        for k, st in stages.items():
+            rows = ctx.results[st.key]
+            learning_curves(out / f"curves_{k}.png", rows, f"{label}: {len(rows)} {k} nets")
+            drawn = draw_arm(st.diagram, st.overrides(ctx, 0) + overrides_text(exact), rows[0]["run"],
+                             out / f"arm_{k}", f"{label}: {k} net, seed {rows[0]['seed']}, as the exact arm",
+                             ctx.cfg.runs, arms=arms, animate=k in animated)
+            figs += [(str(out / f"curves_{k}.png"), f"{label}: learning curves, {k}", thesis[k][0]),
+                     (str(drawn[0]), f"{label}: the first {k} net as the exact arm at the touch times", thesis[k][1])]
+            figs += [(str(g), f"{label}: {moving}", "(an animation; not in the thesis)") for g in drawn[1:]]
+        return figs
+    figures.__name__ = f"figures {label}"
+    return figures
 
 
 def draw_arm(diagram: str, overrides: list[str], run: str, stem: Path, title: str, runs_dir: Path, *,

@@ -22,18 +22,19 @@ from pathlib import Path
 from motorblocks.diagrams.overrides import Replace
 
 from .ch5_buttons import Buttons
-from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, merged, window
+from .ch5_stages import THROUGH_MODEL, ArmStudy, merged, net_figures, window
 from .reporting import arm, censored_epochs, describe
 from .study import Config, Measure, Size
 
 EXACT2 = {"blocks": {"arm": Replace(type="TwoArmManipulator")}}
 THESIS = {"5.10": "Fig 5.20: learning curves of 20 controllers; Fig 5.21: each button assigned to an endpoint",
           "5.11": "the higher controller learns the variable positions through the reaching CPG (Fig 5.22-5.26)"}
-#: per step: its diagram, its row (id, what) and its epoch budget's size
-STEP = {"fixed": ("buttons_two_arm", "5.10", "12-unit nets on the fixed buttons, the nearer endpoint scored", "epochs"),
-        "reach": ("reach_cpg_two_arm", "5.11 CPG", "reaching CPGs on four random points", "cpg_epochs"),
+#: per step: its diagram, its row (id, what), its epoch budget's size and the thesis's words beside it
+STEP = {"fixed": ("buttons_two_arm", "5.10", "12-unit nets on the fixed buttons, the nearer endpoint scored", "epochs",
+                  THESIS["5.10"]),
+        "reach": ("reach_cpg_two_arm", "5.11 CPG", "reaching CPGs on four random points", "cpg_epochs", THESIS["5.11"]),
         "position": ("buttons_two_arm_position", "5.11", "4-unit controllers through the reaching CPG, variable "
-                                                         "position", "epochs")}
+                                                         "position", "epochs", THESIS["5.11"])}
 
 
 class TwoArm(ArmStudy):
@@ -42,11 +43,7 @@ class TwoArm(ArmStudy):
     key = "5.10"
     summary = "the two-arm manipulator: the fixed buttons with the nearer arm (5.10), and through a reaching CPG (5.11)"
     model = "two_arm_sysid"
-    sizes = {"seeds": Size(5, 20, "nets per step, seeds SEED.."),
-             "epochs": Size(3000, 20_000, "epoch budget of each net"),
-             "cpg_epochs": Size(2000, 5000, "epochs of each reaching CPG (5.11)"),
-             "model_epochs": Size(3000, 20_000, "epochs of the plant model"),
-             "steps": STEPS}
+    sizes = {**Buttons.sizes, "cpg_epochs": Size(2000, 5000, "epochs of each reaching CPG (5.11)")}
     protocols = Buttons.protocols
 
     def plan(self, cfg: Config):
@@ -56,7 +53,9 @@ class TwoArm(ArmStudy):
             pins = {"fixed": THROUGH_MODEL, "reach": THROUGH_MODEL,
                     "position": {**THROUGH_MODEL, "cpg": (f"{p}_reach", "cpg")}}  # controller k through CPG k
             steps = {k: self.nets(f"{p}_{k}", STEP[k][0], cfg, cfg[STEP[k][3]], sets, pins[k]) for k in STEP}
-            stages += [*steps.values(), Measure(f"{p}_figures", fn=_figures(p, steps),
+            figures = net_figures(p, f"two-arm ({p})", steps, EXACT2, {k: (STEP[k][4],) * 2 for k in STEP}, arms=2,
+                                  animated={"fixed", "position"})
+            stages += [*steps.values(), Measure(f"{p}_figures", fn=figures,
                                                 doc="learning curves, the first net of each step as the manipulator")]
         return stages
 
@@ -70,34 +69,8 @@ class TwoArm(ArmStudy):
                          arm("held-out", [model["E_holdout_best"] or float("nan")], unit="m^2 per sample"),
                          thesis={"text": "a plant model trained on random configurations, then frozen"})]
         for p in self.protocol_names(cfg):
-            for k, (_, id_, text, budget) in STEP.items():
+            for k, (_, id_, text, budget, thesis) in STEP.items():
                 vals, cens = censored_epochs([r["convergence_epoch"] for r in results[f"{p}_{k}"]], cfg[budget])
-                rows.append(describe(id_, text, p, arm(k, vals, censored=cens),
-                                     thesis={"text": THESIS["5.10" if k == "fixed" else "5.11"]}))
+                rows.append(describe(id_, text, p, arm(k, vals, censored=cens), thesis={"text": thesis}))
         figs = [f for p in self.protocol_names(cfg) for f in results[f"{p}_figures"]]
         return rows, figs, f"Plant model {model['epochs']} epochs."
-
-
-def _figures(protocol: str, steps: dict):
-    def figures(ctx) -> list[tuple]:
-        from motorblocks.diagrams import overrides_text
-
-        from .ch5_stages import draw_arm, learning_curves
-
-        out = ctx.out / protocol
-        out.mkdir(parents=True, exist_ok=True)
-        figs = []
-        for k, st in steps.items():
-            rows = ctx.results[st.key]
-            learning_curves(out / f"curves_{k}.png", rows, f"two-arm {k} ({protocol}): {len(rows)} nets")
-            drawn = draw_arm(st.diagram, st.overrides(ctx, 0) + overrides_text(EXACT2), rows[0]["run"],
-                             out / f"arm_{k}", f"two-arm {k} ({protocol}): seed {rows[0]['seed']}, as the exact "
-                                               "manipulator", ctx.cfg.runs, arms=2, animate=k != "reach")
-            thesis = THESIS["5.10"] if k == "fixed" else THESIS["5.11"]
-            figs += [(str(out / f"curves_{k}.png"), f"two-arm {k} ({protocol}): learning curves", thesis),
-                     (str(drawn[0]), f"two-arm {k} ({protocol}): the first net at the touch times", thesis)]
-            if len(drawn) > 1:
-                figs.append((str(drawn[1]), f"two-arm {k} ({protocol}): the same, moving", "(an animation)"))
-        return figs
-    figures.__name__ = f"figures {protocol}"
-    return figures
