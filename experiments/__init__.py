@@ -124,7 +124,7 @@ class ButtonsCpg(Experiment):
 class ArmGeneticCpgs(Experiment):
     name = "5.7"
     summary = "8-unit arm CPGs by a genetic algorithm for both button tasks, against CPGs by shaping; paired t-test"
-    module = "ch5_ga"
+    module, study = "ch5_ga", "ArmGeneticCpgs"
 
 
 @EXPERIMENTS.register

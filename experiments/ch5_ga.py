@@ -1,41 +1,24 @@
-"""Thesis 5.7: 8-unit arm CPGs built by a genetic algorithm (``motorblocks reproduce 5.7``).
+"""Thesis 5.7: 8-unit arm CPGs built by a genetic algorithm, as a study (``motorblocks reproduce 5.7``).
 
-As 4.8 (``ch4_ga``: the same steps, in ``ch4_ga_steps``), for the button
-tasks: the plant model first (``arm_sysid``, or ``--model-run``), then per
-protocol and task (Task 1 speed, Task 2 position) ``--ga-runs`` runs of
-``ga_buttons_speed`` / ``ga_buttons_position`` (720 bits; a string's cost: the
-mean E over the last 50 of 800 epochs of a fresh 4-unit controller trained
-through it, ``buttons_*_ga``, at the thesis's 0.7 / 0.2, or Adam 0.01 under
-the tuned protocol); controllers through CPGs drawn from the final
-populations against the same controllers through CPGs by shaping
-(``buttons_cpg``), paired t-test (thesis: 380.5 vs 815 for speed, 435.5 vs
-1100 for position); the evolved CPGs classified as stable or damped from the
-units that drive the arm. Every diagram learns through the frozen plant model.
+4.8's plan (ga_cpgs) for the button tasks (Task 1 speed, Task 2 position), after the plant model
+(``arm_sysid`` fitted here from its own seed, or ``--model-run``) that every diagram learns through: the GA
+runs of ``ga_buttons_speed`` / ``ga_buttons_position`` (720 bits; a string's cost the mean E over the last 50
+of 800 epochs of a fresh 4-unit controller trained through it, ``buttons_*_ga``, at the thesis's 0.7 / 0.2, or
+Adam 0.01 under the tuned protocol); controllers through CPGs drawn from the final populations against the
+same controllers through CPGs by shaping (``buttons_cpg``), paired t-test (thesis: 380.5 vs 815 for speed,
+435.5 vs 1100 for position); the evolved CPGs classified as stable or damped from the units that drive the arm.
 
-Default size: one GA run per task, population 12, 5 generations, 5
-controllers per arm with 3000 epochs, CPGs by shaping 2000 epochs, 3 of each
-kind; ``--full``: 5 runs, population 100, 100 generations, 20 controllers of
-20 000 epochs, CPGs 5000.
+Default size: one GA run per task, population 12, 5 generations, 5 controllers per arm with 3000 epochs,
+CPGs by shaping 2000 epochs, 3 of each kind; ``--full``: 5 runs, population 100, 100 generations, 20
+controllers of 20 000 epochs, CPGs 5000.
 """
 from __future__ import annotations
 
-import argparse
-import time
-from pathlib import Path
+from .ch5_stages import THROUGH_MODEL, ArmStudy
+from .ga_cpgs import GaCpgStudy, ga_sizes, optimizer
+from .study import Config, Size
 
-from motorblocks.core.rundir import save_json
-
-from . import ch4_ga
-
-ADAM = 'training.optimizer={type="adam", lr=0.01}'
-TASKS = {t: {"ga": f"ga_buttons_{t}", "controller": f"buttons_{t}_cpg", "fitness": f"buttons_{t}_ga"}
-         for t in ("speed", "position")}
-PROTOCOLS = {"thesis": {"fitness_sets": [], "cpg": [], "controller": []},  # the shipped: 0.7 / 0.2 and 0.2 / 0.1
-             "tuned": {"fitness_sets": [ADAM], "cpg": [ADAM], "controller": [ADAM]}}
-DEFAULT = {"ga_runs": 1, "population": 12, "generations": 5, "controllers": 5, "epochs": 3000,
-           "cpg_epochs": 2000, "per_kind": 3, "fitness_epochs": 800}
-FULL = {"ga_runs": 5, "population": 100, "generations": 100, "controllers": 20, "epochs": 20_000,
-        "cpg_epochs": 5000, "per_kind": 10, "fitness_epochs": 800}
+ADAM = optimizer({"type": "adam", "lr": 0.01})
 THESIS = {
     "speed": {"a": 380.5, "b": 815, "test": "t = 3.065, df = 19, p < 0.01",
               "figure": "Fig 5.18: learning curves of 20 controllers through CPGs from the GA (speed)",
@@ -50,36 +33,31 @@ THESIS = {
 }
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    ch4_ga.add_arguments(p, DEFAULT, FULL)
-    p.add_argument("--model-run", metavar="RUN", help="an arm_sysid run to use as the plant model (default: fit one)")
-    p.add_argument("--model-epochs", type=int, default=3000, help="epochs of the plant model (default 3000)")
+class ArmGeneticCpgs(ArmStudy, GaCpgStudy):
+    """4.8's plan after chapter 5's plant model (``ArmStudy``: ``--model-run``), every diagram pinned to it."""
 
+    key = "5.7"
+    summary = "8-unit arm CPGs by a genetic algorithm for both button tasks, against CPGs by shaping; paired t-test"
+    sizes = {**ga_sizes(
+        {"ga_runs": 1, "population": 12, "generations": 5, "controllers": 5, "epochs": 3000, "cpg_epochs": 2000,
+         "per_kind": 3, "fitness_epochs": 800, "steps": 3000},
+        {"ga_runs": 5, "population": 100, "generations": 100, "controllers": 20, "epochs": 20_000,
+         "cpg_epochs": 5000, "per_kind": 10, "fitness_epochs": 800, "steps": 3000}),
+        "model_epochs": Size(3000, 3000, "epochs of the plant model at most (it keeps its best held-out fit)")}
+    protocols = {"both": {},
+                 "thesis": {"fitness": {}, "cpg": {}, "controller": {}},  # the shipped: 0.7 / 0.2 and 0.2 / 0.1
+                 "tuned": {"fitness": ADAM, "cpg": ADAM, "controller": ADAM}}
+    tasks = {t: {"ga": f"ga_buttons_{t}", "controller": f"buttons_{t}_cpg", "fitness": f"buttons_{t}_ga"}
+             for t in ("speed", "position")}
+    shaped, kind_units, long_window, windowed, smoothing = "buttons_cpg", (2, 8), False, True, 10
+    thesis = THESIS
+    model = "arm_sysid"
 
-def run(args: argparse.Namespace) -> int:
-    from .ch4_ga_report import report
-    from .ch4_ga_steps import Chapter, one_protocol
-    from .ch5_buttons_steps import _pin_model, plant_model
+    def before(self, cfg: Config) -> list:
+        return [self.model_stage(cfg)]
 
-    sizes = ch4_ga.sizes_of(args, DEFAULT, FULL)
-    protocols = ["thesis", "tuned"] if args.protocol == "both" else [args.protocol]
-    t0 = time.perf_counter()
-    out = Path(args.runs) / "experiments" / f"ch5_ga-{time.strftime('%Y%m%d-%H%M%S')}"
-    out.mkdir(parents=True, exist_ok=True)
-    model = plant_model(args, {"model_epochs": args.model_epochs}, out)
-    chapter = Chapter(TASKS, PROTOCOLS, shaped="buttons_cpg", kind_units=(2, 8), long_window=False,
-                      extra=(_pin_model(model),), windowed=True, smoothing=10)
-    print(f"5.7 ({'--full' if args.full else 'default sizes, or as given'}): {sizes}; protocols {protocols}")
-    summary = {"sizes": sizes, "model": model, "protocols": {}}
-    for protocol in protocols:
-        t1 = time.perf_counter()
-        summary["protocols"][protocol] = one_protocol(args, protocol, sizes, out / protocol, chapter)
-        summary["protocols"][protocol]["wall_seconds"] = time.perf_counter() - t1
-    summary["wall_seconds"] = time.perf_counter() - t0
-    size = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in sizes.items())
-    for protocol, res in summary["protocols"].items():
-        report(args, protocol, res, out / protocol, sizes["epochs"], chapter="ch5", experiment="5.7", thesis=THESIS,
-               note=f"Sizes: {size}; plant model {model['epochs']} epochs.")
-    save_json(out / "reproduce_5.7.json", summary)
-    print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {out / 'reproduce_5.7.json'}")
-    return 0
+    def pins(self, cfg: Config) -> dict:
+        return THROUGH_MODEL
+
+    def summarise(self, cfg: Config, results: dict) -> dict:
+        return {"model": results["model"][0], **super().summarise(cfg, results)}

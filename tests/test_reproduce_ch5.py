@@ -117,7 +117,7 @@ def test_reproduce_5_7_evolves_arm_cpgs_through_the_plant_model_and_records_them
             "--generations", "1", "--controllers", "2", "--epochs", "20", "--cpg-epochs", "12", "--per-kind", "1",
             "--fitness-epochs", "50", "--model-epochs", "20", "--steps", "100", "--no-progress"]
     assert main(argv) == 0
-    (path,) = list((runs / "experiments").glob("ch5_ga-*/reproduce_5.7.json"))
+    (path,) = list((runs / "experiments").glob("5.7-*/reproduce_5.7.json"))
     s = json.loads(path.read_text())
     t = s["protocols"]["thesis"]["tasks"]
     assert set(t) == {"speed", "position"} and all(len(t[k]["evolved"]) == 2 and not t[k]["long_window"] for k in t)
