@@ -89,6 +89,10 @@ class SRV(Learner):
         self.alpha, self.beta, self.momentum, self.eps = alpha, beta, momentum, eps
         self.theta, self.phi = system.param(f"{agent}.theta").slice, system.param(f"{agent}.phi").slice
         self.noise = system.random(f"{agent}.noise").slice
+        self.rows = np.flatnonzero(self.mask)  # the masked rows, and where theta's and phi's are among them
+        at = np.full(system.np, -1)
+        at[self.rows] = np.arange(self.rows.size)
+        self.at_theta, self.at_phi = at[self.theta], at[self.phi]
         self.limit = np.inf
         self.episode: dict[str, np.ndarray] = {}
         self.model = None if model is None else OnlineModel(system, model, self, model_lr, model_momentum)
@@ -124,11 +128,15 @@ class SRV(Learner):
         sigma = np.maximum((1.0 - phi) / 5.0, 0.0)
         d_theta = self.alpha * (r - phi) * sigma * noise / (sigma + self.eps)
         d_phi = self.beta * (r - phi)
-        d = np.zeros((self.system.np, P.shape[1]))
-        d[self.theta], d[self.phi] = d_theta, d_phi
-        self.v = self.momentum * self.v + d[self.mask]
-        new = clamp(P[self.mask] + self.v, self.lower, self.upper)
-        P[np.ix_(self.mask, alive)] = new[:, alive]
+        d = np.zeros((self.rows.size, P.shape[1]))  # the update of the masked rows only (the others are 0)
+        th, ph_ = self.at_theta >= 0, self.at_phi >= 0  # a frozen theta or phi: not among them, not updated
+        d[self.at_theta[th]], d[self.at_phi[ph_]] = d_theta[th], d_phi[ph_]
+        self.v = self.momentum * self.v + d
+        new = clamp(P[self.rows] + self.v, self.lower, self.upper)
+        if alive.all():
+            P[self.rows] = new
+        else:
+            P[np.ix_(self.rows, alive)] = new[:, alive]
         self.episode = {"X0": X0, "U0": U[:, :, 0].T, "phases": ph, "valid": valid}
         return {"E": 1.0 - r, "r_hat": phi.mean(axis=0), "sigma": sigma.mean(axis=0)}
 
