@@ -114,7 +114,7 @@ class Train(Stage):
     def describe(self) -> str:
         pins = "".join(f", {b} from {k}" for b, (k, _) in self.pins.items())
         return (f"train {self.diagram} x{len(self.seeds)} (seeds {_span(self.seeds)}), "
-                f"{self.epochs if self.epochs is not None else 'the diagram''s'} epochs{pins}")
+                f"{self.epochs if self.epochs is not None else DIAGRAMS} epochs{pins}")
 
     def overrides(self, ctx: "Context", j: int) -> list[str]:
         from motorblocks.diagrams import overrides_text
@@ -260,6 +260,9 @@ class Measure(Stage):
 
     def run(self, ctx: "Context") -> Any:
         return self.fn(ctx)
+
+
+DIAGRAMS = "the diagram's"
 
 
 def _name(fn) -> str:
