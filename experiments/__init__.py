@@ -82,7 +82,7 @@ class GeneticCpgs(Experiment):
     name = "4.8"
     summary = ("CPGs by a genetic algorithm for both tasks; controllers through evolved against shaped CPGs, "
                "stable against damped ones, and the 6000-step window")
-    module = "ch4_ga"
+    module, study = "ch4_ga", "GeneticCpgs"
 
 
 @EXPERIMENTS.register

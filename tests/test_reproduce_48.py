@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from motorblocks.cli import main
+from motorblocks.solvers import load_diagram
 
 TINY = ["--ga-runs", "1", "--population", "4", "--generations", "2", "--controllers", "3", "--epochs", "320",
         "--cpg-epochs", "40", "--per-kind", "2", "--fitness-epochs", "60", "--steps", "200", "--no-progress"]
@@ -17,7 +18,7 @@ TINY = ["--ga-runs", "1", "--population", "4", "--generations", "2", "--controll
 def tiny(tmp_path_factory):
     runs = tmp_path_factory.mktemp("r48") / "runs"
     assert main(["reproduce", "4.8", "--protocol", "thesis", "--runs", str(runs), *TINY]) == 0
-    (summary,) = list((runs / "experiments").glob("ch4_ga-*/reproduce_4.8.json"))
+    (summary,) = list((runs / "experiments").glob("4.8-*/reproduce_4.8.json"))
     return runs, summary.parent, json.loads(summary.read_text())
 
 
@@ -48,7 +49,10 @@ def test_the_evolved_cpgs_are_individuals_of_the_last_generation(tiny):
         with np.load(out / "thesis" / "frequency" / "evolved" / f"cpg{k:02d}.npz") as c:
             assert any(np.array_equal(c["cpg.W"], W[i]) and np.array_equal(c["cpg.T"], T[i]) for i in range(len(W)))
     # the GA ran the thesis's cost: plain gradient descent at 0.7 / 0.2 inside the fitness diagram
-    assert "weight=0.7, time_constant=0.2" in (Path(ga_run) / "diagram" / "overrides.txt").read_text()
+    fitness = json.loads((Path(ga_run) / "metadata.json").read_text())["learner_options"]["fitness"]
+    d = load_diagram(fitness["diagram"], overrides=fitness["set"])
+    assert (d.training.optimizer.type, d.training.optimizer.lr) == ("sgd", {"weight": 0.7, "time_constant": 0.2})
+    assert fitness["epochs"] == 60 and fitness["last"] == 50
 
 
 def test_the_report_page_has_every_comparison_and_its_figures(tiny):
@@ -61,14 +65,14 @@ def test_the_report_page_has_every_comparison_and_its_figures(tiny):
     p = s["projection"]
     assert p["full_net_epochs"]["ga"] == 2 * 5 * 100 * 100 * 800 and p["hours_here"] > p["hours_on_cluster"]["16"] > 0
     assert "projected --full (thesis size)" in page
-    figures = list((runs / "reproduction" / "ch4" / "4.8-thesis").glob("*.png"))
-    assert len(figures) == 10 and all(f"ch4/4.8-thesis/{f.name}" in page for f in figures)
+    figures = list((runs / "reproduction" / "ch4" / "4.8").glob("*.png"))
+    assert len(figures) == 10 and all(f"ch4/4.8/{f.name}" in page for f in figures)
 
 
 @pytest.mark.parametrize("flag, value, says", [
     ("--population", "1", "--population 1: expected a whole number >= 2"),
     ("--generations", "0", "--generations 0: expected a whole number >= 1"),
-    ("--fitness-epochs", "20", "--fitness-epochs 20: expected at least 50"),
+    ("--fitness-epochs", "20", "--fitness-epochs 20: expected a whole number >= 50"),
     ("--steps", "3", "--steps 3: expected a whole number >= 10"),
 ])
 def test_bad_sizes_are_refused_before_any_work(flag, value, says, tmp_path, capsys):
@@ -77,20 +81,26 @@ def test_bad_sizes_are_refused_before_any_work(flag, value, says, tmp_path, caps
     assert says in capsys.readouterr().err and not runs.exists()
 
 
-def test_the_pool_keeps_every_distinct_individual_with_its_kind(monkeypatch):
-    """The last generation's distinct individuals, each classified; the figure's run alone is a damped one."""
-    from motorblocks.experiments import ch4_ga_steps as steps
-    from motorblocks.solvers.cpg_kind import CpgKind
-    from motorblocks.solvers import load_diagram
-    from motorblocks.solvers.train import train
+def test_the_pool_keeps_every_distinct_individual_with_its_kind(monkeypatch, tmp_path):
+    """The last generation as written (population.npz) is the one evolved; its distinct individuals are
+    classified from the CPG units that decide a kind, each run alone."""
+    from motorblocks.experiments.ga_cpgs import classified, distinct, population
+    from motorblocks.solvers import cpg_kind
+    from motorblocks.solvers.train import train, write_run
 
     d = load_diagram("ga_frequency", overrides=[
         "training.population=4", "experiment.steps=100",
         'training.fitness={ diagram = "vf_ga", prefix = "net.", epochs = 3, last = 2, set = ["experiment.steps=100"] }'])
     ga = train(d, epochs=1, progress=False)
+    P, cost = population(d.system, write_run(ga, tmp_path))
+    np.testing.assert_array_equal(P, ga.population[0])
+    np.testing.assert_array_equal(cost, ga.population[1])
+    pool, cols = distinct([(P, cost), (P[:, :2], cost[:2])])  # a second run repeating two: kept once
+    assert [(p["ga_run"], p["rank"]) for p in pool] == [(0, i) for i in range(4)] and cols.shape == P.shape
+    assert [p["cost"] for p in pool] == sorted(p["cost"] for p in pool)
+    seen = []
     kinds = iter(["oscillator", "oscillator", "damped", "oscillator"])
-    monkeypatch.setattr(steps, "classify", lambda t, y: CpgKind(next(kinds), (), ()))
-    pool = steps._pool([ga])
-    assert [p["kind"] for p in pool] == ["oscillator", "oscillator", "damped", "oscillator"]
-    assert [p["cost"] for p in pool] == sorted(p["cost"] for p in pool) and set(pool[0]["values"]) == {"cpg.W", "cpg.T"}
-    assert "trajectory" in pool[2] and pool[2]["trajectory"][1].shape[1] == 6
+    monkeypatch.setattr(cpg_kind, "classify", lambda t, y: seen.append(y.shape) or cpg_kind.CpgKind(next(kinds), (), ()))
+    got, t, xs = classified(d.system, d.experiment, cols, (4, 6))
+    assert got == ["oscillator", "oscillator", "damped", "oscillator"] and t[-1] == pytest.approx(cpg_kind.STOP_TIME)
+    assert seen == [(len(t), 2)] * 4 and xs[2].shape == (len(t), 6)
