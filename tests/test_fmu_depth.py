@@ -152,12 +152,12 @@ def test_nan_inputs_out_of_range_parameters_and_divergence_are_errors(fmu):
         _set(m, fmi, [vr_t], [0.05])  # time constants >= 0.1 (the block's bound, min in the XML)
     with pytest.raises(FMICallException):
         _set(m, fmi, [vr_t], [float("inf")])
-    assert _get(m, fmi, [vr_t]) == [P[12]]  # nothing was set by the refused calls
-    _set(m, fmi, [_vr(md, "net.x[0]"), vr_t], [1e308, 0.1])  # finite values, but -x / T overflows
-    if fmi == 2:
+    if fmi == 2:  # (FMI 2.0 allows fmi2GetReal from the initialization mode on)
         m.setupExperiment(startTime=0.0)
         m.enterInitializationMode()
-    else:
+    assert _get(m, fmi, [vr_t]) == [P[12]]  # nothing was set by the refused calls
+    _set(m, fmi, [_vr(md, "net.x[0]"), vr_t], [1e308, 0.1])  # finite values, but -x / T overflows
+    if fmi == 3:
         m.enterInitializationMode(startTime=0.0)
     with pytest.raises(FMICallException):  # derivatives not finite: an error, not a warning
         m.exitInitializationMode()

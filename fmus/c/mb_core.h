@@ -22,12 +22,18 @@
  *
  * A live instance is one in the registry (mb_find): a pointer that was freed, or never was an
  * instance, is refused without reading the memory it points to, so a second FreeInstance is
- * harmless.  Every value set is checked: finite, and inside the variable's [min, max].
+ * harmless.  FMU states have a registry of their own (mb_state_live), for the same reason.  Every
+ * value set is checked: finite, and inside the variable's [min, max]; so is every value of an FMU
+ * state that is set or deserialized, with its mode and interface kind.
+ *
+ * Every function checks the state of the FMI state machine it is called in (mb_check_mode, with the
+ * modes the front allows for each interface kind) and names that state when it refuses.
  *
  * Co-Simulation steps the model with the diagram's own fixed-step method (MB_METHOD) at its step
  * MB_DT inside each communication step (a shorter last step where the communication step is not
  * a multiple of it), inputs held at the values set before the step; there are no events, so
- * neither early return nor event handling is needed.
+ * neither early return nor event handling is needed.  A communication step takes at most
+ * MB_MAX_STEPS diagram steps and must advance time.
  */
 #ifndef MB_CORE_H
 #define MB_CORE_H
@@ -62,8 +68,9 @@ typedef enum {
     ModeTerminated = 32
 } Mode;
 
-#define ANY_MODE (ModeInstantiated | ModeInitialization | ModeEvent | ModeContinuousTime | ModeStep | ModeTerminated)
-#define RUNNING (ModeInitialization | ModeEvent | ModeContinuousTime | ModeStep | ModeTerminated)
+/* the modes an instance of each interface kind can be in (Co-Simulation has no Event Mode: hasEventMode is false) */
+#define MB_ME_MODES (ModeInstantiated | ModeInitialization | ModeEvent | ModeContinuousTime | ModeTerminated)
+#define MB_CS_MODES (ModeInstantiated | ModeInitialization | ModeStep | ModeTerminated)
 
 /* log categories (bit flags), named as FMI 3.0 recommends; FMI 2.0 declares the same names */
 #define MB_LOG_EVENTS 1u
@@ -153,7 +160,104 @@ static Instance *mb_find(const void *p) {
 }
 
 /* -------------------------------------------------------------------------- */
+/* The registry of live FMU states                                            */
+/*                                                                            */
+/* A state GetFMUState or DeserializeFMUState hands out is live until FreeFMUState, or until the     */
+/* instance that made it is freed (FreeInstance frees what the FMU allocated).  A state pointer is   */
+/* looked up here before it is read, so a freed, foreign or never-allocated pointer is refused       */
+/* without touching the memory it points to.  (A guard field cleared just before free() is no        */
+/* guard: the store into memory about to be freed is dead, and the optimiser removes it.)           */
+
+#define MB_STATE_MAGIC 0x4d425331u /* "MBS1" */
+
+/* a snapshot of everything an instance computes from; also the serialized bytes (then the token) */
+typedef struct {
+    unsigned magic;
+    unsigned n;
+    int mode;
+    int cs;
+    double v[VR_END];
+} MbState;
+
+typedef struct {
+    MbState *st;
+    const Instance *owner;
+} MbStateEntry;
+
+static MbStateEntry *mb_states = NULL;
+static size_t mb_n_states = 0, mb_cap_states = 0;
+
+static int mb_state_register(MbState *st, const Instance *owner) {
+    int ok = 1;
+    pthread_mutex_lock(&mb_registry_lock);
+    if (mb_n_states == mb_cap_states) {
+        size_t cap = mb_cap_states ? 2 * mb_cap_states : 16;
+        MbStateEntry *grown = (MbStateEntry *)realloc(mb_states, cap * sizeof *grown);
+        if (grown) {
+            mb_states = grown;
+            mb_cap_states = cap;
+        } else {
+            ok = 0;
+        }
+    }
+    if (ok) {
+        mb_states[mb_n_states].st = st;
+        mb_states[mb_n_states].owner = owner;
+        mb_n_states++;
+    }
+    pthread_mutex_unlock(&mb_registry_lock);
+    return ok;
+}
+
+/* the live state p points to, or NULL: the pointer is only compared, never dereferenced */
+static MbState *mb_state_live(const void *p) {
+    size_t i;
+    MbState *st = NULL;
+    if (!p) return NULL;
+    pthread_mutex_lock(&mb_registry_lock);
+    for (i = mb_n_states; i-- > 0;)
+        if (mb_states[i].st == p) {
+            st = mb_states[i].st;
+            break;
+        }
+    pthread_mutex_unlock(&mb_registry_lock);
+    return st;
+}
+
+/* removes p; 1 if it was live (then the caller frees it) */
+static int mb_state_unregister(const void *p) {
+    size_t i;
+    int found = 0;
+    pthread_mutex_lock(&mb_registry_lock);
+    for (i = mb_n_states; i-- > 0;)
+        if (mb_states[i].st == p) {
+            mb_states[i] = mb_states[--mb_n_states];
+            found = 1;
+            break;
+        }
+    pthread_mutex_unlock(&mb_registry_lock);
+    return found;
+}
+
+/* frees every state the instance made */
+static void mb_free_states_of(const Instance *owner) {
+    size_t i;
+    pthread_mutex_lock(&mb_registry_lock);
+    for (i = mb_n_states; i-- > 0;)
+        if (mb_states[i].owner == owner) {
+            free(mb_states[i].st);
+            mb_states[i] = mb_states[--mb_n_states];
+        }
+    pthread_mutex_unlock(&mb_registry_lock);
+}
+
+/* -------------------------------------------------------------------------- */
 /* Logging and names                                                          */
+
+/* FMI 3.0's name of the Co-Simulation state between communication points (FMI 2.0's front: stepComplete) */
+#ifndef MB_STEP_MODE_NAME
+#define MB_STEP_MODE_NAME "Step Mode"
+#endif
 
 static const char *mode_name(Mode m) {
     switch (m) {
@@ -161,7 +265,7 @@ static const char *mode_name(Mode m) {
     case ModeInitialization: return "Initialization Mode";
     case ModeEvent: return "Event Mode";
     case ModeContinuousTime: return "Continuous-Time Mode";
-    case ModeStep: return "Step Mode";
+    case ModeStep: return MB_STEP_MODE_NAME;
     case ModeTerminated: return "Terminated";
     }
     return "an unknown mode";
@@ -211,12 +315,45 @@ static const char *vr_kind(unsigned vr) {
     return "a parameter";
 }
 
+static const char *kind_name(int cs) { return cs ? "Co-Simulation" : "Model Exchange"; }
+
+/* "Event Mode, Continuous-Time Mode and Terminated": the modes of a mask, for messages */
+static void mode_list(unsigned modes, char *buf, size_t size) {
+    unsigned m, left = modes;
+    size_t used = 0;
+    buf[0] = '\0';
+    for (m = ModeInstantiated; m <= ModeTerminated && used < size; m <<= 1) {
+        if (!(modes & m)) continue;
+        left &= ~m;
+        used += (size_t)snprintf(buf + used, size - used, "%s%s", used == 0 ? "" : left ? ", " : " and ",
+                                 mode_name((Mode)m));
+    }
+}
+
+/* may fn be called in the instance's current mode?  me_modes and cs_modes: the modes the FMI
+ * standard's state machine allows it in, for each interface kind (0: none); never: why, where the
+ * instance's kind has none (NULL: it is the other kind's function) */
+static int mb_check_mode(Instance *s, const char *fn, unsigned me_modes, unsigned cs_modes, const char *never) {
+    unsigned allowed = s->cs ? cs_modes : me_modes;
+    char list[160];
+    if (s->mode & allowed) return MB_OK;
+    if (!allowed) {
+        if (never) return MB_FAIL(s, "%s: not allowed in %s: %s", fn, mode_name(s->mode), never);
+        return MB_FAIL(s, "%s: not allowed in %s: a %s function, and this instance is %s", fn, mode_name(s->mode),
+                       kind_name(!s->cs), kind_name(s->cs));
+    }
+    mode_list(allowed, list, sizeof list);
+    return MB_FAIL(s, "%s: not allowed in %s (a %s instance may call it in %s)", fn, mode_name(s->mode),
+                   kind_name(s->cs), list);
+}
+
 /* -------------------------------------------------------------------------- */
 /* Creation, start values, evaluation                                         */
 
 static void mb_free(void *p) {
     Instance *s = (Instance *)p;
     if (!mb_unregister(p)) return; /* not live: freed already, or never an instance */
+    mb_free_states_of(s);
     free(s->name);
     free((void *)s->arg);
     free(s->res);
@@ -469,27 +606,39 @@ static int mb_adjoint(Instance *s, const char *fn, const unsigned unknowns[], si
 /* -------------------------------------------------------------------------- */
 /* Co-Simulation: the diagram's fixed-step method over one communication step  */
 
+/* the most diagram steps one communication step may take (the count is a long: 32 bits on some platforms) */
+#define MB_MAX_STEPS 2147483647L
+
 static int mb_do_step(Instance *s, const char *fn, double t, double h) {
-    double end = t + h, tk = t;
-    long k = 0, n;
-    if (!isfinite(t) || !isfinite(h) || h < 0)
-        return MB_FAIL(s, "%s: communication point %g and step size %g: expected finite numbers, the step >= 0", fn, t, h);
+    double end, q, rest;
+    long k, n;
+    if (!isfinite(t) || !isfinite(h) || !(h > 0))
+        return MB_FAIL(s, "%s: communication point %g and step size %g: expected finite numbers, the step > 0", fn, t, h);
     if (fabs(t - s->v[VR_TIME]) > 1e-9 * (1.0 + fabs(t)))
         return MB_FAIL(s, "%s: the communication point %.17g is not the FMU's time %.17g", fn, t, s->v[VR_TIME]);
-    n = (long)floor(h / MB_DT + 1e-9);
-    while (tk < end) {
-        /* steps of MB_DT from t (times t + k MB_DT, as the native rollout's grid), then what is left */
-        double dt = k < n ? MB_DT : end - tk;
-        if (!(dt > 1e-12 * (1.0 + fabs(end)))) break;
+    end = t + h;
+    if (!(end > t))
+        return MB_FAIL(s, "%s: the step size %g does not advance time from %.17g (t + h rounds to t: the doubles near "
+                          "it are %g apart)", fn, h, t, nextafter(t, INFINITY) - t);
+    /* whole steps of MB_DT (a step within 1e-9 of a multiple of it is that multiple), then what is left */
+    q = floor(h / MB_DT + 1e-9);
+    if (!(q <= (double)MB_MAX_STEPS))
+        return MB_FAIL(s, "%s: a communication step of %g is %.3g steps of the diagram's %s at %g, and one call takes "
+                          "at most %ld of them (a communication step of at most %g): take shorter communication steps",
+                       fn, h, h / MB_DT, MB_METHOD, MB_DT, MB_MAX_STEPS, (double)MB_MAX_STEPS * MB_DT);
+    n = (long)q;
+    rest = h - q * MB_DT; /* from h, not from end - t: exact however large t is */
+    for (k = 0; k <= n; k++) {
+        /* steps of MB_DT from t (times t + k MB_DT, as the native rollout's grid), then the rest */
+        double dt = k < n ? MB_DT : rest;
+        if (k == n && !(rest > 1e-9 * MB_DT || n == 0)) break;
+        s->v[VR_TIME] = t + (double)k * MB_DT;
         point_args(s);
         s->arg[4] = &dt;
         s->res[0] = s->x_tmp;
-        if (MB_STEP(s->arg, s->res, s->iw, s->w, 0)) return MB_FAIL(s, "%s: the %s step failed at time %g", fn, MB_METHOD, tk);
+        if (MB_STEP(s->arg, s->res, s->iw, s->w, 0))
+            return MB_FAIL(s, "%s: the %s step failed at time %g", fn, MB_METHOD, s->v[VR_TIME]);
         memcpy(&s->v[VR_X], s->x_tmp, sizeof(double) * MB_NX);
-        ++k;
-        tk = k <= n ? t + (double)k * MB_DT : end;
-        s->v[VR_TIME] = tk;
-        s->dirty = 1;
     }
     s->v[VR_TIME] = end;
     s->dirty = 1;
@@ -497,25 +646,61 @@ static int mb_do_step(Instance *s, const char *fn, double t, double h) {
 }
 
 /* -------------------------------------------------------------------------- */
-/* FMU state: a snapshot of everything an instance computes from               */
+/* FMU state (MbState, the registry of live states above)                      */
 
-#define MB_STATE_MAGIC 0x4d425331u /* "MBS1" */
+/* "time", "state net.x[0]", "input I", "parameter net.T[0]" (the variables an FMU state holds) */
+static void describe_vr(unsigned vr, char *buf, size_t size) {
+    const char *kind = vr < VR_DX ? "state" : vr >= VR_U && vr < VR_Y ? "input" : "parameter";
+    if (vr == VR_TIME) snprintf(buf, size, "time");
+    else snprintf(buf, size, "%s %s", kind, MB_NAMES[vr]);
+}
 
-typedef struct {
-    unsigned magic;
-    unsigned n;
-    int mode;
-    int cs;
-    double v[VR_END];
-} MbState;
+/* could this instance be in the snapshot st?  Checked as the values set are (finite, inside [min, max]),
+ * with a mode this FMU has and the instance's own interface kind; one logged message and MB_ERROR if not */
+static int mb_check_snapshot(Instance *s, const char *fn, const MbState *st) {
+    unsigned i, mode = (unsigned)st->mode;
+    char what[200];
+    if (st->magic != MB_STATE_MAGIC || st->n != VR_END)
+        return MB_FAIL(s, "%s: the state was not made by this FMU (%u values, this FMU has %u)", fn, st->n, VR_END);
+    if (st->cs != 0 && st->cs != 1)
+        return MB_FAIL(s, "%s: the state's interface kind %d is neither Model Exchange (0) nor Co-Simulation (1)", fn,
+                       st->cs);
+    if (st->cs != s->cs)
+        return MB_FAIL(s, "%s: the state is of a %s instance, and this instance is %s: a state is set into an instance "
+                          "of the kind that made it", fn, kind_name(st->cs), kind_name(s->cs));
+    if (!(mode & (s->cs ? MB_CS_MODES : MB_ME_MODES)) || (mode & (mode - 1u)))
+        return MB_FAIL(s, "%s: the state's mode %d is none of the modes of this FMU's %s", fn, st->mode, kind_name(s->cs));
+    for (i = 0; i < VR_END; i++) {
+        if (is_computed(i)) continue; /* derivatives and outputs are computed again from the rest */
+        if (!isfinite(st->v[i])) {
+            describe_vr(i, what, sizeof what);
+            return MB_FAIL(s, "%s: the state's %s is %g; expected a finite number", fn, what, st->v[i]);
+        }
+        if (!(st->v[i] >= MB_MIN[i] && st->v[i] <= MB_MAX[i])) {
+            describe_vr(i, what, sizeof what);
+            return MB_FAIL(s, "%s: the state's %s is %.17g, outside its range [%g, %g] (modelDescription.xml min/max)",
+                           fn, what, st->v[i], MB_MIN[i], MB_MAX[i]);
+        }
+    }
+    return MB_OK;
+}
+
+#define MB_NOT_LIVE "is not a live state of this FMU (freed already, made by an instance since freed, or never one)"
 
 static int mb_get_state(Instance *s, const char *fn, void **state) {
     MbState *st;
     if (!state) return MB_FAIL(s, "%s: the state pointer is NULL", fn);
-    st = (MbState *)*state;
-    if (!st) st = (MbState *)calloc(1, sizeof(MbState));
-    else if (st->magic != MB_STATE_MAGIC) return MB_FAIL(s, "%s: the state given is not one of this FMU's", fn);
-    if (!st) return MB_FAIL(s, "%s: out of memory", fn);
+    if (*state) {
+        st = mb_state_live(*state);
+        if (!st) return MB_FAIL(s, "%s: the state to overwrite " MB_NOT_LIVE "; pass NULL for a new one", fn);
+    } else {
+        st = (MbState *)calloc(1, sizeof(MbState));
+        if (!st) return MB_FAIL(s, "%s: out of memory", fn);
+        if (!mb_state_register(st, s)) {
+            free(st);
+            return MB_FAIL(s, "%s: out of memory", fn);
+        }
+    }
     st->magic = MB_STATE_MAGIC;
     st->n = VR_END;
     st->mode = (int)s->mode;
@@ -526,9 +711,9 @@ static int mb_get_state(Instance *s, const char *fn, void **state) {
 }
 
 static int mb_set_state(Instance *s, const char *fn, const void *state) {
-    const MbState *st = (const MbState *)state;
-    if (!st || st->magic != MB_STATE_MAGIC || st->n != VR_END)
-        return MB_FAIL(s, "%s: the state given is not one of this FMU's", fn);
+    const MbState *st = mb_state_live(state);
+    if (!st) return MB_FAIL(s, "%s: the state given " MB_NOT_LIVE, fn);
+    if (mb_check_snapshot(s, fn, st) != MB_OK) return MB_ERROR;
     memcpy(s->v, st->v, sizeof s->v);
     s->mode = (Mode)st->mode;
     s->dirty = 1;
@@ -538,10 +723,8 @@ static int mb_set_state(Instance *s, const char *fn, const void *state) {
 static int mb_free_state(Instance *s, const char *fn, void **state) {
     if (!state) return MB_FAIL(s, "%s: the state pointer is NULL", fn);
     if (*state) {
-        MbState *st = (MbState *)*state;
-        if (st->magic != MB_STATE_MAGIC) return MB_FAIL(s, "%s: the state given is not one of this FMU's", fn);
-        st->magic = 0;
-        free(st);
+        if (!mb_state_unregister(*state)) return MB_FAIL(s, "%s: the state given " MB_NOT_LIVE, fn);
+        free(*state);
     }
     *state = NULL;
     return MB_OK;
@@ -550,9 +733,16 @@ static int mb_free_state(Instance *s, const char *fn, void **state) {
 /* serialized: the MbState bytes, then the instantiation token (so that another FMU's bytes are refused) */
 static size_t mb_state_size(void) { return sizeof(MbState) + strlen(MB_TOKEN); }
 
+static int mb_serialized_size(Instance *s, const char *fn, const void *state, size_t *size) {
+    if (!mb_state_live(state)) return MB_FAIL(s, "%s: the state given " MB_NOT_LIVE, fn);
+    if (!size) return MB_FAIL(s, "%s: size is NULL", fn);
+    *size = mb_state_size();
+    return MB_OK;
+}
+
 static int mb_serialize(Instance *s, const char *fn, const void *state, unsigned char out[], size_t size) {
-    const MbState *st = (const MbState *)state;
-    if (!st || st->magic != MB_STATE_MAGIC) return MB_FAIL(s, "%s: the state given is not one of this FMU's", fn);
+    const MbState *st = mb_state_live(state);
+    if (!st) return MB_FAIL(s, "%s: the state given " MB_NOT_LIVE, fn);
     if (!out || size != mb_state_size())
         return MB_FAIL(s, "%s: buffer of %zu bytes given, expected %zu", fn, size, mb_state_size());
     memcpy(out, st, sizeof(MbState));
@@ -561,17 +751,26 @@ static int mb_serialize(Instance *s, const char *fn, const void *state, unsigned
 }
 
 static int mb_deserialize(Instance *s, const char *fn, const unsigned char in[], size_t size, void **state) {
-    MbState tmp;
+    MbState tmp, *st;
     if (!in || !state || size != mb_state_size())
         return MB_FAIL(s, "%s: %zu bytes given, expected %zu (a state serialized by this FMU)", fn, size, mb_state_size());
     memcpy(&tmp, in, sizeof tmp);
     if (tmp.magic != MB_STATE_MAGIC || tmp.n != VR_END || memcmp(in + sizeof(MbState), MB_TOKEN, strlen(MB_TOKEN)) != 0)
         return MB_FAIL(s, "%s: the bytes were not serialized by this FMU", fn);
-    if (*state && ((MbState *)*state)->magic != MB_STATE_MAGIC)
-        return MB_FAIL(s, "%s: the state to overwrite is not one of this FMU's", fn);
-    if (!*state) *state = calloc(1, sizeof(MbState));
-    if (!*state) return MB_FAIL(s, "%s: out of memory", fn);
-    memcpy(*state, &tmp, sizeof tmp);
+    if (mb_check_snapshot(s, fn, &tmp) != MB_OK) return MB_ERROR;
+    if (*state) {
+        st = mb_state_live(*state);
+        if (!st) return MB_FAIL(s, "%s: the state to overwrite " MB_NOT_LIVE "; pass NULL for a new one", fn);
+    } else {
+        st = (MbState *)calloc(1, sizeof(MbState));
+        if (!st) return MB_FAIL(s, "%s: out of memory", fn);
+        if (!mb_state_register(st, s)) {
+            free(st);
+            return MB_FAIL(s, "%s: out of memory", fn);
+        }
+    }
+    memcpy(st, &tmp, sizeof tmp);
+    *state = st;
     return MB_OK;
 }
 
