@@ -155,3 +155,11 @@ def test_an_srv_training_through_the_kernels_is_the_uncompiled_one_bit_for_bit(s
         np.testing.assert_array_equal(a.history, b.history)
         for k in b.metrics:
             np.testing.assert_array_equal(a.metrics[k], b.metrics[k])
+
+
+def test_the_plan_splits_columns_over_threads_in_blocks():
+    assert kt.plan(3, 2, 2, pad=False) == ([(0, 2), (2, 1)], [0, 1, 2])
+    assert kt.plan(3, 1, 4, pad=False) == ([(0, 3)], [0, 1])  # libm: no padded lane (it costs a lane of calls)
+    assert kt.plan(3, 1, 4, pad=True) == ([(0, 4)], [0, 1])
+    assert kt.plan(10, 2, 4, pad=False) == ([(0, 4), (4, 1), (5, 4), (9, 1)], [0, 2, 4])
+    assert kt.lanes_for(1, 4) == 1 and kt.lanes_for(3, 4) == 4 and kt.lanes_for(500, 8) == 8

@@ -13,19 +13,30 @@ from one step to the next (compared bit for bit), and the rest every step.
 
 Lanes are columns (structure of arrays, as the gradient kernels); the driver
 reads the caller's arrays in place (start states (nx, K), inputs (K, nu,
-steps+1), parameters (np, K)) and writes the signals as (K, steps+1, size),
-blocks of L lanes split over POSIX threads.
+steps+1), parameters (np, K)) and writes the signals as (K, steps+1, size).
+The columns are split over POSIX threads in contiguous ranges (``plan``), each
+cut in blocks of one vector of doubles (``native_width``: 4 with AVX2, 8 with
+AVX-512); the C holds a block driver per width a plan uses.
 
 ``math``: "libm" calls the C library's exp, sin, ... per lane (every other
 operation is one IEEE operation, no fused multiply-adds: ``build.FLAGS``), so
 a trial equals CasADi's own evaluation of the same Function (``Trials(...,
-compile=False)``) bit for bit; "lanes" uses the vectorisable functions of
-``clib`` (within 1 ulp of libm; faster where many columns share a block).
+compile=False)``) bit for bit, whatever its lane, block or thread; "lanes"
+uses the vectorisable functions of ``clib`` (within 1 ulp of libm: trials
+within about 1e-14; faster where blocks are full, the 1000 starts of a gait
+evaluation; for 3 agents about as fast as libm).
+
+Measured (chapter 6, 1700 RK4 steps, one AMD EPYC core, AVX2, loaded): one
+trial 0.55 ms with libm (CasADi's compiled map: 2.2 ms), 3 side by side in
+one block 1.1 ms (7.7 ms); the exponentials and sines are most of it, and a
+trial's steps are a chain (each stage waits for its exp), so one trial cannot
+use a second core.
 """
 from __future__ import annotations
 
 import ctypes
 import os
+import re
 import subprocess
 import threading
 from functools import lru_cache
@@ -134,13 +145,35 @@ def lanes_for(K: int, width: int) -> int:
     return L
 
 
+def plan(K: int, threads: int, lanes: int, pad: bool) -> tuple[list[tuple[int, int]], list[int]]:
+    """The blocks (first column, width) of K columns and where each thread's blocks start (threads + 1 bounds).
+
+    The columns are split into ``threads`` contiguous ranges as even as possible, each cut in blocks of
+    ``lanes``; a range's remainder is one block of its own width, or (``pad``) of ``lanes`` padded with
+    copies of its last column (the vectorised math costs the same for any number of used lanes; libm's
+    functions cost per lane, so they run no padding)."""
+    blocks, bounds, c = [], [0], 0
+    for i in range(threads):
+        n = K // threads + (i < K % threads)
+        end = c + n
+        while end - c >= lanes:
+            blocks.append((c, lanes))
+            c += lanes
+        if end > c:
+            blocks.append((c, lanes if pad else end - c))
+            c = end
+        bounds.append(len(blocks))
+    return blocks, bounds
+
+
 class TrialKernel:
     """``kernel(X0, U, P)`` -> signals (K, steps + 1, size): K trials of ``system`` under ``exp`` (see the module doc).
 
     Construction emits and compiles the C (once per machine: ``build.load``) and refuses with a SolverError
-    what the kernels cannot run (the caller then keeps CasADi's map).  ``lanes``: per block (None: from the
-    vector width and K); ``threads``: POSIX threads the blocks are split over (None: the CPUs, at most one
-    per block)."""
+    what the kernels cannot run (the caller then keeps CasADi's map).  ``threads``: POSIX threads the
+    columns are split over (None: the CPUs, at most one per vector's worth of columns); ``lanes``: per block
+    (None: one vector of doubles, ``native_width``, or fewer where a thread has fewer columns).  A column's
+    result does not depend on either."""
 
     def __init__(self, system, exp, signal: str, K: int, *, math: str = "libm", lanes: int | None = None,
                  threads: int | None = None):
@@ -154,22 +187,37 @@ class TrialKernel:
             cache[key] = (*pieces_source(step, sig, f"the trials of {system.name}"), used, sig.size1_out(0))
         self._pieces, self._nc_step, self._nc_sig, self.used, self.size = cache[key]
         self.width = native_width()
-        self.lanes = lanes or lanes_for(K, self.width)
-        self.nblocks = -(-K // self.lanes)
-        self.threads = max(1, min(threads or os.cpu_count() or 1, self.nblocks))
-        self.lib = self._library(self.lanes)
+        # threads: given, or one per vector's worth of columns (up to the CPUs): a thread for fewer costs more
+        # than it saves (measured, 3 agents on 2 shared cores: 1.5 ms of CPU and twice the wall against 1.1 ms)
+        self.threads = max(1, min(threads or min(os.cpu_count() or 1, -(-K // self.width)), K, 64))
+        self.lanes = lanes or lanes_for(-(-K // self.threads), self.width)
+        blocks, bounds = plan(K, self.threads, self.lanes, pad=math == "lanes")
+        self.blocks = blocks
+        self.widths = tuple(sorted({w for _, w in blocks}))
+        self._cols = np.array([c for c, _ in blocks], dtype=np.int64)
+        self._wids = np.array([w for _, w in blocks], dtype=np.int64)
+        self._bounds = np.array(bounds, dtype=np.int64)
+        self.lib = self._library()
         self._lock = threading.Lock()
 
-    def source(self, lanes: int) -> str:
+    def source(self, widths: tuple[int, ...] | None = None) -> str:
+        """The C: the pieces and a block driver for each width of ``widths`` (default: this kernel's)."""
         s = self.system
         head = (f"#define NX {s.nx}\n#define NU {s.nu}\n#define NQ {len(self.used)}\n#define NS {self.size}\n"
-                f"#define L {lanes}\n#define NCS {self._nc_step}\n#define NCG {self._nc_sig}\n")
+                f"#define NCS {self._nc_step}\n#define NCG {self._nc_sig}\n#define MB_MAX1(n) ((n) > 0 ? (n) : 1)\n")
         lib = library() + (LIBM if self.math == "libm" else "")
-        return "#include <pthread.h>\n#include <stdint.h>\n#include <string.h>\n" + lib + head + self._pieces + _DRIVER
+        parts = []
+        for w in widths or self.widths:
+            text = re.sub(r"\b(mb_step_pre|mb_step|mb_sig_pre|mb_sig)\b", rf"\1_{w}", self._pieces + _BLOCK)
+            parts.append(f"#define L {w}\n" + text.replace("mb_block", f"mb_block_{w}") + "#undef L\n")
+        cases = "\n".join(f"        case {w}: mb_block_{w}(j->col[b], j->K, j->steps, j->dt, j->X0, j->U, j->Q, j->S); "
+                          f"break;" for w in widths or self.widths)
+        return ("#include <pthread.h>\n#include <stdint.h>\n#include <string.h>\n" + lib + head + "".join(parts) +
+                _DRIVER.replace("@CASES@", cases))
 
-    def _library(self, lanes: int) -> ctypes.CDLL:
-        lib = load(self.source(lanes), "trials", EXTRA_FLAGS)
-        lib.mb_trials_run.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_double, _P, _P, _P, _P]
+    def _library(self) -> ctypes.CDLL:
+        lib = load(self.source(), "trials", EXTRA_FLAGS)
+        lib.mb_trials_run.argtypes = [ctypes.c_int, _P, _P, _P, _L, _L, ctypes.c_double, _P, _P, _P, _P]
         lib.mb_trials_run.restype = ctypes.c_int
         lib.mb_trials_isa.restype = ctypes.c_char_p
         lib.mb_trials_width.restype = ctypes.c_int
@@ -188,8 +236,9 @@ class TrialKernel:
         Q = np.ascontiguousarray(np.asarray(P, dtype=float).reshape(-1, K)[self.used])
         S = np.empty((K, steps + 1, self.size))
         with self._lock:
-            self.lib.mb_trials_run(self.threads, K, self.nblocks, steps, float(self.exp.dt), _ptr(X0), _ptr(U),
-                                   _ptr(Q), _ptr(S))
+            if self.lib.mb_trials_run(self.threads, _ptr(self._bounds), _ptr(self._cols), _ptr(self._wids), K, steps,
+                                      float(self.exp.dt), _ptr(X0), _ptr(U), _ptr(Q), _ptr(S)):
+                raise SolverError("trial kernel: a block of a width it was not compiled for")
         return S
 
 
@@ -197,10 +246,49 @@ def _ptr(a: np.ndarray) -> int:
     return a.__array_interface__["data"][0]
 
 
-_DRIVER = r"""
-#define NXL (NX * L)
-#define MB_MAX1(n) ((n) > 0 ? (n) : 1)
+_BLOCK = r"""
+/* the block of L lanes from column c0: lanes l are columns c0 + l (past K: column K-1 again, its results
+   not written) */
+static void mb_block(long c0, long K, long steps, double dt, const double *X0, const double *U, const double *Q,
+                     double *S) {
+    double xa[NX * L], xb[NX * L], u[MB_MAX1(NU * L)], up[MB_MAX1(NU * L)], q[MB_MAX1(NQ * L)];
+    double s[MB_MAX1(NS * L)], cs[MB_MAX1(NCS * L)], cg[MB_MAX1(NCG * L)];
+    long col[L];
+    int live = 0;
+    for (int l = 0; l < L; ++l) {
+        long c = c0 + l;
+        live += c < K;
+        col[l] = c < K ? c : K - 1;
+    }
+    for (int i = 0; i < NX; ++i)
+        for (int l = 0; l < L; ++l) xa[i * L + l] = X0[(long)i * K + col[l]];
+    for (int i = 0; i < NQ; ++i)
+        for (int l = 0; l < L; ++l) q[i * L + l] = Q[(long)i * K + col[l]];
+    double *x = xa, *xn = xb;
+    const long S1 = steps + 1;
+    for (long k = 0; k <= steps; ++k) {
+        int changed = k == 0;
+        for (int i = 0; i < NU; ++i)
+            for (int l = 0; l < L; ++l) u[i * L + l] = U[((long)col[l] * NU + i) * S1 + k];
+        if (!changed && NU > 0) changed = memcmp(u, up, sizeof(double) * NU * L) != 0;  /* bit for bit */
+        if (changed) {
+            mb_step_pre(x, q, u, 0.0, cs, NULL);
+            mb_sig_pre(x, q, u, 0.0, cg, NULL);
+            if (NU > 0) memcpy(up, u, sizeof(double) * NU * L);
+        }
+        double t = (double)k * dt;
+        mb_sig(x, q, u, t, cg, s);
+        for (int l = 0; l < live; ++l)
+            for (int i = 0; i < NS; ++i) S[((long)col[l] * S1 + k) * NS + i] = s[i * L + l];
+        if (k < steps) {
+            mb_step(x, q, u, t, cs, xn);
+            double *w = x; x = xn; xn = w;
+        }
+    }
+}
+"""
 
+_DRIVER = r"""
 /* the kernel's vector instruction set and its width in doubles, as the compiler was told (-march=native) */
 const char *mb_trials_isa(void) {
 #if defined(__AVX512F__)
@@ -230,74 +318,36 @@ int mb_trials_width(void) {
 #endif
 }
 
-/* block b: lanes l = 0..L-1 are columns b*L + l (past K: column K-1 again, its results not written) */
-static void mb_block(long b, long K, long steps, double dt, const double *X0, const double *U, const double *Q,
-                     double *S) {
-    double xa[NXL], xb[NXL], u[MB_MAX1(NU * L)], up[MB_MAX1(NU * L)], q[MB_MAX1(NQ * L)], s[MB_MAX1(NS * L)];
-    double cs[MB_MAX1(NCS * L)], cg[MB_MAX1(NCG * L)];
-    long col[L];
-    int live = 0;
-    for (int l = 0; l < L; ++l) {
-        long c = b * L + l;
-        live += c < K;
-        col[l] = c < K ? c : K - 1;
-    }
-    for (int i = 0; i < NX; ++i)
-        for (int l = 0; l < L; ++l) xa[i * L + l] = X0[(long)i * K + col[l]];
-    for (int i = 0; i < NQ; ++i)
-        for (int l = 0; l < L; ++l) q[i * L + l] = Q[(long)i * K + col[l]];
-    double *x = xa, *xn = xb;
-    const long S1 = steps + 1;
-    for (long k = 0; k <= steps; ++k) {
-        int changed = k == 0;
-        for (int i = 0; i < NU; ++i)
-            for (int l = 0; l < L; ++l) u[i * L + l] = U[((long)col[l] * NU + i) * S1 + k];
-        if (!changed && NU > 0) changed = memcmp(u, up, sizeof(double) * NU * L) != 0;  /* bit for bit */
-        if (changed) {
-            mb_step_pre(x, q, u, 0.0, cs, NULL);
-            mb_sig_pre(x, q, u, 0.0, cg, NULL);
-            memcpy(up, u, sizeof(double) * NU * L);
-        }
-        double t = (double)k * dt;
-        mb_sig(x, q, u, t, cg, s);
-        for (int l = 0; l < live; ++l)
-            for (int i = 0; i < NS; ++i) S[((long)col[l] * S1 + k) * NS + i] = s[i * L + l];
-        if (k < steps) {
-            mb_step(x, q, u, t, cs, xn);
-            double *w = x; x = xn; xn = w;
-        }
-    }
-}
-
-struct mb_job { long b0, b1, K, steps; double dt; const double *X0, *U, *Q; double *S; };
+struct mb_job { long b0, b1, K, steps; double dt; const long *col, *wid; const double *X0, *U, *Q; double *S; int bad; };
 
 static void *mb_thread(void *arg) {
     struct mb_job *j = arg;
-    for (long b = j->b0; b < j->b1; ++b) mb_block(b, j->K, j->steps, j->dt, j->X0, j->U, j->Q, j->S);
+    for (long b = j->b0; b < j->b1; ++b) {
+        switch (j->wid[b]) {
+@CASES@
+        default: j->bad = 1;
+        }
+    }
     return NULL;
 }
 
-/* the nblocks blocks of K columns split over `threads` POSIX threads (this one among them) */
-int mb_trials_run(int threads, long K, long nblocks, long steps, double dt, const double *X0, const double *U,
-                  const double *Q, double *S) {
+/* thread i runs blocks bounds[i] .. bounds[i+1]-1 (first column col[b], width wid[b]); this thread is thread 0 */
+int mb_trials_run(int threads, const long *bounds, const long *col, const long *wid, long K, long steps, double dt,
+                  const double *X0, const double *U, const double *Q, double *S) {
     pthread_t tid[64];
     struct mb_job job[64];
-    if (nblocks <= 0) return 0;
     if (threads < 1) threads = 1;
     if (threads > 64) threads = 64;
-    if (threads > nblocks) threads = (int)nblocks;
-    long b = 0;
-    for (int i = 0; i < threads; ++i) {
-        long n = (nblocks - b) / (threads - i);
-        job[i] = (struct mb_job){b, b + n, K, steps, dt, X0, U, Q, S};
-        b += n;
-    }
+    for (int i = 0; i < threads; ++i)
+        job[i] = (struct mb_job){bounds[i], bounds[i + 1], K, steps, dt, col, wid, X0, U, Q, S, 0};
     int started = 0;
     for (int i = 1; i < threads; ++i)
         if (pthread_create(&tid[i], NULL, mb_thread, &job[i]) == 0) started = i; else break;
-    for (int i = started + 1; i < threads; ++i) mb_thread(&job[i]);
+    for (int i = started + 1; i < threads; ++i) mb_thread(&job[i]);  /* threads that could not start: here */
     mb_thread(&job[0]);
+    int bad = job[0].bad;
     for (int i = 1; i <= started; ++i) pthread_join(tid[i], NULL);
-    return 0;
+    for (int i = 1; i < threads; ++i) bad |= job[i].bad;
+    return bad;
 }
 """
