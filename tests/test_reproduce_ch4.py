@@ -28,5 +28,5 @@ def test_the_chapter_runs_its_plan_into_one_page_in_the_chapter_order(tmp_path, 
     assert "== ch4 [1/2]: motorblocks reproduce 4.8 --runs" in out and "chapter 4 done" in out
     page = (report / "ch4.md").read_text()
     # 4.7-vs-4.5 comes before 4.8 on the page (the chapter's order), whatever order they ran in
-    assert page.index("## 4.7-vs-4.5 (frequency-tuned)") < page.index("## 4.8 (tuned)")
+    assert page.index("## 4.7-vs-4.5 (frequency-tuned)") < page.index("## 4.8\n")
     assert not (runs / "reproduction").exists()  # everything went where --report said
