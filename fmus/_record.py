@@ -11,7 +11,9 @@ motorblocks owns no domain yet; ``RECORD`` is the one place naming the folder.
 ``export`` writes the record (``for_run``): the motorblocks version, the
 diagram, the run it was exported from (relative to the runs directory), the
 block, whether the run learned, the experiment's grid and method, and the
-values its task inputs were evaluated at.  ``cosim`` reads it (``read``) to
+values its task inputs were evaluated at.  Parameters from a file that is not
+in a run directory (one copied elsewhere, say) are recorded as that: the
+run's ``dir``, ``id`` and ``ref`` are null, never a path of this machine.  ``cosim`` reads it (``read``) to
 co-simulate on the run's grid with the run's method.
 """
 from __future__ import annotations
@@ -31,13 +33,21 @@ FORMAT = 1
 MAX_BYTES = 64 * 1024
 
 
-def make(*, diagram: str, file: str, shipped: bool, run: Path, block: str | None, meta: dict, dt: float,
+#: what the record says of parameters that come from no run directory
+NOT_A_RUN = "the parameters were read from a file outside any run directory"
+
+
+def make(*, diagram: str, file: str, shipped: bool, run: Path | None, block: str | None, meta: dict, dt: float,
          steps: int, method: str, rtol: float, eval_inputs: dict | None) -> dict:
-    """The record of an FMU exported from the run directory ``run`` (``runs/<diagram>/<id>``) with metadata ``meta``."""
+    """The record of an FMU exported from the run directory ``run`` (``runs/<diagram>/<id>``) with metadata ``meta``;
+    ``run`` None: from a parameters file in no run directory."""
     from motorblocks import __version__
 
-    ref = f"{run.parent.name}/{run.name}"
-    of_run = {"dir": ref, "id": run.name, "ref": f"run:{ref}"}
+    if run is None:
+        of_run = {"dir": None, "id": None, "ref": None, "note": NOT_A_RUN}
+    else:
+        ref = f"{run.parent.name}/{run.name}"
+        of_run = {"dir": ref, "id": run.name, "ref": f"run:{ref}"}
     if isinstance(meta.get("learned"), bool):
         of_run["learned"] = meta["learned"]
     for key in ("E_final", "E_final_smoothed", "E_flat"):
@@ -52,20 +62,40 @@ def make(*, diagram: str, file: str, shipped: bool, run: Path, block: str | None
     return record
 
 
-def for_run(d, run: Path, block: str | None = None) -> dict:
+def run_of(folder: Path, runs_dir: Path | None = None) -> Path | None:
+    """``folder`` (absolute) if it is a run directory, else None: one that motorblocks wrote (it has the run's
+    metadata) at ``<diagram>/<id>``, two names a ``run:NAME/ID`` reference can hold, inside ``runs_dir`` if given."""
+    from motorblocks.core.rundir import _run_ref, read_metadata
+
+    folder = Path(folder).resolve()
+    try:
+        _run_ref(f"run:{folder.parent.name}/{folder.name}")  # (a ValueError for what a reference cannot hold)
+    except ValueError:
+        return None
+    if not folder.parent.name or not read_metadata(folder):
+        return None
+    if runs_dir is not None and folder.parent.parent != Path(runs_dir).resolve():
+        return None
+    return folder
+
+
+def for_run(d, run: Path, block: str | None = None, runs_dir: Path | None = None) -> dict:
     """The record of an FMU of diagram ``d`` (as loaded for the run, with the run's overrides) exported from
-    the run directory ``run``, of its sub-diagram instance ``block`` if given; it names no path of this machine."""
+    the run directory ``run`` (the folder of the parameters file), of its sub-diagram instance ``block`` if
+    given; it names no path of this machine.  A folder that is no run directory (``run_of``) is recorded as
+    no run."""
     from motorblocks.core.rundir import read_metadata
     from motorblocks.diagrams import LIBRARY
 
+    run = run_of(run, runs_dir)
     path, lib = Path(d.path).resolve(), LIBRARY.resolve()
     shipped = path.is_relative_to(lib)
     tasks = [v.name for v in d.system.randoms if v.per == "episode"]
     evals = {"task_inputs": tasks, "values": list(d.training.eval_inputs)} if tasks and d.training else None
     exp = d.experiment
     return make(diagram=d.name, file=path.relative_to(lib).as_posix() if shipped else path.name, shipped=shipped,
-                run=run, block=block, meta=read_metadata(run), dt=exp.dt, steps=exp.steps, method=exp.method,
-                rtol=exp.rtol, eval_inputs=evals)
+                run=run, block=block, meta={} if run is None else read_metadata(run), dt=exp.dt, steps=exp.steps,
+                method=exp.method, rtol=exp.rtol, eval_inputs=evals)
 
 
 def files(record: dict) -> dict[str, str]:
@@ -142,8 +172,8 @@ def _parse(data) -> Record:
     if rtol is not None and (not _number(rtol) or rtol <= 0):
         raise _Malformed(f"experiment.rtol: expected a finite number > 0, found {_shown(rtol)}")
     run = data.get("run")
-    if run is not None and not (isinstance(run, dict) and isinstance(run.get("dir", ""), str)):
-        raise _Malformed(f"run: expected an object with a 'dir', found {_shown(run)}")
+    if run is not None and not (isinstance(run, dict) and isinstance(run.get("dir", ""), (str, type(None)))):
+        raise _Malformed(f"run: expected an object with a 'dir' (a run, or null for none), found {_shown(run)}")
     return Record(dt=float(dt), steps=steps, method=method, rtol=None if rtol is None else float(rtol),
                   run=(run or {}).get("dir") or None, data=data)
 
