@@ -54,6 +54,18 @@ MAX_SEED               2^63 - 1    ``[training] seed`` (not a setting): written 
 MAX_DIAGRAM_BYTES      1_000_000   bytes of one diagram file (the largest shipped one
                                    is a few kB).
 MAX_PARAMS_BYTES       100_000_000 bytes of one params .npz file, and of any array in it.
+MAX_FMU_BYTES          100_000_000 bytes of one .fmu file (an imported block, a co-simulation
+                                   block, ``cosim FMU``).  A motorblocks FMU is ~100 kB.
+MAX_FMU_UNZIPPED       500_000_000 bytes of one FMU's members unzipped, summed as its
+                                   archive declares them (checked before anything is
+                                   extracted: a zip bomb is refused, nothing written).
+MAX_FMU_FILES          10_000      members of one FMU archive.
+MAX_FMU_XML_BYTES      50_000_000  bytes of one FMU's modelDescription.xml (checked before
+                                   it is parsed; a motorblocks FMU writes ~250 B per
+                                   variable, so MAX_FMU_VARIABLES of them fit).
+MAX_FMU_VARIABLES      100_000     variables one model description declares (counted
+                                   before it is parsed); every one becomes a Python
+                                   object, an imported block's states and ports a port.
 =====================  ==========  ==================================================
 """
 from __future__ import annotations
@@ -88,6 +100,11 @@ MAX_NAME = _limit("MAX_NAME", 100)
 MAX_PATH = _limit("MAX_PATH", 1_024)
 MAX_DIAGRAM_BYTES = _limit("MAX_DIAGRAM_BYTES", 1_000_000)
 MAX_PARAMS_BYTES = _limit("MAX_PARAMS_BYTES", 100_000_000)
+MAX_FMU_BYTES = _limit("MAX_FMU_BYTES", 100_000_000)
+MAX_FMU_UNZIPPED = _limit("MAX_FMU_UNZIPPED", 500_000_000)
+MAX_FMU_FILES = _limit("MAX_FMU_FILES", 10_000)
+MAX_FMU_XML_BYTES = _limit("MAX_FMU_XML_BYTES", 50_000_000)
+MAX_FMU_VARIABLES = _limit("MAX_FMU_VARIABLES", 100_000)
 #: the file system's limit on one part of a path (POSIX NAME_MAX); not a setting
 NAME_MAX = 255
 #: a seed is written into file names (``-s<seed>``): at most 2^63 - 1, 19 digits
