@@ -77,6 +77,8 @@ class Option:
     #: the limits (core/limits.py, ``MAX_...``) a too-large value / a too-long list is told how to raise
     env: str | None = None
     items_env: str | None = None
+    #: a file path: the diagram loader makes a relative one relative to the diagram file that gives it
+    path: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:

@@ -281,6 +281,8 @@ class _Loader:
             if not isinstance(tname, str) or tname not in REGISTRY:
                 self.add(src, keys + ("type",), f"unknown block type {tname!r}; {valid_hint(str(tname), list(REGISTRY))}")
                 return None
+            if not self.file_options(src, keys, REGISTRY[tname], options):
+                return None
             try:
                 block = REGISTRY[tname](**options)
             except BlockErrors as es:
@@ -296,6 +298,20 @@ class _Loader:
             self.add(src, keys, "expected type = (one of the block types, e.g. 'CTRNN') or diagram = 'file.toml'")
             return None
         return Instance(bname, block, self.params.read(src, bname, bdata, block), line)
+
+    def file_options(self, src: Source, keys: tuple[str, ...], cls, options: dict) -> bool:
+        """The block's file options (``Option(path=True)``: an imported FMU's ``fmu``) made relative to the
+        diagram file, as includes and loads are; False (reported) when one cannot be a path."""
+        for key, opt in getattr(cls, "options", {}).items():
+            value = options.get(key)
+            if not opt.path or not isinstance(value, str):
+                continue  # a value of the wrong kind is the block's options' to report
+            why = limits.path_problem(value)
+            if why:
+                self.add(src, keys + (key,), f"cannot be a file: {why}")
+                return False
+            options[key] = str(src.path.parent / value)
+        return True
 
     def include(self, src, bname, file, options, stack, load=None) -> DiagramBlock | None:
         keys = ("blocks", bname, "diagram")

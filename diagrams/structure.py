@@ -1,4 +1,7 @@
-"""A diagram's structure before the runs it loads from exist (for ``check`` and ``draw``)."""
+"""A diagram's structure before the runs it loads from exist (for ``check`` and ``draw``).
+
+Nothing of it is run: an imported FMU's model description is read, its binary never
+extracted or loaded (``blocks.imported.without_native_code``)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -13,7 +16,12 @@ def load_structure(name: str | Path, overrides: Sequence[str] = (), runs_dir: st
                    sections: Sequence[SectionReader] | None = None) -> tuple[Diagram, list[str]]:
     """The diagram with every ``load`` whose run or params file is not there yet left undone
     (those parameters keep their initialisers), and one reason per missing file.  Every other
-    problem, a malformed load or an unusable params file included, raises its DiagramError."""
+    problem, a malformed load or an unusable params file included, raises its DiagramError.
+    Nothing of it is run: the equations through an imported FMU are placeholders (its
+    structure only; nothing can be simulated of this Diagram)."""
+    from motorblocks.blocks.imported import without_native_code
+
     store = StructureStore(runs_dir)
-    d = load_diagram(name, overrides, runs_dir, sections, store=store)
+    with without_native_code():  # an imported FMU: its model description only, no binary loaded
+        d = load_diagram(name, overrides, runs_dir, sections, store=store)
     return d, list(store.missing)

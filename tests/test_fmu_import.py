@@ -97,5 +97,6 @@ def test_training_through_the_imported_fmu_runs(pair, tmp_path, capsys):
 def test_a_missing_or_unfit_fmu_is_one_located_message(pair, tmp_path):
     _, _, tmp = pair
     (tmp_path / "c.toml").write_text(OUTER.format(plant='type = "FMU"\nfmu = "nowhere.fmu"'))
-    with pytest.raises(DiagramError, match=r"blocks\.plant\.fmu: no FMU file nowhere\.fmu"):
+    with pytest.raises(DiagramError, match=r"blocks\.plant\.fmu: no FMU file .*/nowhere\.fmu \(a path in a diagram is "
+                                           r"relative to the diagram file\)"):
         load_diagram(tmp_path / "c.toml")
