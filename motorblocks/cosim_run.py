@@ -15,6 +15,8 @@ def cmd_cosim(args) -> int:
 
     if args.fmu.endswith(".toml"):  # several FMUs wired by a co-simulation diagram
         return _cosim_diagram(args)
+    if getattr(args, "ssp", None):
+        raise MotorblocksError(f"--ssp: only for a co-simulation diagram (.toml); {args.fmu} is one FMU")
     if args.csv and args.inputs:
         raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
     inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
@@ -50,8 +52,10 @@ def _check_steps(stop: float, step: float, max_steps: int) -> None:
 
 def _cosim_diagram(args) -> int:
     """``cosim DIAGRAM.toml``: the FMUs its blocks name, stepped together (fmus/_master.py); ``--ssp FILE`` also
-    writes the wiring as an SSP file."""
-    from motorblocks.fmus._master import read_cosim_diagram, run_master, write_results, write_ssp
+    writes the wiring as an SSP file.  Every file and path is checked before anything runs; the results and
+    the SSP are written only once the run is done, all or nothing."""
+    from motorblocks.core.errors import DiagramError
+    from motorblocks.fmus._master import check_ssp_path, read_cosim_diagram, run_master, ssp_note, stage_ssp, write_results
 
     path = Path(args.fmu)
     if not path.is_file():
@@ -62,14 +66,40 @@ def _cosim_diagram(args) -> int:
         if getattr(args, dest, None):
             raise MotorblocksError(f"{flag}: not for a co-simulation diagram ({path.name} sets its FMUs' inputs in "
                                    "[inputs] and its grid in [experiment])")
+    ssp = check_ssp_path(args.ssp) if getattr(args, "ssp", None) else None
+    out = _out_dir(args.out) if args.out else path.parent / f"cosim-{path.stem}"
     cd = read_cosim_diagram(path)
-    t, out = run_master(cd)
-    csv, png = write_results(cd, t, out, Path(args.out) if args.out else path.parent / f"cosim-{path.stem}")
+    if cd.steps > args.max_steps:
+        raise DiagramError([cd.source.problem(("experiment", "steps"), f"{cd.steps:_} steps, more than the {args.max_steps:_} "
+                                                                        "that --max-steps allows")])
+    t, res = run_master(cd)
+    staged = stage_ssp(cd, ssp) if ssp else None
+    try:
+        csv, png = write_results(cd, t, res, out)
+        if staged:
+            staged.replace(ssp)
+    finally:
+        if staged:
+            staged.unlink(missing_ok=True)
     print(f"co-simulated {len(cd.nodes)} FMUs of {path.name} ({', '.join(cd.nodes)}; {cd.steps} communication "
           f"steps of {cd.dt:g}, in the order {' -> '.join(dict.fromkeys(b for b, _ in cd.order))}); wrote {csv} and {png}")
-    if getattr(args, "ssp", None):
-        print(f"wrote the wiring as SSP: {write_ssp(cd, args.ssp)}")
+    if ssp:
+        note = ssp_note(cd)
+        print(f"wrote the wiring as SSP: {ssp}" + (f" ({note})" if note else ""))
     return 0
+
+
+def _out_dir(text: str) -> Path:
+    """The --out directory, refused before anything runs when it cannot be one."""
+    from motorblocks.core import limits
+
+    why = limits.path_problem(text)
+    if why:
+        raise MotorblocksError(f"--out {limits.shown(text)!r}: cannot be a directory: {why}")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise MotorblocksError(f"--out {text}: is a file; expected the directory to write the results into")
+    return out
 
 
 def _target(args) -> tuple[Path, list[str], bool]:
@@ -91,10 +121,16 @@ def _target(args) -> tuple[Path, list[str], bool]:
         if not fmu.exists():
             what = "FMU file" if fmu.suffix == ".fmu" else "FMU file or run directory"
             raise MotorblocksError(f"{fmu}: no such {what}")
-    try:  # a regular file of bounded size (fmpy unzips it itself)
-        limits.check_file(fmu, limits.MAX_PARAMS_BYTES, "FMU file", "MAX_PARAMS_BYTES")
+    try:  # a regular file of bounded size
+        limits.check_file(fmu, limits.MAX_FMU_BYTES, "FMU file", "MAX_FMU_BYTES")
     except (limits.LimitError, OSError) as e:
         raise MotorblocksError(f"{fmu}: {getattr(e, 'strerror', None) or e}") from None
+    from motorblocks.fmus._archive import FmuRefused, open_fmu
+
+    try:  # its archive and model description bounded and checked before fmpy extracts and runs it
+        open_fmu(fmu, "any")
+    except FmuRefused as e:
+        raise MotorblocksError(str(e)) from None
     return fmu, notes, through_run
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from motorblocks.core.errors import ExportError
+from motorblocks.core.errors import DiagramError
 from motorblocks.fmus import ExportOptions, export_fmu
 from motorblocks.fmus._master import read_cosim_diagram, run_master, write_results, write_ssp
 from motorblocks.solvers import load_diagram, simulate
@@ -79,14 +79,17 @@ def test_the_master_reproduces_the_monolithic_native_run(split, tmp_path):
 
 def test_the_same_wiring_as_an_ssp_file_runs_in_fmpy(split, tmp_path):
     from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssd
 
     tmp, full, p = split
     cd = read_cosim_diagram(tmp / "split.toml")
     ssp = write_ssp(cd, tmp_path / "vf_split.ssp")
-    res = simulate_ssp(str(ssp), stop_time=STEPS * DT, step_size=DT, input={"in.task.task.I": lambda t: I})
+    (values,) = read_ssd(str(ssp)).system.parameterBindings[0].parameterValues  # [inputs]: task.task.I = I
+    res = simulate_ssp(str(ssp), stop_time=STEPS * DT, step_size=DT, parameter_set=values)
     y1 = res[next(n for n in res.dtype.names if n.endswith("net.y1"))]
     assert len(res) >= STEPS - 1 and np.all(np.isfinite(y1))
-    # fmpy's SSP master is Jacobi: every value passes one communication step late, so close, not equal
+    # fmpy's SSP master is Jacobi and starts every connection at 0 (net gets I = 0 in its first step): close,
+    # not equal (tests/test_fmu_hardening.py has a wiring where the two masters agree to round-off)
     _, out = run_master(cd)
     n = min(len(y1), STEPS)
     assert 0 < np.max(np.abs(y1[:n] - out["net.y1"][1:n + 1])) < 0.05
@@ -95,20 +98,21 @@ def test_the_same_wiring_as_an_ssp_file_runs_in_fmpy(split, tmp_path):
 def test_bad_co_simulation_diagrams_are_refused_with_one_located_message(split, tmp_path):
     tmp, _, _ = split
     cases = {
-        'connect = ["task.J -> net.I"]': "task has no output 'J'",
-        'connect = ["task.I -> nett.I"]': "no block 'nett'",
+        'connect = ["task.J -> net.I"]': r"task \(task\.fmu\) has no output 'J'; valid: 'I', 'y1', 'y2'",
+        'connect = ["task.I -> nett.I"]': r"bad\.toml:4: diagram\.connect: 'task\.I -> nett\.I': no block 'nett'",
         'connect = ["task.y1 -> net.I", "net.y1 -> task.task.I"]': None,  # state in net: no loop
     }
     for line, says in cases.items():
         text = SPLIT.format(I=I, dt=DT, steps=5).replace('connect = ["task.I -> net.I"]', line)
         (tmp / "bad.toml").write_text(text)
-        if says is None:
+        if says is None:  # (task.task.I is driven now: a constant for it as well would be refused)
+            (tmp / "bad.toml").write_text(text.replace(f'"task.task.I" = {I}', ""))
             read_cosim_diagram(tmp / "bad.toml")
             continue
-        with pytest.raises(ExportError, match=says):
+        with pytest.raises(DiagramError, match=says):
             read_cosim_diagram(tmp / "bad.toml")
     (tmp / "missing.toml").write_text(SPLIT.format(I=I, dt=DT, steps=5).replace("net.fmu", "none.fmu"))
-    with pytest.raises(ExportError, match="no file"):
+    with pytest.raises(DiagramError, match=r"missing\.toml:8: blocks\.net\.fmu: no FMU file .*none\.fmu"):
         read_cosim_diagram(tmp / "missing.toml")
 
 
