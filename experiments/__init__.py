@@ -103,7 +103,7 @@ class ReconstructedTargets(Experiment):
 class ChapterFour(Experiment):
     name = "ch4"
     summary = "every chapter-4 experiment above, one after another, and the report docs/reproduction/ch4.md"
-    module = "ch4_all"
+    module, study = "chapters", "ChapterFour"
 
 
 @EXPERIMENTS.register
@@ -147,7 +147,7 @@ class ChapterFive(Experiment):
     name = "ch5"
     summary = ("the chapter-5 experiments above (5.6 with the exact arm, 5.7, 5.10, 5.12 with the exact arm) and the "
                "report docs/reproduction/ch5.md")
-    module = "ch5_all"
+    module, study = "chapters", "ChapterFive"
 
 
 @EXPERIMENTS.register

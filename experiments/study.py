@@ -392,6 +392,26 @@ class Study:
                       getattr(args, "workers", None), getattr(args, "scheduler", None))
 
     @classmethod
+    def defaults(cls) -> dict:
+        """Every option's default by its name (``dest``), as the CLI would parse an empty command line."""
+        p = argparse.ArgumentParser(add_help=False)
+        cls.add_arguments(p)
+        p.add_argument("--runs", default="runs")
+        return {a.dest: a.default for a in p._actions}
+
+    @classmethod
+    def make_config(cls, **values) -> Config:
+        """The Config of options given by name (``epochs=300``, ``full=True``, ``runs=...``, ``task="phase"``),
+        the rest at their defaults: what ``reproduce KEY --epochs 300 ...`` runs, from Python; a name the study
+        has no option for is a MotorblocksError."""
+        known = cls.defaults()
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise MotorblocksError(f"study {cls.key}: no option {', '.join(unknown)}; its options: "
+                                   f"{', '.join(sorted(known))}")
+        return cls.config(argparse.Namespace(**{**known, **values}))
+
+    @classmethod
     def run(cls, args: argparse.Namespace) -> int:
         study, cfg = cls(), cls.config(args)
         if args.plan:
@@ -485,3 +505,66 @@ def _same_plan(folder: Path, fingerprint: dict, flag: str = "--again") -> Path:
                                f"(see its plan.json) or start afresh")
     print(f"continuing {folder}")
     return Path(folder)
+
+
+class Chapter:
+    """A chapter's studies one after another into one report page (``reproduce ch4``): ``entries`` are
+    (experiment name, its options by name) in order; the chapter's own options (--full, --runs, --report,
+    --workers, --scheduler, --no-progress) go to every study that has them."""
+
+    key: ClassVar[str] = ""
+    entries: ClassVar[list[tuple[str, dict]]] = []
+
+    @classmethod
+    def add_arguments(cls, p: argparse.ArgumentParser) -> None:
+        from . import add_executor_arguments
+
+        p.add_argument("--full", action="store_true", help="every study at the thesis's sizes")
+        p.add_argument("--only", metavar="NAMES", help="a comma-separated subset, e.g. 4.8,4.9 (default: all)")
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+        p.add_argument("--plan", action="store_true", help="list each study's stages and stop")
+        add_executor_arguments(p)
+        p.add_argument("--report", metavar="DIR", help="the report's folder (default RUNS/reproduction; the "
+                                                       "project's pages: docs/reproduction)")
+
+    @classmethod
+    def studies(cls, args: argparse.Namespace) -> list[tuple[str, type, Config]]:
+        """(name, Study class, Config) per entry, ``--only`` applied; every Config is made before any study runs,
+        so a bad option stops the chapter before its first training."""
+        from . import EXPERIMENTS
+
+        names = list(dict.fromkeys(n for n, _ in cls.entries))
+        only = [n.strip() for n in args.only.split(",")] if args.only else names
+        unknown = [n for n in only if n not in names]
+        if unknown:
+            raise MotorblocksError(f"--only {args.only!r}: {', '.join(unknown)} not in {cls.key}; expected a "
+                                   f"comma-separated subset of {', '.join(names)}")
+        shared = {"full": args.full, "runs": args.runs, "no_progress": args.no_progress, "report": args.report,
+                  "workers": args.workers, "scheduler": args.scheduler}
+        out = []
+        for name, values in cls.entries:
+            if name in only:
+                study = EXPERIMENTS.get_class(name).implementation()
+                known = study.defaults()
+                given = {k: v for k, v in shared.items() if k in known and v is not None}
+                out.append((name, study, study.make_config(**{**given, **values})))
+        return out
+
+    @classmethod
+    def run(cls, args: argparse.Namespace) -> int:
+        plan = cls.studies(args)
+        t0 = time.perf_counter()
+        for i, (name, study, cfg) in enumerate(plan, 1):
+            if args.plan:
+                print(f"== {cls.key} [{i}/{len(plan)}] {name} {cfg.describe()}")
+                for k, st in enumerate(study().plan(cfg), 1):
+                    print(f"   {k}. [{st.kind}] {st.key}: {st.describe()}")
+                continue
+            print(f"== {cls.key} [{i}/{len(plan)}] {name} {cfg.describe()}", flush=True)
+            t1 = time.perf_counter()
+            run_study(study(), cfg)
+            print(f"== {cls.key} [{i}/{len(plan)}] {name}: {(time.perf_counter() - t1) / 60:.1f} min", flush=True)
+        if not args.plan:
+            report = plan[-1][2].report if plan else None
+            print(f"{cls.key} done in {(time.perf_counter() - t0) / 60:.1f} min; report {report}/{cls.key}.md")
+        return 0
