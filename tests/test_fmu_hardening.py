@@ -432,7 +432,7 @@ def test_cosim_of_one_fmu_refuses_a_zip_bomb_before_fmpy_extracts_it(fmus, tmp_p
 
 
 # -- the imported block: gradients through outputs that are states ----------------------------
-def test_a_state_output_with_empty_dependencies_still_carries_its_gradient(fmus, tmp_path):
+def test_a_state_output_with_empty_dependencies_still_carries_its_gradient(fmus, cache, tmp_path):
     """net.x[1] as an output declared to depend on nothing (VanDerPol's pattern) gives the gradient that
     y1 (the same value, with honest dependencies) gives; CasADi, trusting the declaration, would give 0."""
     from motorblocks.solvers import Rollout, load_diagram
