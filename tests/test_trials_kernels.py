@@ -163,3 +163,18 @@ def test_the_plan_splits_columns_over_threads_in_blocks():
     assert kt.plan(3, 1, 4, pad=True) == ([(0, 4)], [0, 1])
     assert kt.plan(10, 2, 4, pad=False) == ([(0, 4), (4, 1), (5, 4), (9, 1)], [0, 2, 4])
     assert kt.lanes_for(1, 4) == 1 and kt.lanes_for(3, 4) == 4 and kt.lanes_for(500, 8) == 8
+
+
+def test_a_stopped_column_keeps_its_agent_and_the_others_go_on(srv):
+    d, s = srv, srv.system
+    ln = make_learner(d)
+    P = np.column_stack([s.initial_params(np.random.default_rng(k)) for k in range(2)])
+    ln.setup(P)
+    agent = s.param("agent.theta").slice
+    both, one = P.copy(), P.copy()
+    ln.step(0, both, [np.random.default_rng(5), np.random.default_rng(6)], np.ones(2, bool))
+    ln.setup(P)
+    ln.step(0, one, [np.random.default_rng(5), np.random.default_rng(6)], np.array([True, False]))
+    np.testing.assert_array_equal(one[:, 0], both[:, 0])
+    np.testing.assert_array_equal(one[agent, 1], P[agent, 1])
+    assert not np.array_equal(both[agent, 1], P[agent, 1])

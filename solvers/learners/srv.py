@@ -46,6 +46,15 @@ def _block_mask(system, block: str) -> np.ndarray:
     return mask
 
 
+def _rows(mask: np.ndarray):
+    """The rows of ``mask``: a slice where they are one run (a block's parameters: views, not copies), else
+    their indices."""
+    idx = np.flatnonzero(mask)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 @LEARNERS.register
 class SRV(Learner):
     name = "srv"
@@ -89,9 +98,9 @@ class SRV(Learner):
         self.alpha, self.beta, self.momentum, self.eps = alpha, beta, momentum, eps
         self.theta, self.phi = system.param(f"{agent}.theta").slice, system.param(f"{agent}.phi").slice
         self.noise = system.random(f"{agent}.noise").slice
-        self.rows = np.flatnonzero(self.mask)  # the masked rows, and where theta's and phi's are among them
+        self.rows = _rows(self.mask)  # the masked rows, and where theta's and phi's are among them
         at = np.full(system.np, -1)
-        at[self.rows] = np.arange(self.rows.size)
+        at[self.mask] = np.arange(int(self.mask.sum()))
         self.at_theta, self.at_phi = at[self.theta], at[self.phi]
         self.limit = np.inf
         self.episode: dict[str, np.ndarray] = {}
@@ -128,7 +137,7 @@ class SRV(Learner):
         sigma = np.maximum((1.0 - phi) / 5.0, 0.0)
         d_theta = self.alpha * (r - phi) * sigma * noise / (sigma + self.eps)
         d_phi = self.beta * (r - phi)
-        d = np.zeros((self.rows.size, P.shape[1]))  # the update of the masked rows only (the others are 0)
+        d = np.zeros((int(self.mask.sum()), P.shape[1]))  # the update of the masked rows only (the others are 0)
         th, ph_ = self.at_theta >= 0, self.at_phi >= 0  # a frozen theta or phi: not among them, not updated
         d[self.at_theta[th]], d[self.at_phi[ph_]] = d_theta[th], d_phi[ph_]
         self.v = self.momentum * self.v + d
@@ -136,7 +145,7 @@ class SRV(Learner):
         if alive.all():
             P[self.rows] = new
         else:
-            P[np.ix_(self.rows, alive)] = new[:, alive]
+            P[(self.rows, alive) if isinstance(self.rows, slice) else np.ix_(self.rows, alive)] = new[:, alive]
         self.episode = {"X0": X0, "U0": U[:, :, 0].T, "phases": ph, "valid": valid}
         return {"E": 1.0 - r, "r_hat": phi.mean(axis=0), "sigma": sigma.mean(axis=0)}
 
@@ -192,6 +201,7 @@ class OnlineModel(Learner):
         e = ca.substitute(ca.sumsqr(y - target), system.t, 0)
         self.fn = ca.Function("model_fit", [system.x, system.u, system.p, target], [e, ca.gradient(e, system.p)])
         self.source, self.lr, self.momentum = source, lr, momentum
+        self.rows = _rows(self.mask)
 
     def setup(self, P):
         K = P.shape[1]
@@ -211,9 +221,11 @@ class OnlineModel(Learner):
         ok = ep["valid"] & alive
         target = np.where(ok[:, None], ep["phases"], 0.0).T
         e, g = (np.asarray(a) for a in self.many(ep["X0"], ep["U0"], P, target))
-        g = np.where(ok[None, :], g, 0.0)
-        self.v = self.momentum * self.v - self.lr * g[self.mask]
-        P[self.mask] += self.v
+        g = g[self.rows]  # the model's rows; trials whose oscillation died (or stopped columns) contribute 0
+        if not ok.all():
+            g[:, ~ok] = 0.0
+        self.v = self.momentum * self.v - self.lr * g
+        P[self.rows] += self.v
         rms = np.where(ok, np.sqrt(e.ravel() / 3.0), np.nan)
         return {"model_rms": rms}
 
