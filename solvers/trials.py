@@ -110,8 +110,13 @@ def episodes(system, rngs: Sequence[np.random.Generator], steps: int, P: np.ndar
     ``fixed`` pins random inputs by name (e.g. an agent's exploration noise to 0)."""
     K = len(rngs)
     X0, U, drawn = np.zeros((system.nx, K)), np.zeros((K, system.nu, steps + 1)), {}
+    n_in = system.n_in
     for j, rng in enumerate(rngs):
-        X0[:, j], U[j], d = system.episode(rng, steps, None, None if P is None else P[:, j])
+        # System.episode without exogenous inputs, written into U in place: the random inputs first, then the
+        # random starts, from the same generator in the same order (the same values)
+        R, d = system.draw_randoms(rng, steps, None)
+        X0[:, j] = system.x0(None if P is None else P[:, j], rng)
+        U[j, n_in:] = R
         for name, val in d.items():
             drawn.setdefault(name, np.zeros(K))[j] = val
     if fixed:

@@ -178,3 +178,16 @@ def test_a_stopped_column_keeps_its_agent_and_the_others_go_on(srv):
     np.testing.assert_array_equal(one[:, 0], both[:, 0])
     np.testing.assert_array_equal(one[agent, 1], P[agent, 1])
     assert not np.array_equal(both[agent, 1], P[agent, 1])
+
+
+@pytest.mark.parametrize("name", ["gait_srv", "gait_cpg", "vf_single"])
+def test_the_episodes_are_the_systems_own(name):
+    d = load_diagram(name, overrides=["experiment.steps=50"])
+    s = d.system
+    P = np.column_stack([s.initial_params(np.random.default_rng(k)) for k in range(3)])
+    X0, U, drawn = episodes(s, [np.random.default_rng(k) for k in range(3)], 50, P)
+    for j in range(3):
+        x0, u, dj = s.episode(np.random.default_rng(j), 50, None, P[:, j])
+        np.testing.assert_array_equal(X0[:, j], x0)
+        np.testing.assert_array_equal(U[j], u)
+        assert {k: v[j] for k, v in drawn.items()} == dj
