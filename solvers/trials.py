@@ -2,9 +2,14 @@
 reads (the gait evaluation of chapter 6 over 1000 random starts, an agent's trials side by side).
 
 ``Trials(system, exp, signal, K)`` builds, once, the fixed-step rollout of
-``exp`` (method, dt, steps) mapped over K columns on threads and compiled to
-C; a call ``trials(X0, U, P)`` (start states (nx, K), inputs (K, nu, steps+1),
-parameters (np, K)) returns the signal's values (K, steps + 1, size).
+``exp`` (method, dt, steps) for K columns; a call ``trials(X0, U, P)`` (start
+states (nx, K), inputs (K, nu, steps+1), parameters (np, K)) returns the
+signal's values (K, steps + 1, size).  ``engine``: "lanes", the forward lane
+kernel (``kernels.trials``: the columns as vector lanes and threads, equal to
+CasADi's own evaluation bit for bit); "casadi", CasADi's thread map of the
+rollout, compiled to C (``compile``; its gcc fuses multiply-adds: within
+about 1e-14 of the uncompiled map); "auto" (default), the kernel when
+compiling and it builds, else CasADi's map.
 ``episodes(system, rngs, steps)`` draws the columns' random starts and inputs;
 ``over_starts(system, exp, P, starts, metric, seed=...)`` runs every parameter
 column from the same ``starts`` random starts and applies a metric to the
