@@ -52,8 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import ENGINE, Ch4Study, TrainKept, Value, engine, history, metadata, optimizer, steps
-from .study import Choice, Config, Measure, Size
+from .ch4_stages import ENGINE, Ch4Study, Value, engine, history, metadata, optimizer, steps
+from .study import Choice, Config, Measure, Size, Train
 
 #: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {
@@ -73,7 +73,7 @@ def protocols(cfg: Config) -> list[str]:
 
 def arm_stages(cfg: Config, study, arms: dict[str, tuple]) -> list:
     """One train stage per arm ({arm key: (label, diagram, sets)}), then the measures of every arm and figures."""
-    stages = {key: TrainKept(key.replace("/", "_"), diagram=diagram, seeds=study.seeds(cfg, cfg["nets"]),
+    stages = {key: Train(key.replace("/", "_"), diagram=diagram, seeds=study.seeds(cfg, cfg["nets"]),
                              epochs=cfg["epochs"], sets=[*sets, steps(cfg["steps"])], engine=engine(cfg))
               for key, (label, diagram, sets) in arms.items()}
     return [*stages.values(), Measure("arms", fn=_measure(stages, arms, study), doc="the measures of every arm"),

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import ENGINE, Ch4Study, TrainKept, engine, history, optimizer, shaping
-from .study import Choice, Config, Measure, Size
+from .ch4_stages import ENGINE, Ch4Study, engine, history, optimizer, shaping
+from .study import Choice, Config, Measure, Size, Train
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {
@@ -65,7 +65,7 @@ class ShapingVsSingle(Ch4Study):
         seeds = self.seeds(cfg, cfg["pairs"])
         return [*shaping(seeds, ctrl, cfg["cpg_epochs"], cfg["epochs"], cpg_sets=sets["cpg"], ctrl_sets=sets["ctrl"],
                          engine=engine(cfg)),
-                TrainKept("singles", diagram=single, seeds=seeds, epochs=cfg["epochs"], sets=sets["single"],
+                Train("singles", diagram=single, seeds=seeds, epochs=cfg["epochs"], sets=sets["single"],
                           engine=engine(cfg)),
                 Measure("comparison", fn=_comparison, doc="epochs to convergence, CPG method against single nets; "
                                                           "paired t-test; learning curves")]

@@ -6,9 +6,6 @@
   ``--scheduler`` is given);
 - ``optimizer(table)``: a protocol's optimizer as a whole table (a ``Replace``: a plain dict sets leaves and
   would keep the diagram's other optimizer keys, an Adam protocol over an SGD diagram its momentum);
-- ``TrainKept``: ``Train`` with ``sets`` as a list of layers, pins from a given params file (a stage result
-  ``{"params": ...}``), and each run's history kept at full precision (``history.csv`` has ten digits) in the
-  study's folder, so measures of it (final smoothed E, jumps) are the training's own numbers;
 - ``shaping``: the two train stages of structural shaping (4.7, 4.7-vs-4.5, 4.9-toy);
 - ``CoSimulate``: a trained run's sub-diagram exported as an FMU and co-simulated (4.7).
 """
@@ -16,7 +13,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, ClassVar
 
@@ -24,7 +21,7 @@ import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
 
-from .study import Choice, Config, Context, Stage, Study, Train, load_override
+from .study import Choice, Config, Context, Stage, Study, Train, history  # noqa: F401 (history: callers import it here)
 
 
 # -- options ---------------------------------------------------------------------------------------------------
@@ -96,61 +93,14 @@ def steps(n: int) -> dict:
 # -- training that keeps its histories -------------------------------------------------------------------------
 
 
-@dataclass
-class TrainKept(Train):
-    """``Train`` (see there), with ``sets`` a dict or a list of them (applied in order), pins from a stage whose
-    result gives ``params`` (a params file) instead of ``run``, and each run's history kept whole: the record's
-    ``history`` is its ``.npy`` under the study's folder (``history(record)`` reads it)."""
-
-    sets: dict | list = field(default_factory=dict)
-
-    def overrides(self, ctx: Context, j: int) -> list[str]:
-        from motorblocks.diagrams import overrides_text
-
-        out = [o for layer in (self.sets if isinstance(self.sets, list) else [self.sets]) for o in overrides_text(layer)]
-        for block, (stage, prefix) in self.pins.items():
-            runs = ctx.results[stage]
-            r = runs[j if len(runs) > 1 else 0]
-            out.append(load_override(block, r.get("params") or Path(r["run"]) / "params.npz", prefix))
-        return out
-
-    def run(self, ctx: Context) -> list[dict]:
-        from motorblocks.diagrams import DiagramSpec
-        from motorblocks.solvers.runs import run_training
-
-        specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
-                 for j in range(len(self.seeds))]
-        opts = dict(runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None, echo=None)
-        if self.engine == "pool":
-            with ctx.executor(len(self.seeds)) as ex:
-                runs = run_training(specs, self.seeds, progress=False, executor=ex, **opts)
-        else:
-            runs = run_training(specs, self.seeds, progress=ctx.cfg.progress, **opts)
-        keep = ctx.out / "histories" / self.key
-        keep.mkdir(parents=True, exist_ok=True)
-        out = []
-        for r in runs:
-            np.save(keep / f"s{r.seed}.npy", np.asarray(r.history, dtype=float))
-            out.append({"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch,
-                        "E_flat": r.E_flat, "threshold": r.threshold, "seconds": r.seconds,
-                        "epochs": int(len(r.history)), "diverged": r.diverged,
-                        "history": str(keep / f"s{r.seed}.npy")})
-        return out
-
-
 def shaping(seeds: list[int], controller: str, cpg_epochs: int, ctrl_epochs: int, *, cpg_sets=(), ctrl_sets=(),
-            engine: str = "batched", prefix: str = "") -> list[TrainKept]:
+            engine: str = "batched", prefix: str = "") -> list[Train]:
     """Structural shaping (4.7): a CPG on the mean pattern (``cpg_mean``) from each seed, then ``controller``
     (vf_cpg, phase_cpg) through the CPG of its seed, frozen (pinned); stages ``PREFIXcpgs``, ``PREFIXcontrollers``."""
-    return [TrainKept(f"{prefix}cpgs", diagram="cpg_mean", seeds=seeds, epochs=cpg_epochs, sets=list(cpg_sets),
+    return [Train(f"{prefix}cpgs", diagram="cpg_mean", seeds=seeds, epochs=cpg_epochs, sets=list(cpg_sets),
                       engine=engine),
-            TrainKept(f"{prefix}controllers", diagram=controller, seeds=seeds, epochs=ctrl_epochs,
+            Train(f"{prefix}controllers", diagram=controller, seeds=seeds, epochs=ctrl_epochs,
                       sets=list(ctrl_sets), pins={"net": (f"{prefix}cpgs", "")}, engine=engine)]
-
-
-def history(record: dict) -> np.ndarray:
-    """A TrainKept record's E per epoch, as the training computed it."""
-    return np.load(record["history"])
 
 
 def metadata(record: dict) -> dict:
@@ -168,7 +118,7 @@ def brief(record: dict) -> dict:
 
 
 def given_run(params: Path) -> list[dict]:
-    """A stage result that pins an existing run's parameters (``TrainKept`` pins read ``params``)."""
+    """A stage result that pins an existing run's parameters (``Train`` pins read ``params``)."""
     return [{"seed": None, "run": str(Path(params).parent), "params": str(params)}]
 
 

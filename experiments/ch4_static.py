@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import Ch4Study, TrainKept, history, metadata
-from .study import Config, Measure, Size
+from .ch4_stages import Ch4Study, history, metadata
+from .study import Config, Measure, Size, Train
 
 SPREADS = {"1.0": "ff_cpg", "0.2": "ff_cpg_sd02"}
 THESIS_FIGURES = {"1.0": "Fig 4.30: learning curves for 20 feedforward nets at init sd 1.0; many fail to learn at all",
@@ -43,8 +43,8 @@ class StaticController(Ch4Study):
              "epochs": Size(20_000, 20_000, "epochs of each controller (the diagrams')")}
 
     def plan(self, cfg: Config):
-        return [TrainKept("cpg", diagram="cpg_mean", seeds=[cfg.seed], epochs=cfg["cpg_epochs"]),
-                *[TrainKept(f"sd{sd}", diagram=name, seeds=self.seeds(cfg, cfg["runs_per_sd"]), epochs=cfg["epochs"],
+        return [Train("cpg", diagram="cpg_mean", seeds=[cfg.seed], epochs=cfg["cpg_epochs"]),
+                *[Train(f"sd{sd}", diagram=name, seeds=self.seeds(cfg, cfg["runs_per_sd"]), epochs=cfg["epochs"],
                             pins={"cpg": ("cpg", "cpg.")}) for sd, name in SPREADS.items()],
                 Measure("spreads", fn=_spreads, doc="how many learn at each spread; their learning curves")]
 

@@ -58,8 +58,8 @@ from pathlib import Path
 import numpy as np
 
 from .ch4_oscillation import STEPS
-from .ch4_stages import Ch4Study, TrainKept, Value, brief, given_run, history, metadata, optimizer, shaping, steps
-from .study import Config, Measure, Size
+from .ch4_stages import Ch4Study, Value, brief, given_run, history, metadata, optimizer, shaping, steps
+from .study import Config, Measure, Size, Train
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"
@@ -119,7 +119,7 @@ class ReconstructedTargets(Ch4Study):
         else:
             vf = shaping([cfg.seed], "vf_cpg", cfg["cpg_epochs"], cfg["vf_epochs"], cpg_sets=[window],
                          ctrl_sets=[window], prefix="vf_")
-        trains = {(pr, sd): TrainKept(f"{pr}_sd{sd}", diagram=DIAGRAM, seeds=self.seeds(cfg, cfg["controllers"]),
+        trains = {(pr, sd): Train(f"{pr}_sd{sd}", diagram=DIAGRAM, seeds=self.seeds(cfg, cfg["controllers"]),
                                       epochs=cfg["epochs"], pins={"net": (VF, "net")},
                                       sets=[window, {"blocks": {"ctrl": {"init": init}}},
                                             *([optimizer(_table(cfg["tuned_optimizer"]))] if pr == "tuned" else [])])
@@ -214,13 +214,13 @@ def _learning_rows(rp, pr: str, by_sd: dict, small: str, big: str) -> list[dict]
 # -- the measures ------------------------------------------------------------------------------------------------
 
 
-def _probed(stage: TrainKept, ctx):
+def _probed(stage: Train, ctx):
     from .toy_targets import probed
 
     return probed(DIAGRAM, stage.overrides(ctx, 0), SIGNAL, ctx.cfg.runs)
 
 
-def _scan(stage: TrainKept):
+def _scan(stage: Train):
     def scan(ctx) -> dict:
         """E of the frozen system driven by a constant c (the controller's weights at 0, c through the probe)."""
         from motorblocks.solvers import simulate

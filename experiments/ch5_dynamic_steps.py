@@ -82,7 +82,7 @@ def furthest_progress(path: np.ndarray, start: np.ndarray, goal: np.ndarray) -> 
 
 
 def figures(protocol: str, steps: dict):
-    """A Measure: learning curves of every step (its TrainNets stage); Fig 5.28 for the first seed (the 1x and
+    """A Measure: learning curves of every step (its Train stage); Fig 5.28 for the first seed (the 1x and
     the fast controller on a reach of their own speed); the first fast reach as stick figures and a GIF."""
     def figures(ctx) -> list[tuple]:
         from motorblocks.solvers import plots

@@ -5,7 +5,7 @@
   learner), or the run ``--model-run`` names; its record is the run with its
   best held-out error.  Every controller pins it (``pins={"arm": ("model",
   "")}``): a stage of one run pins it for every seed.
-- ``TrainNets``: ``Train`` whose records also carry ``E_last10`` (the mean E
+- ``Train``: ``Train`` whose records also carry ``E_last10`` (the mean E
   of the last 10 epochs, as chapter 5's summaries give it; ``Train`` keeps no
   history); on the study's executor when ``--workers`` or ``--scheduler`` is
   given (the numbers are the same).
@@ -18,7 +18,6 @@
 """
 from __future__ import annotations
 
-from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -36,26 +35,8 @@ THROUGH_MODEL = {"arm": ("model", "")}
 
 
 @dataclass
-class TrainNets(Train):
-    """``Train``, each record with ``E_last10`` (the mean E over the last 10 epochs)."""
-
-    def run(self, ctx: Context) -> list[dict]:
-        from motorblocks.diagrams import DiagramSpec
-        from motorblocks.solvers.runs import run_training
-
-        specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
-                 for j in range(len(self.seeds))]
-        pool = self.engine == "pool"
-        with (ctx.executor(len(self.seeds)) if pool else nullcontext()) as ex:
-            runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
-                                progress=ctx.cfg.progress and not pool, echo=None, executor=ex)
-        return [{"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch,
-                 "E_last10": float(np.mean(r.history[-10:])), "threshold": r.threshold, "E_flat": r.E_flat,
-                 "seconds": r.seconds, "epochs": int(len(r.history)), "diverged": r.diverged} for r in runs]
-
-
 @dataclass
-class PlantModel(TrainNets):
+class PlantModel(Train):
     """The plant model: ``diagram`` (a sysid learner) fitted here, or the run ``model_run`` names.  One record:
     its run, best held-out error, E_flat, epochs and the fit's picture."""
 
@@ -111,9 +92,9 @@ class ArmStudy(Study):
         return PlantModel("model", diagram=self.model, seeds=[MODEL_SEED], epochs=cfg["model_epochs"],
                           model_run=cfg.values.get("model_run"))
 
-    def nets(self, key: str, diagram: str, cfg: Config, epochs: int, sets: dict, pins: dict) -> TrainNets:
+    def nets(self, key: str, diagram: str, cfg: Config, epochs: int, sets: dict, pins: dict) -> Train:
         """``cfg["seeds"]`` nets of ``diagram`` (seeds SEED..), on the executor when --workers/--scheduler."""
-        return TrainNets(key, diagram=diagram, seeds=self.seeds(cfg, cfg["seeds"]), epochs=epochs, sets=sets,
+        return Train(key, diagram=diagram, seeds=self.seeds(cfg, cfg["seeds"]), epochs=epochs, sets=sets,
                          pins=pins, engine="pool" if cfg.workers or cfg.scheduler else "batched")
 
 

@@ -96,15 +96,18 @@ class Stage:
 
 @dataclass
 class Train(Stage):
-    """Train ``diagram`` from each seed (``solvers.runs.run_training``), with ``sets`` (overrides, a nested dict)
-    and ``pins``: ``{block: (stage key, prefix)}`` loads that block's parameters from the earlier stage's run of
-    the same position (controller j on CPG j; a stage of one run pins it for every seed).  The result: one
-    record per seed (seed, run directory, convergence epoch, E_flat, threshold, seconds, diverged)."""
+    """Train ``diagram`` from each seed (``solvers.runs.run_training``), with ``sets`` (overrides: a nested dict,
+    or a list of them applied in order) and ``pins``: ``{block: (stage key, prefix)}`` loads that block's
+    parameters from the earlier stage's record of the same position (its ``params`` file, else its run's
+    parameters: controller j on CPG j; a stage of one record pins it for every seed).  The result: one record
+    per seed (``record``: seed, run directory, convergence epoch, E_flat, threshold, seconds, epochs, the mean
+    E of the last 10 epochs, diverged, and ``history``: the E per epoch at full precision, kept under the
+    study's folder, read by ``history(record)``)."""
 
     diagram: str = ""
     seeds: list[int] = field(default_factory=list)
     epochs: int | None = None
-    sets: dict = field(default_factory=dict)
+    sets: dict | list = field(default_factory=dict)
     pins: dict[str, tuple[str, str]] = field(default_factory=dict)
     #: "batched": seeds side by side in one call where the learner allows it; "pool": each seed one job on the
     #: study's executor (--workers / --scheduler); the numbers are the same to the last bit
@@ -119,28 +122,47 @@ class Train(Stage):
     def overrides(self, ctx: "Context", j: int) -> list[str]:
         from motorblocks.diagrams import overrides_text
 
-        out = overrides_text(self.sets)
+        out = [o for layer in (self.sets if isinstance(self.sets, list) else [self.sets]) for o in overrides_text(layer)]
         for block, (stage, prefix) in self.pins.items():
             runs = ctx.results[stage]
-            out.append(load_override(block, Path(runs[j if len(runs) > 1 else 0]["run"]) / PARAMS, prefix))
+            r = runs[j if len(runs) > 1 else 0]
+            out.append(load_override(block, r.get("params") or Path(r["run"]) / PARAMS, prefix))
         return out
 
-    def run(self, ctx: "Context") -> list[dict]:
+    def train(self, ctx: "Context") -> list:
+        """The runs (``solvers.runs.Run``), one per seed."""
         from motorblocks.diagrams import DiagramSpec
         from motorblocks.solvers.runs import run_training
 
         specs = [DiagramSpec.of(self.diagram, self.overrides(ctx, j), runs_dir=ctx.cfg.runs)
                  for j in range(len(self.seeds))]
+        opts = dict(runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None, echo=None)
         if self.engine == "pool":
             with ctx.executor(len(self.seeds)) as ex:
-                runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
-                                    progress=False, echo=None, executor=ex)
-        else:
-            runs = run_training(specs, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
-                                progress=ctx.cfg.progress, echo=None)
-        return [{"seed": r.seed, "run": str(r.dir), "convergence_epoch": r.convergence_epoch, "E_flat": r.E_flat,
-                 "threshold": r.threshold, "seconds": r.seconds, "epochs": int(len(r.history)),
-                 "diverged": r.diverged} for r in runs]
+                return run_training(specs, self.seeds, progress=False, executor=ex, **opts)
+        return run_training(specs, self.seeds, progress=ctx.cfg.progress, **opts)
+
+    def record(self, ctx: "Context", run) -> dict:
+        """What the study keeps of one run (a subclass adds its own measures)."""
+        import numpy as np
+
+        keep = ctx.out / "histories" / self.key
+        keep.mkdir(parents=True, exist_ok=True)
+        np.save(keep / f"s{run.seed}.npy", np.asarray(run.history, dtype=float))
+        return {"seed": run.seed, "run": str(run.dir), "convergence_epoch": run.convergence_epoch,
+                "E_flat": run.E_flat, "threshold": run.threshold, "seconds": run.seconds,
+                "epochs": int(len(run.history)), "E_last10": float(np.mean(run.history[-10:])) if len(run.history)
+                else float("nan"), "diverged": run.diverged, "history": str(keep / f"s{run.seed}.npy")}
+
+    def run(self, ctx: "Context") -> list[dict]:
+        return [self.record(ctx, r) for r in self.train(ctx)]
+
+
+def history(record: dict):
+    """A Train record's E per epoch, as the training computed it (full precision)."""
+    import numpy as np
+
+    return np.load(record["history"])
 
 
 @dataclass
@@ -537,7 +559,7 @@ class Chapter:
         only = [n.strip() for n in args.only.split(",")] if args.only else names
         unknown = [n for n in only if n not in names]
         if unknown:
-            raise MotorblocksError(f"--only {args.only!r}: {', '.join(unknown)} not in {cls.key}; expected a "
+            raise MotorblocksError(f"--only {args.only!r}: {', '.join(unknown)} not a chapter-{cls.key[2:]} experiment; expected a "
                                    f"comma-separated subset of {', '.join(names)}")
         shared = {"full": args.full, "runs": args.runs, "no_progress": args.no_progress, "report": args.report,
                   "workers": args.workers, "scheduler": args.scheduler}

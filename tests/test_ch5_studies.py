@@ -11,7 +11,8 @@ from motorblocks.diagrams import overrides_text
 from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch5_buttons import Buttons, ButtonsCpg
 from motorblocks.experiments.ch5_dynamic import DynamicArm
-from motorblocks.experiments.ch5_stages import PlantModel, TrainNets, merged, window
+from motorblocks.experiments.ch5_stages import PlantModel, merged, window
+from motorblocks.experiments.study import Train
 from motorblocks.experiments.ch5_two_arm import TwoArm
 from motorblocks.experiments.study import Config, Context
 
@@ -24,7 +25,7 @@ def _cfg(protocol="both", **values) -> Config:
 
 
 def _trains(stages) -> dict:
-    return {st.key: st for st in stages if isinstance(st, TrainNets) and not isinstance(st, PlantModel)}
+    return {st.key: st for st in stages if isinstance(st, Train) and not isinstance(st, PlantModel)}
 
 
 @pytest.mark.parametrize("study", [Buttons(), ButtonsCpg(), TwoArm(), DynamicArm()], ids=lambda s: s.key)

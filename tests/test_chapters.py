@@ -25,5 +25,5 @@ def test_full_reaches_every_study_and_only_picks(tmp_path, capsys):
 def test_a_bad_subset_is_refused_before_any_work(tmp_path, capsys):
     assert main(["reproduce", "ch4", "--only", "4.8,4.13", "--runs", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "4.13 not in ch4" in err and "4.4, 4.5, 4.7" in err
+    assert "4.13 not a chapter-4 experiment" in err and "4.4, 4.5, 4.7" in err
     assert not (tmp_path / "experiments").exists()

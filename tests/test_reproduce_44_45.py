@@ -11,7 +11,7 @@ import numpy as np
 from motorblocks.cli import main
 from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch4_oscillation import SingleOscillation, jumps, typical
-from motorblocks.experiments.ch4_stages import TrainKept
+from motorblocks.experiments.study import Train
 from motorblocks.experiments.ch4_variable import VariablePatterns
 from motorblocks.experiments.study import Config
 
@@ -27,7 +27,7 @@ def _summary(runs, name: str) -> dict:
 def _trains(study, workers=None, **values) -> dict:
     sizes = {"nets": 3, "epochs": 100, "steps": 3000, "jump_window": 10, "jump": 1.5, "protocol": "both",
              "task": "both", "variant": "continuous", "engine": "auto", **values}
-    return {st.key: st for st in study.plan(Config(sizes, seed=2, workers=workers)) if isinstance(st, TrainKept)}
+    return {st.key: st for st in study.plan(Config(sizes, seed=2, workers=workers)) if isinstance(st, Train)}
 
 
 def test_the_plans_train_one_stage_per_arm_under_the_protocols_optimiser():

@@ -139,7 +139,7 @@ def test_dE_dx_matches_finite_differences_and_the_trainers_gradient(tmp_path):
 def test_the_toy_plan_freezes_the_vf_system_in_every_controller_and_swaps_only_the_optimiser(tmp_path):
     from motorblocks.diagrams.overrides import Replace
     from motorblocks.experiments.ch4_toy import ReconstructedTargets
-    from motorblocks.experiments.ch4_stages import TrainKept
+    from motorblocks.experiments.study import Train
     from motorblocks.experiments.study import Config
 
     values = {"cpg_epochs": 10, "vf_epochs": 20, "controllers": 3, "epochs": 30, "steps": 500, "vf_run": None,
@@ -147,7 +147,7 @@ def test_the_toy_plan_freezes_the_vf_system_in_every_controller_and_swaps_only_t
     st = {s.key: s for s in ReconstructedTargets().plan(Config(values, seed=1, runs=tmp_path))}
     assert (st["vf_cpgs"].diagram, st["vf_cpgs"].seeds, st["vf_controllers"].seeds) == ("cpg_mean", [1], [1])
     assert st["vf_controllers"].pins == {"net": ("vf_cpgs", "")}
-    toys = [s for s in st.values() if isinstance(s, TrainKept) and s.diagram == "toy_vf"]
+    toys = [s for s in st.values() if isinstance(s, Train) and s.diagram == "toy_vf"]
     assert sorted(s.key for s in toys) == ["thesis_sd0.3", "thesis_sd1.0", "tuned_sd0.3", "tuned_sd1.0"]
     for s in toys:
         assert s.pins == {"net": ("vf_controllers", "net")} and s.seeds == [1, 2, 3] and s.epochs == 30

@@ -16,16 +16,16 @@ def test_an_unknown_experiment_is_refused_before_any_work(tmp_path, capsys):
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # t-tests on all-censored arms
 def test_the_chapter_runs_its_plan_into_one_page_in_the_chapter_order(tmp_path, monkeypatch, capsys):
-    from motorblocks.experiments import ch4_all
+    from motorblocks.experiments.chapters import ChapterFour
 
-    tiny48 = ["--protocol", "tuned", "--ga-runs", "1", "--population", "3", "--generations", "1", "--controllers", "2",
-              "--epochs", "310", "--cpg-epochs", "5", "--per-kind", "1", "--fitness-epochs", "50", "--steps", "100"]
-    monkeypatch.setattr(ch4_all, "PLAN", [("4.8", tiny48),
-                                          ("4.7-vs-4.5", ["--pairs", "2", "--cpg-epochs", "3", "--epochs", "3"])])
+    tiny48 = {"protocol": "tuned", "ga_runs": 1, "population": 3, "generations": 1, "controllers": 2, "epochs": 310,
+              "cpg_epochs": 5, "per_kind": 1, "fitness_epochs": 50, "steps": 100}
+    monkeypatch.setattr(ChapterFour, "entries", [("4.8", tiny48),
+                                                 ("4.7-vs-4.5", {"pairs": 2, "cpg_epochs": 3, "epochs": 3})])
     runs, report = tmp_path / "runs", tmp_path / "report"
     assert main(["reproduce", "ch4", "--runs", str(runs), "--report", str(report), "--no-progress"]) == 0
     out = capsys.readouterr().out
-    assert "== ch4 [1/2]: motorblocks reproduce 4.8 --runs" in out and "chapter 4 done" in out
+    assert "== ch4 [1/2] 4.8 {'ga_runs': 1" in out and "ch4 done in" in out
     page = (report / "ch4.md").read_text()
     # 4.7-vs-4.5 comes before 4.8 on the page (the chapter's order), whatever order they ran in
     assert page.index("## 4.7-vs-4.5 (frequency-tuned)") < page.index("## 4.8\n")

@@ -132,6 +132,6 @@ def test_reproduce_5_7_evolves_arm_cpgs_through_the_plant_model_and_records_them
 def test_reproduce_ch5_refuses_an_experiment_of_another_chapter_before_any_work(tmp_path, capsys):
     runs = tmp_path / "runs"
     assert main(["reproduce", "ch5", "--only", "5.7,4.8", "--runs", str(runs)]) == 2
-    assert "--only '5.7,4.8': 4.8 not a chapter-5 experiment; expected a comma-separated subset of 5.6, 5.7, 5.10" \
+    assert "--only '5.7,4.8': 4.8 not a chapter-5 experiment; expected a comma-separated subset of 5.6, 5.7, 5.10, 5.12" \
         in capsys.readouterr().err
     assert not runs.exists()
