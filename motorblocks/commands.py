@@ -230,7 +230,8 @@ def cmd_export(args) -> int:
     record = for_run(d, ppath.parent, args.block)
     print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, method=exp.method, check_inputs=check,
                           record=record))
-    print(f"  record: {RECORD_PATH} (run {record['run']['dir']}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
+    source = f"run {record['run']['dir']}" if record["run"].get("dir") else f"parameters {ppath} (not a run directory)"
+    print(f"  record: {RECORD_PATH} ({source}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
 
 
