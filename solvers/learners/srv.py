@@ -99,9 +99,12 @@ class SRV(Learner):
         self.theta, self.phi = system.param(f"{agent}.theta").slice, system.param(f"{agent}.phi").slice
         self.noise = system.random(f"{agent}.noise").slice
         self.rows = _rows(self.mask)  # the masked rows, and where theta's and phi's are among them
+        self.n_rows = int(self.mask.sum())
         at = np.full(system.np, -1)
-        at[self.mask] = np.arange(int(self.mask.sum()))
-        self.at_theta, self.at_phi = at[self.theta], at[self.phi]
+        at[self.mask] = np.arange(self.n_rows)
+        at_theta, at_phi = at[self.theta], at[self.phi]
+        self.has_theta, self.has_phi = at_theta >= 0, at_phi >= 0  # a frozen theta or phi: not updated
+        self.at_theta, self.at_phi = at_theta[self.has_theta], at_phi[self.has_phi]
         self.limit = np.inf
         self.episode: dict[str, np.ndarray] = {}
         self.model = None if model is None else OnlineModel(system, model, self, model_lr, model_momentum)
@@ -137,9 +140,8 @@ class SRV(Learner):
         sigma = np.maximum((1.0 - phi) / 5.0, 0.0)
         d_theta = self.alpha * (r - phi) * sigma * noise / (sigma + self.eps)
         d_phi = self.beta * (r - phi)
-        d = np.zeros((int(self.mask.sum()), P.shape[1]))  # the update of the masked rows only (the others are 0)
-        th, ph_ = self.at_theta >= 0, self.at_phi >= 0  # a frozen theta or phi: not among them, not updated
-        d[self.at_theta[th]], d[self.at_phi[ph_]] = d_theta[th], d_phi[ph_]
+        d = np.zeros((self.n_rows, P.shape[1]))  # the update of the masked rows only (the others are 0)
+        d[self.at_theta], d[self.at_phi] = d_theta[self.has_theta], d_phi[self.has_phi]
         self.v = self.momentum * self.v + d
         new = clamp(P[self.rows] + self.v, self.lower, self.upper)
         if alive.all():
