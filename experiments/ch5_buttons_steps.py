@@ -1,7 +1,6 @@
 """The report rows of ``reproduce 5.4`` / ``5.6`` (see ch5_buttons), and 5.7's plant model."""
 from __future__ import annotations
 
-from pathlib import Path
 
 from .reporting import arm, censored_epochs, compare, describe
 
@@ -44,22 +43,3 @@ def rows(key: str, cfg, summary: dict) -> list[dict]:
                                    cpg_method(res["cpgs"], t["cpg"], cfg["cpg_epochs"], budget), single,
                                    thesis=THESIS[task]))
     return out
-
-
-# -- 5.7 (ch5_ga, not a study yet) calls these -------------------------------------------------------------
-
-
-def plant_model(args, sizes: dict, out: Path, diagram: str = "arm_sysid") -> dict:
-    """5.7's plant model: the PlantModel stage alone (this takes 5.7's parsed options until it is a study)."""
-    from .ch5_stages import MODEL_SEED, PlantModel
-    from .study import Config, Context, Study
-
-    st = PlantModel("model", diagram=diagram, seeds=[MODEL_SEED], epochs=sizes["model_epochs"],
-                    model_run=args.model_run)
-    return st.run(Context(Config({}, runs=Path(args.runs), progress=not args.no_progress), Path(out), Study()))[0]
-
-
-def _pin_model(model: dict) -> str:
-    from .study import load_override
-
-    return load_override("arm", Path(model["run"]) / "params.npz")

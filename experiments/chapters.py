@@ -17,6 +17,7 @@ from .study import Chapter
 
 class ChapterFour(Chapter):
     key = "ch4"
+    summary = "every chapter-4 experiment above, one after another, and the report docs/reproduction/ch4.md"
     entries = [("4.4", {}), ("4.5", {}), ("4.7", {}),
                ("4.7-vs-4.5", {"task": "frequency", "optimizer": "tuned"}),
                ("4.7-vs-4.5", {"task": "frequency", "optimizer": "thesis"}),
@@ -27,4 +28,6 @@ class ChapterFour(Chapter):
 
 class ChapterFive(Chapter):
     key = "ch5"
+    summary = ("the chapter-5 experiments above (5.6 with the exact arm, 5.7, 5.10, 5.12 with the exact arm) and the "
+               "report docs/reproduction/ch5.md")
     entries = [("5.6", {"exact": True}), ("5.7", {}), ("5.10", {}), ("5.12", {"exact": True})]
