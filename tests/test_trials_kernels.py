@@ -108,8 +108,7 @@ def _edge_cases(t, n=4):
     return np.stack(runs)
 
 
-def test_the_phase_scan_is_the_numpy_evaluation_bit_for_bit(srv):
-    s, exp = srv.system, srv.experiment
+def test_the_phase_scan_is_the_numpy_evaluation_bit_for_bit():
     d = load_diagram("gait_srv")  # the full 8.5 s: many complete cycles, rewards across [0, 1]
     X0, U, P = _columns(d, 60, spread=2.0)
     tr = Trials(d.system, d.experiment, "osc.x", 60)
