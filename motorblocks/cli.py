@@ -111,11 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-run-settings", action="store_true", help="ignore the --set overrides the run was trained with")
     p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
-    p.add_argument("--tolerance", type=_number(0.0), default=1e-9, help="largest FMU-versus-native deviation accepted (Euler)")
+    p.add_argument("--tolerance", type=_number(0.0), help="largest FMU-versus-native deviation accepted (Euler, "
+                                                           "Co-Simulation; relative; the format's default: fmu 1e-9)")
     p.add_argument("--format", default="fmu", help="what to export (default fmu)").choices = _Choices(_formats)
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version of the FMU: 2 (2.0) or 3 (3.0; default)")
-    p.add_argument("--kind", choices=("me", "cs", "both"), default="both",
-                   help="Model Exchange, Co-Simulation (stepping with the diagram's method at its dt) or both (default)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), help="FMI version of the FMU: 2 (2.0) or 3 (3.0; the fmu format's "
+                                                           "default)")
+    p.add_argument("--kind", choices=("me", "cs", "both"),
+                   help="Model Exchange, Co-Simulation (stepping with the diagram's method at its dt) or both (the fmu "
+                        "format's default)")
     p.add_argument("--check-inputs", metavar="CSV",
                    help="the FMU's inputs over time in the checks against the native run: a CSV with header time,NAME,... "
                         "(default: a smooth test signal per input)")

@@ -211,15 +211,18 @@ def cmd_export(args) -> int:
     from motorblocks.fmus import EXPORTERS
     from motorblocks.fmus._record import RECORD_PATH, for_run
 
+    cls = EXPORTERS.get_class(args.format, "--format")
+    given = {k: getattr(args, k, None) for k in ("tolerance", "fmi", "kind")}
+    fixed = {k: v for k, v in given.items() if v is not None and k in cls.fixed and v != cls.fixed[k]}
+    if fixed:
+        raise MotorblocksError(f"--format {args.format} fixes {', '.join(f'{k} = {cls.fixed[k]}' for k in fixed)}; "
+                               f"drop {' '.join('--' + k for k in fixed)}, or use --format fmu with them")
+    exporter = EXPORTERS.create(args.format, {k: v for k, v in given.items() if k in cls.options and v is not None})
     ppath = run_params_path(args.run, args.runs)
     d, notes = _load_for_run(args, ppath)
     system = subsystem(d, args.block)
     p = params_from(system, ppath, args.block or "", require_all=True)
     print("\n".join(notes))
-    accepts = getattr(EXPORTERS.get_class(args.format), "options", {})
-    config = {k: v for k, v in (("tolerance", args.tolerance), ("fmi", getattr(args, "fmi", 3)),
-                                ("kind", getattr(args, "kind", "both"))) if k in accepts}
-    exporter = EXPORTERS.create(args.format, config)
     out = Path(args.out) if args.out else ppath.parent / f"{system.name}{exporter.suffix}"
     exp = d.experiment
     check = None

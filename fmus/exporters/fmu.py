@@ -5,7 +5,7 @@ from motorblocks.core.options import Option
 
 from .. import _record
 from .._export import ExportOptions, export_fmu
-from ._base import EXPORTERS, Exporter
+from ._base import EXPORTERS, Exporter, preset
 
 _KINDS = {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}
 
@@ -24,19 +24,11 @@ class Fmu(Exporter):
     }
 
     def export(self, system, p, path, *, dt, steps, method="euler", check_inputs=None, record=None):
-        tol = self.config.get("tolerance", 1e-9)
-        opts = ExportOptions(euler_tol=tol, cs_tol=tol, cvode=self.config.get("cvode", True), check_inputs=check_inputs,
-                             extra=None if record is None else _record.files(record), fmi=self.config.get("fmi", 3),
-                             kinds=_KINDS[self.config.get("kind", "both")], method=method)
+        c = self.config
+        opts = ExportOptions(euler_tol=c["tolerance"], cs_tol=c["tolerance"], cvode=c["cvode"], check_inputs=check_inputs,
+                             extra=None if record is None else _record.files(record), fmi=c["fmi"],
+                             kinds=_KINDS[c["kind"]], method=method)
         return export_fmu(system, p, path, dt=dt, steps=steps, options=opts)
 
 
-@EXPORTERS.register
-class Fmi3ModelExchange(Fmu):
-    name = "fmi3-me"
-    summary = "FMI 3.0 Model Exchange only (the same as --format fmu --fmi 3 --kind me)"
-    options = {k: v for k, v in Fmu.options.items() if k in ("tolerance", "cvode")}
-
-    def export(self, system, p, path, **kw):
-        self.config = {**self.config, "fmi": 3, "kind": "me"}
-        return super().export(system, p, path, **kw)
+preset("fmi3-me", Fmu, "FMI 3.0 Model Exchange only (the same as --format fmu --fmi 3 --kind me)", fmi=3, kind="me")
