@@ -24,31 +24,19 @@ in every agent).  Every gait number is higher-is-better.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from motorblocks.core.rundir import PARAMS
 
+from .ch6_report import GAITS
 from .study import Choice, Config, Context, Evaluate, Export, Measure, Search, Size, Study, Train
 
-GAITS = ("walk", "trot", "bound")
 #: the drive's names, as the oscillator block's parameters (gait_cpg) and the agent's first four outputs
 DRIVE = ("a", "f", "k1", "k2")
 #: the agent's greedy outputs are read after this many trials of its plant model's RMS (6.7's measure)
 MODEL_WINDOW = 0.1
-#: thesis Fig 6.3 (Collins and Richmond's parameters), 6.5 (SRV, 4 outputs) and 6.8 (SRV, 8 outputs):
-#: mean evaluation, s.d. and percent correct per gait (6.5 and 6.8: one number per agent)
-THESIS = {
-    "6.3": {"walk": (0.29, 0.33, 7.0), "trot": (0.10, 0.13, 0.0), "bound": (0.91, 0.16, 82.0)},
-    "6.5": {"walk": ([0.04, 0.13, 0.05], [0.0] * 3), "trot": ([0.16, 0.09, 0.14], [0.0] * 3),
-            "bound": ([0.95, 1.0, 1.0], [86.0, 99.0, 99.0])},
-    "6.8": {"walk": ([0.33, 0.30, 0.30], [0.0] * 3), "trot": ([0.98, 0.93, 0.92], [95.0, 90.0, 86.0]),
-            "bound": ([0.86, 0.92, 1.0], [18.0, 83.0, 100.0])},
-}
-
-
 # -- the metric: gait evaluations over random starts ---------------------------------------------------------
 
 
@@ -263,9 +251,3 @@ def _gait_values(gait: str):
             out["osc.lam"] = list(a["couplings"])
         return out
     return values
-
-
-def load_record(report_dir, key: str) -> dict | None:
-    """Another chapter-6 study's stored record (6.8's rows compare with 6.6's), if it is in the report."""
-    path = Path(report_dir) / "ch6" / key / "record.json"
-    return json.loads(path.read_text()) if path.is_file() else None

@@ -8,11 +8,24 @@ tenth (6.7; ``ch6_gaits.model_learning``).
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 from .reporting import arm, compare, describe
+
+#: the gaits, in the report's order
+GAITS = ("walk", "trot", "bound")
+#: thesis Fig 6.3 (Collins and Richmond's parameters), 6.5 (SRV, 4 outputs) and 6.8 (SRV, 8 outputs):
+#: mean evaluation, s.d. and percent correct per gait (6.5 and 6.8: one number per agent)
+THESIS = {
+    "6.3": {"walk": (0.29, 0.33, 7.0), "trot": (0.10, 0.13, 0.0), "bound": (0.91, 0.16, 82.0)},
+    "6.5": {"walk": ([0.04, 0.13, 0.05], [0.0] * 3), "trot": ([0.16, 0.09, 0.14], [0.0] * 3),
+            "bound": ([0.95, 1.0, 1.0], [86.0, 99.0, 99.0])},
+    "6.8": {"walk": ([0.33, 0.30, 0.30], [0.0] * 3), "trot": ([0.98, 0.93, 0.92], [95.0, 90.0, 86.0]),
+            "bound": ([0.86, 0.92, 1.0], [18.0, 83.0, 100.0])},
+}
 
 #: an agent has learnt its gait from this percent correct (greedy)
 LEARNT = 50.0
@@ -31,8 +44,6 @@ def _verdict(holds: bool | None) -> str:
 
 
 def rows(study, cfg, summary: dict, out: Path):
-    from .ch6_gaits import GAITS, THESIS, load_record
-
     key = study.key
     fig = "6.5" if key == "6.6" else "6.8"
     rows_, figs = [], []
@@ -100,8 +111,6 @@ def res_fig(res: dict, name: str):
 
 
 def _only_the_bound(learnt: dict) -> list[dict]:
-    from .ch6_gaits import GAITS
-
     if set(learnt) != set(GAITS):
         return []
     n = {g: sum(v) for g, v in learnt.items()}
@@ -179,3 +188,9 @@ def _trot_couplings(gaits: dict, learnt: dict) -> list[dict]:
         "", *[arm(f"lambda {n}", lam[:, i], unit="lambda") for i, n in enumerate(names)],
         thesis={"text": "6.8.1: two positive and two negative, nearly identical in every agent that learnt the trot"},
         ordering=_verdict(holds) if holds is not None else "n/a (no agent learnt the trot)")]
+
+
+def load_record(report_dir, key: str) -> dict | None:
+    """Another chapter-6 study's stored record (6.8's rows compare with 6.6's), if it is in the report."""
+    path = Path(report_dir) / "ch6" / key / "record.json"
+    return json.loads(path.read_text()) if path.is_file() else None

@@ -207,11 +207,20 @@ PREAMBLE = {"ch6": "The numbers are gait evaluations in [0, 1] (solvers/gaits.py
 
 def _with_holm(entries: list[dict]) -> None:
     """Each row with a test gets ``holm``: its p adjusted (Holm) across every test of the chapter's page."""
-    from .survival import holm
-
     tested = [r for e in entries for r in e["rows"] if r.get("test") and r["test"].get("p") is not None]
     for r, adj in zip(tested, holm([r["test"]["p"] for r in tested])):
         r["holm"] = adj
+
+
+def holm(pvalues) -> list[float]:
+    """Holm's step-down adjusted p-values, in the order given."""
+    p = np.asarray(pvalues, float)
+    order = np.argsort(p)
+    adj, run = np.empty(len(p)), 0.0
+    for rank, i in enumerate(order):
+        run = max(run, min(1.0, (len(p) - rank) * p[i]))
+        adj[i] = run
+    return adj.tolist()
 
 
 def _page(chapter: str, entries: list[dict]) -> str:

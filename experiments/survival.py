@@ -22,11 +22,12 @@ threshold: "failed (no run learned)".
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-from .reporting import ALPHA, arm
+from .reporting import ALPHA, arm, holm  # noqa: F401 (holm: callers import it here)
 
 #: the thesis's printed threshold per chapter (its own scale of E, which it does not state)
 THESIS_THRESHOLD = {"ch4": 5.0, "ch5": 3.0}
@@ -47,6 +48,21 @@ def times_at(histories: Sequence[np.ndarray], threshold: float, smoothing: int) 
     from motorblocks.solvers.train import convergence_epoch
 
     return [convergence_epoch(np.asarray(h, dtype=float), smoothing, threshold) for h in histories]
+
+
+@dataclass(frozen=True)
+class Times:
+    """An arm's convergence epochs already worked out at every threshold of a row's family, in its order (one list
+    per threshold, None: censored): for arms that are not one history per run judged at the row's thresholds (a
+    CPG and then the controller through it, runs of tasks whose E_flat differ, another record's runs)."""
+
+    per_threshold: tuple
+
+
+def _arm_times(arm: tuple, i: int, value: float, smoothing: int) -> list[int | None]:
+    if isinstance(arm[1], Times):
+        return list(arm[1].per_threshold[i])
+    return times_at(arm[1], value, smoothing)
 
 
 def _censored(times, budget: int):
@@ -130,11 +146,15 @@ def time_row(id: str, what: str, protocol: str, a: tuple[str, Sequence, int], b:
              family: list[tuple[str, float]], smoothing: int, paired: bool, thesis: dict, claim: bool = True,
              full_size: bool = True) -> dict:
     """A time-to-convergence row: arms ``(name, histories (E per epoch), budget)``, arm ``a`` the one the thesis
-    found faster, judged at every threshold of ``family`` (primary first).  ``full_size`` False (fewer runs
-    or a smaller budget than the thesis's): the row can only be "untested (size)"."""
+    found faster, judged at every threshold of ``family`` (primary first); an arm's histories may be ``Times``
+    instead (its epochs worked out per threshold).  ``full_size`` False (fewer runs or a smaller budget than the
+    thesis's): the row can only be "untested (size)"."""
+    for x in (a, b):
+        if isinstance(x[1], Times) and len(x[1].per_threshold) != len(family):
+            raise ValueError(f"arm {x[0]!r}: times at {len(x[1].per_threshold)} thresholds, the family has {len(family)}")
     per = []
-    for name, value in family:
-        ta, tb = times_at(a[1], value, smoothing), times_at(b[1], value, smoothing)
+    for i, (name, value) in enumerate(family):
+        ta, tb = _arm_times(a, i, value, smoothing), _arm_times(b, i, value, smoothing)
         per.append({"threshold": name, "value": value, "times": [ta, tb],
                     **compare_times(ta, a[2], tb, b[2], paired=paired)})
     ta, tb = per[0]["times"]
@@ -151,19 +171,6 @@ def time_row(id: str, what: str, protocol: str, a: tuple[str, Sequence, int], b:
     return {"id": id, "what": what, "protocol": protocol, "arms": arms, "test": test, "thesis": thesis,
             "lower_is_better": True, "claim": claim, "ordering": v, "judged": True, "survival": per,
             "full_size": full_size}
-
-
-def holm(pvalues: Sequence[float]) -> list[float]:
-    """Holm's step-down adjusted p-values, in the order given."""
-    p = np.asarray(pvalues, float)
-    order = np.argsort(p)
-    m = len(p)
-    adj = np.empty(m)
-    run = 0.0
-    for rank, i in enumerate(order):
-        run = max(run, min(1.0, (m - rank) * p[i]))
-        adj[i] = run
-    return adj.tolist()
 
 
 def km_figure(path, row: dict, title: str) -> None:

@@ -2,10 +2,13 @@
 best constant output (SPEC), which sets the scale of E and the default threshold."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from motorblocks.diagrams import Diagram
 
+from . import plots
 from .integrate import Trajectory, simulate
 from .losses import trajectory_weights
 
@@ -46,3 +49,28 @@ def flat_error(diagram: Diagram, evaluations: list[tuple[str, Trajectory]]) -> f
 
 def eval_values(diagram: Diagram) -> tuple[float | None, ...]:
     return diagram.training.eval_inputs if task_inputs(diagram.system) else (None,)
+
+
+def plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
+    """The outputs against their targets at each evaluation input; returns E per evaluation."""
+    s, exp, tr = d.system, d.experiment, d.training
+    panels, finals, units = [], {}, {}
+    masks = []
+    for label, traj in evaluations:
+        w = trajectory_weights(s, exp, tr, traj)
+        masks.append(w if any(tg.weight for tg in tr.targets) else None)
+        lines, E = [], 0.0
+        for tg in tr.targets:
+            a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
+            b = traj.signal(s, tg.target)[:, list(tg.target_index)]
+            E += exp.dt * float((w[:, None] * (a[1:] - b[1:]) ** 2).sum())
+            name = tg.text.split("~")[0].strip()
+            units[name] = s.signal(tg.signal).unit
+            for j in range(a.shape[1]):
+                lines.append((f"{name}[{tg.signal_index[j]}]" if a.shape[1] > 1 else name, a[:, j], b[:, j]))
+                units[lines[-1][0]] = units[name]
+        finals[label] = E
+        panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
+    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times, units=units,
+                             masks=masks if any(m is not None for m in masks) else None)
+    return finals

@@ -99,7 +99,7 @@ class Learner:
         """Write this learner's own files and plots of ``result`` (a TrainResult) into the run directory
         ``out``, beside the learning curve, history and parameters every run has; return what to add to
         its metadata.json.  The default: the outputs against their targets at each evaluation input."""
-        from .report import plot_outputs
+        from .evaluation import plot_outputs
 
         return {"E_eval": plot_outputs(result.diagram, result.evaluations, out / "outputs.png")
                 if result.evaluations else {}}

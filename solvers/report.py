@@ -9,22 +9,50 @@ on held-out data), the resolved diagram files and ``metadata.json``.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from motorblocks.core import rundir as runs
+from motorblocks.diagrams import Diagram
 
 from . import plots
-from .learners import LEARNERS
-from .losses import trajectory_weights
-
-if TYPE_CHECKING:
-    from .train import TrainResult
+from .loop import Learner
 
 
-def write_run(result: "TrainResult", runs_dir: str | Path, overrides=(), sources=None) -> Path:
+@dataclass
+class TrainResult:
+    """What a training produced; ``run_dir`` is set once it is written."""
+
+    diagram: Diagram
+    params: np.ndarray
+    initial: np.ndarray
+    history: np.ndarray  # E per epoch
+    samples: dict[str, np.ndarray]  # sampled task inputs per epoch
+    seed: int
+    seconds: float
+    E_flat: float
+    threshold: float
+    convergence_epoch: int | None
+    run_dir: Path | None = None
+    extra: dict = field(default_factory=dict)
+    #: simulations of the trained parameters at each evaluation input (for E_flat and the plots)
+    evaluations: list = field(default_factory=list)
+    #: the learner's other per-epoch metrics (E_holdout, ...)
+    metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    #: (predicted, true) values of the targets on held-out data, for learners that fit data
+    fit: tuple[np.ndarray, np.ndarray] | None = None
+    #: a population learner's last scored generation: (parameters, one column per individual, best first;
+    #: their costs)
+    population: tuple[np.ndarray, np.ndarray] | None = None
+    #: the Learner class that trained it: it writes its own files into the run directory (``artefacts``)
+    learner: type | None = None
+
+
+
+
+def write_run(result: TrainResult, runs_dir: str | Path, overrides=(), sources=None) -> Path:
     """Write the run directory of ``result`` whole (or nothing); return its path.  ``sources``: the diagram
     files' texts by name (a DiagramSpec's ``files``) to keep instead of copying ``result.diagram.files``."""
     d = result.diagram
@@ -39,7 +67,7 @@ def write_run(result: "TrainResult", runs_dir: str | Path, overrides=(), sources
         sm = _history(result, out / runs.HISTORY)
         plots.learning_curve(out / "learning_curve.png", [result.history], title=": ".join(filter(None, (s.name, d.system.doc))),
                              smoothing=tr.smoothing, threshold=result.threshold, E_flat=result.E_flat)
-        extra = LEARNERS.get_class(tr.learner).artefacts(result, out)  # the learner's own files and plots
+        extra = (result.learner or Learner).artefacts(result, out)  # the learner's own files and plots
         runs.save_json(out / runs.METADATA, {**_metadata(result, overrides, sm), **extra, **result.extra})
     result.run_dir = run.final
     return run.final
@@ -80,7 +108,7 @@ def write_diverged(diagram, err, seed: int, runs_dir: str | Path, overrides=(), 
     return run.final
 
 
-def _history(result: "TrainResult", path: Path) -> np.ndarray:
+def _history(result: TrainResult, path: Path) -> np.ndarray:
     """history.csv: epoch, E, E smoothed, the learner's other metrics, the task inputs drawn; returns E smoothed."""
     sm = plots.moving_mean(result.history, result.diagram.training.smoothing)
     extra = {**result.metrics, **result.samples}
@@ -90,7 +118,7 @@ def _history(result: "TrainResult", path: Path) -> np.ndarray:
     return sm
 
 
-def _metadata(result: "TrainResult", overrides, sm: np.ndarray) -> dict:
+def _metadata(result: TrainResult, overrides, sm: np.ndarray) -> dict:
     d = result.diagram
     s, exp, tr = d.system, d.experiment, d.training
     n = len(result.history)
@@ -117,28 +145,3 @@ def _metadata(result: "TrainResult", overrides, sm: np.ndarray) -> dict:
 
 def _fmt(v) -> str:
     return f"{v:.10g}" if isinstance(v, (float, np.floating)) else str(v)
-
-
-def plot_outputs(d, evaluations, path: Path) -> dict[str, float]:
-    """The outputs against their targets at each evaluation input; returns E per evaluation."""
-    s, exp, tr = d.system, d.experiment, d.training
-    panels, finals, units = [], {}, {}
-    masks = []
-    for label, traj in evaluations:
-        w = trajectory_weights(s, exp, tr, traj)
-        masks.append(w if any(tg.weight for tg in tr.targets) else None)
-        lines, E = [], 0.0
-        for tg in tr.targets:
-            a = traj.signal(s, tg.signal)[:, list(tg.signal_index)]
-            b = traj.signal(s, tg.target)[:, list(tg.target_index)]
-            E += exp.dt * float((w[:, None] * (a[1:] - b[1:]) ** 2).sum())
-            name = tg.text.split("~")[0].strip()
-            units[name] = s.signal(tg.signal).unit
-            for j in range(a.shape[1]):
-                lines.append((f"{name}[{tg.signal_index[j]}]" if a.shape[1] > 1 else name, a[:, j], b[:, j]))
-                units[lines[-1][0]] = units[name]
-        finals[label] = E
-        panels.append((f"{s.name}, {label}: E = {E:.4g}", lines))
-    plots.outputs_vs_targets(path, evaluations[0][1].t, panels, times=tr.times, units=units,
-                             masks=masks if any(m is not None for m in masks) else None)
-    return finals

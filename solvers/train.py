@@ -6,7 +6,6 @@ frozen CPG or plant), update the trainable elements, enforce bounds.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,33 +18,7 @@ from . import plots
 from .evaluation import eval_values, evaluate, flat_error, task_inputs  # noqa: F401  (callers import them from here)
 from .learners import LEARNERS
 from .loop import Loop
-
-
-@dataclass
-class TrainResult:
-    """What a training produced; ``run_dir`` is set once it is written."""
-
-    diagram: Diagram
-    params: np.ndarray
-    initial: np.ndarray
-    history: np.ndarray  # E per epoch
-    samples: dict[str, np.ndarray]  # sampled task inputs per epoch
-    seed: int
-    seconds: float
-    E_flat: float
-    threshold: float
-    convergence_epoch: int | None
-    run_dir: Path | None = None
-    extra: dict = field(default_factory=dict)
-    #: simulations of the trained parameters at each evaluation input (for E_flat and the plots)
-    evaluations: list = field(default_factory=list)
-    #: the learner's other per-epoch metrics (E_holdout, ...)
-    metrics: dict[str, np.ndarray] = field(default_factory=dict)
-    #: (predicted, true) values of the targets on held-out data, for learners that fit data
-    fit: tuple[np.ndarray, np.ndarray] | None = None
-    #: a population learner's last scored generation: (parameters, one column per individual, best first;
-    #: their costs)
-    population: tuple[np.ndarray, np.ndarray] | None = None
+from .report import TrainResult, write_run  # noqa: F401  (callers import write_run from here too)
 
 
 def convergence_epoch(E: np.ndarray, smoothing: int, threshold: float) -> int | None:
@@ -181,7 +154,5 @@ def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
     return TrainResult(diagram, r["params"], res.initial[:, j].copy(), r["history"], r["samples"], seed, r["seconds"],
                        r["E_flat"], threshold, convergence_epoch(r["history"], tr.smoothing, threshold),
                        evaluations=r.get("evaluations", []), metrics=r["metrics"], fit=r.get("fit"),
-                       population=r.get("population"))
+                       population=r.get("population"), learner=type(learner))
 
-
-from .report import write_run  # noqa: E402,F401  (callers import it from here too)
