@@ -33,6 +33,8 @@ LEARNT = 50.0
 MODEL_LEARNT = 0.5
 #: 6.8.1: the learned trot couplings are "nearly identical" across agents when each one's s.d. is below this
 SAME = 0.1
+#: 6.8.1: a coupling counts as positive or negative beyond this (0: its sign as it is; the values are shown)
+SIGN = 0.0
 #: Fig 6.3's ordering: a step between two gaits counts when the means differ by at least this much (and Welch's
 #: p < 0.05); over 1000 starts a difference of 0.0003 is "significant" and means nothing (two gaits at the
 #: synchronous solution's 1/9, say); the thesis's smallest step is 0.19
@@ -172,22 +174,37 @@ def _against_66(gaits: dict, rec: dict | None) -> list[dict]:
 
 
 def _trot_couplings(gaits: dict, learnt: dict) -> list[dict]:
-    """6.8.1: the learned trot couplings, two positive and two negative, nearly identical across agents."""
+    """6.8.1: the learned trot couplings, two positive and two negative, nearly identical across agents.  A
+    coupling counts as positive or negative beyond SIGN (its sign as it is; the values are shown beside); agents
+    are nearly identical when no coupling differs by more than 2 SAME between them.  "holds" where every agent that
+    learnt the trot has two positive and two negative and all are nearly identical; "partly" where that is true
+    of some of them (which ones is said), else "reversed"."""
     if "trot" not in gaits:
         return []
-    lam = np.array([a["couplings"] for a in gaits["trot"]["learnt"]])  # (agents, 4): 1->3, 3->4, 4->2, 2->1
-    signs = [f"{int((row > 0).sum())}+/{int((row < 0).sum())}-" for row in lam]
+    agents = gaits["trot"]["learnt"]
+    lam = np.array([a["couplings"] for a in agents])  # (agents, 4): 1->3, 3->4, 4->2, 2->1
+    signs = [(int((row > SIGN).sum()), int((row < -SIGN).sum())) for row in lam]
     sd = lam.std(axis=0, ddof=1) if len(lam) > 1 else np.zeros(4)
-    ok = [a for a, ln in zip(lam, learnt["trot"]) if ln]
-    holds = None if not ok else all((r > 0).sum() == 2 and (r < 0).sum() == 2 for r in ok) and (
-        len(ok) < 2 or np.array(ok).std(axis=0, ddof=1).max() < SAME)
+    ok = [j for j, ln in enumerate(learnt["trot"]) if ln]
+    two = [j for j in ok if signs[j] == (2, 2)]
+    # the largest group of two-and-two agents whose couplings lie within SAME of each other's (by the widest one)
+    alike = max(([j for j in two if np.abs(lam[j] - lam[k]).max() < 2 * SAME] for k in two), key=len, default=[])
+    if not ok:
+        ordering = "n/a (no agent learnt the trot)"
+    elif len(alike) == len(ok):
+        ordering = "holds"
+    elif len(alike) >= 2 or two:
+        ordering = (f"partly: {len(two)} of {len(ok)} learnt agents two positive and two negative; "
+                    f"{', '.join('s' + str(agents[j]['seed']) for j in alike)} nearly identical")
+    else:
+        ordering = "reversed"
     names = ("1->3", "3->4", "4->2", "2->1")
     return [describe("6.8.1 trot couplings", "the trot agents' couplings (" + "; ".join(
-        f"s{a['seed']} [" + ", ".join(f"{v:+.2f}" for v in a["couplings"]) + f"] {s}"
-        for a, s in zip(gaits["trot"]["learnt"], signs)) + f"); s.d. across agents {', '.join(f'{v:.2f}' for v in sd)}",
+        f"s{a['seed']} [" + ", ".join(f"{v:+.2f}" for v in a["couplings"]) + f"] {p}+/{n}-"
+        for a, (p, n) in zip(agents, signs)) + f"); s.d. across agents {', '.join(f'{v:.2f}' for v in sd)}",
         "", *[arm(f"lambda {n}", lam[:, i], unit="lambda") for i, n in enumerate(names)],
         thesis={"text": "6.8.1: two positive and two negative, nearly identical in every agent that learnt the trot"},
-        ordering=_verdict(holds) if holds is not None else "n/a (no agent learnt the trot)")]
+        ordering=ordering)]
 
 
 def load_record(report_dir, key: str) -> dict | None:
