@@ -26,10 +26,14 @@ a run of such epochs counted once.  (Against the previous epoch alone, the
 period-2 alternation of plain GD's too-large steps counted 300-500 times on
 some nets in 3000 epochs.)  The task has no random input, so E changes only
 through the updates and every jump is the learning's own.  Rows: ``describe``
-4.4 (epochs, jumps) per protocol, ``compare`` 4.4.2 (epochs, jumps; paired t
-over the seeds).  Figures: the learning curves of each arm (thesis Fig 4.1,
-4.3) and a typical net's output beside its target (Fig 4.2; the
-``outputs.png`` of its run directory).
+4.4 (epochs, jumps) per protocol (the epochs row also keeps each net's epochs
+at every threshold of the family, for 4.5's row against these nets);
+4.4.2's epochs to convergence as survival data (``time_rows``: log-rank,
+fraction converged, sign test over the seeds, at the threshold family), and
+its jumps (``compare``, paired t over the seeds).  Figures: the learning
+curves of each arm (thesis Fig 4.1, 4.3), a typical net's output beside its
+target (Fig 4.2; the ``outputs.png`` of its run directory), and the 4.4.2
+fraction converged against epochs (Kaplan-Meier).
 
     motorblocks reproduce 4.4                           # the thesis's size, both protocols
     motorblocks reproduce 4.4 --nets 5 --epochs 2000 --protocol thesis
@@ -224,17 +228,27 @@ class SingleOscillation(Ch4Study):
         return {"nets": cfg["nets"], "seeds": first["seeds"], "epochs": first["budget"], "steps": first["steps"],
                 "protocols": protocols(cfg), "jump_ratio": cfg["jump"], "jump_window": cfg["jump_window"],
                 "threshold": first["threshold"], "E_flat": first["E_flat"], "arms": arms,
-                "rows": quiet_rows(_rows, arms, cfg), "figures": [f[0] for f in results["figures"]],
+                "rows": quiet_rows(_rows, results, cfg), "figures": [f[0] for f in results["figures"]],
                 "command": command_line()}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        return quiet_rows(_rows, results["arms"], cfg), [tuple(f) for f in results["figures"]], short_window(cfg)
+        from .time_rows import km_figures
+
+        rows = quiet_rows(_rows, results, cfg)
+        return rows, [tuple(f) for f in results["figures"]] + km_figures(rows, out), short_window(cfg)
 
 
-def _rows(arms: dict, cfg: Config) -> list[dict]:
+#: the sizes 4.4's time rows do not depend on
+NOT_TIMES = ("jump_window",)
+
+
+def _rows(results: dict, cfg: Config) -> list[dict]:
+    from . import time_rows as tr
     from .reporting import arm, compare, describe
 
+    arms = results["arms"]
     rows, n = [], cfg["nets"]
+    full = tr.full_size(SingleOscillation, cfg, NOT_TIMES)
     jump = (f"upward jumps in E per net (E above {cfg['jump']:g} x its mean over the {cfg['jump_window']} epochs "
             "before)")
     for key in ("thesis/plain", "tuned/adam"):
@@ -243,16 +257,19 @@ def _rows(arms: dict, cfg: Config) -> list[dict]:
             row = describe("4.4", f"{n} six-unit nets, {a['label']}: epochs to convergence ({converged_text(a)})",
                            a["protocol"], epochs_arm(a["label"], a),
                            thesis={"text": "20 nets, 10 000 epochs: long training times, no numbers given (Fig 4.1)"})
-            rows.append({**row, "budget": a["budget"], "steps": a["steps"]})  # 4.5 compares against these
+            # 4.5 compares against these: each net's epochs at every threshold of the family
+            rows.append({**row, "budget": a["budget"], "steps": a["steps"], "full_size": full,
+                         "survival_arm": tr.stored_entry(results[key.replace("/", "_")], "ch4")})
             rows.append(describe("4.4", f"{a['label']}: {jump}", a["protocol"], arm(a["label"], a["jumps"], unit="jumps"),
                                  thesis={"text": "many uphill jumps in error (Fig 4.1)"}))
     if "thesis/dbd" in arms:
         p, d = arms["thesis/plain"], arms["thesis/dbd"]
-        rows.append(compare("4.4.2", f"delta-bar-delta vs plain gradient descent: epochs to convergence "
-                                     f"(delta-bar-delta: {converged_text(d)})", "thesis",
-                            epochs_arm("delta-bar-delta", d), epochs_arm("plain GD", p),
-                            thesis={"text": "much faster with delta-bar-delta (Fig 4.3 against 4.1; no numbers)",
-                                    "figure": "Fig 4.3"}))
+        rows.append(tr.row("4.4.2", f"delta-bar-delta vs plain gradient descent: epochs to convergence "
+                                    f"(delta-bar-delta: {converged_text(d)})", "thesis",
+                           tr.arm("delta-bar-delta", results["thesis_dbd"], d["budget"]),
+                           tr.arm("plain GD", results["thesis_plain"], p["budget"]), chapter="ch4", paired=True,
+                           thesis={"text": "4.4.3: much faster with delta-bar-delta (Fig 4.3 against 4.1; no "
+                                           "numbers)", "figure": "Fig 4.3"}, full_size=full))
         rows.append(compare("4.4.2", f"delta-bar-delta vs plain gradient descent: {jump}", "thesis",
                             arm("delta-bar-delta", d["jumps"], unit="jumps"), arm("plain GD", p["jumps"], unit="jumps"),
                             thesis={"text": "more stable with delta-bar-delta, one large spike left (Fig 4.3)",

@@ -20,13 +20,19 @@ Rows: ``describe`` per task, variant and protocol: how many nets converge
 as the budget, censored), their mean epochs, the final smoothed E against
 E_flat.  The thesis says learning here "proceeds more slowly than learning a
 single trajectory": when the report directory holds a 4.4 record made with
-the same window, a ``compare`` row per task sets that record's plain-GD nets
-(thesis protocol; censored at 4.4's 10 000 epochs) against these (Welch's t:
-different nets).  Under the tuned protocol no such row: 4.4's tuned Adam runs
-at lr 0.01, these at 0.003.  Figures: the learning curves of each arm (thesis
+the same window, a time row per task (``time_rows``: survival data at the
+threshold family, each net at its own E_flat; log-rank, fraction converged)
+sets that record's plain-GD nets (thesis protocol; censored at 4.4's 10 000
+epochs) against these (different nets: unpaired).  Under the tuned protocol no
+such row: 4.4's tuned Adam runs at lr 0.01, these at 0.003.  4.5.1's "the
+phase condition seems to be more difficult than the frequency task, as
+reflected by the time to convergence" is a time row per protocol, the
+continuous-I frequency nets against the phase nets (unpaired: two tasks).
+Figures: the learning curves of each arm (thesis
 Fig 4.4, 4.5) and a typical net's outputs at I = 0, 0.5, 1 (low, medium, high
 frequency or relative phase: Fig 4.6-4.11, the ``outputs.png`` of its run
-directory; over the training window, not the thesis's longer test window).
+directory; over the training window, not the thesis's longer test window), and
+each time row's fraction converged against epochs (Kaplan-Meier).
 
     motorblocks reproduce 4.5                                    # both tasks and protocols, continuous I
     motorblocks reproduce 4.5 --task phase --protocol tuned --nets 5 --epochs 5000
@@ -125,13 +131,15 @@ class VariablePatterns(Ch4Study):
                 "variants": _pick(cfg["variant"], VARIANTS),
                 "threshold": {k: a["threshold"] for k, a in arms.items()},
                 "E_flat": {k: a["E_flat"] for k, a in arms.items()}, "arms": arms,
-                "rows": quiet_rows(_rows, arms, cfg, single),
+                "rows": quiet_rows(_rows, results, cfg, single),
                 "single_oscillation_record": None if single is None else single["date"],
                 "figures": [f[0] for f in results["figures"]], "command": command_line()}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        return (quiet_rows(_rows, results["arms"], cfg, results["single_oscillation"]),
-                [tuple(f) for f in results["figures"]], short_window(cfg))
+        from .time_rows import km_figures
+
+        rows = quiet_rows(_rows, results, cfg, results["single_oscillation"])
+        return rows, [tuple(f) for f in results["figures"]] + km_figures(rows, out), short_window(cfg)
 
 
 def _single_oscillation(ctx) -> dict | None:
@@ -150,11 +158,24 @@ def _single_oscillation(ctx) -> dict | None:
     if made != steps:
         return None
     return {"date": rec.get("date", ""), "values": plain["values"], "censored": plain["censored"],
-            "budget": plain["budget"]}
+            "budget": plain["budget"], **({"survival_arm": row["survival_arm"], "full_size": row.get("full_size")}
+                                          if row is not None and "survival_arm" in row else {})}
 
 
-def _rows(arms: dict, cfg: Config, single: dict | None) -> list[dict]:
+PHASE_HARDER = ('4.5.1: "The phase condition seems to be more difficult than the frequency task, as reflected by '
+                'the time to convergence of the learning." (Its single nets\' means in 4.7.2, 6265 epochs for '
+                'frequency and 4440 for phase, point the other way.)')
+
+
+def _rows(results: dict, cfg: Config, single: dict | None) -> list[dict]:
+    from . import time_rows as tr
     from .reporting import arm, compare, describe
+
+    arms = results["arms"]
+    full = tr.full_size(VariablePatterns, cfg)
+
+    def runs(key: str) -> list[dict]:
+        return results[key.replace("/", "_")]
 
     rows = []
     for a in arms.values():
@@ -177,13 +198,24 @@ def _rows(arms: dict, cfg: Config, single: dict | None) -> list[dict]:
                                     arm("discrete I", y[ok], unit=f"E at {MIDDLE}"),
                                     thesis={"text": "discrete-I nets generalise poorly (mixtures of the two patterns); "
                                                     "all later experiments train on continuous I"}))
-            if c and single and proto == "thesis":
-                rows.append(compare(t["id"], f"single oscillation (4.4, recorded {single['date']}) vs {t['what']}, "
-                                             f"plain GD: epochs to convergence (censored at {single['budget']} and "
-                                             f"{c['budget']})", proto,
-                                    arm("4.4 single oscillation", single["values"], censored=single["censored"]),
-                                    epochs_arm(f"4.5 {t['what']}", c), test="welch",
-                                    thesis={"text": "learning proceeds more slowly than learning a single trajectory"}))
+            if c and single and proto == "thesis" and single.get("survival_arm"):
+                rows.append(tr.row(t["id"], f"single oscillation (4.4, recorded {single['date']}) vs {t['what']}, "
+                                            f"plain GD: epochs to convergence (censored at {single['budget']} and "
+                                            f"{c['budget']}; each net at its own E_flat)", proto,
+                                   tr.stored("4.4 single oscillation", single["survival_arm"], single["budget"]),
+                                   tr.arm(f"4.5 {t['what']}", runs(f"{proto}/{task}/continuous"), c["budget"]),
+                                   chapter="ch4", paired=False, full_size=full and bool(single.get("full_size")),
+                                   thesis={"text": "4.5.1: learning proceeds more slowly than learning a single "
+                                                   "trajectory", "figure": "Fig 4.4-4.5 against Fig 4.1"}))
+        f, ph = arms.get(f"{proto}/frequency/continuous"), arms.get(f"{proto}/phase/continuous")
+        if f and ph:
+            rows.append(tr.row("4.5.1", f"phase is harder than frequency: epochs to convergence, variable frequency "
+                                        f"vs variable phase ({OPTIMISER_LABELS[proto]}, continuous I; each net at its "
+                                        "own E_flat)", proto,
+                               tr.arm("variable frequency", runs(f"{proto}/frequency/continuous"), f["budget"]),
+                               tr.arm("variable phase", runs(f"{proto}/phase/continuous"), ph["budget"]),
+                               chapter="ch4", paired=False, full_size=full,
+                               thesis={"text": PHASE_HARDER, "figure": "Fig 4.4 (frequency) against Fig 4.5 (phase)"}))
     return rows
 
 

@@ -93,7 +93,10 @@ def _all_censored(*arms: dict) -> bool:
 
 
 def _current(row: dict) -> dict:
-    """A stored row under today's rules (a record made before a rule changed is shown by the new one)."""
+    """A stored row under today's rules (a record made before a rule changed is shown by the new one); a time row
+    (survival data) is judged over its whole threshold family, not by its arms at the primary threshold."""
+    if row.get("survival"):
+        return row
     if len(row["arms"]) == 2 and _all_censored(*row["arms"]):
         return {**row, "test": None, "ordering": "failed (no run learned)"}
     if len(row["arms"]) == 2 and row["ordering"] not in ("n/a",) and not row.get("judged"):

@@ -66,7 +66,9 @@ def test_reproduce_4_4_then_4_5_write_summaries_and_one_report_page(tmp_path, ca
     page = (report / "ch4.md").read_text()
     assert "4.4.2: delta-bar-delta vs plain gradient descent: epochs to convergence" in page
     assert "| 4.4: 2 six-unit nets, plain gradient descent" in page and "Adam lr 0.01" in page
-    assert len(list((report / "ch4" / "4.4").glob("*.png"))) == 5  # 3 learning-curve plots, 2 outputs
+    # 3 learning-curve plots, 2 outputs, the 4.4.2 fraction converged (Kaplan-Meier)
+    assert len(list((report / "ch4" / "4.4").glob("*.png"))) == 6
+    _a_time_row_of_the_whole_family(report, "4.4", "4.4.2", "E_flat/4 = ")
 
     assert main(["reproduce", "4.5", *TINY, "--seed", "3", "--task", "frequency", "--variant", "both",
                  "--protocol", "thesis", "--runs", str(runs), "--report", str(report)]) == 0
@@ -83,6 +85,26 @@ def test_reproduce_4_4_then_4_5_write_summaries_and_one_report_page(tmp_path, ca
     assert "E at the untrained I = 0.5, continuous vs discrete training inputs" in page
     assert "single oscillation (4.4, recorded" in page
     assert "variable phase" not in page
+    # against 4.4's nets as that record kept them, each net at its own E_flat (one target there, two here)
+    row = _a_time_row_of_the_whole_family(report, "4.5", "4.5 T1", "E_flat/4 (each run's own: ")
+    assert row["arms"][0]["name"] == "4.4 single oscillation" and row["arms"][0]["budget"] == 60
+
+
+def _a_time_row_of_the_whole_family(report: Path, experiment: str, id: str, primary: str) -> dict:
+    """The record's time row ``id``: survival data at every threshold of the family, its Kaplan-Meier figure
+    among the record's figures (on disk), and at this size no verdict but "untested (size)"."""
+    entry = json.loads((report / "ch4" / experiment / "record.json").read_text())
+    (row,) = [r for r in entry["rows"] if r["id"] == id and r.get("survival")]
+    names = [s["threshold"] for s in row["survival"]]
+    assert len(names) == 5 and names[0].startswith(primary) and names[1].startswith("E_flat/2")
+    assert names[2].startswith("E_flat/10") and names[3:] == ["thesis 5 as E", "thesis 5 as RMS: E < 0.25"]
+    for s in row["survival"]:  # 60 epochs < the 300-epoch window: every net censored at every threshold
+        assert s["converged"] == [0, 0] and s["n"] == [2, 2] and s["times"] == [[None, None], [None, None]]
+    assert row["test"] is None and row["full_size"] is False
+    assert row["ordering"] == "untested (size); at this size: failed (no run learned)"
+    (km,) = [f for f in entry["figures"] if f["caption"].startswith(f"{id} (thesis): ")]
+    assert "Kaplan-Meier" in km["caption"] and (report / km["file"]).is_file()
+    return row
 
 
 def test_bad_counts_fail_before_anything_is_written(tmp_path, capsys):
