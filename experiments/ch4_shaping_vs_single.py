@@ -4,10 +4,15 @@ through a CPG built by shaping than in a single net?
 For seeds SEED..SEED+N-1 this trains (a) a fresh CPG on the mean pattern and a
 controller through it (``cpg_mean`` then ``vf_cpg``) and (b) a single 9-unit
 net (``vf_single``), all with the same optimiser; then it compares the epochs
-to convergence (E smoothed over 300 epochs below E_flat/4) with a paired
-t-test (scipy.stats.ttest_rel, df = N - 1) as the thesis does.  The CPG
-method is charged its CPG's epochs too ("CPG cost included").  A run that
-never converges counts as its epoch budget (censored; reported).
+to convergence (E smoothed over 300 epochs) as survival data at the threshold
+family (``time_rows``: fraction converged, log-rank, Kaplan-Meier medians, a
+sign test over the seeds' pairs; the thesis's paired t on budget-substituted
+epochs beside them, labelled).  The CPG method is charged its CPG's epochs
+too ("CPG cost included"): at each threshold, the CPG's epochs to it (on the
+mean pattern, at its own E_flat; its budget where it never got there) plus
+the controller's.  A run that never converges is censored.  A second row, the
+controllers alone against the single nets, is 4.7.2's own claim ("a dramatic
+improvement in learning compared to training a single net").
 
     motorblocks reproduce 4.7-vs-4.5 --pairs 10
     motorblocks reproduce 4.7-vs-4.5 --pairs 20 --optimizer thesis
@@ -49,7 +54,8 @@ class ShapingVsSingle(Ch4Study):
     """4.7 against 4.5: CPG + controller pairs against single nets on the same seeds; paired t-test."""
 
     key = "4.7-vs-4.5"
-    summary = "epochs to convergence through a CPG built by shaping (4.7) against a single net (4.5); paired t-test"
+    summary = ("epochs to convergence through a CPG built by shaping (4.7) against a single net (4.5), as survival "
+               "data paired by seed")
     sizes = {"pairs": Size(10, 20, "seeds SEED..SEED+N-1, each a CPG + controller pair and a single net"),
              "cpg_epochs": Size(10_000, 10_000, "epochs of each CPG"),
              "epochs": Size(20_000, 20_000, "epochs of each controller and each single net")}
@@ -85,26 +91,36 @@ class ShapingVsSingle(Ch4Study):
                 "runs": {"cpg": [[a["run"], b["run"]] for a, b in zip(cpg, ctrl)], "single": [r["run"] for r in one]}}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from .reporting import arm, compare
+        from . import time_rows as tr
 
         s, task, proto = results["comparison"], cfg["task"], protocol(cfg)
-        c = s["censored"]
-        single = arm("single net", s["single_net_epochs"], censored=c["single"])
+        cpg, ctrl, one = results["cpgs"], results["controllers"], results["singles"]
+        full = tr.full_size(self, cfg)
+        single = tr.arm("single net", one, cfg["epochs"])
         th = {**THESIS[task], "a": THESIS[task]["cpg_method"], "b": THESIS[task]["single"],
               "test": "the thesis gives the means (CPG cost included); 20 runs each",
               "figure": "Fig 4.13-4.14 (through a CPG) and Fig 4.4-4.5 (single nets)"}
-        rows = [compare(f"4.7 vs 4.5 {task}", "epochs to convergence: CPG by shaping (CPG epochs included) vs single "
-                                              "net", proto,
-                        arm("CPG method", s["cpg_method_epochs_including_cpg"], censored=max(c["cpg"], c["controller"])),
-                        single, thesis=th),
-                compare(f"4.7 vs 4.5 {task}, controller only", "epochs to convergence: controller through the CPG vs "
-                                                               "single net", proto,
-                        arm("controller", s["controller_epochs"], censored=c["controller"]), single,
-                        thesis={"text": "not reported (the thesis charges the CPG's epochs)"}, claim=False)]
+        rows = [tr.row(f"4.7 vs 4.5 {task}", "epochs to convergence: CPG by shaping (CPG epochs included) vs single "
+                                             "net", proto,
+                       tr.charged("CPG method", cpg, ctrl, cfg["cpg_epochs"], cfg["epochs"]), single,
+                       chapter="ch4", paired=True, thesis=th, full_size=full),
+                tr.row(f"4.7 vs 4.5 {task}, controller only", "epochs to convergence: controller through the CPG vs "
+                                                              "single net", proto,
+                       tr.arm("controller", ctrl, cfg["epochs"]), single, chapter="ch4", paired=True,
+                       thesis={"text": CONTROLLER_ONLY, "figure": "Fig 4.13-4.14 against Fig 4.4-4.5"},
+                       full_size=full)]
         figs = [(s["figures"][0], f"{task}: controllers through CPGs by shaping ({proto})",
                  "Fig 4.13-4.14: learning curves of 20 controllers through CPGs from the mean pattern"),
                 (s["figures"][1], f"{task}: single 9-unit nets ({proto})", "Fig 4.4-4.5: learning curves of 20 single nets")]
-        return rows, figs, ""
+        return rows, figs + tr.km_figures(rows, out), (
+            "The CPG method's epochs per threshold: the CPG's epochs to that threshold on the mean pattern (at its own "
+            "E_flat; its budget where it never got there) plus the controller's; censored where the controller never "
+            "converged. Pairs by seed (controller k on CPG k, single net k).")
+
+
+#: 4.7.2's claim for the controllers alone (the statistical analysis then charges the CPG's epochs)
+CONTROLLER_ONLY = ('4.7.2: "The results show a dramatic improvement in learning compared to training a single net '
+                   '(4.5.1); the learning is seen to proceed much faster, with convergence occurring in 1500 epochs."')
 
 
 def _comparison(ctx) -> dict:

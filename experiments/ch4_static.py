@@ -9,10 +9,13 @@ batched training per spread, and reports how many learn (E smoothed over a
 full window of 300 epochs below E_flat/4 within the budget) and their epochs.
 
 Protocol: the thesis's own, as ff_cpg ships it (SGD lr 0.1, momentum 0.9,
-20 000 epochs); there is no tuned arm.  The report (``--report``, experiment
-"4.9") gets a row of how many learn at sd 0.2 against 1.0 (Fisher's exact
-test), a row of their epochs to convergence (a run that never converges
-counts as the budget; Welch's t), and the learning curves.
+20 000 epochs); there is no tuned arm (SPEC asks for one: not done, it needs
+train stages of its own).  The report (``--report``, experiment "4.9") gets a
+row of how many learn at sd 0.2 against 1.0 (Fisher's exact test), a row of
+their epochs to convergence as survival data at the threshold family
+(``time_rows``; paired by seed: controller k at either spread starts from the
+same seed's draws, scaled, on the one CPG), the learning curves and the
+fraction converged against epochs (Kaplan-Meier).
 
     motorblocks reproduce 4.9                 # 20 runs per spread, about 10 minutes on 2 cores
     motorblocks reproduce 4.9 --runs-per-sd 5 --epochs 2000
@@ -55,26 +58,26 @@ class StaticController(Ch4Study):
 
     def report(self, cfg: Config, results: dict, out: Path):
         from . import reporting as rp
+        from . import time_rows as tr
 
         spreads = results["spreads"]
         small, big = spreads["0.2"], spreads["1.0"]
         learned = [rp.arm(f"init sd {sd}", [int(c is not None) for c in row["convergence_epochs"]], unit="learned")
                    for sd, row in (("0.2", small), ("1.0", big))]
-        epochs = []
-        for sd, row in (("0.2", small), ("1.0", big)):
-            values, censored = rp.censored_epochs(row["convergence_epochs"], row["epochs"])
-            epochs.append(rp.arm(f"init sd {sd}", values, censored=censored))
+        epochs = [tr.arm(f"init sd {sd}", results[f"sd{sd}"], cfg["epochs"]) for sd in ("0.2", "1.0")]
         rows = [rp.compare("4.9.1", "controllers that learn at init sd 0.2 vs 1.0", "thesis", *learned, test="fisher",
                            lower_is_better=False,
                            thesis={"text": "many fail at sd 1.0, all learn at sd 0.2", "figure": "Fig 4.30"}),
-                rp.compare("4.9.1-epochs", f"epochs to convergence at init sd 0.2 vs 1.0 (censored = {big['epochs']})",
-                           "thesis", *epochs, test="welch",
-                           thesis={"text": "sd 0.2 converges reliably; sd 1.0 often never", "figure": "Fig 4.30, 4.33"})]
+                tr.row("4.9.1-epochs", f"epochs to convergence at init sd 0.2 vs 1.0 (censored at {cfg['epochs']})",
+                       "thesis", *epochs, chapter="ch4", paired=True, full_size=tr.full_size(self, cfg),
+                       thesis={"text": "sd 0.2 converges reliably; sd 1.0 often never", "figure": "Fig 4.30, 4.33"})]
         figures = [(row["figure"], f"4.9 {row['diagram']}: {row['runs']} controllers at init sd {sd}",
                     THESIS_FIGURES[sd]) for sd, row in spreads.items()]
         notes = ("Protocol: the thesis's own (SGD lr 0.1, momentum 0.9, as ff_cpg and ff_cpg_sd02 ship); no tuned "
-                 f"arm. Threshold {big['threshold']:.3g} = E_flat/4 (E_flat {big['E_flat']:.3g}).")
-        return rows, figures, notes
+                 f"arm (missing: SPEC's tuned protocol needs train stages of its own). Learned: E smoothed below "
+                 f"{big['threshold']:.3g} = E_flat/4 (E_flat {big['E_flat']:.3g}); the epochs row at the whole "
+                 "threshold family, paired by seed.")
+        return rows, figures + tr.km_figures(rows, out), notes
 
 
 def _spreads(ctx) -> dict:

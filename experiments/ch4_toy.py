@@ -38,7 +38,9 @@
 
 Rows of the report (experiment "4.9-toy"): per protocol, how many learn at
 the small init against sd 1.0 (Fisher's exact test) and their epochs to
-convergence (censored = budget; Welch's t); how often the initial output
+convergence as survival data at the threshold family (``time_rows``; paired
+by seed: controller k at either spread starts from the same seed's draws,
+scaled), with its Kaplan-Meier figure; how often the initial output
 leaves the oscillation intact (small init against sd 1.0), how many learn
 with it intact against destroyed, and how often the reconstructed targets
 keep the order low < medium < high over the first half of the window.
@@ -159,12 +161,14 @@ class ReconstructedTargets(Ch4Study):
 
     def report(self, cfg: Config, results: dict, out: Path):
         from . import reporting as rp
+        from . import time_rows as tr
 
         summary = self.summarise(cfg, results)
         big, small = list(summary["targets_at_init"])
         rows = []
+        full = tr.full_size(self, cfg, ("cpg_epochs", "vf_epochs") if cfg["vf_run"] else ())
         for pr, by_sd in summary["protocols"].items():
-            rows += _learning_rows(rp, pr, by_sd, small, big)
+            rows += _learning_rows(rp, pr, by_sd, small, big, results, full)
         at_init = summary["targets_at_init"]
         alive = {sd: [int(r["oscillating"]) for r in at_init[sd]] for sd in (small, big)}
         rows.append(rp.compare("4.9-toy.3", f"initial controller output leaves the frozen system oscillating at all "
@@ -194,21 +198,23 @@ class ReconstructedTargets(Ch4Study):
                  f"problem; 4.9.1's); tuned = {cfg['tuned_optimizer']}. Reconstructed targets x* = x - dE/dx_k / "
                  "(2 dt), dE/dx_k by reverse mode through the training rollout. 'Oscillating': y1 and y2 swing by more "
                  f"than {cfg['alive']:g} (peak to peak) over the second half of the window under the initial output.")
-        return rows, [tuple(f) for f in results["figures"]["figures"]], notes
+        return rows, [tuple(f) for f in results["figures"]["figures"]] + tr.km_figures(rows, out), notes
 
 
-def _learning_rows(rp, pr: str, by_sd: dict, small: str, big: str) -> list[dict]:
+def _learning_rows(rp, pr: str, by_sd: dict, small: str, big: str, results: dict, full: bool) -> list[dict]:
     """How many learn, and their epochs to convergence, at the small init against sd 1.0, under protocol ``pr``."""
+    from . import time_rows as tr
+
     a, b = ([int(v) for v in by_sd[sd]["learned"]] for sd in (small, big))
     budget = by_sd[big]["epochs"]
-    (va, ca), (vb, cb) = (rp.censored_epochs(by_sd[sd]["convergence_epochs"], budget) for sd in (small, big))
     said = {"text": "some networks fail at sd 1.0; small weights leave the oscillation intact", "figure": "Fig 4.31-4.32"}
     return [rp.compare("4.9-toy.1", f"toy controllers that learn at init sd {small} vs 1.0", pr,
                        rp.arm(f"init sd {small}", a, unit="learned"), rp.arm("init sd 1.0", b, unit="learned"),
                        thesis=said, test="fisher", lower_is_better=False),
-            rp.compare("4.9-toy.2", f"toy epochs to convergence, init sd {small} vs 1.0 (censored = {budget})", pr,
-                       rp.arm(f"init sd {small}", va, censored=ca), rp.arm("init sd 1.0", vb, censored=cb),
-                       thesis={"text": "not given"}, test="welch")]
+            tr.row("4.9-toy.2", f"toy epochs to convergence, init sd {small} vs 1.0 (censored at {budget})", pr,
+                   tr.arm(f"init sd {small}", results[f"{pr}_sd{small}"], budget),
+                   tr.arm("init sd 1.0", results[f"{pr}_sd{big}"], budget), chapter="ch4", paired=True,
+                   thesis={"text": "(not given: the thesis reports no times for the toy problem)"}, full_size=full)]
 
 
 # -- the measures ------------------------------------------------------------------------------------------------

@@ -49,7 +49,9 @@ def test_reproduce_4_9_trains_both_spreads_through_one_pinned_cpg(tmp_path, caps
     assert [a["n"] for a in learned["arms"]] == [2, 2] and set(learned["arms"][0]["values"]) <= {0.0, 1.0}
     epochs = entry["rows"][1]["arms"]  # 20 epochs < the 300-epoch smoothing window: never converged, the budget
     assert all(a["values"] == [20.0, 20.0] and a["censored"] == 2 for a in epochs)
-    assert len(entry["figures"]) == 2 and "Fig 4.30" in entry["figures"][0]["thesis"]
+    assert len(entry["figures"]) == 3 and "Fig 4.30" in entry["figures"][0]["thesis"]  # and the Kaplan-Meier
+    assert [s["converged"] for s in entry["rows"][1]["survival"]] == [[0, 0]] * 5  # at every threshold of the family
+    assert entry["rows"][1]["ordering"] == "untested (size); at this size: failed (no run learned)"
     assert "SGD lr 0.1, momentum 0.9" in entry["notes"]
 
 
@@ -187,7 +189,7 @@ def test_reproduce_4_9_toy_end_to_end_on_a_short_window(tmp_path, capsys):
     assert [r["id"] for r in entry["rows"]] == ["4.9-toy.1", "4.9-toy.2"] * 2 + ["4.9-toy.3", "4.9-toy.4", "4.9-toy.5"]
     assert [r["protocol"] for r in entry["rows"][:4]] == ["thesis", "thesis", "tuned", "tuned"]
     figs = [f["file"] for f in entry["figures"]]
-    assert len(figs) == 7 and all((report / f).exists() for f in figs)
+    assert len(figs) == 9 and all((report / f).exists() for f in figs)  # 7, and a Kaplan-Meier per protocol
     assert "## 4.9-toy" in (report / "ch4.md").read_text()
     assert main(["reproduce", "4.9-toy", "--controllers", "0", "--runs", str(runs)]) == 2
     assert "--controllers 0: expected a whole number >= 1" in capsys.readouterr().err
