@@ -413,4 +413,4 @@ class GaCpgStudy(Study):
     def report(self, cfg: Config, results: dict, out: Path):
         from . import ga_cpgs_report
 
-        return ga_cpgs_report.rows(self, cfg, self.summarise(cfg, results))
+        return ga_cpgs_report.rows(self, cfg, self.summarise(cfg, results), out)

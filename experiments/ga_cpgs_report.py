@@ -1,27 +1,32 @@
 """The report rows and figures of a GA study (4.8, 5.7; see ga_cpgs): per protocol and task, controllers
-through evolved against shaped CPGs (paired), the kinds in the pool, the long window (4.8), and damped
-against stable CPGs over both tasks (Welch)."""
+through evolved against shaped CPGs (survival data at the threshold family, paired by seed: controller k
+starts from the same seed in both arms), the kinds in the pool, the long window (4.8), and damped against
+stable CPGs over both tasks (survival data, unpaired, each run at its own task's E_flat); a Kaplan-Meier figure
+per time row.  As the thesis (4.8.1), the controllers' epochs only: the GA's cost is not charged."""
 from __future__ import annotations
 
-from .reporting import arm, censored_epochs, compare, describe
+from pathlib import Path
+
+from . import time_rows as tr
+from .reporting import arm, compare, describe
 
 
-def rows(study, cfg, summary: dict):
-    """(rows, figures, notes) of every protocol in ``summary`` (``GaCpgStudy.summarise``)."""
-    key, thesis, budget = study.key, study.thesis, cfg["epochs"]
+def rows(study, cfg, summary: dict, out_dir: Path | None = None):
+    """(rows, figures, notes) of every protocol in ``summary`` (``GaCpgStudy.summarise``); the Kaplan-Meier
+    figures under ``out_dir`` (none without it)."""
+    key, thesis, budget, chapter = study.key, study.thesis, cfg["epochs"], study.chapter
+    pairs, kinds_full = tr.full_size(study, cfg, ("per_kind",)), tr.full_size(study, cfg, ("controllers",))
     out, figs, notes = [], [], []
     for protocol, res in summary["protocols"].items():
-        kinds = {k: ([], 0) for k in ("oscillator", "damped")}
+        kinds = {k: [] for k in ("oscillator", "damped")}
         for task, t in res["tasks"].items():
-            (e, ce), (s, cs) = (censored_epochs([r["convergence_epoch"] for r in t[k]], budget)
-                                for k in ("evolved", "shaped"))
-            out.append(compare(f"{key} {task}", "epochs to convergence through evolved vs shaped CPGs", protocol,
-                               arm("evolved", e, censored=ce), arm("shaped", s, censored=cs), thesis=thesis[task]))
+            out.append(tr.row(f"{key} {task}", "epochs to convergence through evolved vs shaped CPGs", protocol,
+                              tr.arm("evolved", t["evolved"], budget), tr.arm("shaped", t["shaped"], budget),
+                              chapter=chapter, paired=True, thesis=thesis[task], full_size=pairs))
             if t["long_window"]:
                 out += _long_window_rows(key, task, protocol, t)
-            for kind, (vals, cens) in kinds.items():
-                v, c = censored_epochs([r["convergence_epoch"] for r in t["by_kind"][kind]], budget)
-                kinds[kind] = (vals + v, cens + c)
+            for kind in kinds:
+                kinds[kind] += t["by_kind"][kind]
             pool = t["kinds_in_pool"]
             out.append(describe(f"{key} {task} pool", "kinds among the final populations' CPGs", protocol,
                                 arm("damped", [1.0] * pool["damped"] + [0.0] * pool["oscillator"],
@@ -40,12 +45,21 @@ def rows(study, cfg, summary: dict):
                          f"generations, pool of {t['pool']} distinct final individuals ({pool['damped']} damped, "
                          f"{pool['oscillator']} stable oscillators); the kinds compared: {len(t['by_kind']['damped'])} "
                          f"damped, {len(t['by_kind']['oscillator'])} stable")
-        out.append(compare(f"{key} kinds", "epochs to convergence through damped vs stable evolved CPGs (both tasks)",
-                           protocol, arm("damped", kinds["damped"][0], censored=kinds["damped"][1]),
-                           arm("oscillator", kinds["oscillator"][0], censored=kinds["oscillator"][1]),
-                           thesis=thesis["kinds"], test="welch"))
+        if kinds["damped"] and kinds["oscillator"]:
+            out.append(tr.row(f"{key} kinds", "epochs to convergence through damped vs stable evolved CPGs (both "
+                                              "tasks, each run at its own task's E_flat)", protocol,
+                              tr.arm("damped", kinds["damped"], budget), tr.arm("oscillator", kinds["oscillator"], budget),
+                              chapter=chapter, paired=False, thesis=thesis["kinds"], full_size=kinds_full))
+        else:
+            out.append(describe(f"{key} kinds", "epochs to convergence through damped vs stable evolved CPGs (both "
+                                                "tasks): no CPG of one kind in the pools, nothing to compare", protocol,
+                                arm("damped", [len(kinds["damped"])], unit="CPGs"),
+                                arm("oscillator", [len(kinds["oscillator"])], unit="CPGs"), thesis=thesis["kinds"],
+                                ordering="untested (no CPG of one kind)"))
     if "model" in summary:
         notes.append(f"the plant model {summary['model']['run']}, {summary['model']['epochs']} epochs")
+    if out_dir is not None:
+        figs += tr.km_figures(out, out_dir)
     return out, figs, "; ".join(notes) + f". {summary['projection']['text']}."
 
 

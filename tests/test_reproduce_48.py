@@ -66,7 +66,13 @@ def test_the_report_page_has_every_comparison_and_its_figures(tiny):
     assert p["full_net_epochs"]["ga"] == 2 * 5 * 100 * 100 * 800 and p["hours_here"] > p["hours_on_cluster"]["16"] > 0
     assert "projected --full (thesis size)" in page
     figures = list((runs / "reproduction" / "ch4" / "4.8").glob("*.png"))
-    assert len(figures) == 10 and all(f"ch4/4.8/{f.name}" in page for f in figures)
+    assert all(f"ch4/4.8/{f.name}" in page for f in figures)
+    # a Kaplan-Meier figure per time row (evolved vs shaped per task; the kinds where both are in the pools)
+    entry = json.loads((runs / "reproduction" / "ch4" / "4.8" / "record.json").read_text())
+    timed = [r["id"] for r in entry["rows"] if r.get("survival")]
+    assert {"4.8 frequency", "4.8 phase"} <= set(timed)
+    km = [f for f in figures if "-km_" in f.name]
+    assert len(km) == len(timed) and len(figures) - len(km) == 10
 
 
 @pytest.mark.parametrize("flag, value, says", [
