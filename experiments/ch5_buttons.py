@@ -13,11 +13,15 @@
    autonomous, the fixed task; the same CPG for both tasks) and a 4-unit
    controller through CPG k (``buttons_speed_cpg``, ``buttons_position_cpg``);
    epochs to convergence of the CPG method, **the CPG's epochs charged to
-   it** (as the thesis), against the single net of the same seed, paired
-   t-test (thesis: 2862.5 vs 8695 for speed, 4440 vs 14670 for position).
+   it** (as the thesis: at each threshold, CPG k's epochs to it, its budget
+   where it never got there, plus controller k's), against the single net of
+   the same seed (thesis: 2862.5 vs 8695 for speed, 4440 vs 14670 for
+   position).
 
-Time to convergence: E smoothed over 10 epochs (SPEC, chapter 5) below
-E_flat/4; a run that never gets there counts as its budget (censored).  Both
+Time to convergence: E smoothed over 10 epochs (SPEC, chapter 5); the
+comparisons are survival data at chapter 5's threshold family (``time_rows``:
+fraction converged, log-rank, Kaplan-Meier medians and figures, a sign test
+over the seeds' pairs; a run that never gets there is censored).  Both
 protocols: thesis (the shipped plain gradient descent at 0.2 / 0.1) and tuned
 (Adam 0.01 for every net).  Every net is drawn at the end as the exact arm it
 drives (stick figures at the touch times, Fig 5.2, 5.6-5.9).
@@ -100,13 +104,16 @@ class Buttons(ArmStudy):
         model = results["model"][0]
         if Path(model["fit_png"]).is_file():
             figs.append((model["fit_png"], "the plant model on held-out configurations", "(not in the thesis)"))
-        return rows(self.key, cfg, self.summarise(cfg, results)), figs, f"Plant model {model['epochs']} epochs."
+        from .time_rows import full_size, km_figures
+
+        got = rows(self.key, cfg, self.summarise(cfg, results), full_size(self, cfg))
+        return got, figs + km_figures(got, out), f"Plant model {model['epochs']} epochs."
 
 
 class ButtonsCpg(Buttons):
     """5.6: 5.4, and controllers through CPGs trained on the fixed task; the CPG method against single nets."""
 
     key = "5.6"
-    summary = "the button tasks through CPGs trained on the fixed task, against single nets; paired t-test"
+    summary = "the button tasks through CPGs trained on the fixed task, against single nets; paired by seed"
     with_cpgs = True
     sizes = {**Buttons.sizes, "cpg_epochs": Size(2000, 5000, "epochs of each CPG")}

@@ -145,9 +145,14 @@ def _endpoint_of(q: np.ndarray) -> np.ndarray:
     return np.array([float(v) for v in chain(0.0, 0.0, c["lengths"], [float(q[0]), float(q[1])], c["heading"])[4:6]])
 
 
-def report_rows(cfg, summary: dict) -> list[dict]:
-    """The rows: the plant model, per protocol the CPGs, the controllers, distal against exact, the virtual
-    target (Fig 5.28) and the fast reaches."""
+def report_rows(cfg, summary: dict, study=None) -> list[dict]:
+    """The rows: the plant model, per protocol the CPGs, the controllers, distal against exact (survival data,
+    paired by seed; ``study``: whose sizes the thesis's are, default ``DynamicArm``), the virtual target (Fig
+    5.28) and the fast reaches."""
+    from . import time_rows as tr
+
+    if study is None:
+        from .ch5_dynamic import DynamicArm as study
     sz, rows = cfg, []
     model = summary["model"]
     rows.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
@@ -167,13 +172,12 @@ def report_rows(cfg, summary: dict) -> list[dict]:
                                               f"the threshold within {sz['epochs']} epochs)", protocol,
                                  arm(k, [x["rms"] for x in m[k][k]], unit="rad"),
                                  thesis={"text": "Fig 5.27: learning curves of 20 controllers, 2000 epochs"}))
-        if "cpg_exact" in st:
-            d_vals, d_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg"]], sz["cpg_epochs"])
-            e_vals, e_cens = censored_epochs([r["convergence_epoch"] for r in st["cpg_exact"]], sz["cpg_epochs"])
-            rows.append(compare("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
-                                               "exact arm's", protocol, arm("distal", d_vals, censored=d_cens),
-                                arm("exact arm", e_vals, censored=e_cens),
-                                thesis={"text": "(ours: the thesis learns by distal learning only)"}, claim=False))
+        if "cpg_exact" in st:  # E_flat is 0 for a goal held constant: the diagram's own threshold joins the family
+            rows.append(tr.row("5.12 distal", "feedback CPGs: distal learning (the model's derivatives) vs the "
+                                              "exact arm's", protocol, tr.arm("distal", st["cpg"], sz["cpg_epochs"]),
+                               tr.arm("exact arm", st["cpg_exact"], sz["cpg_epochs"]), chapter="ch5", paired=True,
+                               thesis={"text": "(ours: the thesis learns by distal learning only)"}, claim=False,
+                               full_size=tr.full_size(study, cfg, ("epochs", "test_reaches"))))
         fast, slow = m["fast"]["fast"], m["1x"]["1x"]
         both = [(f, w) for f, w in zip(fast, slow) if f["rms"] < TRACKS and w["rms"] < TRACKS]
         what = (f"the virtual target's furthest progress along the reach (1 = the goal): fast controllers on fast "

@@ -62,25 +62,50 @@ def test_each_controller_is_pinned_to_the_cpg_of_its_seed_and_to_the_one_model()
     assert "tuned_cpg_exact" not in dyn
 
 
-def _rows(cpg, controller, single, cfg):
+def _records(folder: Path, name: str, epochs: list, budget: int) -> list[dict]:
+    """Train records whose histories converge (E smoothed over 10 epochs below every threshold) at ``epochs``
+    (None: never within ``budget``): E 4.0 until 10 epochs before, 0.01 after; E_flat 1.0."""
+    import numpy as np
+
+    out = []
+    for k, e in enumerate(epochs):
+        E = np.full(budget, 4.0)
+        if e is not None:
+            E[e - 10:] = 0.01
+        np.save(folder / f"{name}{k}.npy", E)
+        out.append({"seed": k, "convergence_epoch": e, "E_flat": 1.0, "threshold": 0.25,
+                    "history": str(folder / f"{name}{k}.npy")})
+    return out
+
+
+def _rows(cpg, controller, single, cfg, folder):
     results = {"model": [{"run": "/r/model", "E_holdout_best": 0.1, "E_flat": 1.0, "epochs": 10,
                           "fit_png": "/nonexistent/fit.png"}],
-               "thesis_cpgs": [{"seed": k, "convergence_epoch": e} for k, e in enumerate(cpg)],
+               "thesis_cpgs": _records(folder, "cpgs", cpg, cfg["cpg_epochs"]),
                "thesis_speed_figures": []}
     for arm, epochs in (("single", single), ("cpg", controller)):
-        results[f"thesis_speed_{arm}"] = [{"seed": k, "convergence_epoch": e} for k, e in enumerate(epochs)]
-    rows, figs, notes = ButtonsCpg().report(cfg, results, Path("out"))
+        results[f"thesis_speed_{arm}"] = _records(folder, arm, epochs, cfg["epochs"])
+    rows, figs, notes = ButtonsCpg().report(cfg, results, folder)
     return {r["id"]: r for r in rows}, figs, notes
 
 
-def test_56_charges_each_cpgs_epochs_to_the_cpg_method():
+def test_56_charges_each_cpgs_epochs_to_the_cpg_method(tmp_path):
     cfg = _cfg(protocol="thesis", task="speed")
-    rows, figs, notes = _rows(cpg=[30, None], controller=[20, 40], single=[90, None], cfg=cfg)
-    method, single = rows["5.6 speed"]["arms"]
+    rows, figs, notes = _rows(cpg=[30, None], controller=[20, 40], single=[90, None], cfg=cfg, folder=tmp_path)
+    row = rows["5.6 speed"]
+    method, single = row["arms"]
     assert method["name"] == "CPG method" and method["values"] == [30 + 20, 50 + 40]  # a CPG never converged: 50
+    assert method["budget"] == 50 + 100 and method["censored"] == 0
     assert single["values"] == [90, 100] and single["censored"] == 1
-    assert rows["5.6 speed"]["thesis"]["a"] == 2862.5 and rows["5.4 speed"]["arms"][0]["values"] == [90, 100]
-    assert figs == [] and notes == "Plant model 10 epochs."
+    assert row["thesis"]["a"] == 2862.5 and rows["5.4 speed"]["arms"][0]["values"] == [90, 100]
+    # chapter 5's family, the CPG charged at each threshold (its own epochs there, or its budget), paired by seed
+    assert [s["threshold"] for s in row["survival"]] == ["E_flat/4 = 0.25", "E_flat/2 = 0.5", "E_flat/10 = 0.1",
+                                                         "thesis 3 as E", "thesis 3 as RMS: E < 0.09"]
+    assert row["survival"][0]["times"] == [[50, 90], [90, None]] and row["survival"][0]["sign"]["a"] == 2
+    assert row["survival"][3]["times"][0][0] < 50  # a window partly at 0.01 is already below 3.0
+    assert row["ordering"].startswith("untested (size)")  # 2 seeds, 100 epochs: below the thesis's 20, 20 000
+    (km,) = figs
+    assert Path(km[0]).is_file() and "Kaplan-Meier" in km[1] and notes == "Plant model 10 epochs."
 
 
 def test_the_protocols_write_the_old_experiments_overrides():
