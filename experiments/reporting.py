@@ -196,9 +196,14 @@ def write_page(report_dir: str | Path, chapter: str) -> Path:
 def _supervised(chapter: str) -> str:
     return ("Protocols (SPEC): **thesis**: " + PROTOCOLS["thesis"] + "; **tuned**: " + PROTOCOLS["tuned"] + ". "
             f"Time to convergence: the first epoch at which E, smoothed over a full window of "
-            f"{SMOOTHING.get(chapter, 300)} epochs, falls below E_flat/4 (E_flat: the error of the best constant "
-            "output); a run that never gets there is *censored* and counts as its epoch budget. Orderings: *holds* "
-            "means the thesis's direction with p < 0.05.")
+            f"{SMOOTHING.get(chapter, 300)} epochs, falls below a threshold; a run that never gets there within its "
+            "budget is *censored*. A comparison of times is survival data at the threshold family (E_flat/4, the "
+            "primary; E_flat/2, E_flat/10, E_flat each run's own, the error of the best constant output; the "
+            "thesis's number as E and as RMS), one table per row: the fraction converged (Fisher), the Kaplan-Meier "
+            "median, the log-rank test, a sign test over paired runs, and the t-test on budget-substituted epochs "
+            "beside them, labelled; the summary's mean counts a censored run as its budget. Orderings: *holds* "
+            "means the thesis's direction at every threshold, log-rank p < 0.05 at the primary; *depends on the "
+            "threshold* where the directions differ; a row below the thesis's size is *untested (size)*.")
 
 
 #: a chapter whose experiments are not supervised learning says what its numbers are instead
