@@ -30,6 +30,7 @@ joins the family, last.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -184,9 +185,11 @@ def row(id: str, what: str, protocol: str, a: Arm, b: Arm, *, chapter: str, pair
         raise ValueError(f"{id}: the arms' families differ ({len(ca)} and {len(cb)} thresholds)")
     names, values = _names([x + y for x, y in zip(ca, cb)])
     times = [survival.Times(tuple([t for _, _, t in col] for col in c)) for c in (ca, cb)]
-    out = survival.time_row(id, what, protocol, (a.name, times[0], a.budget), (b.name, times[1], b.budget),
-                            family=list(zip(names, values)), smoothing=smoothing, paired=paired, thesis=thesis,
-                            claim=claimed(thesis) if claim is None else claim, full_size=full_size)
+    with warnings.catch_warnings():  # the budget-substituted t of nearly identical arms (mostly censored)
+        warnings.filterwarnings("ignore", message="Precision loss", category=RuntimeWarning)
+        out = survival.time_row(id, what, protocol, (a.name, times[0], a.budget), (b.name, times[1], b.budget),
+                                family=list(zip(names, values)), smoothing=smoothing, paired=paired, thesis=thesis,
+                                claim=claimed(thesis) if claim is None else claim, full_size=full_size)
     if a.cpgs is not None or b.cpgs is not None:
         out["charged"] = ("the CPG's epochs to each threshold (on its own task, at its own E_flat; its budget where "
                           "it never got there) plus the controller's; censored where the controller never converged")
