@@ -143,6 +143,21 @@ def test_the_shipped_walk_walks_from_random_starts():
     assert summarise(evaluate(ph[0], ok[0], "bound"))["percent_correct"] == 0.0
 
 
+
+def test_the_walk_fmu_example_exports_co_simulates_and_walks(tmp_path, capsys):
+    """examples/walk_fmu.py: gait_system with gait_walk's values through the export gate, co-simulated by fmpy,
+    the FMU's outputs a walk (exit 0)."""
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "walk_fmu.py"
+    spec = importlib.util.spec_from_file_location("walk_fmu", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--out", str(tmp_path / "walk.fmu")]) == 0
+    out = capsys.readouterr().out
+    assert "Co-Simulation by rk4" in out and "a walk (evaluation" in out and (tmp_path / "walk.fmu").is_file()
+
 @pytest.mark.slow
 def test_training_seed_0_finds_the_shipped_walk(tmp_path):
     """``motorblocks train ch6/gait_walk_es`` (seed 0, 60 generations: about a minute) ends at ch6/gait_walk's
