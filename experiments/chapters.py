@@ -5,7 +5,8 @@
     motorblocks reproduce ch4 --full --scheduler tcp://HOST:8786
     motorblocks reproduce ch5 --plan                             # every study's stages, nothing trained
 
-4.7-vs-4.5 runs for both tasks under both protocols (four comparisons); 5.6
+4.5 runs with continuous and discrete I (the discrete-I generalisation is a claim of the thesis); 4.7-vs-4.5
+runs for both tasks under both protocols (four comparisons); 5.6
 includes 5.4's single nets (and, here, the exact arm), so 5.4 is not run
 again.  A study that fails stops the chapter with its own message (the ones
 before it keep their records on the page).
@@ -18,7 +19,7 @@ from .study import Chapter
 class ChapterFour(Chapter):
     key = "ch4"
     summary = "every chapter-4 experiment above, one after another, and the report docs/reproduction/ch4.md"
-    entries = [("4.4", {}), ("4.5", {}), ("4.7", {}),
+    entries = [("4.4", {}), ("4.5", {"variant": "both"}), ("4.7", {}),
                ("4.7-vs-4.5", {"task": "frequency", "optimizer": "tuned"}),
                ("4.7-vs-4.5", {"task": "frequency", "optimizer": "thesis"}),
                ("4.7-vs-4.5", {"task": "phase", "optimizer": "tuned"}),
