@@ -503,6 +503,29 @@ def _new_folder(root: Path, key: str) -> Path:
     raise MotorblocksError(f"could not make a fresh folder under {root} for {key}")
 
 
+def fingerprint(study: Study, cfg: Config) -> dict:
+    """What makes two runs of a study the same run: its key, its config and its stages' keys."""
+    return {"study": study.key, "config": cfg.describe(), "stages": [st.key for st in study.plan(cfg)]}
+
+
+def latest_folder(study: Study, cfg: Config) -> Path | None:
+    """The latest folder under RUNS/experiments/ of this study with this config (finished or not), or None."""
+    want = json.loads(json.dumps(fingerprint(study, cfg)))
+    found = []
+    for p in (cfg.runs / "experiments").glob(f"{study.key}-*"):
+        try:
+            plan = json.loads((p / "plan.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if {k: plan.get(k) for k in want} == want:
+            found.append(p)
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
+
+
+def finished(study: Study, folder: Path) -> bool:
+    return (folder / f"reproduce_{study.key}.json").is_file()
+
+
 def _resumable(runs: Path, key: str, fingerprint: dict) -> Path:
     """The latest folder of study ``key`` without its summary, if it was planned with the same config."""
     root = runs / "experiments"
@@ -545,6 +568,9 @@ class Chapter:
         p.add_argument("--only", metavar="NAMES", help="a comma-separated subset, e.g. 4.8,4.9 (default: all)")
         p.add_argument("--no-progress", action="store_true", help="no progress bars")
         p.add_argument("--plan", action="store_true", help="list each study's stages and stop")
+        p.add_argument("--resume", action="store_true",
+                       help="continue where an earlier run of the chapter with these options stopped: a study "
+                            "finished with them is kept, an unfinished one continues, the rest run")
         add_executor_arguments(p)
         p.add_argument("--report", metavar="DIR", help="the report's folder (default RUNS/reproduction; the "
                                                        "project's pages: docs/reproduction)")
@@ -584,7 +610,11 @@ class Chapter:
                 continue
             print(f"== {cls.key} [{i}/{len(plan)}] {name} {cfg.describe()}", flush=True)
             t1 = time.perf_counter()
-            run_study(study(), cfg)
+            before = latest_folder(study(), cfg) if getattr(args, "resume", False) else None
+            if before is not None and finished(study(), before):
+                print(f"== {cls.key} [{i}/{len(plan)}] {name}: finished before in {before}: kept", flush=True)
+                continue
+            run_study(study(), cfg, folder=before)
             print(f"== {cls.key} [{i}/{len(plan)}] {name}: {(time.perf_counter() - t1) / 60:.1f} min", flush=True)
         if not args.plan:
             report = plan[-1][2].report if plan else None

@@ -27,3 +27,20 @@ def test_a_bad_subset_is_refused_before_any_work(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "4.13 not a chapter-4 experiment" in err and "4.4, 4.5, 4.7" in err
     assert not (tmp_path / "experiments").exists()
+
+
+def test_a_resumed_chapter_keeps_finished_studies_and_continues_the_rest(tmp_path, monkeypatch, capsys):
+    from motorblocks.experiments import study as st
+
+    monkeypatch.setattr(ChapterFive, "entries", [("5.4", {"seeds": 1, "epochs": 3, "model_epochs": 5, "steps": 100,
+                                                           "task": "speed", "protocol": "tuned"})])
+    ran = []
+    real = st.run_study
+    monkeypatch.setattr(st, "run_study", lambda study, cfg, **kw: ran.append(kw) or real(study, cfg, **kw))
+    args = ["reproduce", "ch5", "--runs", str(tmp_path), "--no-progress"]
+    assert main(args) == 0 and ran == [{"folder": None}]
+    assert main([*args, "--resume"]) == 0
+    assert "finished before in" in capsys.readouterr().out and len(ran) == 1  # kept, not run again
+    (folder,) = (tmp_path / "experiments").glob("5.4-*")
+    (folder / "reproduce_5.4.json").unlink()  # as if it had stopped before its summary
+    assert main([*args, "--resume"]) == 0 and ran[-1] == {"folder": folder}
