@@ -145,14 +145,12 @@ def _endpoint_of(q: np.ndarray) -> np.ndarray:
     return np.array([float(v) for v in chain(0.0, 0.0, c["lengths"], [float(q[0]), float(q[1])], c["heading"])[4:6]])
 
 
-def report_rows(cfg, summary: dict, study=None) -> list[dict]:
+def report_rows(cfg, summary: dict, study) -> list[dict]:
     """The rows: the plant model, per protocol the CPGs, the controllers, distal against exact (survival data,
-    paired by seed; ``study``: whose sizes the thesis's are, default ``DynamicArm``), the virtual target (Fig
+    paired by seed; ``study``: the Study whose sizes are compared with the thesis's), the virtual target (Fig
     5.28) and the fast reaches."""
     from . import time_rows as tr
 
-    if study is None:
-        from .ch5_dynamic import DynamicArm as study
     sz, rows = cfg, []
     model = summary["model"]
     rows.append(describe("5.12 model", "the dynamic arm's plant model (MLP 6-50-2, q'' from q, q', tau): best "
