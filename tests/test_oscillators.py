@@ -80,14 +80,9 @@ def coupled_by_hand(M, X, t, a, f, k1, k2, b, p, q, phase):
     return np.concatenate([a * (-x + sigmoid(fc + b * (y - z))), x - p * y, x - q * z])
 
 
-def test_coupled_derivatives_by_hand(osc, rng):
-    s = wrap(osc.CoupledOscillators(b=48.0, p=0.9, q=0.12, phase=[0.0, 0.5, 1.0, 1.5], topology="ring"))
-    lam = np.array([-0.1, -0.25, -0.3, -0.15])  # connections 1-2, 2-3, 3-4, 4-1
-    l12, l23, l34, l41 = lam
-    M = np.array([[0, l12, 0, l41],  # front-left feels back-left and front-right
-                  [l12, 0, l23, 0],
-                  [0, l23, 0, l34],
-                  [l41, 0, l34, 0]])
+def _four_cells_by_hand(osc, rng, M, lam, **options):
+    """x', y', z' of four cells with coupling matrix M (M[i, j] = lambda_ji) at random unsaturated points."""
+    s = wrap(osc.CoupledOscillators(b=48.0, p=0.9, q=0.12, phase=[0.0, 0.5, 1.0, 1.5], **options))
     P = params(s, lam=lam, a=4.5, f=130.0, k1=0.2, k2=1.7)
     for _ in range(5):
         x, y, t = rng.uniform(0, 1, 4), rng.uniform(-0.5, 1, 4), rng.uniform(0, 10)
@@ -98,22 +93,23 @@ def test_coupled_derivatives_by_hand(osc, rng):
         expect = coupled_by_hand(M, X, t, 4.5, 130.0, 0.2, 1.7, 48.0, 0.9, 0.12, [0.0, 0.5, 1.0, 1.5])
         np.testing.assert_allclose(expect[:4], 4.5 * (-x + sigmoid(r)), rtol=1e-9)
         np.testing.assert_allclose(ode(s, t, X, [], P), expect, rtol=1e-12, atol=1e-14)
+
+
+def test_coupled_derivatives_by_hand(osc, rng):
+    lam = np.array([-0.1, -0.25, -0.3, -0.15])
+    l12, l23, l34, l41 = lam  # the ring's connections 1-2, 2-3, 3-4, 4-1
+    _four_cells_by_hand(osc, rng, np.array([[0, l12, 0, l41],  # front-left feels back-left and front-right
+                                            [l12, 0, l23, 0],
+                                            [0, l23, 0, l34],
+                                            [l41, 0, l34, 0]]), lam, topology="ring")
     # the default directed cycle: lam is lambda_13, lambda_34, lambda_42, lambda_21; M[i, j] = lambda_ji
-    c = wrap(osc.CoupledOscillators(b=48.0, p=0.9, q=0.12, phase=[0.0, 0.5, 1.0, 1.5]))
     l13, l34, l42, l21 = lam
     M = np.array([[0, l21, 0, 0],   # front-left feels only back-left (2 -> 1)
                   [0, 0, 0, l42],   # back-left feels front-right (4 -> 2)
                   [l13, 0, 0, 0],   # back-right feels front-left (1 -> 3)
                   [0, 0, l34, 0]])  # front-right feels back-right (3 -> 4)
     np.testing.assert_array_equal(osc.CoupledOscillators().coupling_matrix(lam), M.T)  # entry [j, i] is lambda_ji
-    P = params(c, lam=lam, a=4.5, f=130.0, k1=0.2, k2=1.7)
-    for _ in range(3):
-        x, y, t = rng.uniform(0, 1, 4), rng.uniform(-0.5, 1, 4), rng.uniform(0, 10)
-        r = rng.uniform(-3, 3, 4)
-        fc = 130.0 * (1 + 0.2 * np.sin(1.7 * t + np.array([0.0, 0.5, 1.0, 1.5])) + M @ x)
-        X = np.concatenate([x, y, y + (fc - r) / 48.0])
-        expect = coupled_by_hand(M, X, t, 4.5, 130.0, 0.2, 1.7, 48.0, 0.9, 0.12, [0.0, 0.5, 1.0, 1.5])
-        np.testing.assert_allclose(ode(c, t, X, [], P), expect, rtol=1e-12, atol=1e-14)
+    _four_cells_by_hand(osc, rng, M, lam)
     # directed pairs [j, i]: j's effect on i only; here 1 -> 2 and 3 -> 1, among 3 cells
     d = wrap(osc.CoupledOscillators(n=3, coupling=[[1, 2], [3, 1]], directed=True))
     P = params(d, lam=[-0.4, -0.7], k1=0.1)
