@@ -1,15 +1,22 @@
 """Compile a lane kernel's C with gcc once per machine, cache the library, load it with ctypes.
 
 The shared library lives in ``compile.cache_dir()`` under the hash of its C
-source, the flags, the compiler and the CPU model, so a kernel is compiled
-once per machine and loaded at once by every later run and process.
+source, the flags, the compiler, the CPU model and what ``-march=native``
+means here (``machine.target()``: the ISA and tuning the compiler predefines),
+its name saying the ISA (``lanes-avx2+fma-L4-<hash>.so``), so a kernel is
+compiled once per machine and loaded at once by every later run and process,
+and a cache shared between machines never loads code built for another ISA.
 
 Flags: ``-O3 -march=native`` and ``-ffp-contract=off`` (no fused
 multiply-adds formed by the compiler: every operation of the pieces is one
 IEEE operation, the same in vector and scalar code, so a net's result does not
 depend on its lane, on how many lanes a block has, or on checkpoints);
 ``-fno-math-errno`` (libm's errno is never read; lets gcc vectorise sqrt,
-floor and the like, values unchanged).  No -ffast-math.  The limit on
+floor and the like, values unchanged); ``-fno-trapping-math`` (no FP trap is
+ever read: gcc may compute both sides of a select, so that it if-converts
+clib's exp, expm1, tanh, sin and cos and vectorises them on AVX2, which has
+no AVX-512 masks; values unchanged: measured bit for bit, n = 9, 20 nets,
+0.56 -> 0.35 ms per net on AVX2).  No -ffast-math.  The limit on
 alias queries of value numbering keeps gcc's time on the long straight-line
 pieces down (RK4 at 8 lanes: 62 s -> 12 s) at no measured cost in speed.
 """
@@ -27,8 +34,10 @@ from pathlib import Path
 from motorblocks.core.errors import SolverError
 
 from ..compile import _cpu_model, build_library, c_compiler, cache_dir
+from . import machine
 
-FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "--param=sccvn-max-alias-queries-per-access=50",
+FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math",
+         "--param=sccvn-max-alias-queries-per-access=50",
          "-fPIC", "-shared", "-pthread")
 
 #: gcc runs in this process (the tests count them: a new horizon must not add one)
@@ -54,10 +63,12 @@ def _compiler_version(cc: str) -> str:
 
 
 def library_path(source: str, name: str = "lanes", extra: tuple[str, ...] = ()) -> Path:
+    """Where the library of ``source`` is cached: keyed by the source, the flags, the compiler, the CPU and
+    the target (``machine.target()``), named by ``name`` and the ISA."""
     cc = compiler()
-    cpu = f"{platform.machine()} {_cpu_model()} {_compiler_version(cc)}"
+    cpu = f"{platform.machine()} {_cpu_model()} {_compiler_version(cc)} {machine.target()}"
     key = hashlib.sha256((source + " ".join(FLAGS + extra) + cpu).encode()).hexdigest()[:20]
-    return cache_dir() / f"{name}-{key}.so"
+    return cache_dir() / f"{name}-{machine.isa()}-{key}.so"
 
 
 def load(source: str, name: str = "lanes", extra: tuple[str, ...] = ()) -> ctypes.CDLL:

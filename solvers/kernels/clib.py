@@ -97,14 +97,14 @@ _TEMPLATE = r"""
 #define MB_FMA(a, b, c) ((a) * (b) + (c))
 #endif
 
-static inline double mb_asd(int64_t i) { double d; memcpy(&d, &i, sizeof d); return d; }
-static inline int64_t mb_asi(double d) { int64_t i; memcpy(&i, &d, sizeof i); return i; }
-static inline double mb_fmin(double a, double b) { return a != a ? b : (b < a ? b : a); }
-static inline double mb_fmax(double a, double b) { return a != a ? b : (b > a ? b : a); }
-static inline double mb_sign(double a) { return a > 0 ? 1.0 : (a < 0 ? -1.0 : a); }
+static inline __attribute__((always_inline)) double mb_asd(int64_t i) { double d; memcpy(&d, &i, sizeof d); return d; }
+static inline __attribute__((always_inline)) int64_t mb_asi(double d) { int64_t i; memcpy(&i, &d, sizeof i); return i; }
+static inline __attribute__((always_inline)) double mb_fmin(double a, double b) { return a != a ? b : (b < a ? b : a); }
+static inline __attribute__((always_inline)) double mb_fmax(double a, double b) { return a != a ? b : (b > a ? b : a); }
+static inline __attribute__((always_inline)) double mb_sign(double a) { return a > 0 ? 1.0 : (a < 0 ? -1.0 : a); }
 
 /* x = k ln2 + r: returns r, k in *k (|x| <= 746) */
-static inline double mb_reduce_ln2(double x, int64_t *k) {
+static inline __attribute__((always_inline)) double mb_reduce_ln2(double x, int64_t *k) {
     double kd = x * MB_LOG2E + MB_SHIFT;
     *k = mb_asi(kd) - mb_asi(MB_SHIFT);
     kd -= MB_SHIFT;
@@ -113,19 +113,19 @@ static inline double mb_reduce_ln2(double x, int64_t *k) {
 }
 
 /* expm1(r) - r for |r| <= ln2/2 + tiny: r^2 (1/2 + r/6 + ...) */
-static inline double mb_expm1_tail(double r) {
+static inline __attribute__((always_inline)) double mb_expm1_tail(double r) {
     return r * r * (@EXP_POLY@);
 }
 
 /* 2^k for -1022 <= k <= 1023 (the shift on unsigned: defined for every k) */
-static inline double mb_pow2(int64_t k) {
+static inline __attribute__((always_inline)) double mb_pow2(int64_t k) {
     uint64_t b = (uint64_t)(k + 1023) << 52;
     double d;
     memcpy(&d, &b, sizeof d);
     return d;
 }
 
-static inline double mb_exp(double x) {
+static inline __attribute__((always_inline)) double mb_exp(double x) {
     double xc = x > 709.8 ? 709.8 : x;
     xc = xc < -745.2 ? -745.2 : xc;
     int64_t k;
@@ -137,7 +137,7 @@ static inline double mb_exp(double x) {
     return x < -745.2 ? 0.0 : y;
 }
 
-static inline double mb_expm1(double x) {
+static inline __attribute__((always_inline)) double mb_expm1(double x) {
     double xc = x > 709.8 ? 709.8 : x;
     xc = xc < -40.0 ? -40.0 : xc;
     int64_t k;
@@ -152,7 +152,7 @@ static inline double mb_expm1(double x) {
     return x < -40.0 ? -1.0 : y;
 }
 
-static inline double mb_tanh(double x) {
+static inline __attribute__((always_inline)) double mb_tanh(double x) {
     double a = fabs(x);
     a = a > 22.0 ? 22.0 : a;
     double e = mb_expm1(2.0 * a);
@@ -160,7 +160,7 @@ static inline double mb_tanh(double x) {
 }
 
 /* x = k pi/2 + r, |r| <= pi/4 + tiny for |x| <= MB_TRIG_BIG; k in *k */
-static inline double mb_reduce_pio2(double x, int64_t *k) {
+static inline __attribute__((always_inline)) double mb_reduce_pio2(double x, int64_t *k) {
     double kd = x * MB_2_PI + MB_SHIFT;
     *k = mb_asi(kd) - mb_asi(MB_SHIFT);
     kd -= MB_SHIFT;
@@ -169,30 +169,30 @@ static inline double mb_reduce_pio2(double x, int64_t *k) {
     return r - kd * MB_PIO2_3;
 }
 
-static inline double mb_sin_poly(double r) {
+static inline __attribute__((always_inline)) double mb_sin_poly(double r) {
     double z = r * r;
     return r + r * z * (@SIN_POLY@);
 }
 
-static inline double mb_cos_poly(double r) {
+static inline __attribute__((always_inline)) double mb_cos_poly(double r) {
     double z = r * r, hz = 0.5 * z, w = 1.0 - hz;
     return w + (((1.0 - w) - hz) + z * z * (@COS_POLY@));
 }
 
 /* sin of k pi/2 + r, from sin r and cos r */
-static inline double mb_quadrant(int64_t k, double s, double c) {
+static inline __attribute__((always_inline)) double mb_quadrant(int64_t k, double s, double c) {
     double v = (k & 1) ? c : s;
     return (k & 2) ? -v : v;
 }
 
-static inline double mb_sin(double x) {
+static inline __attribute__((always_inline)) double mb_sin(double x) {
     double xc = fabs(x) <= MB_TRIG_BIG ? x : 0.0;
     int64_t k;
     double r = mb_reduce_pio2(xc, &k);
     return mb_quadrant(k, mb_sin_poly(r), mb_cos_poly(r));
 }
 
-static inline double mb_cos(double x) {
+static inline __attribute__((always_inline)) double mb_cos(double x) {
     double xc = fabs(x) <= MB_TRIG_BIG ? x : 0.0;
     int64_t k;
     double r = mb_reduce_pio2(xc, &k);

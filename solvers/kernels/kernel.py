@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -19,6 +18,7 @@ import numpy as np
 from motorblocks.core.errors import SolverError
 
 from ..integrate import check_periods
+from . import machine
 from .build import load
 from .clib import library
 from .driver import PARAMS, driver
@@ -28,40 +28,78 @@ from .pieces import Pieces, build_pieces
 
 _P = ctypes.c_void_p  # arrays are passed as their addresses (``_ptr``)
 _L = ctypes.c_long
-#: states and tapes above this many bytes per block make the kernel checkpoint (``checkpoint=None``):
-#: measured (9-unit CTRNN, 8 lanes), storing all is the faster up to about this size, recomputing beyond
-STORE_BUDGET = 32 * 2**20
+#: states and tapes above this many bytes per block make the kernel checkpoint (``checkpoint=None``; a block
+#: per thread at a time).  Checkpoints cost one more forward sweep whatever their interval; measured (AVX2,
+#: 4 lanes or the matrix form's 1), storing all was as fast or faster up to 167 MB a block: RK4 n = 256 one
+#: net 338 against 454 ms (121 MB), n = 128 97 against 112 ms (60 MB), n = 9 30 000 steps 20 nets 17.7
+#: against 20.2 ms (167 MB); Euler n = 9 and 32, 30 000 steps, 5.6 against 6.0 and 25.6 against 27.7 ms
+#: (43 and 37 MB).  (It was 32 MB, from a 9-unit net on 8 lanes.)
+STORE_BUDGET = 128 * 2**20
 
 
-def pieces_source(pieces: Pieces, system, form: str = "scalar") -> tuple[str, tuple[int, int], int]:
-    """The C of the emitted pieces (mb_step, mb_rstep, mb_err, mb_rerr), their tape sizes and the work
-    space they use (doubles per lane; 0 for the scalar form)."""
+#: the scalar form as one loop over the lanes per function (``emit.emit_split``'s ``fused``)
+FUSED = True
+#: the matrix form leaves the step's outer product into the gradient in a buffer over steps
+#: (``matrix.code.Deferred``) instead of adding it at every step, where a step has one (Euler): then each
+#: element of the gradient is read and written once per 32 steps instead of at every step (measured, AVX2,
+#: one net: n = 128 29.1 -> 24.6 ms, n = 256 112 -> 100 ms; the same bits, the sums in the same order).
+#: Where a step has several (RK4: 4, Heun: 2) the step's pass adds them together and is as fast or faster
+#: (RK4, n = 128: 94 against 104 ms deferred), so they are not deferred.
+DEFER = True
+
+
+def pieces_source(pieces: Pieces, system, form: str = "scalar"):
+    """(C of the emitted pieces (mb_step, mb_rstep, mb_err, mb_rerr), their tape sizes, the work space they
+    use (doubles per lane; 0 for the scalar form), the deferred outer products (``driver``'s ``rank``) or None)."""
     X, P, U = Arg("x"), Arg("p"), Arg("u")
     T, DT, W, XB = Arg("t", False), Arg("dt", False), Arg("w", False), Arg("xb")
     where = f"the rollout of {system.name}"
     step_io = ([X, P, U, T, DT, XB], [Arg("y0"), Arg("y0"), Arg("y1", add=True)])
     err_io = ([X, P, U, T, DT, W], [Arg("y0", add=True), Arg("y0", add=True), Arg("y1", add=True)])
     if form == "matrix":
-        fs, rs, nts, ws = emit_matrix(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
-        fe, re, nte, we = emit_matrix(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
-        return fs + rs + fe + re, (nts, nte), max(ws, we)
-    fs, rs, nts = emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
-    fe, re, nte = emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
-    return fs + rs + fe + re, (nts, nte), 0
+        fs, rs, nts, ws, d = emit_matrix(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where,
+                                         defer="y1" if DEFER else None)
+        if d is not None and sum(len(t) for t in d.groups.values()) > 1:  # see DEFER: one outer product a step only
+            fs, rs, nts, ws, d = emit_matrix(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where)
+        fe, re, nte, we, _ = emit_matrix(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where)
+        rank = None if d is None else (d.size, sum(len(t) for t in d.groups.values()), d.flush_c())
+        return fs + rs + fe + re, (nts, nte), max(ws, we), rank
+    fs, rs, nts = emit_split(pieces.step, ("mb_step", "mb_rstep"), PARAMS, *step_io, 1, where, fused=FUSED)
+    fe, re, nte = emit_split(pieces.err, ("mb_err", "mb_rerr"), PARAMS, *err_io, 1, where, fused=FUSED)
+    return fs + rs + fe + re, (nts, nte), 0, None
 
 
 #: a System whose scalar ode has more instructions than this is emitted in the matrix form (``form=None``)
 MATRIX_FORM_ABOVE = 2000
+#: ... and so is one whose scalar step (the method's step and its derivative) has more than this: gcc's time
+#: grows faster than the instructions (measured, AVX2, 4 lanes, CTRNN: 4564 instructions (Euler, n = 24) 3.2 s,
+#: 4572 (RK4, n = 12) 3.4 s, 7692 (RK4, n = 16) 7.8 s, 11 612 (RK4, n = 20) 15 s), the matrix form's C does not
+#: grow with n (0.5-2 s at any n)
+SCALAR_STEP_MAX = 5000
 
 
-def form_for(system) -> str:
-    """"matrix" where the scalar form is large (matrix products of about n >= 32), else "scalar"."""
-    return "matrix" if system.ode.n_instructions() > MATRIX_FORM_ABOVE else "scalar"
+def form_for(system, method: str | None = None, targets=(), wrt=None) -> str:
+    """"matrix" where the scalar form is large (matrix products of about n >= 32; with a ``method``, a step of
+    more than SCALAR_STEP_MAX instructions: RK4 beyond n = 12, Euler beyond n = 24), else "scalar"."""
+    if system.ode.n_instructions() > MATRIX_FORM_ABOVE:
+        return "matrix"
+    if method is None:
+        return "scalar"
+    return "matrix" if _scalar_pieces(system, method, targets, wrt).step.n_instructions() > SCALAR_STEP_MAX else "scalar"
+
+
+def _scalar_pieces(system, method: str, targets, wrt) -> Pieces:
+    cache = system.__dict__.setdefault("_functions", {})
+    key = ("lane-pieces", method, tuple(targets), None if wrt is None else tuple(wrt))
+    if key not in cache:
+        cache[key] = build_pieces(system, method, targets, None if wrt is None else np.asarray(wrt, dtype=int))
+    return cache[key]
 
 
 def lanes_for(K: int) -> int:
-    """Lanes per block for K nets: 8 (one 512-bit vector of doubles, the fastest per net measured), 1 for one net."""
-    return 1 if K == 1 else 8
+    """Lanes per block for K nets: one vector of doubles of this machine (``machine.lane_width``: 8 with
+    AVX-512, 4 with AVX2, 2 with SSE2 or NEON; ``$MOTORBLOCKS_LANES`` overrides), 1 for one net."""
+    return 1 if K == 1 else machine.lane_width()
 
 
 class LaneKernel:
@@ -76,13 +114,14 @@ class LaneKernel:
     def __init__(self, system, method: str, targets, *, lanes: int | None = None, wrt=None,
                  threads: int | None = None, form: str | None = None):
         self.system, self.method, self.lanes = system, method, lanes
-        self.threads = max(1, threads or os.cpu_count() or 1)
+        self.threads = max(1, threads or machine.cpus())
         cache = system.__dict__.setdefault("_functions", {})
-        form = form or form_for(system)
-        key = ("lanes", form, method, tuple(targets), None if wrt is None else tuple(np.flatnonzero(wrt)))
+        wrt_i = None if wrt is None else tuple(int(i) for i in np.flatnonzero(wrt))
+        form = form or form_for(system, method, targets, wrt_i)
+        key = ("lane-kernel", form, method, tuple(targets), wrt_i)
         if key not in cache:
             cache[key] = _emitted(system, method, targets, None if wrt is None else np.flatnonzero(wrt), form)
-        self.form, self.wrt, self._pieces, self._tapes, self._scratch = cache[key]
+        self.form, self.wrt, self._pieces, self._tapes, self._scratch, self._rank = cache[key]
         self._libs: dict[int, ctypes.CDLL] = {}
         self._work: np.ndarray | None = None
         self._lock = threading.Lock()
@@ -93,12 +132,17 @@ class LaneKernel:
 
     def source(self, lanes: int) -> str:
         s = self.system
-        return driver(s.nx, s.nu, s.np, len(self.wrt), lanes, self._tapes, library(), self._pieces, self._scratch)
+        return driver(s.nx, s.nu, s.np, len(self.wrt), lanes, self._tapes, library(), self._pieces, self._scratch,
+                      self._rank)
 
     def library(self, lanes: int) -> ctypes.CDLL:
         """The compiled kernel for ``lanes`` lanes per block (compiled now unless cached)."""
         if lanes not in self._libs:
-            lib = load(self.source(lanes))
+            lib = load(self.source(lanes), f"lanes-L{lanes}")
+            lib.mb_lanes_isa.restype = ctypes.c_char_p
+            if lib.mb_lanes_isa().decode() != machine.isa():
+                raise SolverError(f"lane kernel: the cached library was built for {lib.mb_lanes_isa().decode()}, "
+                                  f"this machine runs {machine.isa()}")
             lib.mb_lanes_run.argtypes = [_L, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_P] * 8
             lib.mb_lanes_run_threads.argtypes = [ctypes.c_int, _L, _L, _L, ctypes.c_int, ctypes.c_double] + [_P] * 8 + [_L]
             lib.mb_lanes_work.argtypes, lib.mb_lanes_work.restype = [_L, _L], _L
@@ -106,12 +150,19 @@ class LaneKernel:
             self._libs[lanes] = lib
         return self._libs[lanes]
 
+    def isa(self) -> str:
+        """The vector instruction set the kernel's code is built for (as its library reports it; before the
+        first build, what it will be built for: ``machine.isa()``)."""
+        for lib in self._libs.values():
+            return lib.mb_lanes_isa().decode()
+        return machine.isa()
+
     def lanes_of(self, K: int) -> int:
         """Lanes per block: as given, else ``lanes_for(K)``; the matrix form runs one net per block (its
         loops are vectorised along the matrices' rows, and one net's matrices stay in cache)."""
         return self.lanes or (1 if self.form == "matrix" else lanes_for(K))
 
-    def checkpoint_for(self, steps: int, checkpoint: int | None, lanes: int = 8) -> int:
+    def checkpoint_for(self, steps: int, checkpoint: int | None, lanes: int = 1) -> int:
         """The interval used: ``checkpoint`` itself, or (None) every state unless that passes STORE_BUDGET."""
         if checkpoint is not None:
             return max(0, int(checkpoint))
@@ -171,7 +222,7 @@ class LaneKernel:
             return
         if self._pool is None or self._pool._max_workers != threads:
             self._pool = ThreadPoolExecutor(threads)
-        bounds = [nb * i // threads for i in range(threads + 1)]
+        bounds = machine.split(nb, threads)
         work = [ptr[-1] + 8 * i * stride for i in range(threads)]
         futures = [self._pool.submit(lib.mb_lanes_run, bounds[i], bounds[i + 1], steps, c, int(grad), dt,
                                      *ptr[:-1], work[i]) for i in range(threads)]
@@ -180,15 +231,15 @@ class LaneKernel:
 
 
 def _emitted(system, method: str, targets, wrt, form: str):
-    """(form, wrt, C of the pieces, tapes, work space): the matrix form where asked and possible, the
-    scalar form otherwise (an operation the matrix form has no loop for falls back to it)."""
+    """(form, wrt, C of the pieces, tapes, work space, deferred outer products): the matrix form where asked
+    and possible, the scalar form otherwise (an operation the matrix form has no loop for falls back to it)."""
     if form == "matrix":
         try:
             pieces = build_pieces(system, method, targets, wrt, form="matrix")
             return ("matrix", pieces.wrt, *pieces_source(pieces, system, "matrix"))
         except SolverError:
             pass
-    pieces = build_pieces(system, method, targets, wrt)
+    pieces = _scalar_pieces(system, method, targets, None if wrt is None else tuple(int(i) for i in wrt))
     return ("scalar", pieces.wrt, *pieces_source(pieces, system))
 
 

@@ -15,8 +15,9 @@ Lanes are columns (structure of arrays, as the gradient kernels); the driver
 reads the caller's arrays in place (start states (nx, K), inputs (K, nu,
 steps+1), parameters (np, K)) and writes the signals as (K, steps+1, size).
 The columns are split over POSIX threads in contiguous ranges (``plan``), each
-cut in blocks of one vector of doubles (``native_width``: 4 with AVX2, 8 with
-AVX-512); the C holds a block driver per width a plan uses.
+cut in blocks of one vector of doubles (``machine.lane_width``: 4 with AVX2, 8
+with AVX-512, ``$MOTORBLOCKS_LANES`` to override); the C holds a block driver
+per width a plan uses.
 
 ``math``: "libm" calls the C library's exp, sin, ... per lane (every other
 operation is one IEEE operation, no fused multiply-adds: ``build.FLAGS``), so
@@ -35,11 +36,8 @@ use a second core.
 from __future__ import annotations
 
 import ctypes
-import os
 import re
-import subprocess
 import threading
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -47,10 +45,11 @@ import numpy as np
 from motorblocks.core.errors import SolverError
 
 from ..integrators import integrator
+from . import machine
 from .build import load
 from .clib import library
-from .build import compiler
 from .emit import Arg, emit_split, instructions
+from .machine import native_width  # noqa: F401  (where it was first; machine.py holds it for every kernel)
 from .ops import OPS
 
 _P = ctypes.c_void_p
@@ -63,9 +62,9 @@ PARAMS = ("const double *restrict x, const double *restrict p, const double *res
 #: the math of the lanes: "libm" (bit for bit CasADi's) or "lanes" (clib's vectorised functions)
 MATHS = ("libm", "lanes")
 
-#: after ``build.FLAGS``: FP operations may be computed where their result is not used (no trap is ever read;
-#: values unchanged), so that gcc if-converts clib's selects and vectorises them without AVX-512's masks
-EXTRA_FLAGS = ("-fno-trapping-math",)
+#: after ``build.FLAGS`` (which now hold -fno-trapping-math, what this first added for every kernel: gcc
+#: if-converts clib's selects and vectorises them without AVX-512's masks)
+EXTRA_FLAGS: tuple[str, ...] = ()
 
 LIBM = "\n".join(f"#define mb_{f}(a) {f}(a)" for f in ("exp", "expm1", "tanh", "sin", "cos")) + "\n"
 
@@ -125,18 +124,6 @@ def pieces_source(step: ca.Function, sig: ca.Function, where: str) -> tuple[str,
     return text, caches[0], caches[1]
 
 
-@lru_cache(maxsize=None)
-def native_width() -> int:
-    """Doubles per vector register of the code gcc -march=native writes here: 8 (AVX-512), 4 (AVX), 2 (SSE2)."""
-    try:
-        res = subprocess.run([compiler(), "-march=native", "-dM", "-E", "-x", "c", os.devnull], capture_output=True,
-                             text=True, timeout=60)
-        macros = set(line.split()[1] for line in res.stdout.splitlines() if line.startswith("#define "))
-    except (OSError, subprocess.SubprocessError):
-        return 1
-    return 8 if "__AVX512F__" in macros else 4 if "__AVX__" in macros else 2 if "__SSE2__" in macros else 1
-
-
 def lanes_for(K: int, width: int) -> int:
     """Lanes per block for K trials: one vector of doubles (``width``), fewer when K is smaller."""
     L = 1
@@ -172,7 +159,7 @@ class TrialKernel:
     Construction emits and compiles the C (once per machine: ``build.load``) and refuses with a SolverError
     what the kernels cannot run (the caller then keeps CasADi's map).  ``threads``: POSIX threads the
     columns are split over (None: the CPUs, at most one per vector's worth of columns); ``lanes``: per block
-    (None: one vector of doubles, ``native_width``, or fewer where a thread has fewer columns).  A column's
+    (None: one vector of doubles, ``machine.lane_width``, or fewer where a thread has fewer columns).  A column's
     result does not depend on either."""
 
     def __init__(self, system, exp, signal: str, K: int, *, math: str = "libm", lanes: int | None = None,
@@ -186,10 +173,10 @@ class TrialKernel:
             step, sig, used = trial_pieces(system, exp, signal)
             cache[key] = (*pieces_source(step, sig, f"the trials of {system.name}"), used, sig.size1_out(0))
         self._pieces, self._nc_step, self._nc_sig, self.used, self.size = cache[key]
-        self.width = native_width()
+        self.width = machine.lane_width()
         # threads: given, or one per vector's worth of columns (up to the CPUs): a thread for fewer costs more
         # than it saves (measured, 3 agents on 2 shared cores: 1.5 ms of CPU and twice the wall against 1.1 ms)
-        self.threads = max(1, min(threads or min(os.cpu_count() or 1, -(-K // self.width)), K, 64))
+        self.threads = max(1, min(threads or min(machine.cpus(), -(-K // self.width)), K, 64))
         self.lanes = lanes or lanes_for(-(-K // self.threads), self.width)
         blocks, bounds = plan(K, self.threads, self.lanes, pad=math == "lanes")
         self.blocks = blocks
@@ -213,7 +200,7 @@ class TrialKernel:
         cases = "\n".join(f"        case {w}: mb_block_{w}(j->col[b], j->K, j->steps, j->dt, j->X0, j->U, j->Q, j->S); "
                           f"break;" for w in widths or self.widths)
         return ("#include <pthread.h>\n#include <stdint.h>\n#include <string.h>\n" + lib + head + "".join(parts) +
-                _DRIVER.replace("@CASES@", cases))
+                _DRIVER.replace("@CASES@", cases) + machine.isa_c("mb_trials_isa"))
 
     def _library(self) -> ctypes.CDLL:
         lib = load(self.source(), "trials", EXTRA_FLAGS)
@@ -289,29 +276,12 @@ static void mb_block(long c0, long K, long steps, double dt, const double *X0, c
 """
 
 _DRIVER = r"""
-/* the kernel's vector instruction set and its width in doubles, as the compiler was told (-march=native) */
-const char *mb_trials_isa(void) {
-#if defined(__AVX512F__)
-    return "avx512f";
-#elif defined(__AVX2__) && defined(__FMA__)
-    return "avx2+fma";
-#elif defined(__AVX2__)
-    return "avx2";
-#elif defined(__AVX__)
-    return "avx";
-#elif defined(__SSE2__)
-    return "sse2";
-#else
-    return "scalar";
-#endif
-}
-
 int mb_trials_width(void) {
 #if defined(__AVX512F__)
     return 8;
 #elif defined(__AVX__)
     return 4;
-#elif defined(__SSE2__)
+#elif defined(__SSE2__) || (defined(__ARM_NEON) && defined(__aarch64__))
     return 2;
 #else
     return 1;

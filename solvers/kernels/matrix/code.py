@@ -97,22 +97,69 @@ class Body:
         return "".join(self.consts) + "\n".join(lines + ["}"]) + "\n"
 
 
+@dataclass
+class Deferred:
+    """The sums of outer products into one output (``arg``: the gradient, added to over the steps) kept in a
+    buffer over several steps instead of added at every step: the step's function writes its columns into
+    slot ``rs`` of the buffer ``rb`` (``MB_RBS`` doubles per lane and step), and ``mb_rflush`` (``flush_c``)
+    adds a full buffer into the output as a product of those columns (the driver's ``mb_rank``: each element
+    of the output read and written once per flush instead of once per step, its sums in the order of the
+    steps and terms)."""
+
+    arg: str
+    #: (first element, m, n) -> the (x offset, y offset) of each of its terms in a step's slot
+    groups: dict[tuple[int, int, int], list[tuple[int, int]]] = field(default_factory=dict)
+    #: doubles per lane of one step's slot
+    size: int = 0
+
+    def push(self, em: "Emitter", q0: int, m: int, n: int, terms) -> None:
+        for x, y in leaves(terms):
+            ox, oy = self.size, self.size + m
+            self.size += m + n
+            self.groups.setdefault((q0, m, n), []).append((ox, oy))
+            em.line(f"for (long q = 0; q < {m}L*L; ++q) rb[(rs*MB_RBS + {ox}L)*L + q] = {x}[q];")
+            em.line(f"for (long q = 0; q < {n}L*L; ++q) rb[(rs*MB_RBS + {oy}L)*L + q] = {y}[q];")
+
+    def flush_c(self) -> str:
+        """``mb_rflush(out, rb, count)``: the first ``count`` slots of the buffer added into the output."""
+        lines, tables = [], []
+        for g, ((q0, m, n), offs) in enumerate(self.groups.items()):
+            tables.append(f"static const long mb_rank_x{g}[{len(offs)}] = {{{', '.join(str(o) for o, _ in offs)}}};\n"
+                          f"static const long mb_rank_y{g}[{len(offs)}] = {{{', '.join(str(o) for _, o in offs)}}};\n")
+            lines.append(f"    mb_rank({self.arg} + {q0}L*L, rb, count, MB_RBS, {len(offs)}, mb_rank_x{g}, mb_rank_y{g}, "
+                         f"{m}, {n});")
+        return ("".join(tables) + f"static void mb_rflush(double *restrict {self.arg}, const double *restrict rb, "
+                f"long count) {{\n" + "\n".join(lines) + "\n}\n")
+
+
+def leaves(terms) -> list[tuple[str, str]]:
+    """The (x, y) columns of a sum of outer products, in the tree's order."""
+    if terms[0] == "+":
+        return leaves(terms[1]) + leaves(terms[2])
+    return [terms]
+
+
 class Emitter:
     """Emits the instructions of one part (forward or reverse) into a Body."""
 
-    def __init__(self, body: Body, prefix: str):
+    def __init__(self, body: Body, prefix: str, defer: Deferred | None = None):
         self.b, self.prefix, self.n_const = body, prefix, 0
         #: sums of outer products on their way into an output: (output, first element, m, n) -> terms
         self.pending: dict[tuple[str, int, int, int], tuple] = {}
+        self.defer = defer
 
     def add_pending(self, arg: str, q0: int, m: int, n: int, terms) -> None:
         key = (arg, q0, m, n)
         self.pending[key] = ("+", self.pending[key], terms) if key in self.pending else terms
 
     def flush(self, arg: str) -> None:
-        """Add the pending sums of outer products into output ``arg``: one pass over each block."""
+        """Add the pending sums of outer products into output ``arg``: one pass over each block (or, for the
+        deferred output, their columns into the step's slot of the buffer)."""
         for key in [k for k in self.pending if k[0] == arg]:
             _, q0, m, n = key
+            if self.defer is not None and arg == self.defer.arg:
+                self.defer.push(self, q0, m, n, self.pending.pop(key))
+                continue
             self.line(f"for (int j = 0; j < {n}; ++j) for (int i = 0; i < {m}; ++i) for (int l = 0; l < L; ++l) "
                       f"{arg}[({q0} + i + j*{m})*L + l] += {rank_expr(self.pending.pop(key), 'i', 'j')};")
 

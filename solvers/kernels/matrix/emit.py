@@ -7,14 +7,16 @@ import numpy as np
 from ..emit import _ZEROS, Arg, forward_set
 from ..ops import NEEDS_FIXUP, OPS, literal, unsupported
 from .algorithm import GATHERS, Ins, arity, fusions, instructions, tape_needs, transposes
-from .code import Body, Emitter, Layout, Ref, kind_of, rank_expr, settle, spans, table
+from .code import Body, Deferred, Emitter, Layout, Ref, kind_of, rank_expr, settle, spans, table
 from .moves import gather, gather_map, moves, whole_run
 
 
 def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: list[Arg], outputs: list[Arg],
-               n_forward: int, where: str, tape: str = "tape") -> tuple[str, str, int, int]:
-    """(forward C, reverse C, tape size, work-space size), both in doubles per lane, of the MX Function
-    ``fn`` cut after its first ``n_forward`` outputs."""
+               n_forward: int, where: str, tape: str = "tape", defer: str | None = None
+               ) -> tuple[str, str, int, int, Deferred | None]:
+    """(forward C, reverse C, tape size, work-space size, deferred), the sizes in doubles per lane, of the MX
+    Function ``fn`` cut after its first ``n_forward`` outputs.  ``defer``: the output whose sums of outer
+    products the reverse part leaves in the rank buffer (``code.Deferred``, returned; None: none)."""
     ins = instructions(fn)
     for a in ins:
         if not (a.op in OPS or a.op in GATHERS or a.op in (ca.OP_CONST, ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_MTIMES,
@@ -27,7 +29,8 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     fused = fusions(ins, fwd, outputs)
     layout = Layout.of(ins, {k: f[1] + f[2] for k, f in fused.items() if f[0] == "rank"})
     F, R = Body(), Body()
-    ef, er = Emitter(F, names[0]), Emitter(R, names[1])
+    deferred = Deferred(defer) if defer else None
+    ef, er = Emitter(F, names[0]), Emitter(R, names[1], deferred)
     ref_f: dict[int, Ref] = {}  # slot -> where its value is, as the forward / the reverse part sees it
     ref_r: dict[int, Ref] = {}
     tape_n = 0
@@ -70,7 +73,9 @@ def emit_split(fn: ca.Function, names: tuple[str, str], params: str, inputs: lis
     for em in (ef, er):  # (a chain ends at its output, which flushes it; nothing should be left)
         for arg in {key[0] for key in em.pending}:
             em.flush(arg)
-    return F.text(names[0], params, layout), R.text(names[1], params, layout), tape_n, layout.size
+    if deferred is not None and not deferred.groups:
+        deferred = None
+    return F.text(names[0], params, layout), R.text(names[1], params, layout), tape_n, layout.size, deferred
 
 
 def _output(em: Emitter, arg: Ref, src: Ref, add: bool) -> None:
