@@ -3,7 +3,7 @@
 The shared library lives in ``compile.cache_dir()`` under the hash of its C
 source, the flags, the compiler, the CPU model and what ``-march=native``
 means here (``machine.target()``: the ISA and tuning the compiler predefines),
-its name saying the ISA (``lanes-avx2+fma-L4-<hash>.so``), so a kernel is
+its name saying the lanes and the ISA (``lanes-L4-avx2+fma-<hash>.so``), so a kernel is
 compiled once per machine and loaded at once by every later run and process,
 and a cache shared between machines never loads code built for another ISA.
 
