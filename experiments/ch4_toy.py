@@ -54,13 +54,12 @@ window, the orderings at the start (first half) and the end (second half).
 """
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from .ch4_oscillation import STEPS
-from .ch4_stages import Ch4Study, Value, brief, given_run, history, metadata, optimizer, shaping, steps
+from .ch4_stages import Ch4Study, Value, brief, check_table, given_run, history, metadata, optimizer, shaping, steps, table
 from .study import Config, Measure, Size, Train
 
 DIAGRAM = "toy_vf"
@@ -76,14 +75,6 @@ VF_TOLERANCE = 0.1
 ALIVE = 0.1
 #: the stage whose run is the VF system (trained by shaping, or --vf-run)
 VF = "vf_controllers"
-
-
-def _table(text: str) -> dict | None:
-    try:
-        v = tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return None
-    return v if isinstance(v, dict) else None
 
 
 def _positive(x: float) -> str | None:
@@ -104,7 +95,7 @@ class ReconstructedTargets(Ch4Study):
               "small_sd": Value(0.2, "sd of the small initial weights (Fig 4.32)", check=_positive),
               "tuned_optimizer": Value(TUNED, "the optimiser of the tuned protocol, as a [training] optimizer table "
                                               "(TOML)", type=str,
-                                       check=lambda t: None if _table(t) else "expected a TOML table such as " + TUNED),
+                                       check=check_table),
               "alive": Value(ALIVE, "the frozen system counts as oscillating when y1 and y2 swing by more than this "
                                     "(peak to peak, second half of the window)")}
 
@@ -124,7 +115,7 @@ class ReconstructedTargets(Ch4Study):
         trains = {(pr, sd): Train(f"{pr}_sd{sd}", diagram=DIAGRAM, seeds=self.seeds(cfg, cfg["controllers"]),
                                       epochs=cfg["epochs"], pins={"net": (VF, "net")},
                                       sets=[window, {"blocks": {"ctrl": {"init": init}}},
-                                            *([optimizer(_table(cfg["tuned_optimizer"]))] if pr == "tuned" else [])])
+                                            *([optimizer(table(cfg["tuned_optimizer"]))] if pr == "tuned" else [])])
                   for pr in ("thesis", "tuned") for sd, init in self.spreads(cfg).items()}
         base = {sd: trains["thesis", sd] for sd in self.spreads(cfg)}  # the toy diagram without the protocol
         return [*vf, Measure("scan", fn=_scan(base["1.0"]), doc="E of the frozen VF system at a constant input"),

@@ -13,15 +13,21 @@ from motorblocks.cli import main
 def test_the_49_plan_trains_both_spreads_through_the_one_cpg():
     from pathlib import Path
 
-    from motorblocks.experiments.ch4_static import StaticController
+    from motorblocks.experiments.ch4_static import TUNED, StaticController
     from motorblocks.experiments.study import Config
 
-    cfg = Config({"runs_per_sd": 3, "cpg_epochs": 10, "epochs": 20}, seed=4, runs=Path("unused"))
+    cfg = Config({"runs_per_sd": 3, "cpg_epochs": 10, "epochs": 20, "tuned_optimizer": TUNED}, seed=4,
+                 runs=Path("unused"))
     st = {s.key: s for s in StaticController().plan(cfg)}
     assert st["cpg"].diagram == "cpg_mean" and st["cpg"].seeds == [4] and st["cpg"].epochs == 10
-    for key, diagram in (("sd1.0", "ff_cpg"), ("sd0.2", "ff_cpg_sd02")):
-        assert st[key].diagram == diagram and st[key].seeds == [4, 5, 6] and st[key].epochs == 20
-        assert st[key].pins == {"cpg": ("cpg", "cpg.")}  # a stage of one run: every controller on that CPG
+    for pr in ("thesis", "tuned"):
+        for sd, diagram in (("1.0", "ff_cpg"), ("0.2", "ff_cpg_sd02")):
+            stage = st[f"{pr}_sd{sd}"]
+            assert stage.diagram == diagram and stage.seeds == [4, 5, 6] and stage.epochs == 20
+            assert stage.pins == {"cpg": ("cpg", "cpg.")}  # a stage of one run: every controller on that CPG
+            # the tuned protocol replaces the diagrams' SGD by one optimiser for both spreads; thesis keeps it
+            assert (stage.sets[0]["training"]["optimizer"] == {"type": "adam", "lr": 0.003}) if pr == "tuned" \
+                else stage.sets == []
 
 
 def test_reproduce_4_9_trains_both_spreads_through_one_pinned_cpg(tmp_path, capsys):
@@ -29,12 +35,14 @@ def test_reproduce_4_9_trains_both_spreads_through_one_pinned_cpg(tmp_path, caps
     assert main(["reproduce", "4.9", "--runs-per-sd", "2", "--cpg-epochs", "20", "--epochs", "20", "--no-progress",
                  "--runs", str(runs)]) == 0
     out = capsys.readouterr().out
-    assert "init sd 1.0 (ff_cpg): " in out and "init sd 0.2 (ff_cpg_sd02): " in out
+    assert "thesis protocol, init sd 1.0 (ff_cpg): " in out and "tuned protocol, init sd 0.2 (ff_cpg_sd02): " in out
     (summary_path,) = runs.rglob("reproduce_4.9.json")
     summary = json.loads(summary_path.read_text())
-    assert set(summary["spreads"]) == {"1.0", "0.2"} and all(r["runs"] == 2 for r in summary["spreads"].values())
+    assert set(summary["protocols"]) == {"thesis", "tuned"}
+    spreads = [row for by_sd in summary["protocols"].values() for row in by_sd.values()]
+    assert len(spreads) == 4 and all(r["runs"] == 2 for r in spreads)
     with np.load(f"{summary['cpg_run']}/params.npz") as cpg:
-        for row in summary["spreads"].values():
+        for row in spreads:
             for d in row["run_dirs"]:
                 with np.load(f"{d}/params.npz") as ff:  # the frozen CPG of every controller is the one trained
                     np.testing.assert_array_equal(ff["cpg.W"], cpg["cpg.W"])
@@ -43,16 +51,17 @@ def test_reproduce_4_9_trains_both_spreads_through_one_pinned_cpg(tmp_path, caps
     assert "--runs-per-sd 0: expected a whole number >= 1" in capsys.readouterr().err
     (record,) = (runs / "reproduction" / "ch4" / "4.9").glob("record.json")  # the report's rows and figures
     entry = json.loads(record.read_text())
-    assert [r["id"] for r in entry["rows"]] == ["4.9.1", "4.9.1-epochs"]
+    assert [(r["id"], r["protocol"]) for r in entry["rows"]] == [
+        ("4.9.1", "thesis"), ("4.9.1-epochs", "thesis"), ("4.9.1", "tuned"), ("4.9.1-epochs", "tuned")]
     learned = entry["rows"][0]
     assert learned["test"]["kind"] == "Fisher exact" and learned["lower_is_better"] is False
     assert [a["n"] for a in learned["arms"]] == [2, 2] and set(learned["arms"][0]["values"]) <= {0.0, 1.0}
     epochs = entry["rows"][1]["arms"]  # 20 epochs < the 300-epoch smoothing window: never converged, the budget
     assert all(a["values"] == [20.0, 20.0] and a["censored"] == 2 for a in epochs)
-    assert len(entry["figures"]) == 3 and "Fig 4.30" in entry["figures"][0]["thesis"]  # and the Kaplan-Meier
+    assert len(entry["figures"]) == 6 and "Fig 4.30" in entry["figures"][0]["thesis"]  # and 2 Kaplan-Meier
     assert [s["converged"] for s in entry["rows"][1]["survival"]] == [[0, 0]] * 5  # at every threshold of the family
     assert entry["rows"][1]["ordering"] == "untested (size); at this size: failed (no run learned)"
-    assert "SGD lr 0.1, momentum 0.9" in entry["notes"]
+    assert "SGD lr 0.1, momentum 0.9" in entry["notes"] and 'tuned = { type = "adam", lr = 0.003 }' in entry["notes"]
 
 
 # -- 4.9-toy: reconstructed targets -----------------------------------------------------------------------------
