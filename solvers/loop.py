@@ -219,7 +219,8 @@ class Loop:
                     raise
                 good = this
                 for name, v in metrics.items():
-                    history.setdefault(name, []).append(np.broadcast_to(np.asarray(v, dtype=float), (K,)).copy())
+                    v = np.array(v, dtype=float)  # a copy: the learner may reuse its arrays
+                    history.setdefault(name, []).append(v if v.shape == (K,) else np.broadcast_to(v, (K,)).copy())
                 done = k + 1
                 if k % 50 == 0 and metrics:
                     first = next(iter(metrics.values()))

@@ -112,23 +112,48 @@ class Trials:
 def episodes(system, rngs: Sequence[np.random.Generator], steps: int, P: np.ndarray | None = None,
              fixed: dict[str, float] | None = None):
     """Each generator's episode: start states (nx, K), inputs (K, nu, steps+1), and the drawn task inputs by name.
-    ``fixed`` pins random inputs by name (e.g. an agent's exploration noise to 0)."""
+    ``fixed`` pins random inputs by name (e.g. an agent's exploration noise to 0).
+
+    The values of ``System.draw_randoms`` and then ``System.x0`` from each generator, in their order (the same
+    numbers), from a plan made once per system: an epoch of chapter 6 draws its starts in microseconds."""
     K = len(rngs)
-    X0, U, drawn = np.zeros((system.nx, K)), np.zeros((K, system.nu, steps + 1)), {}
-    n_in = system.n_in
+    base, randoms, drawn_starts, param_starts = _plan(system)
+    X0, U, drawn = np.repeat(base[:, None], K, axis=1), np.zeros((K, system.nu, steps + 1)), {}
+    for name in (r[4] for r in randoms if r[4]):
+        drawn[name] = np.zeros(K)
     for j, rng in enumerate(rngs):
-        # System.episode without exogenous inputs, written into U in place: the random inputs first, then the
-        # random starts, from the same generator in the same order (the same values)
-        R, d = system.draw_randoms(rng, steps, None)
-        X0[:, j] = system.x0(None if P is None else P[:, j], rng)
-        U[j, n_in:] = R
-        for name, val in d.items():
-            drawn.setdefault(name, np.zeros(K))[j] = val
+        for rows, dist, size, per_episode, name in randoms:
+            if per_episode:
+                v = dist.draw(rng, (size,))
+                U[j, rows] = v[:, None]
+                if name:
+                    drawn[name][j] = v[0]
+            else:
+                U[j, rows] = dist.draw(rng, (steps + 1, size)).T
+        for sl, init, size in drawn_starts:
+            X0[sl, j] = init.draw(rng, (size,))
+        if P is not None:
+            for sl, psl in param_starts:
+                X0[sl, j] = P[psl, j]
     if fixed:
         for name, value in fixed.items():
             v = system.random(name)
             U[:, v.slice, :] = value
     return X0, U, drawn
+
+
+def _plan(system):
+    """What ``episodes`` draws, once per system: the start state without draws (``System.x0()``), the random
+    inputs (rows of u, distribution, size, drawn per episode, name where a scalar per episode is reported), the
+    drawn starts (slice, distribution, size) and the starts that are parameters (slice, parameter slice)."""
+    cache = system.__dict__.setdefault("_functions", {})
+    if "episode-plan" not in cache:
+        randoms = [(v.slice, v.dist, v.size, v.per == "episode", v.name if v.size == 1 and v.per == "episode" else "")
+                   for v in system.randoms]
+        drawn = [(v.slice, v.init, v.size) for v in system.states if v.param is None and v.init is not None]
+        params = [(v.slice, system.param(v.param).slice) for v in system.states if v.param is not None]
+        cache["episode-plan"] = (system.x0(), randoms, drawn, params)
+    return cache["episode-plan"]
 
 
 def over_starts(system, exp, P: np.ndarray, starts: int, metric, *, seed, signal: str = "osc.x",

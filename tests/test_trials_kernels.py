@@ -164,6 +164,15 @@ def test_the_plan_splits_columns_over_threads_in_blocks():
     assert kt.lanes_for(1, 4) == 1 and kt.lanes_for(3, 4) == 4 and kt.lanes_for(500, 8) == 8
 
 
+def test_long_trials_take_a_thread_per_column_and_short_ones_a_thread_per_vector(monkeypatch):
+    monkeypatch.setattr(kt.machine, "cpus", lambda: 2)
+    gait = 1700 * 12  # chapter 6's trial: 1700 RK4 steps of 12 states
+    assert kt.default_threads(3, gait, 8) == 2 and kt.default_threads(1, gait, 8) == 1
+    assert kt.default_threads(3, 100, 8) == 1 and kt.default_threads(9, 100, 8) == 2 and kt.default_threads(9, 100, 4) == 2
+    monkeypatch.setattr(kt.machine, "cpus", lambda: 1)
+    assert kt.default_threads(3, gait, 8) == 1
+
+
 def test_a_stopped_column_keeps_its_agent_and_the_others_go_on(srv):
     d, s = srv, srv.system
     ln = make_learner(d)

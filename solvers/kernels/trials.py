@@ -153,12 +153,25 @@ def plan(K: int, threads: int, lanes: int, pad: bool) -> tuple[list[tuple[int, i
     return blocks, bounds
 
 
+#: a column's work (steps x states) from which a thread of its own pays for its start (about 30 us): chapter 6's
+#: trial (1700 RK4 steps x 12 states) takes 0.5 ms on one core
+OWN_THREAD_WORK = 5000
+
+
+def default_threads(K: int, work: int, width: int) -> int:
+    """Threads for K columns of ``work`` (steps x states) each: up to the CPUs, one per column where a column's
+    work pays for a thread (3 gait agents on 2 free cores: 0.85 ms wall per epoch's trials against 1.02 ms on
+    one), else one per vector's worth of columns (a thread for fewer costs more than it saves)."""
+    per = K if work >= OWN_THREAD_WORK else -(-K // width)
+    return max(1, min(machine.cpus(), per))
+
+
 class TrialKernel:
     """``kernel(X0, U, P)`` -> signals (K, steps + 1, size): K trials of ``system`` under ``exp`` (see the module doc).
 
     Construction emits and compiles the C (once per machine: ``build.load``) and refuses with a SolverError
     what the kernels cannot run (the caller then keeps CasADi's map).  ``threads``: POSIX threads the
-    columns are split over (None: the CPUs, at most one per vector's worth of columns); ``lanes``: per block
+    columns are split over (None: ``default_threads``); ``lanes``: per block
     (None: one vector of doubles, ``machine.lane_width``, or fewer where a thread has fewer columns).  A column's
     result does not depend on either."""
 
@@ -174,9 +187,7 @@ class TrialKernel:
             cache[key] = (*pieces_source(step, sig, f"the trials of {system.name}"), used, sig.size1_out(0))
         self._pieces, self._nc_step, self._nc_sig, self.used, self.size = cache[key]
         self.width = machine.lane_width()
-        # threads: given, or one per vector's worth of columns (up to the CPUs): a thread for fewer costs more
-        # than it saves (measured, 3 agents on 2 shared cores: 1.5 ms of CPU and twice the wall against 1.1 ms)
-        self.threads = max(1, min(threads or min(machine.cpus(), -(-K // self.width)), K, 64))
+        self.threads = max(1, min(threads or default_threads(K, exp.steps * system.nx, self.width), K, 64))
         self.lanes = lanes or lanes_for(-(-K // self.threads), self.width)
         blocks, bounds = plan(K, self.threads, self.lanes, pad=math == "lanes")
         self.blocks = blocks
@@ -184,6 +195,7 @@ class TrialKernel:
         self._cols = np.array([c for c, _ in blocks], dtype=np.int64)
         self._wids = np.array([w for _, w in blocks], dtype=np.int64)
         self._bounds = np.array(bounds, dtype=np.int64)
+        self._plan_ptrs = (_ptr(self._bounds), _ptr(self._cols), _ptr(self._wids))
         self.lib = self._library()
         self._lock = threading.Lock()
 
@@ -223,7 +235,7 @@ class TrialKernel:
         Q = np.ascontiguousarray(np.asarray(P, dtype=float).reshape(-1, K)[self.used])
         S = np.empty((K, steps + 1, self.size))
         with self._lock:
-            if self.lib.mb_trials_run(self.threads, _ptr(self._bounds), _ptr(self._cols), _ptr(self._wids), K, steps,
+            if self.lib.mb_trials_run(self.threads, *self._plan_ptrs, K, steps,
                                       float(self.exp.dt), _ptr(X0), _ptr(U), _ptr(Q), _ptr(S)):
                 raise SolverError("trial kernel: a block of a width it was not compiled for")
         return S
