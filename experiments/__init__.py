@@ -3,15 +3,14 @@
 Each experiment is a ``Study`` (experiments/study.py: its sizes, protocols and
 stages as data) or a ``Chapter`` (a list of studies), named in ``STUDIES``
 below in the order ``--list`` shows them; its entry in ``EXPERIMENTS`` takes
-the name, the summary, the options (``add_arguments``) and ``run`` from that
-class.  A module keeps its heavy imports inside its functions, since the CLI
+the name and the summary from that class (the CLI's options and its run:
+``motorblocks/reproduce.py``).  A module keeps its heavy imports inside its functions, since the CLI
 reads every experiment's options to build its parser.  Independent jobs go
 through the study's executor (``Context.executor``), so ``--scheduler`` and
 ``--workers`` work the same everywhere.
 """
 from __future__ import annotations
 
-import argparse
 import importlib
 
 from motorblocks.core.registry import Registry
@@ -60,36 +59,7 @@ class Experiment(metaclass=_Entry):
     def implementation(cls):
         return getattr(importlib.import_module(f"{__name__}.{cls.module}"), cls.study)
 
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        cls.implementation().add_arguments(parser)
-
-    @classmethod
-    def run(cls, args: argparse.Namespace) -> int:
-        return cls.implementation().run(args)
-
 
 for _name, _module, _study in STUDIES:
     EXPERIMENTS.register(_Entry(_study, (Experiment,), {"name": _name, "module": _module, "study": _study,
                                                         "__module__": f"{__name__}.{_module}"}))
-
-
-def add_executor_arguments(p: argparse.ArgumentParser) -> None:
-    """--scheduler and --workers: where the experiment's independent jobs run."""
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the jobs on the Dask cluster whose scheduler is at ADDRESS, e.g. tcp://HOST:8786 "
-                        "(pip install 'motorblocks[cluster]'); the runs are written here, from the results the "
-                        "workers send back (default: local processes)")
-    p.add_argument("--workers", type=_positive, metavar="N",
-                   help="local processes (default: one per CPU, at most one per job; 1 runs the jobs here, one "
-                        "after another); with --scheduler, the most jobs in flight at once (default: all)")
-
-
-def _positive(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, found {text!r}")
-    return n

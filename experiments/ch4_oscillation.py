@@ -56,8 +56,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import ENGINE, Ch4Study, Value, engine, history, metadata, optimizer, steps
-from .study import Choice, Config, Measure, Size, Train
+from .ch4_stages import ENGINE, Ch4Study, engine, history, metadata, optimizer, steps
+from .stages import Measure, Train
+from .study import Choice, Config, Size, Value
 
 #: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {

@@ -17,7 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from .ch4_stages import ENGINE, Ch4Study, CoSimulate, engine, history, shaping
-from .study import Config, Measure, Size
+from .stages import Measure
+from .study import Config, Size
 
 FMU_NAME = "cpg_controller.fmu"
 

@@ -24,14 +24,14 @@ record on the chapter's page (``4.7-vs-4.5 (frequency-tuned)``).
 """
 from __future__ import annotations
 
-import argparse
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .ch4_stages import ENGINE, Ch4Study, engine, history, optimizer, shaping
-from .study import Choice, Config, Measure, Size, Train
+from .stages import Measure, Train
+from .study import Choice, Config, Size
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {
@@ -164,16 +164,3 @@ def _comparison(ctx) -> dict:
         print(f"  paired t-test, CPG method vs single: t = {test.statistic:.3f}, p = {test.pvalue:.4g}, "
               f"df = {cfg['pairs'] - 1}")
     return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m motorblocks.experiments.ch4_shaping_vs_single``: the same as ``motorblocks reproduce 4.7-vs-4.5``."""
-    ap = argparse.ArgumentParser(prog="python -m motorblocks.experiments.ch4_shaping_vs_single",
-                                 description=__doc__.split("\n\n")[0])
-    ShapingVsSingle.add_arguments(ap)
-    ap.add_argument("--runs", default="runs", metavar="DIR", help="runs directory (default: ./runs)")
-    return ShapingVsSingle.run(ap.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,7 +1,5 @@
 """What the chapter-4 studies need beyond ``study.py`` (candidates to move there):
 
-- ``Value``: an option that is not a count (a float such as 4.4's ``--jump``, a text such as 4.9-toy's
-  ``--vf-run``), declared like a ``Size`` in a ``Ch4Study``'s ``values``;
 - ``ENGINE`` and ``engine(cfg)``: the ``--engine`` choice (batched, pool, or auto: pool when ``--workers`` or
   ``--scheduler`` is given);
 - ``optimizer(table)``: a protocol's optimizer as a whole table (a ``Replace``: a plain dict sets leaves and
@@ -15,56 +13,23 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
 
-from .study import Choice, Config, Context, Stage, Study, Train, history  # noqa: F401 (history: callers import it here)
+from .stages import Context, Stage, Train, history  # noqa: F401 (history: callers import it here)
+from .study import Choice, Config, Study
 
 
 # -- options ---------------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Value:
-    """An option that is not a count: its default, what it is, its type, and a check (the error text or None)."""
-
-    default: Any
-    doc: str
-    type: Callable = float
-    check: Callable[[Any], str | None] | None = None
-
-
 class Ch4Study(Study):
-    """A chapter-4 study: a Study with ``values`` (``--NAME`` options that are not counts) too."""
+    """A chapter-4 study."""
 
     chapter: ClassVar[str] = "ch4"
-    values: ClassVar[dict[str, Value]] = {}
-
-    @classmethod
-    def add_arguments(cls, p) -> None:
-        super().add_arguments(p)
-        for name, v in cls.values.items():
-            p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=v.type, default=v.default,
-                           help=f"{v.doc} (default {v.default})")
-
-    @classmethod
-    def config(cls, args) -> Config:
-        from motorblocks.solvers.executor import is_scheduler_address
-
-        cfg = super().config(args)
-        if cfg.scheduler and not is_scheduler_address(cfg.scheduler):  # before the study's folder is made
-            raise MotorblocksError(f"--scheduler {cfg.scheduler!r}: expected a Dask scheduler address such as "
-                                   "tcp://HOST:8786")
-        for name, v in cls.values.items():
-            x = getattr(args, name)
-            problem = v.check(x) if v.check and x is not None else None
-            if problem:
-                raise MotorblocksError(f"--{name.replace('_', '-')} {x}: {problem}")
-            cfg.values[name] = x
-        return cfg
 
 
 ENGINE = Choice("auto", ("auto", "pool", "batched"),

@@ -29,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import Ch4Study, Value, check_table, history, metadata, optimizer, table
-from .study import Config, Measure, Size, Train
+from .ch4_stages import Ch4Study, check_table, history, metadata, optimizer, table
+from .stages import Measure, Train
+from .study import Config, Size, Value
 
 PROTOCOLS = ("thesis", "tuned")
 TUNED = '{ type = "adam", lr = 0.003 }'

@@ -59,8 +59,9 @@ from pathlib import Path
 import numpy as np
 
 from .ch4_oscillation import STEPS
-from .ch4_stages import Ch4Study, Value, brief, check_table, given_run, history, metadata, optimizer, shaping, steps, table
-from .study import Config, Measure, Size, Train
+from .ch4_stages import Ch4Study, brief, check_table, given_run, history, metadata, optimizer, shaping, steps, table
+from .stages import Measure, Train
+from .study import Config, Size, Value
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"

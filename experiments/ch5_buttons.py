@@ -33,7 +33,8 @@ from pathlib import Path
 from motorblocks.diagrams.overrides import Replace
 
 from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, merged, net_figures, window
-from .study import Choice, Config, Measure, Size
+from .stages import Measure
+from .study import Choice, Config, Size
 
 #: per task: the single net's diagram and the controller's through a CPG
 TASKS = {"speed": ("buttons_single_speed", "buttons_speed_cpg"),

@@ -24,7 +24,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from .study import Config, Context, Size, Study, Train
+from .stages import Context, Train
+from .study import Config, Size, Study, Value
 
 #: the plant model's seed: its diagram's own (0), whatever --seed, so one model serves every seed's nets
 MODEL_SEED = 0
@@ -68,18 +69,9 @@ class ArmStudy(Study):
     jobs = True
 
     @classmethod
-    def add_arguments(cls, p) -> None:
-        super().add_arguments(p)
-        if cls.exact:
-            p.add_argument("--exact", action="store_true", help=cls.exact)
-        p.add_argument("--model-run", metavar="RUN", help=f"a run of {cls.model} to use as the plant model "
-                                                          "(default: fit one)")
-
-    @classmethod
-    def config(cls, args) -> Config:
-        cfg = super().config(args)
-        cfg.values.update({"exact": args.exact} if cls.exact else {}, model_run=args.model_run)
-        return cfg
+    def all_values(cls) -> dict[str, Value]:
+        return {**({"exact": Value(False, cls.exact, type=bool)} if cls.exact else {}),
+                "model_run": Value(None, f"a run of {cls.model} to use as the plant model (default: fit one)", type=str)}
 
     def exact_on(self, cfg: Config) -> bool:  # False in a Config made in Python without it
         return bool(cfg.values.get("exact"))

@@ -31,7 +31,8 @@ import numpy as np
 from motorblocks.core.rundir import PARAMS
 
 from .ch6_report import GAITS
-from .study import Choice, Config, Context, Evaluate, Export, Measure, Search, Size, Study, Train
+from .stages import Context, Evaluate, Export, Measure, Search, Train
+from .study import Choice, Config, Size, Study
 
 #: the drive's names, as the oscillator block's parameters (gait_cpg) and the agent's first four outputs
 DRIVE = ("a", "f", "k1", "k2")

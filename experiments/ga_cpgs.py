@@ -36,7 +36,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from .study import Config, Context, Measure, Size, Study, Train, load_override
+from .stages import Context, Measure, Train, load_override
+from .study import Config, Size, Study
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
 CPG_KEYS = ("cpg.W", "cpg.T")

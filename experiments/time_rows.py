@@ -55,7 +55,7 @@ def claimed(thesis: dict) -> bool:
 def history(record: dict) -> np.ndarray:
     """A Train record's E per epoch at full precision (``study.history``); a record made before the study kept
     histories: its run's history.csv."""
-    from .study import history as kept
+    from .stages import history as kept
 
     if record.get("history") and Path(record["history"]).is_file():
         return np.asarray(kept(record), dtype=float)

@@ -172,6 +172,7 @@ def _draw(sub) -> None:
 def _reproduce(sub) -> None:
     """``reproduce NAME [its options]``, one sub-command per entry of the experiments registry."""
     from motorblocks.experiments import EXPERIMENTS
+    from motorblocks.reproduce import add_arguments
 
     p = sub.add_parser("reproduce", help="run a thesis experiment end to end (--list shows them)",
                        description="Run a thesis experiment end to end; 'motorblocks reproduce NAME --help' shows its options.")
@@ -180,7 +181,7 @@ def _reproduce(sub) -> None:
     names = p.add_subparsers(dest="experiment", metavar="NAME", title="experiments")
     for name, summary in EXPERIMENTS.table():
         e = names.add_parser(name, help=summary, description=f"{name}: {summary}")
-        EXPERIMENTS[name].add_arguments(e)
+        add_arguments(e, EXPERIMENTS.get_class(name).implementation())
         _common(e, diagram=False)
 
 

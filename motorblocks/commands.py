@@ -284,5 +284,7 @@ def cmd_reproduce(args) -> int:
         for name, summary in EXPERIMENTS.table():
             print(f"{name:<{width}}  {summary}")
         return 0
+    from motorblocks.reproduce import run
+
     _check_counts(args)
-    return EXPERIMENTS.get_class(args.experiment, "reproduce").run(args)
+    return run(EXPERIMENTS.get_class(args.experiment, "reproduce").implementation(), args)

@@ -12,9 +12,10 @@ from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch5_buttons import Buttons, ButtonsCpg
 from motorblocks.experiments.ch5_dynamic import DynamicArm
 from motorblocks.experiments.ch5_stages import PlantModel, merged, window
-from motorblocks.experiments.study import Train
+from motorblocks.experiments.stages import Train
 from motorblocks.experiments.ch5_two_arm import TwoArm
-from motorblocks.experiments.study import Config, Context
+from motorblocks.experiments.stages import Context
+from motorblocks.experiments.study import Config
 
 SIZES = {"seeds": 2, "epochs": 100, "cpg_epochs": 50, "model_epochs": 10, "steps": 3000, "test_reaches": 3,
          "task": "both"}

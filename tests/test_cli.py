@@ -137,11 +137,11 @@ def test_reproduce_lists_the_experiments_of_the_registry(capsys):
     assert "--scheduler 'nowhere': expected a Dask scheduler address such as tcp://HOST:8786" in capsys.readouterr().err
 
 
-def test_an_experiment_module_runs_without_the_cli():
-    r = subprocess.run([sys.executable, "-m", "motorblocks.experiments.ch4_shaping_vs_single", "--help"],
+def test_python_dash_m_motorblocks_is_the_command():
+    r = subprocess.run([sys.executable, "-m", "motorblocks", "reproduce", "4.7-vs-4.5", "--help"],
                        capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == "", r.stderr
-    assert "usage: python -m motorblocks.experiments.ch4_shaping_vs_single" in r.stdout and "--scheduler ADDRESS" in r.stdout
+    assert "reproduce 4.7-vs-4.5" in r.stdout and "--scheduler ADDRESS" in r.stdout and "--pairs N" in r.stdout
 
 
 def test_simulate_writes_signals_and_is_no_run_to_load(tmp_path, capsys):

@@ -8,15 +8,18 @@ import pytest
 from motorblocks.experiments.ch4_ga import GeneticCpgs
 from motorblocks.experiments.ch5_ga import ArmGeneticCpgs
 from motorblocks.experiments.ga_cpgs import Evolve, Through, work
-from motorblocks.experiments.study import Context, Train, load_override
+from motorblocks.experiments.stages import Context, Train, load_override
 from motorblocks.solvers import load_diagram
 
 
 def config(study, *argv: str, runs="runs"):
+    from motorblocks.reproduce import add_arguments
+    from motorblocks.reproduce import config as parsed
+
     p = argparse.ArgumentParser()
-    study.add_arguments(p)
+    add_arguments(p, study)
     p.add_argument("--runs", default=str(runs))
-    return study.config(p.parse_args(list(argv)))
+    return parsed(study, p.parse_args(list(argv)))
 
 
 def stages(study, cfg) -> dict:

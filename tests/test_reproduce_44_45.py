@@ -11,7 +11,7 @@ import numpy as np
 from motorblocks.cli import main
 from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch4_oscillation import SingleOscillation, jumps, typical
-from motorblocks.experiments.study import Train
+from motorblocks.experiments.stages import Train
 from motorblocks.experiments.ch4_variable import VariablePatterns
 from motorblocks.experiments.study import Config
 

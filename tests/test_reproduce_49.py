@@ -150,7 +150,7 @@ def test_dE_dx_matches_finite_differences_and_the_trainers_gradient(tmp_path):
 def test_the_toy_plan_freezes_the_vf_system_in_every_controller_and_swaps_only_the_optimiser(tmp_path):
     from motorblocks.diagrams.overrides import Replace
     from motorblocks.experiments.ch4_toy import ReconstructedTargets
-    from motorblocks.experiments.study import Train
+    from motorblocks.experiments.stages import Train
     from motorblocks.experiments.study import Config
 
     values = {"cpg_epochs": 10, "vf_epochs": 20, "controllers": 3, "epochs": 30, "steps": 500, "vf_run": None,
