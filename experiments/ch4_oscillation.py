@@ -58,7 +58,7 @@ import numpy as np
 
 from .ch4_stages import ENGINE, Ch4Study, engine, history, metadata, optimizer, steps
 from .stages import Measure, Train
-from .study import Choice, Config, Size, Value
+from .study import Choice, Config, Size, Value, above
 
 #: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {
@@ -175,10 +175,6 @@ def quiet_rows(fn, *args) -> list[dict]:
 
 # -- 4.4 --------------------------------------------------------------------------------------------------------
 
-def _jump_ratio(x: float) -> str | None:
-    return None if x > 1 else "expected a number > 1"
-
-
 class SingleOscillation(Ch4Study):
     """4.4 and 4.4.2: plain gradient descent and delta-bar-delta (thesis), Adam (tuned)."""
 
@@ -188,7 +184,7 @@ class SingleOscillation(Ch4Study):
              "epochs": Size(10_000, 10_000, "epochs of every net (the diagrams')"), "steps": STEPS,
              "jump_window": Size(10, 10, "epochs of the mean an upward jump is measured against")}
     values = {"jump": Value(1.5, "an upward jump: E above this factor x the mean E of the --jump-window epochs before",
-                            check=_jump_ratio)}
+                            check=above(1))}
     choices = {"protocol": Choice("both", ("thesis", "tuned", "both"),
                                   "thesis: the diagrams as shipped (the thesis's rates); tuned: the same nets under "
                                   "Adam, lr 0.01 (cpg_mean's optimiser); both"),

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .ch4_stages import ENGINE, Ch4Study, CoSimulate, engine, history, shaping
+from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, CoSimulate, engine, history, shaping
 from .stages import Measure
-from .study import Config, Size
+from .study import Config
 
 FMU_NAME = "cpg_controller.fmu"
 
@@ -29,9 +29,7 @@ class StructuralShaping(Ch4Study):
     key = "4.7"
     summary = ("train the mean-task CPG, then the variable-frequency controller through it; "
                "export and co-simulate the first pair")
-    sizes = {"pairs": Size(10, 20, "CPG + controller pairs, seeds SEED..SEED+N-1 (10: about 5 minutes on 2 cores)"),
-             "cpg_epochs": Size(10_000, 10_000, "epochs of each CPG (the thesis gives none for this step; 4.4's)"),
-             "ctrl_epochs": Size(20_000, 20_000, "epochs of each controller (the thesis's)")}
+    sizes = {**SHAPING, "ctrl_epochs": CONTROLLER_EPOCHS}
     choices = {"engine": ENGINE}
     jobs = True
 

@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import ENGINE, Ch4Study, engine, history, optimizer, shaping
+from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, engine, history, optimizer, shaping
 from .stages import Measure, Train
-from .study import Choice, Config, Size
+from .study import Choice, Config
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {
@@ -56,9 +56,7 @@ class ShapingVsSingle(Ch4Study):
     key = "4.7-vs-4.5"
     summary = ("epochs to convergence through a CPG built by shaping (4.7) against a single net (4.5), as survival "
                "data paired by seed")
-    sizes = {"pairs": Size(10, 20, "seeds SEED..SEED+N-1, each a CPG + controller pair and a single net"),
-             "cpg_epochs": Size(10_000, 10_000, "epochs of each CPG"),
-             "epochs": Size(20_000, 20_000, "epochs of each controller and each single net")}
+    sizes = {**SHAPING, "epochs": CONTROLLER_EPOCHS}
     choices = {"optimizer": Choice("tuned", tuple(OPTIMISERS),
                                    "SPEC's protocols: tuned ('chosen' is its older name): the shipped diagrams' "
                                    "optimisers; thesis: plain gradient descent at 0.2 / 0.1"),

@@ -20,7 +20,7 @@ import numpy as np
 from motorblocks.core.errors import MotorblocksError
 
 from .stages import Context, Stage, Train, history  # noqa: F401 (history: callers import it here)
-from .study import Choice, Config, Study
+from .study import Choice, Config, Size, Study
 
 
 # -- options ---------------------------------------------------------------------------------------------------
@@ -31,6 +31,13 @@ class Ch4Study(Study):
 
     chapter: ClassVar[str] = "ch4"
 
+
+#: the sizes of structural shaping (4.7, 4.7-vs-4.5): CPG + controller pairs, seeds SEED.., and the CPGs' epochs
+SHAPING = {"pairs": Size(10, 20, "CPG + controller pairs, seeds SEED..SEED+N-1 (10: about 5 minutes on 2 cores)"),
+           "cpg_epochs": Size(10_000, 10_000, "epochs of each CPG on the mean pattern (the thesis gives none for this "
+                                              "step; 4.4's)")}
+#: the controllers' budget (the thesis's)
+CONTROLLER_EPOCHS = Size(20_000, 20_000, "epochs of each controller (the thesis's; 4.7-vs-4.5: and of each single net)")
 
 ENGINE = Choice("auto", ("auto", "pool", "batched"),
                 "batched: the seeds side by side in one batched training per stage (the lane kernels); pool: each "

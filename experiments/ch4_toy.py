@@ -61,7 +61,7 @@ import numpy as np
 from .ch4_oscillation import STEPS
 from .ch4_stages import Ch4Study, brief, check_table, given_run, history, metadata, optimizer, shaping, steps, table
 from .stages import Measure, Train
-from .study import Config, Size, Value
+from .study import Config, Size, Value, above
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"
@@ -78,10 +78,6 @@ ALIVE = 0.1
 VF = "vf_controllers"
 
 
-def _positive(x: float) -> str | None:
-    return None if x > 0 else "expected a number > 0"
-
-
 class ReconstructedTargets(Ch4Study):
     """4.9.2: toy controllers of a frozen VF system; reconstructed targets at their output."""
 
@@ -93,7 +89,7 @@ class ReconstructedTargets(Ch4Study):
              "epochs": Size(5000, 5000, "epochs of each toy controller (toy_vf's)"), "steps": STEPS}
     values = {"vf_run": Value(None, "the trained variable-frequency system: a vf_cpg run directory, its params.npz or "
                                     "run:vf_cpg (default: train one from SEED, --cpg-epochs + --vf-epochs)", type=str),
-              "small_sd": Value(0.2, "sd of the small initial weights (Fig 4.32)", check=_positive),
+              "small_sd": Value(0.2, "sd of the small initial weights (Fig 4.32)", check=above(0)),
               "tuned_optimizer": Value(TUNED, "the optimiser of the tuned protocol, as a [training] optimizer table "
                                               "(TOML)", type=str,
                                        check=check_table),

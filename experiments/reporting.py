@@ -345,25 +345,7 @@ def _commit() -> str:
         return ""
 
 
-def add_report_argument(p) -> None:
-    """--report DIR: where the chapter's page and its figures go."""
-    p.add_argument("--report", metavar="DIR", default=None,
-                   help="write this experiment's rows and figures into DIR/CHAPTER/ and regenerate DIR/CHAPTER.md "
-                        "(default: RUNS/reproduction; the project's page: --report docs/reproduction)")
-
-
-def report_dir(args) -> Path:
-    return Path(args.report) if getattr(args, "report", None) else Path(args.runs) / "reproduction"
-
-
 def censored_epochs(epochs, budget: int) -> tuple[list[float], int]:
     """Epochs to convergence with None (never) counted as the budget, and how many were None."""
     vals = [float(budget if e is None else e) for e in epochs]
     return vals, sum(e is None for e in epochs)
-
-
-def test_lines(rows: list[dict], width: int = 60) -> list[str]:
-    """One line per row that has a test, for an experiment's printed summary."""
-    return [f"  {r['id']} {r['what'][:width]}: {_test_cell(r['test'])}; ordering {r['ordering']}"
-            for r in rows if r["test"]]
-

@@ -65,6 +65,11 @@ class Value:
     check: Callable[[Any], str | None] | None = None
 
 
+def above(bound: float) -> Callable[[Any], str | None]:
+    """A ``Value`` check: numbers greater than ``bound``."""
+    return lambda x: None if x > bound else f"expected a number > {bound:g}"
+
+
 @dataclass
 class Config:
     """What a study runs with: every size and choice by name, the first seed, the protocol, where to write."""
