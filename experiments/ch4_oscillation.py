@@ -58,7 +58,7 @@ import numpy as np
 
 from .ch4_stages import ENGINE, Ch4Study, engine, history, metadata, optimizer, steps
 from .stages import Measure, Train
-from .study import Choice, Config, Size, Value, above
+from .options import Choice, Config, Size, Value, above
 
 #: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {

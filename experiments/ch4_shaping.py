@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, CoSimulate, engine, history, shaping
 from .stages import Measure
-from .study import Config
+from .options import Config
 
 FMU_NAME = "cpg_controller.fmu"
 

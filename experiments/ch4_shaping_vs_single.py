@@ -31,7 +31,7 @@ import numpy as np
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, engine, history, optimizer, shaping
 from .stages import Measure, Train
-from .study import Choice, Config
+from .options import Choice, Config
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {

@@ -20,7 +20,8 @@ import numpy as np
 from motorblocks.core.errors import MotorblocksError
 
 from .stages import Context, Stage, Train, history  # noqa: F401 (history: callers import it here)
-from .study import Choice, Config, Size, Study
+from .options import Choice, Config, Size
+from .study import Study
 
 
 # -- options ---------------------------------------------------------------------------------------------------

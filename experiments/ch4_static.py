@@ -31,7 +31,7 @@ import numpy as np
 
 from .ch4_stages import Ch4Study, check_table, history, metadata, optimizer, table
 from .stages import Measure, Train
-from .study import Config, Size, Value
+from .options import Config, Size, Value
 
 PROTOCOLS = ("thesis", "tuned")
 TUNED = '{ type = "adam", lr = 0.003 }'

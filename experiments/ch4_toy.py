@@ -61,7 +61,7 @@ import numpy as np
 from .ch4_oscillation import STEPS
 from .ch4_stages import Ch4Study, brief, check_table, given_run, history, metadata, optimizer, shaping, steps, table
 from .stages import Measure, Train
-from .study import Config, Size, Value, above
+from .options import Config, Size, Value, above
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"

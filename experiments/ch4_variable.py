@@ -54,7 +54,7 @@ from .ch4_oscillation import (STEPS, arm_stages, converged_text, epochs_arm, lea
                               short_window, typical)
 from .ch4_stages import ENGINE, Ch4Study, optimizer
 from .stages import Measure
-from .study import Choice, Config, Size
+from .options import Choice, Config, Size
 
 TASKS = {
     "frequency": {"id": "4.5 T1", "fig": "4.4", "diagram": "vf_single", "what": "variable frequency", "thesis_mean": 6265,

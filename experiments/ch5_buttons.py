@@ -34,7 +34,7 @@ from motorblocks.diagrams.overrides import Replace
 
 from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, merged, net_figures, window
 from .stages import Measure
-from .study import Choice, Config, Size
+from .options import Choice, Config, Size
 
 #: per task: the single net's diagram and the controller's through a CPG
 TASKS = {"speed": ("buttons_single_speed", "buttons_speed_cpg"),

@@ -36,7 +36,7 @@ from motorblocks.diagrams.overrides import Replace
 
 from .ch5_stages import THROUGH_MODEL, ArmStudy, merged
 from .stages import Measure
-from .study import Config, Size
+from .options import Config, Size
 
 EXACT = {"blocks": {"arm": Replace(type="TwoLinkArm", torque_range=[-8.0, 8.0], start={"q": "uniform(-1, 1)"})}}
 SPEEDS = {"1x": {}, "fast": {"blocks": {"plan": {"speed": 1.5, "speed_max": 3.0}}}}

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from .ch5_stages import THROUGH_MODEL, ArmStudy
 from .ga_cpgs import GaCpgStudy, ga_sizes, optimizer
-from .study import Config, Size
+from .options import Config, Size
 
 ADAM = optimizer({"type": "adam", "lr": 0.01})
 THESIS = {

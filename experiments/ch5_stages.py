@@ -25,7 +25,8 @@ from typing import ClassVar
 import numpy as np
 
 from .stages import Context, Train
-from .study import Config, Size, Study, Value
+from .options import Config, Size, Value
+from .study import Study
 
 #: the plant model's seed: its diagram's own (0), whatever --seed, so one model serves every seed's nets
 MODEL_SEED = 0

@@ -25,7 +25,7 @@ from .ch5_buttons import Buttons
 from .ch5_stages import THROUGH_MODEL, ArmStudy, merged, net_figures, window
 from .reporting import arm, censored_epochs, describe
 from .stages import Measure
-from .study import Config, Size
+from .options import Config, Size
 
 EXACT2 = {"blocks": {"arm": Replace(type="TwoArmManipulator")}}
 THESIS = {"5.10": "Fig 5.20: learning curves of 20 controllers; Fig 5.21: each button assigned to an endpoint",

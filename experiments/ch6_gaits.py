@@ -32,7 +32,8 @@ from motorblocks.core.rundir import PARAMS
 
 from .ch6_report import GAITS
 from .stages import Context, Evaluate, Export, Measure, Search, Train
-from .study import Choice, Config, Size, Study
+from .options import Choice, Config, Size
+from .study import Study
 
 #: the drive's names, as the oscillator block's parameters (gait_cpg) and the agent's first four outputs
 DRIVE = ("a", "f", "k1", "k2")

@@ -37,7 +37,8 @@ from typing import ClassVar
 import numpy as np
 
 from .stages import Context, Measure, Train, load_override
-from .study import Config, Size, Study
+from .options import Config, Size
+from .study import Study
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
 CPG_KEYS = ("cpg.W", "cpg.T")

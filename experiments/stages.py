@@ -17,7 +17,7 @@ from motorblocks.core.errors import MotorblocksError
 from motorblocks.core.rundir import PARAMS
 
 if TYPE_CHECKING:
-    from .study import Config, Study
+    from .options import Config
 
 
 # -- the stages --------------------------------------------------------------------------------------------
@@ -255,7 +255,8 @@ class Context:
 
     cfg: Config
     out: Path
-    study: "Study"
+    #: the running study (a ``study.Study``: its key, streams and declarations)
+    study: Any
     results: dict[str, Any] = field(default_factory=dict)
 
     def stream(self, name: str) -> int:

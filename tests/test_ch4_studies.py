@@ -8,7 +8,7 @@ from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch4_shaping import StructuralShaping
 from motorblocks.experiments.ch4_shaping_vs_single import ShapingVsSingle
 from motorblocks.experiments.ch4_stages import CoSimulate
-from motorblocks.experiments.study import Config
+from motorblocks.experiments.options import Config
 
 
 def _cfg(workers=None, **values) -> Config:

@@ -15,7 +15,7 @@ from motorblocks.experiments.ch5_stages import PlantModel, merged, window
 from motorblocks.experiments.stages import Train
 from motorblocks.experiments.ch5_two_arm import TwoArm
 from motorblocks.experiments.stages import Context
-from motorblocks.experiments.study import Config
+from motorblocks.experiments.options import Config
 
 SIZES = {"seeds": 2, "epochs": 100, "cpg_epochs": 50, "model_epochs": 10, "steps": 3000, "test_reaches": 3,
          "task": "both"}

@@ -13,7 +13,7 @@ from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch4_oscillation import SingleOscillation, jumps, typical
 from motorblocks.experiments.stages import Train
 from motorblocks.experiments.ch4_variable import VariablePatterns
-from motorblocks.experiments.study import Config
+from motorblocks.experiments.options import Config
 
 TINY = ["--nets", "2", "--epochs", "60", "--steps", "300", "--no-progress", "--workers", "1"]
 

@@ -14,7 +14,7 @@ def test_the_49_plan_trains_both_spreads_through_the_one_cpg():
     from pathlib import Path
 
     from motorblocks.experiments.ch4_static import TUNED, StaticController
-    from motorblocks.experiments.study import Config
+    from motorblocks.experiments.options import Config
 
     cfg = Config({"runs_per_sd": 3, "cpg_epochs": 10, "epochs": 20, "tuned_optimizer": TUNED}, seed=4,
                  runs=Path("unused"))
@@ -151,7 +151,7 @@ def test_the_toy_plan_freezes_the_vf_system_in_every_controller_and_swaps_only_t
     from motorblocks.diagrams.overrides import Replace
     from motorblocks.experiments.ch4_toy import ReconstructedTargets
     from motorblocks.experiments.stages import Train
-    from motorblocks.experiments.study import Config
+    from motorblocks.experiments.options import Config
 
     values = {"cpg_epochs": 10, "vf_epochs": 20, "controllers": 3, "epochs": 30, "steps": 500, "vf_run": None,
               "small_sd": 0.3, "tuned_optimizer": '{ type = "adam", lr = 0.02 }', "alive": 0.1}

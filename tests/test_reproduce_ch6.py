@@ -85,7 +85,8 @@ def test_the_plan_is_listed_without_training(tmp_path, capsys):
 def test_a_study_runs_from_python_with_the_numbers_of_the_cli(runs, tmp_path):
     """The notebook's way: a Config and run_study, no argv; the same numbers as the CLI's run."""
     from motorblocks.experiments.ch6_gaits import Gaits
-    from motorblocks.experiments.study import Config, run_study
+    from motorblocks.experiments.options import Config
+    from motorblocks.experiments.study import run_study
 
     cfg = Config({"agents": 2, "epochs": 30, "search": 6, "starts": 20, "gait": "trot"}, runs=tmp_path / "runs",
                  report=None, progress=False)

@@ -7,7 +7,7 @@ import pytest
 
 from motorblocks.experiments import time_rows as tr
 from motorblocks.experiments.ch4_static import StaticController
-from motorblocks.experiments.study import Config
+from motorblocks.experiments.options import Config
 
 
 def _records(folder: Path, name: str, epochs, *, E_flat=1.0, threshold=None, budget=400, low=0.01) -> list[dict]:
