@@ -14,7 +14,7 @@ naming it, so the caller can use the CasADi path (``solvers/rollout.py``).
 """
 from __future__ import annotations
 
-from .build import compiler
+from .machine import compiler
 from .kernel import LaneKernel
 
 

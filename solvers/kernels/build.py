@@ -31,10 +31,10 @@ import threading
 from functools import lru_cache
 from pathlib import Path
 
-from motorblocks.core.errors import SolverError
 
-from ..compile import _cpu_model, build_library, c_compiler, cache_dir
+from ..compile import _cpu_model, build_library, cache_dir
 from . import machine
+from .machine import compiler
 
 FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math",
          "--param=sccvn-max-alias-queries-per-access=50",
@@ -44,14 +44,6 @@ FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-t
 COMPILES = 0
 _LOADED: dict[str, ctypes.CDLL] = {}
 _LOCK = threading.Lock()
-
-
-def compiler() -> str:
-    """The C compiler the lane kernels are built with; a SolverError when there is none."""
-    cc = c_compiler()
-    if cc is None:
-        raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
-    return cc
 
 
 @lru_cache(maxsize=None)

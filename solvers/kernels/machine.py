@@ -30,15 +30,23 @@ import subprocess
 from functools import lru_cache
 
 from motorblocks.core.errors import SolverError
+from motorblocks.solvers.compile import c_compiler
 
 #: the environment variable that fixes the lanes per block (``lane_width``)
 LANES_ENV = "MOTORBLOCKS_LANES"
 
 
+def compiler() -> str:
+    """The C compiler the lane kernels are built with; a SolverError when there is none."""
+    cc = c_compiler()
+    if cc is None:
+        raise SolverError("the lane kernels need a C compiler (gcc or cc on the PATH, or $CC); none was found")
+    return cc
+
+
 @lru_cache(maxsize=None)
 def macros() -> frozenset[str]:
     """The lines ``#define NAME VALUE`` that the C compiler predefines with -march=native (empty if it cannot)."""
-    from .build import compiler
 
     try:
         cc = compiler()
