@@ -11,13 +11,8 @@ import functools
 import math
 import sys
 
+from motorblocks._options import COSIM_STEP, COSIM_STOP, MAX_COSIM_STEPS
 from motorblocks.core.errors import MotorblocksError
-
-
-#: the most steps (--stop / --step) a cosim runs unless --max-steps raises it
-MAX_COSIM_STEPS = 10_000_000
-#: cosim's stop time and step for an FMU without a motorblocks record (with one: the run's grid)
-COSIM_STOP, COSIM_STEP = 30.0, 0.01
 
 
 def _whole(low: int):

@@ -1,12 +1,12 @@
 """What each CLI verb does (argument parsing lives in cli.py)."""
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from motorblocks._options import named_values
 from motorblocks.core.errors import MotorblocksError
 from motorblocks.core.rundir import not_learned, params_from, read_metadata, run_params_path
 
@@ -77,7 +77,7 @@ def cmd_draw(args) -> int:
 def _named_inputs(system, items: list[str]) -> tuple[dict[str, float], dict[str, float]]:
     """NAME=VALUE items -> (random inputs to pin, diagram inputs held constant)."""
     pinned, given = {}, {}
-    for name, value in _named_values(items, "--input").items():
+    for name, value in named_values(items, "--input").items():
         if name in [v.name for v in system.inputs]:
             given[name] = value
         elif name in [v.name for v in system.randoms]:
@@ -236,22 +236,6 @@ def cmd_export(args) -> int:
     source = f"run {record['run']['dir']}" if record["run"].get("dir") else f"parameters {ppath} (not a run directory)"
     print(f"  record: {RECORD_PATH} ({source}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
-
-
-def _named_values(items: list[str], flag: str) -> dict[str, float]:
-    out = {}
-    for item in items:
-        name, sep, val = item.partition("=")
-        try:
-            out[name.strip()] = float(val)
-        except ValueError:
-            raise MotorblocksError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} I=0.5") from None
-        if not sep or not name.strip():
-            raise MotorblocksError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} I=0.5")
-        if not math.isfinite(out[name.strip()]):
-            raise MotorblocksError(f"{flag} {item!r}: expected a finite number after '=', found {val.strip()!r} "
-                                   f"(NaN and infinities are not values), e.g. {flag} I=0.5")
-    return out
 
 
 def cmd_cosim(args) -> int:

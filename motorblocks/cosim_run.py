@@ -5,12 +5,12 @@ from __future__ import annotations
 import shlex
 from pathlib import Path
 
+from motorblocks._options import COSIM_STEP, COSIM_STOP, named_values
 from motorblocks.core.errors import MotorblocksError, valid_hint
 from motorblocks.core.rundir import RUN_REF_FORM, not_learned, read_metadata, run_dir, run_fmus
 
 
 def cmd_cosim(args) -> int:
-    from motorblocks.commands import _named_values
     from motorblocks.fmus import _record, cosim
 
     if args.fmu.endswith(".toml"):  # several FMUs wired by a co-simulation diagram
@@ -19,8 +19,8 @@ def cmd_cosim(args) -> int:
         raise MotorblocksError(f"--ssp: only for a co-simulation diagram (.toml); {args.fmu} is one FMU")
     if args.csv and args.inputs:
         raise MotorblocksError("give inputs either with --input NAME=VALUE or with --csv FILE, not both")
-    inputs = args.csv if args.csv else (_named_values(args.inputs, "--input") or None)
-    starts = _named_values(args.starts, "--start") or None
+    inputs = args.csv if args.csv else (named_values(args.inputs, "--input") or None)
+    starts = named_values(args.starts, "--start") or None
     if args.stop is not None and args.step is not None:  # refused before any file is read
         _check_steps(args.stop, args.step, args.max_steps)
     fmu, notes, of_run = _target(args)
@@ -168,7 +168,6 @@ def _export_command(run: Path, spec: str, runs: str) -> str:
 def _settings(args, fmu: Path, record, notes: list[str]) -> tuple[float, float, str, float, str]:
     """Stop time, step, solver, CVode's rtol, and what they follow: the user's, else the run's (the record), else
     the defaults of an FMU from elsewhere; a line for ``notes`` says which when it is not the user's."""
-    from motorblocks.cli import COSIM_STEP, COSIM_STOP
     from motorblocks.fmus._record import solver_for
 
     if record is None:
