@@ -23,12 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from .errors import RegistryError
-
-if TYPE_CHECKING:
-    from .registry import Registry
 
 
 class PluginError(RegistryError):
@@ -59,8 +56,9 @@ def source_of(ep: EntryPoint, group: str) -> Source:
     return Source(name, version, f"{ep.name} = {ep.value}", group)
 
 
-def load(registry: "Registry") -> None:
-    """Register every entry point of ``registry.group``, sorted by distribution and name (so a clash reads
+def load(registry) -> None:
+    """Register every entry point of ``registry.group`` (``registry``: a ``core.registry.Registry``, which calls
+    this on first use), sorted by distribution and name (so a clash reads
     the same every time); PluginError at the first that fails."""
     group = registry.group
     eps = sorted(entry_points(group=group), key=lambda ep: (source_of(ep, group).dist.lower(), ep.name))
@@ -84,7 +82,7 @@ def _import(ep: EntryPoint, src: Source) -> Any:
                           f"fix it, or uninstall it (pip uninstall {src.dist})") from None
 
 
-def _add(registry: "Registry", obj: Any, src: Source) -> None:
+def _add(registry, obj: Any, src: Source) -> None:
     base = registry.base
     what = base.__name__ if base is not None else "class"
     if isinstance(obj, ModuleType):

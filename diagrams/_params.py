@@ -16,7 +16,7 @@ from motorblocks.core.errors import BlockError, valid_hint
 
 from ._source import Source
 from ._store import Store
-from .compose import ParamSetting
+from .parts import ParamSetting
 from .subdiagram import DiagramBlock
 
 #: the loader's problem reporter: (file, keys, message, line=None)

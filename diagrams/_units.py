@@ -30,7 +30,7 @@ from motorblocks.core import units as U
 from ._wiring import Inbound, Source
 
 if TYPE_CHECKING:
-    from .compose import Instance
+    from .parts import Instance
     from .refs import Ref
 
 Bad = Callable[[tuple[str, ...], str, "int | None"], None]

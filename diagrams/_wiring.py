@@ -12,7 +12,7 @@ from motorblocks.core.errors import valid_hint
 from .refs import Ref, RefError
 
 if TYPE_CHECKING:
-    from .compose import Connection, Instance
+    from .parts import Connection, Instance
 
 Bad = Callable[[tuple[str, ...], str, "int | None"], None]
 

@@ -15,7 +15,7 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
-from motorblocks.blocks import Block, Initialiser, State
+from motorblocks.blocks import Initialiser, State
 from motorblocks.blocks._contract import equations
 from motorblocks.blocks._core import StartParam
 from motorblocks.core.errors import BlockError, DiagramError, Problem
@@ -23,35 +23,10 @@ from motorblocks.core.errors import BlockError, DiagramError, Problem
 from ._units import StatedUnits, Units, resolve_units
 from ._wiring import Inbound, Source, Wiring
 from .graph import AlgebraicLoop, Node, build_graph, evaluation_order
+from .parts import Connection, Instance, ParamSetting
 from .refs import Ref
 from .subdiagram import DiagramBlock
 from .system import ParamVar, RandomVar, StateVar, System, Var
-
-
-@dataclass
-class ParamSetting:
-    """How one parameter of an instance gets its value (resolved by the loader)."""
-
-    init: Initialiser | None = None
-    value: np.ndarray | None = None
-    frozen: bool = False
-    origin: str = "init"
-
-
-@dataclass
-class Instance:
-    name: str
-    block: Block
-    settings: dict[str, ParamSetting] = field(default_factory=dict)
-    line: int | None = None
-
-
-@dataclass
-class Connection:
-    src: Ref
-    dst: Ref
-    text: str
-    line: int | None = None
 
 
 Report = Callable[[tuple[str, ...], str, "int | None"], None]
