@@ -60,3 +60,13 @@ def overrides_text(tree: Mapping[str, Any], prefix: str = "") -> list[str]:
         else:
             out.append(f"{key}={toml_value(v)}")
     return out
+
+
+def merged(*trees: dict) -> dict:
+    """Nested override dicts merged, a later one winning (a ``Replace`` table is a value, not merged into)."""
+    out: dict = {}
+    for tree in trees:
+        for k, v in tree.items():
+            both = all(isinstance(x, dict) and not isinstance(x, Replace) for x in (out.get(k), v))
+            out[k] = merged(out[k], v) if both else v
+    return out

@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import Ch4Study, check_table, history, metadata, optimizer, table
+from .ch4_stages import Ch4Study, history, metadata
 from .stages import Measure, Train
-from .options import Config, Size, Value
+from .options import Config, Size, Value, check_table, optimizer, table
 
 PROTOCOLS = ("thesis", "tuned")
 TUNED = '{ type = "adam", lr = 0.003 }'

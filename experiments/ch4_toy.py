@@ -59,9 +59,9 @@ from pathlib import Path
 import numpy as np
 
 from .ch4_oscillation import STEPS
-from .ch4_stages import Ch4Study, brief, check_table, given_run, history, metadata, optimizer, shaping, steps, table
+from .ch4_stages import Ch4Study, brief, given_run, history, metadata, shaping
 from .stages import Measure, Train
-from .options import Config, Size, Value, above
+from .options import Config, Size, Value, above, check_table, optimizer, steps, table
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"

@@ -52,9 +52,9 @@ import numpy as np
 
 from .ch4_oscillation import (STEPS, arm_stages, converged_text, epochs_arm, learning_curves, protocols, quiet_rows,
                               short_window, typical)
-from .ch4_stages import ENGINE, Ch4Study, optimizer
+from .ch4_stages import ENGINE, Ch4Study
 from .stages import Measure
-from .options import Choice, Config, Size
+from .options import Choice, Config, Size, optimizer
 
 TASKS = {
     "frequency": {"id": "4.5 T1", "fig": "4.4", "diagram": "vf_single", "what": "variable frequency", "thesis_mean": 6265,

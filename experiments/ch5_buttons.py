@@ -32,7 +32,9 @@ from pathlib import Path
 
 from motorblocks.diagrams.overrides import Replace
 
-from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, merged, net_figures, window
+from motorblocks.diagrams.overrides import merged
+
+from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, net_figures, window
 from .stages import Measure
 from .options import Choice, Config, Size
 

@@ -34,7 +34,9 @@ from pathlib import Path
 
 from motorblocks.diagrams.overrides import Replace
 
-from .ch5_stages import THROUGH_MODEL, ArmStudy, merged
+from motorblocks.diagrams.overrides import merged
+
+from .ch5_stages import THROUGH_MODEL, ArmStudy
 from .stages import Measure
 from .options import Config, Size
 

@@ -15,8 +15,8 @@ controllers of 20 000 epochs, CPGs 5000.
 from __future__ import annotations
 
 from .ch5_stages import THROUGH_MODEL, ArmStudy
-from .ga_cpgs import GaCpgStudy, ga_sizes, optimizer
-from .options import Config, Size
+from .ga_cpgs import GaCpgStudy, ga_sizes
+from .options import Config, Size, optimizer
 
 ADAM = optimizer({"type": "adam", "lr": 0.01})
 THESIS = {

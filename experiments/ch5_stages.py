@@ -91,18 +91,6 @@ class ArmStudy(Study):
                          pins=pins, engine="pool" if cfg.workers or cfg.scheduler else "batched")
 
 
-def merged(*trees: dict) -> dict:
-    """Nested override dicts merged, a later one winning (a ``Replace`` table is a value, not merged into)."""
-    from motorblocks.diagrams.overrides import Replace
-
-    out: dict = {}
-    for tree in trees:
-        for k, v in tree.items():
-            both = all(isinstance(x, dict) and not isinstance(x, Replace) for x in (out.get(k), v))
-            out[k] = merged(out[k], v) if both else v
-    return out
-
-
 def window(steps: int) -> dict:
     """``--steps``: the window and the task's idea of it (nothing at the diagrams' own 3000)."""
     if steps == STEPS.default:

@@ -22,7 +22,9 @@ from pathlib import Path
 from motorblocks.diagrams.overrides import Replace
 
 from .ch5_buttons import Buttons
-from .ch5_stages import THROUGH_MODEL, ArmStudy, merged, net_figures, window
+from motorblocks.diagrams.overrides import merged
+
+from .ch5_stages import THROUGH_MODEL, ArmStudy, net_figures, window
 from .reporting import arm, censored_epochs, describe
 from .stages import Measure
 from .options import Config, Size

@@ -36,8 +36,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from motorblocks.diagrams.overrides import merged
+
 from .stages import Context, Measure, Train, load_override
-from .options import Config, Size
+from .options import Config, Size, optimizer
 from .study import Study
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
@@ -49,25 +51,9 @@ ARMS = ("evolved", "shaped", "long_window")
 LAST = 50
 
 
-def optimizer(table: dict) -> dict:
-    """``[training] optimizer`` replaced by ``table`` whole (a plain dict would keep the diagram's other keys,
-    and could not turn Adam's ``lr = 0.003`` into SGD's rates per group)."""
-    from motorblocks.diagrams.overrides import Replace
-
-    return {"training": {"optimizer": Replace(table)}}
-
-
 def sgd(weight: float, time_constant: float) -> dict:
     """Plain gradient descent at the thesis's rates per group."""
     return optimizer({"type": "sgd", "lr": {"weight": weight, "time_constant": time_constant}})
-
-
-def merged(a: dict, b: dict) -> dict:
-    """Override dicts ``a`` and ``b`` as one, ``b`` winning (a ``Replace`` table is a value, not merged into)."""
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = merged(out[k], v) if type(out.get(k)) is dict and type(v) is dict else v
-    return out
 
 
 # -- stages ----------------------------------------------------------------------------------------------------

@@ -63,3 +63,33 @@ class Config:
     def describe(self) -> dict:
         return {**self.values, "seed": self.seed, **({"protocol": self.protocol} if self.protocol else {}),
                 "full": self.full}
+
+
+# -- protocols: overrides as nested dicts ------------------------------------------------------------------
+
+
+def optimizer(table: dict) -> dict:
+    """The overrides that set ``[training] optimizer`` to ``table`` whole."""
+    from motorblocks.diagrams.overrides import Replace
+
+    return {"training": {"optimizer": Replace(table)}}
+
+
+def table(text: str) -> dict | None:
+    """The TOML inline table ``text`` (a protocol's optimizer as the CLI takes it), or None if it is not one."""
+    import tomllib
+
+    try:
+        v = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return None
+    return v if isinstance(v, dict) else None
+
+
+def check_table(text: str) -> str | None:
+    """A ``Value`` check: None, or what a valid optimizer table looks like."""
+    return None if table(text) else 'expected a TOML table such as { type = "adam", lr = 0.01 }'
+
+
+def steps(n: int) -> dict:
+    return {"experiment": {"steps": n}}

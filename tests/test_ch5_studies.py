@@ -11,7 +11,8 @@ from motorblocks.diagrams import overrides_text
 from motorblocks.diagrams.overrides import Replace
 from motorblocks.experiments.ch5_buttons import Buttons, ButtonsCpg
 from motorblocks.experiments.ch5_dynamic import DynamicArm
-from motorblocks.experiments.ch5_stages import PlantModel, merged, window
+from motorblocks.diagrams.overrides import merged
+from motorblocks.experiments.ch5_stages import PlantModel, window
 from motorblocks.experiments.stages import Train
 from motorblocks.experiments.ch5_two_arm import TwoArm
 from motorblocks.experiments.stages import Context
