@@ -23,8 +23,7 @@ from ._ports import read_inputs, read_outputs
 from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
 from ._units import StatedUnits
-from .compose import compose
-from .parts import Connection, Instance
+from .compose import Connection, Instance, compose  # compose's inputs (diagrams/parts.py)
 from .refs import RefError, connection_destination, parse_connection
 from .sections import SectionContext, SectionReader
 from .subdiagram import DiagramBlock

@@ -18,7 +18,8 @@ over local processes), with the same results on every backend.
 """
 from __future__ import annotations
 
-from .ga_cpgs import GaCpgStudy, ga_sizes, sgd
+from .ga_cpgs import GaCpgStudy, ga_sizes
+from .options import sgd
 
 THESIS = {
     "frequency": {"a": 440, "b": 795, "test": "t = 8.557, p < 0.0001, df = 19",

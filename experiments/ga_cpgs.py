@@ -38,8 +38,8 @@ import numpy as np
 
 from motorblocks.diagrams.overrides import merged
 
+from .options import Config, Size
 from .stages import Context, Measure, Train, load_override
-from .options import Config, Size, optimizer
 from .study import Study
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
@@ -49,11 +49,6 @@ KINDS = ("oscillator", "damped")
 ARMS = ("evolved", "shaped", "long_window")
 #: a string's cost: the mean E over this many last epochs of its controller's training (the thesis's 50)
 LAST = 50
-
-
-def sgd(weight: float, time_constant: float) -> dict:
-    """Plain gradient descent at the thesis's rates per group."""
-    return optimizer({"type": "sgd", "lr": {"weight": weight, "time_constant": time_constant}})
 
 
 # -- stages ----------------------------------------------------------------------------------------------------

@@ -75,6 +75,11 @@ def optimizer(table: dict) -> dict:
     return {"training": {"optimizer": Replace(table)}}
 
 
+def sgd(weight: float, time_constant: float) -> dict:
+    """Plain gradient descent at the thesis's rates per group (``[training] optimizer`` whole)."""
+    return optimizer({"type": "sgd", "lr": {"weight": weight, "time_constant": time_constant}})
+
+
 def table(text: str) -> dict | None:
     """The TOML inline table ``text`` (a protocol's optimizer as the CLI takes it), or None if it is not one."""
     import tomllib
