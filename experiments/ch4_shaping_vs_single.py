@@ -31,7 +31,7 @@ import numpy as np
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, engine, history, shaping
 from .stages import Measure, Train
-from .options import Choice, Config, optimizer
+from .options import Choice, Config, optimizer, sgd
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {
@@ -39,6 +39,9 @@ OPTIMISERS = {
     "tuned": {"cpg": [], "ctrl": [], "single": [optimizer({"type": "adam", "lr": 0.003})]},
     # the thesis: plain gradient descent at 0.2 / 0.1 everywhere
     "thesis": {"cpg": _SGD, "ctrl": _SGD, "single": _SGD},
+    # 4.7.2's stability probe: the controllers and the single nets at weight rate 0.7 (time constants at SPEC's
+    # 0.1; the thesis names no rate for them here), the CPGs shaped at 0.2 / 0.1 as before
+    "thesis-0.7": {"cpg": _SGD, "ctrl": [sgd(0.7, 0.1)], "single": [sgd(0.7, 0.1)]},
 }
 OPTIMISERS["chosen"] = OPTIMISERS["tuned"]
 TASKS = {"frequency": ("vf_cpg", "vf_single"), "phase": ("phase_cpg", "phase_single")}
@@ -47,7 +50,7 @@ THESIS = {"frequency": {"cpg_method": 4328, "single": 6265}, "phase": {"cpg_meth
 
 
 def protocol(cfg: Config) -> str:
-    return "thesis" if cfg["optimizer"] == "thesis" else "tuned"
+    return "thesis" if cfg["optimizer"].startswith("thesis") else "tuned"
 
 
 class ShapingVsSingle(Ch4Study):
@@ -59,7 +62,8 @@ class ShapingVsSingle(Ch4Study):
     sizes = {**SHAPING, "epochs": CONTROLLER_EPOCHS}
     choices = {"optimizer": Choice("tuned", tuple(OPTIMISERS),
                                    "SPEC's protocols: tuned ('chosen' is its older name): the shipped diagrams' "
-                                   "optimisers; thesis: plain gradient descent at 0.2 / 0.1"),
+                                   "optimisers; thesis: plain gradient descent at 0.2 / 0.1; thesis-0.7: the "
+                                   "controllers and single nets at weight rate 0.7 (4.7.2's stability claim)"),
                "task": Choice("frequency", tuple(TASKS), "variable frequency (4.5 T1) or phase (T2)"),
                "engine": ENGINE}
     jobs = True
@@ -75,7 +79,7 @@ class ShapingVsSingle(Ch4Study):
                                                           "paired t-test; learning curves")]
 
     def variant(self, cfg: Config) -> str:
-        return f"{cfg['task']}-{protocol(cfg)}"
+        return f"{cfg['task']}-{cfg['optimizer'] if cfg['optimizer'] == 'thesis-0.7' else protocol(cfg)}"
 
     def summarise(self, cfg: Config, results: dict) -> dict:
         from motorblocks.diagrams import overrides_text
@@ -98,6 +102,14 @@ class ShapingVsSingle(Ch4Study):
         th = {**THESIS[task], "a": THESIS[task]["cpg_method"], "b": THESIS[task]["single"],
               "test": "the thesis gives the means (CPG cost included); 20 runs each",
               "figure": "Fig 4.13-4.14 (through a CPG) and Fig 4.4-4.5 (single nets)"}
+        if cfg["optimizer"] == "thesis-0.7":
+            rows = _high_rate_rows(task, ctrl, one, cfg["epochs"], full)
+            figs = [(s["figures"][0], f"{task}: controllers through CPGs by shaping at weight rate 0.7",
+                     "(no figure: 4.7.2 states the rate only)"),
+                    (s["figures"][1], f"{task}: single 9-unit nets at weight rate 0.7", "(no figure)")]
+            return rows, figs + tr.km_figures(rows, out), (
+                "Controllers through CPGs by shaping (the CPGs at 0.2 / 0.1) and single nets, both by plain gradient "
+                "descent at weight rate 0.7, time constants 0.1. Converged: E smoothed below E_flat/4.")
         rows = [tr.row(f"4.7 vs 4.5 {task}", "epochs to convergence: CPG by shaping (CPG epochs included) vs single "
                                              "net", proto,
                        tr.charged("CPG method", cpg, ctrl, cfg["cpg_epochs"], cfg["epochs"]), single,
@@ -114,6 +126,26 @@ class ShapingVsSingle(Ch4Study):
             "The CPG method's epochs per threshold: the CPG's epochs to that threshold on the mean pattern (at its own "
             "E_flat; its budget where it never got there) plus the controller's; censored where the controller never "
             "converged. Pairs by seed (controller k on CPG k, single net k).")
+
+
+HIGH_RATE = ('4.7.2: "the learning rate may be increased to around 0.7, with convergence still obtained. Using such '
+             'a high learning rate for the single net architecture used above generally prevented learning."')
+
+
+def _high_rate_rows(task: str, ctrl: list, one: list, budget: int, full: bool) -> list[dict]:
+    """4.7.2 at weight rate 0.7: how many controllers (through CPGs) and single nets converge (Fisher), and their
+    epochs as survival data."""
+    from . import reporting as rp
+    from . import time_rows as tr
+
+    said = {"text": HIGH_RATE, "figure": "(no figure)"}
+    learned = [rp.arm(name, [int(r["convergence_epoch"] is not None) for r in runs], unit="converged")
+               for name, runs in (("controller through a CPG", ctrl), ("single net", one))]
+    return [rp.compare(f"4.7.2 lr 0.7 {task}", "runs that converge at weight rate 0.7: controller through a CPG vs "
+                       "single net", "thesis", *learned, test="fisher", lower_is_better=False, thesis=said),
+            tr.row(f"4.7.2 lr 0.7 {task}, epochs", f"epochs to convergence at weight rate 0.7 (censored at {budget})",
+                   "thesis", tr.arm("controller", ctrl, budget), tr.arm("single net", one, budget), chapter="ch4",
+                   paired=True, thesis=said, full_size=full)]
 
 
 #: 4.7.2's claim for the controllers alone (the statistical analysis then charges the CPG's epochs)

@@ -96,6 +96,12 @@ class ReconstructedTargets(Ch4Study):
               "alive": Value(ALIVE, "the frozen system counts as oscillating when y1 and y2 swing by more than this "
                                     "(peak to peak, second half of the window)")}
 
+    @classmethod
+    def at_thesis_size(cls, cfg: Config) -> bool:
+        """A given VF system (--vf-run) makes the epochs of its CPG and controller no size of this run."""
+        skip = ("cpg_epochs", "vf_epochs") if cfg.values.get("vf_run") else ()
+        return all(cfg.values.get(k, s.thesis) >= s.thesis for k, s in cls.sizes.items() if k not in skip)
+
     def spreads(self, cfg: Config) -> dict[str, str]:
         return {"1.0": "normal(0, 1)", f"{cfg['small_sd']:g}": f"normal(0, {cfg['small_sd']:g})"}
 
@@ -154,7 +160,7 @@ class ReconstructedTargets(Ch4Study):
         summary = self.summarise(cfg, results)
         big, small = list(summary["targets_at_init"])
         rows = []
-        full = tr.full_size(self, cfg, ("cpg_epochs", "vf_epochs") if cfg["vf_run"] else ())
+        full = tr.full_size(self, cfg)
         for pr, by_sd in summary["protocols"].items():
             rows += _learning_rows(rp, pr, by_sd, small, big, results, full)
         at_init = summary["targets_at_init"]

@@ -6,7 +6,7 @@
     motorblocks reproduce ch5 --plan                             # every study's stages, nothing trained
 
 4.5 runs with continuous and discrete I (the discrete-I generalisation is a claim of the thesis); 4.7-vs-4.5
-runs for both tasks under both protocols (four comparisons); 5.6
+runs for both tasks under both protocols (four comparisons) and at 4.7.2's weight rate 0.7 (two); 5.6
 includes 5.4's single nets (and, here, the exact arm), so 5.4 is not run
 again.  A study that fails stops the chapter with its own message (the ones
 before it keep their records on the page).
@@ -24,6 +24,8 @@ class ChapterFour(Chapter):
                ("4.7-vs-4.5", {"task": "frequency", "optimizer": "thesis"}),
                ("4.7-vs-4.5", {"task": "phase", "optimizer": "tuned"}),
                ("4.7-vs-4.5", {"task": "phase", "optimizer": "thesis"}),
+               ("4.7-vs-4.5", {"task": "frequency", "optimizer": "thesis-0.7"}),
+               ("4.7-vs-4.5", {"task": "phase", "optimizer": "thesis-0.7"}),
                ("4.8", {}), ("4.9", {}), ("4.9-toy", {})]
 
 

@@ -89,19 +89,36 @@ def _claims(row: dict) -> bool:
 
 
 def _all_censored(*arms: dict) -> bool:
-    return all(a["unit"] == "epochs" and a["n"] and a["censored"] == a["n"] for a in arms)
+    """No run of any arm learned: every time censored at its budget, or every count of runs that learned 0."""
+    return (all(a["unit"] == "epochs" and a["n"] and a["censored"] == a["n"] for a in arms)
+            or all(a["unit"] in LEARNED and a["n"] and not any(a["values"]) for a in arms))
+
+
+#: the units of arms that count runs that learned (1 a run that did, 0 one that did not)
+LEARNED = ("learned", "converged")
+UNTESTED = "untested (size); at this size: "
+
+
+def sized(row: dict, full: bool) -> dict:
+    """``row`` of a study run at the thesis's size or not: below it, the verdict can only be "untested (size)"
+    (what was seen at this size beside it)."""
+    return {**row, "full_size": full}
 
 
 def _current(row: dict) -> dict:
     """A stored row under today's rules (a record made before a rule changed is shown by the new one); a time row
     (survival data) is judged over its whole threshold family, not by its arms at the primary threshold."""
     if row.get("survival"):
-        return row
-    if len(row["arms"]) == 2 and _all_censored(*row["arms"]):
-        return {**row, "test": None, "ordering": "failed (no run learned)"}
-    if len(row["arms"]) == 2 and row["ordering"] not in ("n/a",) and not row.get("judged"):
-        return {**row, "ordering": _ordering_of(row)}
-    return row
+        out = row
+    elif len(row["arms"]) == 2 and _all_censored(*row["arms"]):
+        out = {**row, "test": None, "ordering": "failed (no run learned)"}
+    elif len(row["arms"]) == 2 and row["ordering"] not in ("n/a",) and not row.get("judged"):
+        out = {**row, "ordering": _ordering_of(row)}
+    else:
+        out = row
+    if out.get("full_size") is False and not out["ordering"].startswith(UNTESTED[:16]):
+        out = {**out, "ordering": UNTESTED + out["ordering"]}
+    return out
 
 
 def _test(test: str, x: np.ndarray, y: np.ndarray) -> dict | None:

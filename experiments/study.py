@@ -134,6 +134,11 @@ class Study:
                       bool(progress), workers, scheduler)
 
     @classmethod
+    def at_thesis_size(cls, cfg: Config) -> bool:
+        """Whether ``cfg`` runs the study at the thesis's size: every size at least its ``Size.thesis``."""
+        return all(cfg.values.get(k, s.thesis) >= s.thesis for k, s in cls.sizes.items())
+
+    @classmethod
     def describe_plan(cls, cfg: Config) -> list[str]:
         """The plan's stages, one line each (``reproduce KEY --plan``)."""
         return [f"{i}. [{st.kind}] {st.key}: {st.describe()}" for i, st in enumerate(cls().plan(cfg), 1)]
@@ -182,9 +187,10 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False, folder: Path |
     path = out / f"reproduce_{study.key}.json"
     save_json(path, summary)
     if cfg.report is not None:
-        from .reporting import record
+        from .reporting import record, sized
 
         rows, figures, notes = study.report(cfg, ctx.results, out)
+        rows = [r if "full_size" in r else sized(r, study.at_thesis_size(cfg)) for r in rows]  # a row may size itself
         record(cfg.report, study.chapter, study.key, rows, figures=figures, variant=study.variant(cfg),
                meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {cfg.describe()}. {notes}".strip()})
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {path}")

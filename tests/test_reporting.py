@@ -71,3 +71,15 @@ def test_a_row_without_a_thesis_claim_says_which_arm_did_better():
     assert row["ordering"] == "no thesis claim; model better (p < 0.05)"
     row = rep.compare("x", "", "", rep.arm("model", [2, 1, 3.5]), rep.arm("exact", [1, 2, 3]), thesis={}, claim=False)
     assert row["ordering"] == "no thesis claim; exact better (not significant)"
+
+
+def test_a_row_where_no_run_learned_is_failed_and_a_row_below_the_thesis_size_untested():
+    none = rep.arm("a", [0, 0, 0], unit="learned")
+    row = rep.compare("x", "runs that learn", "thesis", none, rep.arm("b", [0, 0, 0], unit="learned"),
+                      thesis={"text": "a learns"}, test="fisher", lower_is_better=False)
+    assert row["ordering"] == "failed (no run learned)" and row["test"] is None  # not a tie, not "no difference"
+    some = rep.compare("x", "runs that learn", "thesis", rep.arm("a", [1, 1, 0], unit="learned"), none,
+                       thesis={"text": "a learns"}, test="fisher", lower_is_better=False)
+    assert some["test"]["kind"] == "Fisher exact" and some["ordering"] != "failed (no run learned)"
+    assert rep._current(rep.sized(some, False))["ordering"].startswith("untested (size); at this size: ")
+    assert rep._current(rep.sized(some, True))["ordering"] == some["ordering"]

@@ -54,7 +54,10 @@ def test_reproduce_4_9_trains_both_spreads_through_one_pinned_cpg(tmp_path, caps
     assert [(r["id"], r["protocol"]) for r in entry["rows"]] == [
         ("4.9.1", "thesis"), ("4.9.1-epochs", "thesis"), ("4.9.1", "tuned"), ("4.9.1-epochs", "tuned")]
     learned = entry["rows"][0]
-    assert learned["test"]["kind"] == "Fisher exact" and learned["lower_is_better"] is False
+    # 20 epochs: no controller learned at either spread, so there is nothing to test (not a tie); below the thesis's
+    # size the page can only say "untested (size)"
+    assert learned["test"] is None and learned["ordering"] == "failed (no run learned)" and learned["full_size"] is False
+    assert learned["lower_is_better"] is False
     assert [a["n"] for a in learned["arms"]] == [2, 2] and set(learned["arms"][0]["values"]) <= {0.0, 1.0}
     epochs = entry["rows"][1]["arms"]  # 20 epochs < the 300-epoch smoothing window: never converged, the budget
     assert all(a["values"] == [20.0, 20.0] and a["censored"] == 2 for a in epochs)
