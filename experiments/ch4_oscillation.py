@@ -57,8 +57,8 @@ from pathlib import Path
 import numpy as np
 
 from .ch4_stages import ENGINE, Ch4Study, engine, history, metadata
-from .stages import Measure, Train
 from .options import Choice, Config, Size, Value, above, optimizer, steps
+from .stages import Measure, Train
 
 #: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {

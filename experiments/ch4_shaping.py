@@ -17,8 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, CoSimulate, engine, history, shaping
-from .stages import Measure
 from .options import Config
+from .stages import Measure
 
 FMU_NAME = "cpg_controller.fmu"
 

@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, engine, history, shaping
-from .stages import Measure, Train
 from .options import Choice, Config, optimizer, sgd
+from .stages import Measure, Train
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {

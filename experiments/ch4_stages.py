@@ -19,8 +19,8 @@ import numpy as np
 
 from motorblocks.core.errors import MotorblocksError
 
-from .stages import Context, Stage, Train, history  # noqa: F401 (history: callers import it here)
 from .options import Choice, Config, Size
+from .stages import Context, Stage, Train, history  # noqa: F401 (history: callers import it here)
 from .study import Study
 
 

@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from .ch4_stages import Ch4Study, history, metadata
-from .stages import Measure, Train
 from .options import Config, Size, Value, check_table, optimizer, table
+from .stages import Measure, Train
 
 PROTOCOLS = ("thesis", "tuned")
 TUNED = '{ type = "adam", lr = 0.003 }'

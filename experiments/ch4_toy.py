@@ -60,8 +60,8 @@ import numpy as np
 
 from .ch4_oscillation import STEPS
 from .ch4_stages import Ch4Study, brief, given_run, history, metadata, shaping
-from .stages import Measure, Train
 from .options import Config, Size, Value, above, check_table, optimizer, steps, table
+from .stages import Measure, Train
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"

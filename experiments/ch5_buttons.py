@@ -30,13 +30,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from motorblocks.diagrams.overrides import Replace
-
-from motorblocks.diagrams.overrides import merged
+from motorblocks.diagrams.overrides import Replace, merged
 
 from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, net_figures, window
-from .stages import Measure
 from .options import Choice, Config, Size
+from .stages import Measure
 
 #: per task: the single net's diagram and the controller's through a CPG
 TASKS = {"speed": ("buttons_single_speed", "buttons_speed_cpg"),

@@ -32,13 +32,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from motorblocks.diagrams.overrides import Replace
-
-from motorblocks.diagrams.overrides import merged
+from motorblocks.diagrams.overrides import Replace, merged
 
 from .ch5_stages import THROUGH_MODEL, ArmStudy
-from .stages import Measure
 from .options import Config, Size
+from .stages import Measure
 
 EXACT = {"blocks": {"arm": Replace(type="TwoLinkArm", torque_range=[-8.0, 8.0], start={"q": "uniform(-1, 1)"})}}
 SPEEDS = {"1x": {}, "fast": {"blocks": {"plan": {"speed": 1.5, "speed_max": 3.0}}}}

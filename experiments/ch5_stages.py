@@ -24,8 +24,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from .stages import Context, Train
 from .options import Config, Size, Value
+from .stages import Context, Train
 from .study import Study
 
 #: the plant model's seed: its diagram's own (0), whatever --seed, so one model serves every seed's nets

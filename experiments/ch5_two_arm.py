@@ -19,15 +19,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from motorblocks.diagrams.overrides import Replace
+from motorblocks.diagrams.overrides import Replace, merged
 
 from .ch5_buttons import Buttons
-from motorblocks.diagrams.overrides import merged
-
 from .ch5_stages import THROUGH_MODEL, ArmStudy, net_figures, window
+from .options import Config, Size
 from .reporting import arm, censored_epochs, describe
 from .stages import Measure
-from .options import Config, Size
 
 EXACT2 = {"blocks": {"arm": Replace(type="TwoArmManipulator")}}
 THESIS = {"5.10": "Fig 5.20: learning curves of 20 controllers; Fig 5.21: each button assigned to an endpoint",

@@ -31,8 +31,8 @@ import numpy as np
 from motorblocks.core.rundir import PARAMS
 
 from .ch6_report import GAITS
-from .stages import Context, Evaluate, Export, Measure, Search, Train
 from .options import Choice, Config, Size
+from .stages import Context, Evaluate, Export, Measure, Search, Train
 from .study import Study
 
 #: the drive's names, as the oscillator block's parameters (gait_cpg) and the agent's first four outputs
