@@ -32,7 +32,7 @@ from pathlib import Path
 
 from motorblocks.diagrams.overrides import Replace, merged
 
-from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, net_figures, window
+from .ch5_stages import STEPS, THROUGH_MODEL, ArmStudy, joint_use, net_figures, window
 from .options import Choice, Config, Size
 from .stages import Measure
 
@@ -86,14 +86,17 @@ class Buttons(ArmStudy):
                                       animated={"cpg" if self.with_cpgs else "single"},  # one GIF per task
                                       moving="the same, moving (the buttons ringed red while one is to be touched)")
                 stages += [*arms.values(), Measure(f"{p}_{task}_figures", fn=figures, doc=f"learning curves of the "
-                                                   f"{task} nets, the first of each as the exact arm")]
+                                                   f"{task} nets, the first of each as the exact arm"),
+                           Measure(f"{p}_{task}_joints", fn=joint_use(arms, EXACT),
+                                   doc=f"whether each {task} net uses its joints or only translates (5.8)")]
         return stages
 
     def summarise(self, cfg: Config, results: dict) -> dict:
         out = {"model": results["model"][0], "protocols": {}}
         for p in self.protocol_names(cfg):
             res = out["protocols"][p] = {"tasks": {t: {k: results[f"{p}_{t}_{k}"] for k in self.arms(cfg)}
-                                                   for t in self.tasks(cfg)}}
+                                                   for t in self.tasks(cfg)},
+                                         "joints": {t: results[f"{p}_{t}_joints"] for t in self.tasks(cfg)}}
             if self.with_cpgs:
                 res["cpgs"] = results[f"{p}_cpgs"]
         return out

@@ -11,6 +11,23 @@ THESIS = {"speed": {"a": 2862.5, "b": 8695, "test": "the thesis gives the means;
                        "figure": "Fig 5.12: learning curves through a CPG; Fig 5.5: single nets"}}
 
 
+TRIVIAL = ("5.8: \"a trivial solution is possible - given the range over which the arm is allowed to translate, there "
+           "is no need to use any of the joints ... In fact, this trivial solution was never observed, and the learning "
+           "always seemed to use all the available degrees of freedom.\"")
+
+
+def joint_row(key: str, task: str, protocol: str, joints: dict) -> dict:
+    """5.8: the nets of every arm that use their joints (a joint angle swings by more than ``JOINT_SWING``)."""
+    from .ch5_stages import JOINT_SWING
+
+    arms = [arm(f"{k} nets", [int(u) for u in v["uses_joints"]], unit="use their joints") for k, v in joints.items()]
+    trivial = sum(len(v["uses_joints"]) - sum(v["uses_joints"]) for v in joints.values())
+    return describe(f"5.8 {task}", f"nets that use their joints (a joint angle swings by more than {JOINT_SWING} rad "
+                                   f"over the trajectory at I = 0.5, as the exact arm), not only the translating base",
+                    protocol, *arms, thesis={"text": TRIVIAL}, lower_is_better=False,
+                    ordering="holds" if trivial == 0 else f"reversed: {trivial} translation-only")
+
+
 def cpg_method(cpgs: list[dict], controllers: list[dict], cpg_budget: int, budget: int) -> tr.Arm:
     """5.6's CPG method per seed: at each threshold, the epochs of CPG k to it (its budget if it never got there)
     plus those of the controller through it (censored: the controllers that never converged)."""
@@ -38,6 +55,8 @@ def rows(key: str, cfg, summary: dict, full: bool = True) -> list[dict]:
                                   protocol, single, tr.arm("exact arm", t["exact"], budget), chapter="ch5",
                                   paired=True, thesis={"text": "(ours: the thesis learns by distal learning only)"},
                                   claim=False, full_size=full))
+            if "joints" in res:
+                out.append(joint_row(key, task, protocol, res["joints"][task]))
             if "cpg" in t:
                 out.append(tr.row(f"5.6 {task}", "epochs to convergence: CPG method (CPG epochs included) vs single "
                                                  "net", protocol,

@@ -140,14 +140,9 @@ def draw_arm(diagram: str, overrides: list[str], run: str, stem: Path, title: st
              arms: int = 1, animate: bool = False) -> list[Path]:
     """The trained net of ``run`` in ``diagram`` with ``overrides`` (the exact arm), simulated at I = 0.5:
     stick figures at the touch times (``stem``.png) and, with ``animate``, a GIF; the files written."""
-    from motorblocks.core.rundir import params_from
-    from motorblocks.solvers import load_diagram, plots, simulate
+    from motorblocks.solvers import plots
 
-    d = load_diagram(diagram, overrides=overrides, runs_dir=runs_dir)
-    s, exp = d.system, d.experiment
-    p = params_from(s, Path(run) / "params.npz")
-    fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
-    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed, rng=np.random.default_rng(0))
+    s, traj = simulated(diagram, overrides, run, runs_dir)
     touch = traj.signal(s, "task.touch")[:, 0]
     times = touch_midpoints(traj.t, touch)
     if "task.buttons" in {v.name for v in s.signals}:
@@ -160,6 +155,52 @@ def draw_arm(diagram: str, overrides: list[str], run: str, stem: Path, title: st
         return [stem.with_suffix(".png")]
     plots.arm_animation(stem.with_suffix(".gif"), traj.t, joints, targets=buttons, touch=touch, title=title)
     return [stem.with_suffix(".png"), stem.with_suffix(".gif")]
+
+
+def simulated(diagram: str, overrides: list[str], run: str, runs_dir: Path):
+    """(system, trajectory) of the trained net of ``run`` in ``diagram`` with ``overrides``, at I = 0.5 (a task
+    with another input: its draw from seed 0)."""
+    from motorblocks.core.rundir import params_from
+    from motorblocks.solvers import load_diagram, simulate
+
+    d = load_diagram(diagram, overrides=overrides, runs_dir=runs_dir)
+    s, exp = d.system, d.experiment
+    p = params_from(s, Path(run) / "params.npz")
+    fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
+    return s, simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed, rng=np.random.default_rng(0))
+
+
+#: a joint is used where its angle swings by more than this over the trajectory (rad; 5.8's trivial solution: none)
+JOINT_SWING = 0.05
+
+
+def joint_swings(joints: np.ndarray) -> np.ndarray:
+    """Peak-to-peak of each joint's angle (rad) over a trajectory of ``arm.joints`` (T, 2 (n + 1): x, y of the base,
+    of every joint and of the tip): the angle of each link against the one before it (the first against the
+    base's fixed frame), unwrapped."""
+    xy = np.asarray(joints).reshape(len(joints), -1, 2)
+    d = np.diff(xy, axis=1)
+    heading = np.unwrap(np.arctan2(d[..., 1], d[..., 0]), axis=0)
+    relative = np.concatenate([heading[:, :1], np.diff(heading, axis=1)], axis=1)
+    return np.ptp(relative, axis=0)
+
+
+def joint_use(stages: dict, exact: dict):
+    """A Measure: per stage (by name), each net's joint swings (``joint_swings``) as the exact arm at I = 0.5, and
+    whether it uses its joints (any swing above ``JOINT_SWING``) or only translates its base (5.8)."""
+    def use(ctx) -> dict:
+        from motorblocks.diagrams import overrides_text
+
+        out = {}
+        for k, st in stages.items():
+            swings = []
+            for j, r in enumerate(ctx.results[st.key]):
+                s, traj = simulated(st.diagram, st.overrides(ctx, j) + overrides_text(exact), r["run"], ctx.cfg.runs)
+                swings.append(joint_swings(traj.signal(s, "arm.joints")).tolist())
+            out[k] = {"swings": swings, "uses_joints": [bool(max(w) > JOINT_SWING) for w in swings]}
+        return out
+    use.__name__ = "joint use"
+    return use
 
 
 def touch_midpoints(t: np.ndarray, touch: np.ndarray) -> list[float]:

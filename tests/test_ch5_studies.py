@@ -84,7 +84,11 @@ def _rows(cpg, controller, single, cfg, folder):
     results = {"model": [{"run": "/r/model", "E_holdout_best": 0.1, "E_flat": 1.0, "epochs": 10,
                           "fit_png": "/nonexistent/fit.png"}],
                "thesis_cpgs": _records(folder, "cpgs", cpg, cfg["cpg_epochs"]),
-               "thesis_speed_figures": []}
+               "thesis_speed_figures": [],
+               # 5.8: the single net of seed 1 only translates its base
+               "thesis_speed_joints": {"single": {"swings": [[0.3, 0.0, 0.1, 0.2], [0.01, 0.0, 0.02, 0.0]],
+                                                  "uses_joints": [True, False]},
+                                       "cpg": {"swings": [[0.4, 0.1, 0.0, 0.0]] * 2, "uses_joints": [True, True]}}}
     for arm, epochs in (("single", single), ("cpg", controller)):
         results[f"thesis_speed_{arm}"] = _records(folder, arm, epochs, cfg["epochs"])
     rows, figs, notes = ButtonsCpg().report(cfg, results, folder)
@@ -106,6 +110,9 @@ def test_56_charges_each_cpgs_epochs_to_the_cpg_method(tmp_path):
     assert row["survival"][0]["times"] == [[50, 90], [90, None]] and row["survival"][0]["sign"]["a"] == 2
     assert row["survival"][3]["times"][0][0] < 50  # a window partly at 0.01 is already below 3.0
     assert row["ordering"].startswith("untested (size)")  # 2 seeds, 100 epochs: below the thesis's 20, 20 000
+    joints = rows["5.8 speed"]  # one translation-only net: the thesis's "never observed" does not hold
+    assert [a["values"] for a in joints["arms"]] == [[1, 0], [1, 1]] and joints["lower_is_better"] is False
+    assert joints["ordering"] == "reversed: 1 translation-only"
     (km,) = figs
     assert Path(km[0]).is_file() and "Kaplan-Meier" in km[1] and notes == "Plant model 10 epochs."
 

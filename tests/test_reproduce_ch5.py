@@ -55,7 +55,11 @@ def test_reproduce_5_4_learns_through_a_given_plant_model_and_through_the_exact_
     s4 = json.loads(path.read_text())
     assert s4["model"]["run"] == model and s4["model"]["E_holdout_best"] == s["model"]["E_holdout_best"]
     t = s4["protocols"]["thesis"]
-    assert set(t) == {"tasks"} and set(t["tasks"]) == {"speed"} and set(t["tasks"]["speed"]) == {"single", "exact"}
+    assert set(t) == {"tasks", "joints"} and set(t["tasks"]) == {"speed"} and set(t["tasks"]["speed"]) == {"single", "exact"}
+    # 5.8: each net's joint swings as the exact arm, and whether it uses its joints (the trivial solution: none)
+    joints = t["joints"]["speed"]
+    assert set(joints) == {"single", "exact"} and len(joints["single"]["swings"]) == 1
+    assert len(joints["single"]["swings"][0]) == 4 and joints["single"]["uses_joints"] == [max(joints["single"]["swings"][0]) > 0.05]
     (single,), (exact,) = t["tasks"]["speed"]["single"], t["tasks"]["speed"]["exact"]
     assert single["E_last10"] == s["protocols"]["thesis"]["tasks"]["speed"]["single"][0]["E_last10"]  # as in 5.6
     with np.load(f"{exact['run']}/params.npz") as p:
