@@ -139,7 +139,8 @@ def test_merged_replaces_a_replace_table_whole():
 
 def test_both_protocols_run_in_turn_and_the_plan_is_listed_without_training(tmp_path, capsys):
     assert [st.key for st in Buttons().plan(_cfg(task="speed"))] == [
-        "model", "thesis_speed_single", "thesis_speed_figures", "tuned_speed_single", "tuned_speed_figures"]
+        "model", "thesis_speed_single", "thesis_speed_figures", "thesis_speed_joints", "tuned_speed_single",
+        "tuned_speed_figures", "tuned_speed_joints"]
     assert main(["reproduce", "5.12", "--runs", str(tmp_path), "--exact", "--protocol", "thesis", "--plan",
                  "--model-run", "run:two_link_model_sysid"]) == 0
     said = capsys.readouterr().out
