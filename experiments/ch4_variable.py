@@ -99,7 +99,9 @@ class VariablePatterns(Ch4Study):
                 for p in protocols(cfg) for t in _pick(cfg["task"], TASKS) for v in _pick(cfg["variant"], VARIANTS)}
         return [*arm_stages(cfg, self, arms),
                 Measure("single_oscillation", fn=_single_oscillation,
-                        doc="the plain-GD nets of the report's 4.4 record, if made with this window")]
+                        doc="the plain-GD nets of the report's 4.4 record, if made with this window"),
+                Measure("drift", fn=_drift, doc=f"each continuous-I net run {LONG} times its window at I = 0, 0.5, "
+                                                "1: E over the training window and over the last one")]
 
     def arm_info(self, key: str) -> dict:
         protocol, task, variant = key.split("/")
@@ -141,6 +143,45 @@ class VariablePatterns(Ch4Study):
 
         rows = quiet_rows(_rows, results, cfg, results["single_oscillation"])
         return rows, [tuple(f) for f in results["figures"]] + km_figures(rows, out), short_window(cfg)
+
+
+#: the test window of the drift, in training windows (the thesis: "a much larger time window")
+LONG = 4
+DRIFT = ('4.5: "This test output was obtained by running the network dynamics for a much larger time window than '
+         'that which was used during learning. It can be seen that the output drifts slowly away from the target '
+         'trajectory" (Fig 4.6-4.11).')
+
+
+def _drift(ctx) -> dict:
+    """Per continuous-I arm, each net's E (the training loss, mean over I = 0, 0.5, 1) over the training window and
+    over the last of ``LONG`` windows, run on from the training start."""
+    from motorblocks.core.rundir import params_from
+    from motorblocks.solvers import load_diagram, simulate
+    from motorblocks.solvers.losses.squared_error import trajectory_weights
+
+    out = {}
+    for key, a in ctx.results["arms"].items():
+        if a["variant"] != "continuous":
+            continue
+        d = load_diagram(a["diagram"], overrides=[*a["overrides"], f"experiment.steps={LONG * a['steps']}"],
+                         runs_dir=ctx.cfg.runs)
+        s, exp, tr, n = d.system, d.experiment, d.training, a["steps"]
+        first, last = [], []
+        for run in a["run_dirs"]:
+            p = params_from(s, Path(run) / "params.npz")
+            E = np.zeros(2)
+            for I in (0.0, 0.5, 1.0):
+                traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={"task.I": I},
+                                rng=np.random.default_rng(0))
+                w = trajectory_weights(s, exp, tr, traj)
+                sq = sum(w[:, None] * (traj.signal(s, tg.signal)[1:, list(tg.signal_index)]
+                                       - traj.signal(s, tg.target)[1:, list(tg.target_index)]) ** 2 for tg in tr.targets)
+                per = exp.dt * np.asarray(sq).sum(axis=1)  # the samples t_1 .. t_N, as the loss
+                E += [per[:n].sum() / 3, per[-n:].sum() / 3]
+            first.append(float(E[0]))
+            last.append(float(E[1]))
+        out[key] = {"training_window": first, "last_window": last, "windows": LONG}
+    return out
 
 
 def _single_oscillation(ctx) -> dict | None:
@@ -208,6 +249,15 @@ def _rows(results: dict, cfg: Config, single: dict | None) -> list[dict]:
                                    chapter="ch4", paired=False, full_size=full and bool(single.get("full_size")),
                                    thesis={"text": "4.5.1: learning proceeds more slowly than learning a single "
                                                    "trajectory", "figure": "Fig 4.4-4.5 against Fig 4.1"}))
+        for task, t in TASKS.items():
+            dr = results.get("drift", {}).get(f"{proto}/{task}/continuous")
+            if dr:
+                rows.append(compare(f"{t['id']} drift", f"{t['what']}, {OPTIMISER_LABELS[proto]}: E over the last of "
+                                                       f"{dr['windows']} windows vs over the training window (each "
+                                                       "net run on from its start; mean over I = 0, 0.5, 1)", proto,
+                                    arm("last window", dr["last_window"], unit="E"),
+                                    arm("training window", dr["training_window"], unit="E"),
+                                    thesis={"text": DRIFT, "figure": "Fig 4.6-4.11"}, lower_is_better=False))
         f, ph = arms.get(f"{proto}/frequency/continuous"), arms.get(f"{proto}/phase/continuous")
         if f and ph:
             rows.append(tr.row("4.5.1", f"phase is harder than frequency: epochs to convergence, variable frequency "

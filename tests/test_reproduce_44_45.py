@@ -85,6 +85,14 @@ def test_reproduce_4_4_then_4_5_write_summaries_and_one_report_page(tmp_path, ca
     assert "E at the untrained I = 0.5, continuous vs discrete training inputs" in page
     assert "single oscillation (4.4, recorded" in page
     assert "variable phase" not in page
+    # the drift: each continuous-I net run on for 4 windows; E over the last window beside the training window's
+    (stage,) = runs.rglob("4.5-*/stages/drift.json")
+    drift = json.loads(stage.read_text())["result"]["thesis/frequency/continuous"]
+    assert drift["windows"] == 4 and len(drift["training_window"]) == len(drift["last_window"]) == 2
+    entry = json.loads((report / "ch4" / "4.5" / "record.json").read_text())
+    (row,) = [r for r in entry["rows"] if r["id"] == "4.5 T1 drift"]
+    assert [a["values"] for a in row["arms"]] == [drift["last_window"], drift["training_window"]]
+    assert row["lower_is_better"] is False and row["full_size"] is False
     # against 4.4's nets as that record kept them, each net at its own E_flat (one target there, two here)
     row = _a_time_row_of_the_whole_family(report, "4.5", "4.5 T1", "E_flat/4 (each run's own: ")
     assert row["arms"][0]["name"] == "4.4 single oscillation" and row["arms"][0]["budget"] == 60
