@@ -21,11 +21,11 @@ from .options import Config, Size, optimizer
 ADAM = optimizer({"type": "adam", "lr": 0.01})
 THESIS = {
     "speed": {"a": 380.5, "b": 815, "test": "t = 3.065, df = 19, p < 0.01",
-              "figure": "Fig 5.18: learning curves of 20 controllers through CPGs from the GA (speed)",
-              "population": "Fig 5.14: mean population evaluation, 5 GA runs (speed)"},
+              "figure": "Fig 5.17: learning curves of 20 controllers through CPGs from the GA (speed)",
+              "population": "Fig 5.13: mean population evaluation, 5 GA runs (speed)"},
     "position": {"a": 435.5, "b": 1100, "test": "t = 2.599, df = 19, p < 0.02",
-                 "figure": "Fig 5.17: learning curves of 20 controllers through CPGs from the GA (position)",
-                 "population": "Fig 5.13: mean population evaluation, 5 GA runs (position)"},
+                 "figure": "Fig 5.18: learning curves of 20 controllers through CPGs from the GA (position)",
+                 "population": "Fig 5.14: mean population evaluation, 5 GA runs (position)"},
     "kinds": {"text": "(the thesis divides the evolved arm CPGs into stable and damped, Fig 5.15-5.16, but "
                       "compares the kinds only in 4.8)"},
     "shaped": "Fig 5.10-5.12: controllers through CPGs from shaping",
