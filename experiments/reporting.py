@@ -191,22 +191,32 @@ def record(report_dir: str | Path, chapter: str, experiment: str, rows: list[dic
     return write_page(report_dir, chapter)
 
 
-def write_page(report_dir: str | Path, chapter: str) -> Path:
-    """``REPORT/<chapter>.md`` from every record under ``REPORT/<chapter>/``."""
-    root = Path(report_dir) / chapter
+def entries_of(report_dir: str | Path, chapter: str) -> list[dict]:
+    """The records under ``REPORT/<chapter>/``, their rows under today's rules, in the page's order."""
     entries = []
-    for f in root.glob("*/record.json"):
+    for f in (Path(report_dir) / chapter).glob("*/record.json"):
         if not f.parent.name.startswith("."):
             entry = json.loads(f.read_text())
             entries.append({**entry, "rows": [_current(r) for r in entry["rows"]]})
     entries.sort(key=lambda e: (ORDER.index(e["experiment"]) if e["experiment"] in ORDER else len(ORDER),
                                 e["experiment"], e["variant"]))
+    return entries
+
+
+def write_page(report_dir: str | Path, chapter: str) -> Path:
+    """``REPORT/<chapter>.md`` from every record under ``REPORT/<chapter>/``, and ``REPORT/README.md`` (every
+    claim of every chapter's page, ``report_index``)."""
+    from .report_index import CHAPTERS, write_index
+
+    entries = entries_of(report_dir, chapter)
     page = Path(report_dir) / f"{chapter}.md"
     text = _page(chapter, entries)
     fd, tmp = tempfile.mkstemp(prefix=".partial-", dir=page.parent)
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
     os.replace(tmp, page)
+    write_index(report_dir, {c: entries if c == chapter else entries_of(report_dir, c) for c in CHAPTERS
+                             if c == chapter or (Path(report_dir) / f"{c}.md").is_file()})
     return page
 
 

@@ -83,3 +83,23 @@ def test_a_row_where_no_run_learned_is_failed_and_a_row_below_the_thesis_size_un
     assert some["test"]["kind"] == "Fisher exact" and some["ordering"] != "failed (no run learned)"
     assert rep._current(rep.sized(some, False))["ordering"].startswith("untested (size); at this size: ")
     assert rep._current(rep.sized(some, True))["ordering"] == some["ordering"]
+
+
+def test_the_index_lists_every_claim_once_with_its_verdict_per_protocol_and_links_to_its_section(tmp_path):
+    from motorblocks.experiments.report_index import anchor
+
+    said = {"text": "a is faster"}
+    row = {p: rep.compare("4.7 vs 4.5 frequency", "epochs to convergence", p, rep.arm("a", [1, 2, 3]),
+                          rep.arm("b", [5, 6, 7]), thesis=said) for p in ("thesis", "tuned")}
+    ours = rep.compare("x", "a comparison of ours", "thesis", rep.arm("a", [1, 2]), rep.arm("b", [3, 4]),
+                       thesis={"text": "(ours)"}, claim=False)
+    rep.record(tmp_path, "ch4", "4.7-vs-4.5", [row["thesis"], row["tuned"], ours], variant="frequency-thesis")
+    rep.record(tmp_path, "ch6", "6.6", [rep.describe("6.6 only the bound", "agents that learnt", "",
+                                                     rep.arm("a", [1]), thesis={"text": "only the bound"},
+                                                     ordering="holds")])
+    index = (tmp_path / "README.md").read_text()
+    line = f"- [4.7 vs 4.5 frequency](ch4.md#{anchor('4.7-vs-4.5 (frequency-thesis)')}) epochs to convergence: " \
+           f"thesis: {row['thesis']['ordering']}; tuned: {row['tuned']['ordering']}"
+    assert line in index and "a comparison of ours" not in index  # no claim of the thesis: no line
+    assert "- [6.6 only the bound](ch6.md#66) agents that learnt: -: holds" in index
+    assert anchor("4.7-vs-4.5 (frequency-thesis)") == "47-vs-45-frequency-thesis"
