@@ -158,6 +158,11 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False, folder: Path |
     ``folder``: that folder of this study (finished or not) with this config."""
     from motorblocks.core.rundir import save_json
 
+    if cfg.scheduler:  # the cluster reached before any work starts (and before the study's folder exists)
+        from motorblocks.solvers.executor import make_executor
+
+        with make_executor(cfg.scheduler, cfg.workers) as ex:
+            print(f"jobs on {ex.describe()}")
     plan = study.plan(cfg)
     keys = [st.key for st in plan]
     if len(set(keys)) != len(keys):

@@ -69,6 +69,10 @@ class Executor:
     def describe(self) -> str:
         return self.kind
 
+    def slots(self) -> int:
+        """How many jobs this executor runs at once: what a caller splits its work into (one job per slot)."""
+        return self.workers or 1
+
     def as_completed(self, fn: Callable, jobs: Iterable[tuple], labels: Sequence[str] | None = None
                      ) -> Iterator[tuple[int, Any]]:
         """(job index, result) pairs as the jobs finish; ``labels`` name the jobs in errors."""
@@ -305,13 +309,18 @@ class ProcessExecutor(Executor):
 
 # -- Dask -------------------------------------------------------------------------------
 
+#: seconds to reach a Dask scheduler before giving up
+CONNECT_TIMEOUT = 20.0
+
+
 class DaskExecutor(Executor):
     """The workers of a Dask cluster, reached through its scheduler's address."""
 
     kind = "dask"
 
-    def __init__(self, address: str, workers: int | None = None, timeout: float = 20.0):
+    def __init__(self, address: str, workers: int | None = None, timeout: float | None = None):
         super().__init__(workers)
+        timeout = CONNECT_TIMEOUT if timeout is None else timeout
         try:
             from distributed import Client
         except ImportError:
@@ -323,6 +332,11 @@ class DaskExecutor(Executor):
         except (OSError, TimeoutError) as e:
             raise SolverError(f"could not reach the Dask scheduler at {address} within {timeout:g} s ({e}); "
                               f"start one with: dask scheduler (and dask worker {address} on each machine)") from None
+
+    def slots(self) -> int:
+        """The cluster's worker threads now (at most ``workers``): a generation is split into that many jobs."""
+        threads = sum(self._client.nthreads().values()) or 1
+        return min(threads, self.workers) if self.workers else threads
 
     def describe(self) -> str:
         threads = sum(self._client.nthreads().values())

@@ -345,3 +345,15 @@ def test_run_dotdot_does_not_read_outside_the_runs_directory(tmp_path, capsys):
     err = _cli_error(["simulate", DIAGRAM, "--runs", str(runs), "--params", "run:../outside"], capsys)
     assert "'run:../outside': not a valid run reference" in err
     assert list(runs.rglob("*")) == []
+
+
+def test_an_unreachable_scheduler_stops_a_study_before_any_work_or_folder(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("distributed")
+    from motorblocks.solvers import executor
+
+    monkeypatch.setattr(executor, "CONNECT_TIMEOUT", 1.0)
+    runs = tmp_path / "runs"
+    assert main(["reproduce", "5.4", "--seeds", "2", "--scheduler", "tcp://127.0.0.1:9", "--runs", str(runs)]) == 2
+    err = capsys.readouterr().err
+    assert "could not reach the Dask scheduler at tcp://127.0.0.1:9" in err and "dask scheduler" in err
+    assert not runs.exists()  # nothing trained, no study folder

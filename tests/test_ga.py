@@ -142,13 +142,27 @@ def test_the_cost_spread_over_a_process_pool_is_the_cost_in_one_call(tmp_path):
     assert np.array_equal(one, spread)
 
 
+def test_the_cost_is_the_same_bits_for_any_split_of_the_population(tmp_path):
+    from motorblocks.solvers.executor import make_executor
+
+    s, ga, P, K = _cost_case(tmp_path)
+    one = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
+    with make_executor("inline") as ex:
+        for chunks in (K, 2):  # one individual per job (a 1-column batch), and two jobs of unequal size
+            ga.cost.executor, ga.cost.chunks = ex, chunks
+            assert np.array_equal(one, ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])), chunks
+        ga.cost.chunks = None
+        assert ex.slots() == 1  # the default split: one job per slot of the executor
+
+
 def test_the_cost_on_a_dask_cluster_is_the_cost_in_one_call(tmp_path, cluster):
     from motorblocks.solvers.executor import make_executor
 
     s, ga, P, K = _cost_case(tmp_path)
     one = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
     with make_executor(cluster.scheduler_address) as ex:
-        ga.cost.executor, ga.cost.chunks = ex, 2
+        ga.cost.executor, ga.cost.chunks = ex, None
+        assert ex.slots() == sum(ex._client.nthreads().values())  # jobs sized to the cluster
         spread = ga.cost(P, [np.random.default_rng(10 + k) for k in range(K)])
     assert np.array_equal(one, spread)
 

@@ -256,7 +256,8 @@ class TrainingCost:
     the lanes give a net the same bits whatever else shares its call, so a column's cost does not depend
     on the rest of the population, nor on how the population is split.  The population trains in one
     batched call, or, with an ``executor`` (``solvers.executor``: a process pool, a Dask cluster), in
-    ``chunks`` batched calls spread over its workers (default: one per worker)."""
+    ``chunks`` batched calls spread over its workers (default: one per job the executor runs at once, its
+    ``slots``: a Dask cluster's worker threads); the costs are the same bits for any split."""
 
     def __init__(self, system, mask: np.ndarray, spec: Mapping, compile: bool = True, executor=None,
                  chunks: int | None = None):
@@ -302,7 +303,7 @@ class TrainingCost:
         values = P[self.inner]
         if self.executor is None:
             return training_cost(self.spec, self.outer, values, seeds, self.compile)
-        n = max(1, min(len(seeds), self.chunks or self.executor.workers or 2))
+        n = max(1, min(len(seeds), self.chunks or self.executor.slots()))
         cuts = np.linspace(0, len(seeds), n + 1).astype(int)
         jobs = [(self.spec, self.outer, values[:, a:b], seeds[a:b], self.compile) for a, b in zip(cuts[:-1], cuts[1:])]
         return np.concatenate(self.executor.map(training_cost, jobs, labels=[f"GA cost, individuals {a}..{b - 1}"
