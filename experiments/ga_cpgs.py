@@ -333,12 +333,13 @@ class GaCpgStudy(Study):
 
     def plan(self, cfg: Config):
         stages, pins, win = self.before(cfg), self.pins(cfg), self.window(cfg["steps"])
+        engine = "pool" if cfg.workers or cfg.scheduler else "batched"  # --scheduler: the controllers too
         seeds = self.seeds(cfg, cfg["controllers"])
         protocols = self.protocol_names(cfg)
         for p in protocols:
             sets = self.protocols[p]
             stages.append(Train(f"{p}.shaped_cpgs", diagram=self.shaped, seeds=seeds, epochs=cfg["cpg_epochs"],
-                                sets=merged(sets["cpg"], win), pins=pins))
+                                sets=merged(sets["cpg"], win), pins=pins, engine=engine))
             for task, names in self.tasks.items():
                 key, folder = f"{p}.{task}", f"{p}/{task}"
                 ga = Evolve(f"{key}.ga", diagram=names["ga"], epochs=cfg["generations"], sets=win, pins=pins,
@@ -347,7 +348,7 @@ class GaCpgStudy(Study):
                             fitness={"diagram": names["fitness"], "epochs": cfg["fitness_epochs"],
                                      "sets": merged(sets["fitness"], win)})
                 through = partial(Through, diagram=names["controller"], epochs=cfg["epochs"], pins=pins,
-                                  sets=merged(sets["controller"], win))
+                                  sets=merged(sets["controller"], win), engine=engine)
                 stages += [ga, Measure(f"{key}.pool", fn=partial(pool_of, ga=ga, units=self.kind_units,
                                                                  n=cfg["controllers"], per_kind=cfg["per_kind"],
                                                                  folder=folder),
