@@ -31,7 +31,18 @@ def valid_hint(name: str, valid: Sequence[str]) -> str:
 
 
 class MotorblocksError(Exception):
-    """Base of every error motorblocks raises on bad input or failed work."""
+    """Base of every error motorblocks raises on bad input or failed work.  ``exit_code``: what the CLI exits
+    with, by convention 2 for bad input or usage (this class and most below) and 1 for a run that failed on
+    valid input (``Failed``)."""
+
+    exit_code = 2
+
+
+class Failed(MotorblocksError):
+    """Valid input, and the work did not succeed: a training diverged, an exported FMU failed its check against
+    the native run, the C compiler failed, a job died.  The CLI exits 1."""
+
+    exit_code = 1
 
 
 @dataclass(frozen=True)
@@ -104,3 +115,8 @@ class SolverError(MotorblocksError):
 
 class ExportError(MotorblocksError):
     """An FMU could not be built, validated, or did not match the native run."""
+
+
+class ExportFailed(Failed, ExportError):
+    """The FMU was built from valid input and failed: its compilation, its validation or its round trip against
+    the native run (exit 1)."""

@@ -54,6 +54,7 @@ window, the orderings at the start (first half) and the end (second half).
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -240,7 +241,8 @@ def _scan(stage: Train):
             f"{k} (I = {I:g}): E(I) = {out['E_at_I'][k]:.3g}, argmin c = {argmin[k]:.3g}" for k, I in FREQUENCIES.items()))
         if not out["vf_learned"]:
             print("  warning: the frozen VF system's best constant input is not I at every frequency (argmin c more "
-                  f"than {VF_TOLERANCE:g} from I): it has not learned its task, and the toy problem assumes it has")
+                  f"than {VF_TOLERANCE:g} from I): it has not learned its task, and the toy problem assumes it has",
+                  file=sys.stderr)
         return out
     return scan
 

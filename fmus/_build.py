@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from motorblocks.diagrams.system import System
-from motorblocks.core.errors import ExportError
+from motorblocks.core.errors import ExportError, ExportFailed
 
 #: the FMI front, by FMI version; both include the version-neutral core
 WRAPPERS = {2: "fmi2_model.c", 3: "fmi3_model.c"}
@@ -157,11 +157,11 @@ def compile_library(src: Sources, library: Path, *, compiler: str = "gcc",
         raise ExportError(f"compiling the FMU failed: the C compiler {compiler!r} was not found; "
                           "install gcc or pass ExportOptions(compiler=...)") from None
     except subprocess.TimeoutExpired:
-        raise ExportError(f"compiling the FMU failed: {compiler} took longer than 300 s") from None
+        raise ExportFailed(f"compiling the FMU failed: {compiler} took longer than 300 s") from None
     if proc.returncode != 0:
         log = (proc.stderr or proc.stdout).strip().splitlines()
         shown = "\n    ".join(log[:20]) + ("\n    ..." if len(log) > 20 else "")
-        raise ExportError(f"compiling the FMU failed ({compiler} exited with {proc.returncode}):\n    {shown}")
+        raise ExportFailed(f"compiling the FMU failed ({compiler} exited with {proc.returncode}):\n    {shown}")
 
 
 def pack(root: Path, archive: Path) -> None:

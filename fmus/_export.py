@@ -13,7 +13,7 @@ import numpy as np
 
 from motorblocks import __version__
 from motorblocks.diagrams.system import System
-from motorblocks.core.errors import ExportError, SolverError
+from motorblocks.core.errors import ExportError, ExportFailed, SolverError
 from motorblocks.fmus import _build, _check, _xml
 from motorblocks.fmus._layout import Layout, layout
 
@@ -130,7 +130,7 @@ def _native(system: System, pvec, x0, *, dt, steps, u, method, where) -> np.ndar
     try:
         tr = simulate(system, pvec, dt=dt, steps=steps, method=method, x0=x0, u=u, rtol=1e-12, atol=1e-14)
     except SolverError as e:
-        raise ExportError(f"{where}: the native {method} run to compare against failed: {e}") from e
+        raise ExportFailed(f"{where}: the native {method} run to compare against failed: {e}") from e
     return np.hstack([tr.x, tr.y])
 
 
@@ -144,9 +144,9 @@ def _deviation(what: str, names: list[str], t: np.ndarray, fmu: np.ndarray, nati
     dev = float(err[k, j])
     scale = max(1.0, float(np.nanmax(np.abs(native))))
     if not dev <= tol * scale:
-        raise ExportError(
+        raise ExportFailed(
             f"{where}: {what} deviates from the native run by {dev:.3g} in {names[j]} at t={t[k]:g} "
-            f"(FMU {fmu[k, j]!r}, native {native[k, j]!r}); expected at most {tol:g} x {scale:.3g}")
+            f"(FMU {float(fmu[k, j])!r}, native {float(native[k, j])!r}); expected at most {tol:g} x {scale:.3g}")
     return dev
 
 
@@ -154,12 +154,12 @@ def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np
                 opts: ExportOptions, where: str) -> dict:
     problems = _check.validate(str(fmu))
     if problems:
-        raise ExportError(f"{where}: fmpy's validate_fmu found {len(problems)} problem(s):\n  " + "\n  ".join(problems))
+        raise ExportFailed(f"{where}: fmpy's validate_fmu found {len(problems)} problem(s):\n  " + "\n  ".join(problems))
     found = {}
     if opts.toolbox_check:
         tb = _check.toolbox_check(str(fmu))
         if tb:
-            raise ExportError(f"{where}: fmu_manipulation_toolbox found {len(tb)} problem(s):\n  " + "\n  ".join(tb))
+            raise ExportFailed(f"{where}: fmu_manipulation_toolbox found {len(tb)} problem(s):\n  " + "\n  ".join(tb))
         found["toolbox_problems"] = None if tb is None else ()
     # states then outputs: the columns of the native [x, y]
     names = [v.name for v in lay.variables if lay.vr_x <= v.vr < lay.vr_dx or lay.vr_y <= v.vr < lay.vr_p]
@@ -175,7 +175,7 @@ def _run_checks(system: System, lay: Layout, fmu: Path, pvec: np.ndarray, x0: np
         except ExportError:
             raise
         except Exception as e:  # fmpy raises bare Exceptions (FMICallException, ...)
-            raise ExportError(f"{where}: simulating the FMU with fmpy's {solver} failed: {e}") from e
+            raise ExportFailed(f"{where}: simulating the FMU with fmpy's {solver} failed: {e}") from e
 
     t = np.arange(steps + 1) * dt
     if "me" in opts.kinds:

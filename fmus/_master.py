@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from motorblocks.core import limits
-from motorblocks.core.errors import ExportError
+from motorblocks.core.errors import ExportFailed
 
 from ._cosim_diagram import SCHEMAS, CosimDiagram, FmuNode, Link, read_cosim_diagram
 
@@ -63,7 +63,7 @@ def run_master(cd: CosimDiagram) -> tuple[np.ndarray, dict[str, np.ndarray]]:
                         for n in blocks_in_order:
                             slaves[n][0].doStep(currentCommunicationPoint=float(t[k]), communicationStepSize=cd.dt)
             except Exception as e:  # fmpy raises bare Exceptions (FMICallException, ...)
-                raise ExportError(f"{cd.path}: co-simulation failed: {e}") from e
+                raise ExportFailed(f"{cd.path}: co-simulation failed: {e}") from e
         finally:
             for fmu, _, _ in slaves.values():
                 try:

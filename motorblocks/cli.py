@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"motorblocks {args.verb}: error: {e}", file=sys.stderr)
-        return 2
+        return e.exit_code
     except OSError as e:  # a path the user gave that the system refuses: still one line, exit 2
         if args.debug:
             raise

@@ -67,7 +67,7 @@ def cmd_draw(args) -> int:
 
     d, note = draw.load_for_drawing(args.diagram, args.overrides, args.runs, SECTIONS)
     if note:
-        print(f"note: {note}")
+        print(f"note: {note}", file=sys.stderr)
     out, fmt = draw.output_path(args.out, args.format, d.name)
     size = draw.write(draw.draw(d, args.expand, args.expand_all), out, fmt)
     print(f"drew {d.name}: wrote {out} ({fmt}, {size} bytes)")
@@ -133,7 +133,7 @@ def cmd_simulate(args) -> int:
     p = s.initial_params(np.random.default_rng(args.seed))
     if ppath is not None:
         p = params_from(s, ppath, args.block or "", base=p)
-        print("\n".join(notes))
+        print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
     pinned, given = _named_inputs(s, args.inputs)
     U = _exogenous(args, d, s)
     for name, value in given.items():
@@ -171,7 +171,7 @@ def cmd_train(args) -> int:
         run_training(spec, [seed], runs_dir=args.runs, epochs=args.epochs, checkpoint_every=args.checkpoint_every,
                      resume=args.resume, cost_executor=costs, progress=not args.no_progress)
     except Diverged as e:
-        raise MotorblocksError(str(e)) from None
+        raise Diverged(str(e), e.epoch) from None  # one line, exit 1 (Failed)
     finally:
         if costs is not None:
             costs.close()
@@ -222,7 +222,7 @@ def cmd_export(args) -> int:
     d, notes = _load_for_run(args, ppath)
     system = subsystem(d, args.block)
     p = params_from(system, ppath, args.block or "", require_all=True)
-    print("\n".join(notes))
+    print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
     out = Path(args.out) if args.out else ppath.parent / f"{system.name}{exporter.suffix}"
     exp = d.experiment
     check = None

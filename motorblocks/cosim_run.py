@@ -2,6 +2,8 @@
 solver (the run's, from the FMU's record, unless given), then fmpy (``motorblocks.fmus.cosim``)."""
 from __future__ import annotations
 
+import sys
+
 import shlex
 from pathlib import Path
 
@@ -32,7 +34,7 @@ def cmd_cosim(args) -> int:
     stop, step, solver, rtol, how = _settings(args, fmu, record, notes if warning is None else [])
     _check_steps(stop, step, args.max_steps)
     if notes:
-        print("\n".join(notes))
+        print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
     out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
     res = cosim(fmu, inputs=inputs, stop_time=stop, step=step, solver=solver, out_dir=out, start_values=starts,
                 max_steps=args.max_steps, rtol=rtol)

@@ -27,12 +27,16 @@ from dataclasses import dataclass
 from itertools import islice
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-from motorblocks.core.errors import SolverError, valid_hint
+from motorblocks.core.errors import Failed, SolverError, valid_hint
 
 BACKENDS = ("inline", "process")
 #: a Dask scheduler address: tcp://HOST:PORT, tls://..., or HOST:PORT
 _ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://\S+|[\w.-]+:\d+)$")
 _INSTALL = "install it with: pip install 'motorblocks[cluster]'"
+
+
+class JobFailed(Failed, SolverError):
+    """A job could not be run to its end by its worker (the worker died, the cluster failed it): exit 1."""
 
 
 def is_scheduler_address(text: str) -> bool:
@@ -206,7 +210,7 @@ def _unwrap(result: Any, label: str, where: str) -> Any:
     except Exception:
         e = None
     if e is None:
-        e = SolverError(f"{label} raised {result.kind}: {result.text} (the error could not be brought back from {where})")
+        e = JobFailed(f"{label} raised {result.kind}: {result.text} (the error could not be brought back from {where})")
     e.add_note(f"raised by {label} ({where})")
     raise e from RemoteTraceback(result.remote_traceback)
 
@@ -291,10 +295,10 @@ class ProcessExecutor(Executor):
         if running:
             which = " or ".join(labels[i] for i in sorted(running))
             one = "" if len(running) == 1 else "one of "
-            return SolverError(f"{one}{which}: the worker process running it died abruptly (killed, out of memory, "
+            return JobFailed(f"{one}{which}: the worker process running it died abruptly (killed, out of memory, "
                                f"or a crash in compiled code){rest}")
         which = ", ".join(labels[i] for i in sorted(unfinished))
-        return SolverError(f"a worker process of the pool died abruptly before it started a job; unfinished: {which}")
+        return JobFailed(f"a worker process of the pool died abruptly before it started a job; unfinished: {which}")
 
     def _discard(self) -> None:
         if self._pool is not None:
@@ -377,10 +381,10 @@ class DaskExecutor(Executor):
             return fut.result()
         except KilledWorker as e:
             tries = e.allowed_failures + 1
-            raise SolverError(f"{label}: the Dask worker running it died ({tries} worker{'s' if tries > 1 else ''} "
+            raise JobFailed(f"{label}: the Dask worker running it died ({tries} worker{'s' if tries > 1 else ''} "
                               f"tried it, the last {e.last_worker.address}) on the cluster at {self.address}") from None
         except Exception as e:
-            raise SolverError(f"{label}: failed on the Dask cluster at {self.address} outside the job itself "
+            raise JobFailed(f"{label}: failed on the Dask cluster at {self.address} outside the job itself "
                               f"({type(e).__name__}: {e}); the workers need motorblocks and the job's modules "
                               f"installed") from e
 

@@ -22,7 +22,7 @@ from typing import ClassVar, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from motorblocks.core.errors import SolverError
+from motorblocks.core.errors import Failed, SolverError
 from motorblocks.core.options import Schema
 
 from . import checkpoint as ckpt
@@ -132,7 +132,7 @@ def column(system, res: "LoopResult", j: int, objective: str = "E") -> dict:
             "seconds": res.seconds / res.P.shape[1]}
 
 
-class Diverged(SolverError):
+class Diverged(Failed, SolverError):
     """A single-column training diverged.  ``P`` holds the last good parameters
     (those of the epoch before, whose error was finite and within the limit; None
     when the first epoch diverged), ``history`` the metrics of the good epochs."""

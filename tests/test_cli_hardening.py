@@ -357,3 +357,25 @@ def test_an_unreachable_scheduler_stops_a_study_before_any_work_or_folder(tmp_pa
     err = capsys.readouterr().err
     assert "could not reach the Dask scheduler at tcp://127.0.0.1:9" in err and "dask scheduler" in err
     assert not runs.exists()  # nothing trained, no study folder
+
+
+def test_exit_codes_follow_the_convention_2_for_bad_input_1_for_a_failed_run(tmp_path, capsys):
+    """Bad input or usage exits 2; valid input whose run fails (an FMU outside its check's tolerance) exits 1;
+    either way one line on stderr and no FMU left behind; notes and warnings go to stderr."""
+    runs = tmp_path / "runs"
+    for name in ("cpg_mean", "vf_cpg"):
+        assert main(["train", name, "--epochs", "3", "--runs", str(runs), "--no-progress"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "net.fmu"
+    export = ["export", "vf_cpg", "--run", "run:vf_cpg", "--block", "net", "--out", str(out), "--runs", str(runs)]
+    with pytest.raises(SystemExit) as e:  # not a tolerance: argparse's usage error
+        main([*export, "--tolerance", "-1"])
+    assert e.value.code == 2 and "--tolerance" in capsys.readouterr().err
+    assert main([*export[:3], "run:nothing", *export[4:]]) == 2  # a run that is not there
+    capsys.readouterr()
+    assert main([*export, "--tolerance", "1e-300"]) == 1  # the FMU deviates from the native run by more than that
+    said = capsys.readouterr()
+    assert said.out == ""  # "using run ..." and "warning: ... did not learn" are notes: stderr
+    assert "using run " in said.err and "warning: run " in said.err
+    (error,) = [line for line in said.err.splitlines() if "error:" in line]
+    assert "deviates from the native run by" in error and "np.float64" not in error and not out.exists()

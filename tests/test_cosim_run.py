@@ -58,9 +58,10 @@ def run(tmp_path_factory):
         assert main(["cosim", "run:tiny", "--runs", str(runs)]) == 2
     wrote = _tree(runs) != before
     command = shlex.split(err.getvalue().split("export one with: ", 1)[-1])
-    with contextlib.redirect_stdout(io.StringIO()) as out:
+    said = io.StringIO()  # export's report (stdout) and its notes and warnings (stderr), in order
+    with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
         assert main(command[1:]) == 0, err.getvalue()
-    return Run(rd, runs, diagram, out.getvalue(), err.getvalue(), wrote)
+    return Run(rd, runs, diagram, said.getvalue(), err.getvalue(), wrote)
 
 
 class Run(NamedTuple):
@@ -113,10 +114,11 @@ def test_cosim_of_a_run_runs_on_its_grid_warns_and_plots_the_inputs(run, capsys,
     rd, runs, export_out = run.dir, run.runs, run.export_out
     figures = _capture_figures(monkeypatch)
     assert main(["cosim", "run:tiny", "--runs", str(runs), "--input", "I=0.5"]) == 0
-    out = capsys.readouterr().out.splitlines()
-    assert out[0] == f"using run {rd}"
+    said = capsys.readouterr()
+    notes, out = said.err.splitlines(), said.out.splitlines()  # notes and warnings on stderr
+    assert notes[0] == f"using run {rd}"
     warning = next(line for line in export_out.splitlines() if line.startswith("warning:"))
-    assert out[1] == warning and "did not learn" in warning  # the wording of export and simulate
+    assert notes[1] == warning and "did not learn" in warning  # the wording of export and simulate
     assert "(Euler, step 0.02, to t = 0.8: the run's grid and method (euler))" in out[-1]
     np.testing.assert_allclose(_grid(rd / "cosim-tiny" / "tiny.csv"), DT * np.arange(STEPS + 1), atol=1e-12)
     (fig,) = figures
@@ -130,8 +132,8 @@ def test_cosim_of_a_run_runs_on_its_grid_warns_and_plots_the_inputs(run, capsys,
 def test_an_fmu_file_with_its_record_and_values_the_user_gives(run, tmp_path, capsys):
     rd = run.dir
     assert main(["cosim", str(rd / "tiny.fmu"), "--csv", _ramp(tmp_path), "--out", str(tmp_path / "a")]) == 0
-    out = capsys.readouterr().out
-    assert f"tiny.fmu: exported from run tiny/{rd.name}" in out and "did not learn" in out
+    err = capsys.readouterr().err
+    assert f"tiny.fmu: exported from run tiny/{rd.name}" in err and "did not learn" in err
     np.testing.assert_allclose(_grid(tmp_path / "a" / "tiny.csv"), DT * np.arange(STEPS + 1), atol=1e-12)
     assert main(["cosim", str(rd), "--stop", "0.5", "--step", "0.1", "--solver", "CVode", "--out", str(tmp_path / "b")]) == 0
     assert "(CVode, step 0.1, to t = 0.5)" in capsys.readouterr().out
@@ -196,8 +198,8 @@ def test_a_record_that_does_not_read_is_ignored_with_one_warning(run, tmp_path, 
     fmu = _with_member(run.dir / "tiny.fmu", tmp_path / "edited.fmu", _record.RECORD_PATH,
                        lambda text: text.replace('"steps": 40', '"steps": "forty"'))
     assert main(["cosim", str(fmu), "--out", str(tmp_path / "co")]) == 0
-    out = capsys.readouterr().out.splitlines()
-    assert len(out) == 2 and out[0].startswith("warning: edited.fmu: its motorblocks record")
+    out = capsys.readouterr().err.splitlines()
+    assert len(out) == 1 and out[0].startswith("warning: edited.fmu: its motorblocks record")
     assert 'experiment.steps: expected a whole number >= 1, found "forty"' in out[0] and "ignored" in out[0]
     t = _grid(tmp_path / "co" / "tiny.csv")  # today's defaults, as for an FMU from elsewhere
     assert t[-1] == pytest.approx(30.0) and t[1] == pytest.approx(0.01)

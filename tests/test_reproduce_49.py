@@ -180,7 +180,8 @@ def test_reproduce_4_9_toy_end_to_end_on_a_short_window(tmp_path, capsys):
     runs, report = tmp_path / "runs", tmp_path / "report"
     assert main(["reproduce", "4.9-toy", "--cpg-epochs", "20", "--vf-epochs", "20", "--controllers", "2", "--epochs", "20",
                  "--steps", "200", "--no-progress", "--runs", str(runs), "--report", str(report)]) == 0
-    out = capsys.readouterr().out
+    said = capsys.readouterr()
+    out, err = said.out, said.err  # the warning of an unlearned VF system: stderr
     assert "tuned protocol, init sd 0.2: " in out and "frozen VF system, E at a constant input c" in out
     (path,) = runs.rglob("reproduce_4.9-toy.json")
     summary = json.loads(path.read_text())
@@ -196,7 +197,7 @@ def test_reproduce_4_9_toy_end_to_end_on_a_short_window(tmp_path, capsys):
             assert isinstance(r["ordered_second_half"], bool) and isinstance(r["oscillating"], bool)
             assert all(r[f]["amplitude"] >= 0 for f in ("low", "medium", "high"))
     assert summary["actual_targets"]["values"] == {"low": 0.0, "medium": 0.5, "high": 1.0}
-    assert summary["actual_targets"]["scan"]["vf_learned"] is False and "has not learned its task" in out  # 20 epochs
+    assert summary["actual_targets"]["scan"]["vf_learned"] is False and "has not learned its task" in err  # 20 epochs
     entry = json.loads((report / "ch4" / "4.9-toy" / "record.json").read_text())
     assert [r["id"] for r in entry["rows"]] == ["4.9-toy.1", "4.9-toy.2"] * 2 + ["4.9-toy.3", "4.9-toy.4", "4.9-toy.5"]
     assert [r["protocol"] for r in entry["rows"][:4]] == ["thesis", "thesis", "tuned", "tuned"]

@@ -202,8 +202,8 @@ def test_diverging_training_writes_nothing(tmp_path):
         train(d, epochs=50, seed=0, progress=False)
 
 
-def test_cli_divergence_exits_2_and_keeps_the_last_good_parameters(tmp_path, capsys):
-    """A diverging training exits 2 with one line saying where the last good
+def test_cli_divergence_exits_1_and_keeps_the_last_good_parameters(tmp_path, capsys):
+    """A diverging training (valid input, a failed run) exits 1 with one line saying where the last good
     parameters are: a completed run marked -diverged, without params.npz (so
     run:NAME never picks it); no checkpoint blocks a fresh run; --resume says what happened."""
     from motorblocks.cli import main
@@ -211,7 +211,7 @@ def test_cli_divergence_exits_2_and_keeps_the_last_good_parameters(tmp_path, cap
 
     argv = ["train", "single_oscillation", "--runs", str(tmp_path), "--epochs", "50", "--no-progress",
             "--set", "training.optimizer.lr=30", "--set", "training.diverge_above=10.0", "--checkpoint-every", "0"]
-    assert main(argv) == 2
+    assert main(argv) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "diverged at epoch" in err and "Traceback" not in err
     (run,) = (tmp_path / "single_oscillation").iterdir()
@@ -220,7 +220,7 @@ def test_cli_divergence_exits_2_and_keeps_the_last_good_parameters(tmp_path, cap
     meta = json.loads((run / "metadata.json").read_text())
     assert meta["diverged"]["last_good_epoch"] == meta["diverged"]["epoch"] - 1
     assert not checkpoint_path(tmp_path, "single_oscillation", 0).exists()
-    assert main([*argv, "--resume"]) == 2
+    assert main([*argv, "--resume"]) == 2  # a usage error: there is nothing to resume
     err = capsys.readouterr().err
     assert "nothing to resume" in err and "diverged at epoch" in err and str(run) in err
     assert not list(tmp_path.rglob(".partial-*"))
