@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import re
 import shutil
 import sys
@@ -28,6 +27,7 @@ import numpy as np
 
 from . import limits
 from .errors import MotorblocksError
+from .provenance import versions  # noqa: F401 (a run's metadata records them: callers use rundir.versions)
 
 #: the files of a run directory
 PARAMS = "params.npz"  # trained parameters by qualified name: what run:NAME and --params read
@@ -37,19 +37,6 @@ HISTORY = "history.csv"
 METADATA = "metadata.json"
 SYSTEM = "system.txt"
 DIAGRAM = "diagram"  # the diagram files the run read, and overrides.txt
-
-
-def versions() -> dict[str, str]:
-    """Versions of Python and of the packages a run depends on."""
-    from importlib import metadata  # here, not at the top: most commands never ask
-
-    out = {"python": platform.python_version()}
-    for pkg in ("motorblocks", "casadi", "numpy", "scipy", "matplotlib", "fmpy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
 
 
 def checkpoint_path(runs_dir: str | Path, name: str, seed: int) -> Path:

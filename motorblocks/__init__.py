@@ -31,9 +31,14 @@ def __getattr__(name: str):
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     from importlib.metadata import PackageNotFoundError, version
 
+    from .core.provenance import source_commit
+
     try:
         value = version("motorblocks")
     except PackageNotFoundError:  # running from a source tree that is not installed
         value = "0+unknown"
+    commit = source_commit()  # a source checkout: its commit as the local version (PEP 440), "dirty" with changes
+    if commit:
+        value += ("." if "+" in value else "+") + "g" + commit.replace("+dirty", ".dirty")
     globals()["__version__"] = value
     return value

@@ -233,6 +233,17 @@ def _parser() -> argparse.ArgumentParser:
     return build_parser()
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit does not raise into a closed pipe again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -244,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"motorblocks {args.verb}: error: {e}", file=sys.stderr)
         return e.exit_code
+    except BrokenPipeError:  # the reader went away (`motorblocks check --list | head`): stop quietly, as SIGPIPE would
+        _silence_stdout()
+        return 141
     except OSError as e:  # a path the user gave that the system refuses: still one line, exit 2
         if args.debug:
             raise

@@ -17,6 +17,7 @@ from pathlib import Path
 import casadi as ca
 
 from motorblocks.core.errors import SolverError
+from motorblocks.core.provenance import cpu_model as _cpu_model  # noqa: F401 (kernels/build.py, benchmarks)
 
 
 def cache_dir() -> Path:
@@ -72,13 +73,3 @@ def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O3", "-march=native"))
         if not lib.exists():
             build_library(cc, ["-shared", "-fPIC", *flags, str(Path(tmp) / cname), "-lm"], lib, fn.name())
     return ca.external(fn.name(), str(lib))
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()

@@ -199,3 +199,48 @@ def test_shaping_vs_single_batched_gives_the_histories_of_the_jobs(tmp_path, cap
         assert len(hist["jobs"][d]) == 2
         for a, b in zip(hist["jobs"][d], hist["batched"][d]):
             np.testing.assert_array_equal(a, b)
+
+
+def test_a_closed_pipe_ends_the_command_quietly(monkeypatch, capsys):
+    """`motorblocks check --list | head -1`: the reader closes the pipe; the command stops with SIGPIPE's status and
+    says nothing (not "error: Broken pipe")."""
+    import os
+
+    class Closed:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            pass
+
+        def fileno(self):
+            return fd
+
+    fd = os.open(os.devnull, os.O_WRONLY)
+    saved = os.dup(1)
+    try:
+        monkeypatch.setattr(sys, "stdout", Closed())
+        assert main(["check", "--list"]) == 141
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(fd)
+    assert capsys.readouterr().err == ""
+
+
+def test_the_version_names_the_commit_of_a_source_checkout_and_runs_record_it_with_the_cpu(tmp_path, capsys):
+    import json
+
+    from motorblocks.core.provenance import source_commit
+
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    shown = capsys.readouterr().out.strip()
+    commit = source_commit()
+    if commit is None:
+        pytest.skip("not a git checkout")
+    assert shown.startswith("motorblocks ") and f"+g{commit.split('+')[0]}" in shown  # PEP 440 local version
+    assert main(["train", "cpg_mean", "--epochs", "2", "--runs", str(tmp_path), "--no-progress"]) == 0
+    (meta,) = tmp_path.rglob("metadata.json")
+    v = json.loads(meta.read_text())["versions"]
+    assert v["motorblocks_commit"] == commit and v["cpu"] and "numpy" in v
