@@ -128,7 +128,7 @@ class Wiring:
             rejected.add((dblk, dport))
             return None
         if len(src.indices) != len(didx):
-            self.bad(keys, _size_mismatch(c, src, dblk, dport, len(didx)), c.line)
+            self.bad(keys, _size_mismatch(c, src, dblk, dport, len(didx), b), c.line)
             rejected.add((dblk, dport))
             return None
         return Link(didx, src, c.text, c.line)
@@ -161,9 +161,20 @@ class Wiring:
         return found
 
 
-def _size_mismatch(c: Connection, src: Source, dblk: str, dport: str, n_dst: int) -> str:
+def _size_mismatch(c: Connection, src: Source, dblk: str, dport: str, n_dst: int, block=None) -> str:
+    """The message of a size mismatch, with the fix: where the destination block sizes that port by an option
+    (``size``, or ``inputs = { NAME = N }``), that option; else a slice of one side."""
     sname = f"{src.block}.{src.port}" if src.block else f"diagram input {src.port}"
     ssl = "" if not c.src.sliced else str(c.src)[len(c.src.name):]
     dsl = "" if not c.dst.sliced else str(c.dst)[len(c.dst.name):]
-    return (f"mismatched sizes connecting {sname}{ssl} (size {len(src.indices)}) to input port {dport} of block {dblk}{dsl} "
-            f"(size {n_dst}) in {c.text!r}; slice one side so the sizes agree")
+    n_src, options = len(src.indices), getattr(type(block), "options", {}) if block is not None else {}
+    if not c.dst.sliced and "size" in options and options["size"].kind == "int":
+        fix = (f"set the block's size to the source's: blocks.{dblk}.size = {n_src} (slicing {sname} instead would "
+               f"drop {n_src - n_dst} of its elements)" if n_src > n_dst else
+               f"set the block's size to the source's: blocks.{dblk}.size = {n_src}")
+    elif not c.dst.sliced and "inputs" in options and options["inputs"].kind == "sizes":
+        fix = f"set the port's size to the source's: blocks.{dblk}.inputs.{dport} = {n_src}"
+    else:
+        fix = "slice one side so the sizes agree"
+    return (f"mismatched sizes connecting {sname}{ssl} (size {n_src}) to input port {dport} of block {dblk}{dsl} "
+            f"(size {n_dst}) in {c.text!r}; {fix}")
