@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, CoSimulate, engine, history, shaping
 from .options import Config
+from .reporting import reached
 from .stages import Measure
 
 FMU_NAME = "cpg_controller.fmu"
@@ -83,5 +84,5 @@ def _curves(ctx) -> dict:
                          threshold=runs[0]["threshold"], E_flat=runs[0]["E_flat"])
     conv = [r["convergence_epoch"] for r in runs]
     print(f"  controllers reaching the threshold {runs[0]['threshold']:.3g} (E_flat/4, smoothed over {sm} epochs): "
-          f"{sum(c is not None for c in conv)}/{len(runs)}, at epochs {conv}")
+          f"{sum(c is not None for c in conv)}/{len(runs)}, {reached(conv)}")
     return {"figure": str(path), "final_E_smoothed": [float(plots.moving_mean(h, sm)[-1]) for h in hs]}

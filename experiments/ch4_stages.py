@@ -127,11 +127,16 @@ class CoSimulate(Stage):
                 "against native")
 
     def run(self, ctx: Context) -> dict:
-        from motorblocks.core.rundir import params_from
+        import sys
+
+        from motorblocks.core.rundir import not_learned, params_from, read_metadata
         from motorblocks.fmus import ExportOptions, _record, export_fmu
         from motorblocks.solvers import load_diagram
 
         run = Path(ctx.results[self.runs_of][0]["run"])
+        warning = not_learned(run, read_metadata(run))
+        if warning:  # as export and cosim say it: the FMU is exported all the same, and says what it is
+            print(f"  {warning}; its FMU is exported all the same", file=sys.stderr)
         d = load_diagram(self.diagram, overrides=metadata({"run": run}).get("overrides", []), runs_dir=ctx.cfg.runs)
         out = ctx.out / self.key
         out.mkdir(parents=True, exist_ok=True)

@@ -62,6 +62,7 @@ import numpy as np
 from .ch4_oscillation import STEPS
 from .ch4_stages import Ch4Study, brief, given_run, history, metadata, shaping
 from .options import Config, Size, Value, above, check_table, optimizer, steps, table
+from .reporting import reached
 from .stages import Measure, Train
 
 DIAGRAM = "toy_vf"
@@ -290,7 +291,7 @@ def _targets(base: dict):
                                                                                  "params.npz")[mask]] for r in rs]
                 conv = [r["convergence_epoch"] for r in rs]
                 print(f"  {pr} protocol, init sd {sd}: {sum(c is not None for c in conv)}/{len(rs)} learned (E "
-                      f"smoothed below {rs[0]['threshold']:.3g}), at epochs {conv}")
+                      f"smoothed below {rs[0]['threshold']:.3g}), {reached(conv)}")
         return {"at_init": at_init, "final_weights": weights}
     return targets
 

@@ -372,6 +372,15 @@ def _commit() -> str:
         return ""
 
 
+def reached(epochs) -> str:
+    """When runs reached a threshold, honestly: "at epochs 300, 1450; 2 never" (None: never), "none did"."""
+    at = [str(e) for e in epochs if e is not None]
+    never = sum(e is None for e in epochs)
+    if not at:
+        return "none did"
+    return "at epochs " + ", ".join(at) + (f"; {never} never" if never else "")
+
+
 def censored_epochs(epochs, budget: int) -> tuple[list[float], int]:
     """Epochs to convergence with None (never) counted as the budget, and how many were None."""
     vals = [float(budget if e is None else e) for e in epochs]

@@ -109,8 +109,9 @@ class Learner:
         """One line saying what the training did (the CLI prints it)."""
         h = result.history
         conv = f"epoch {result.convergence_epoch}" if result.convergence_epoch else "not reached"
+        k = result.side_by_side
         return (f"trained {result.diagram.name}: {len(h)} epochs in {result.seconds:.1f} s "
-                f"({1e3 * result.seconds / max(len(h), 1):.2f} ms/epoch); E {h[0]:.4g} -> {h[-1]:.4g} (mean of last "
+                f"({1e3 * result.seconds / max(len(h), 1):.2f} ms/epoch{f' for {k} side by side' if k > 1 else ''}); E {h[0]:.4g} -> {h[-1]:.4g} (mean of last "
                 f"100: {h[-100:].mean():.4g}); E_flat {result.E_flat:.4g}, threshold {result.threshold:.4g}: {conv}")
 
     @classmethod
@@ -123,13 +124,14 @@ class Learner:
 
 def column(system, res: "LoopResult", j: int, objective: str = "E") -> dict:
     """Column ``j`` of a loop's result: ``history`` (``objective`` per epoch), ``samples`` (the task inputs
-    drawn per epoch), ``metrics`` (the rest), ``params`` and this column's share of the ``seconds``."""
+    drawn per epoch), ``metrics`` (the rest), ``params``, and ``seconds``: the wall time of the training that made it,
+    which trained ``side_by_side`` columns at once (each column's time is not its own)."""
     from .evaluation import task_inputs
 
     samples = {v.name: res.history[v.name][:, j] for v in task_inputs(system) if v.size == 1 and v.name in res.history}
     return {"history": res.history[objective][:, j], "samples": samples, "params": res.P[:, j].copy(),
             "metrics": {k: v[:, j] for k, v in res.history.items() if k != objective and k not in samples},
-            "seconds": res.seconds / res.P.shape[1]}
+            "seconds": res.seconds, "side_by_side": res.P.shape[1]}
 
 
 class Diverged(Failed, SolverError):

@@ -43,6 +43,8 @@ class TrainResult:
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
     #: (predicted, true) values of the targets on held-out data, for learners that fit data
     fit: tuple[np.ndarray, np.ndarray] | None = None
+    #: how many runs were trained at once with this one (``seconds`` is that training's wall time, shared by all)
+    side_by_side: int = 1
     #: a population learner's last scored generation: (parameters, one column per individual, best first;
     #: their costs)
     population: tuple[np.ndarray, np.ndarray] | None = None
@@ -124,7 +126,7 @@ def _metadata(result: TrainResult, overrides, sm: np.ndarray) -> dict:
     n = len(result.history)
     meta = {
         "diagram": s.name, "file": str(d.path), "command": runs.command_line(), "overrides": list(overrides),
-        "seed": result.seed, "epochs": n, "wall_seconds": round(result.seconds, 3),
+        "seed": result.seed, "epochs": n, "wall_seconds": round(result.seconds, 3), "side_by_side": result.side_by_side,
         "seconds_per_epoch": result.seconds / max(n, 1), "learner": tr.learner, "learner_options": tr.learner_options,
         "E_first": float(result.history[0]), "E_final": float(result.history[-1]),
         "E_final_smoothed": float(sm[-1]), "E_flat": result.E_flat, "threshold": result.threshold,

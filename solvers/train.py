@@ -154,5 +154,5 @@ def _result(diagram: Diagram, res, j: int, seed: int, learner) -> TrainResult:
     return TrainResult(diagram, r["params"], res.initial[:, j].copy(), r["history"], r["samples"], seed, r["seconds"],
                        r["E_flat"], threshold, convergence_epoch(r["history"], tr.smoothing, threshold),
                        evaluations=r.get("evaluations", []), metrics=r["metrics"], fit=r.get("fit"),
-                       population=r.get("population"), learner=type(learner))
+                       population=r.get("population"), learner=type(learner), side_by_side=r.get("side_by_side", 1))
 
