@@ -14,6 +14,10 @@ from .core.errors import (
     SolverError,
 )
 
+#: the library's front door (``motorblocks/api.py``), imported when first used: a command's start-up stays short
+API = ("load", "train", "simulate", "signal", "signals", "study", "run_study", "export_fmu", "cosim")
+
+
 __all__ = [
     "BlockError",
     "DiagramError",
@@ -22,11 +26,17 @@ __all__ = [
     "Problem",
     "SolverError",
     "__version__",
+    *API,
 ]
 
 
 def __getattr__(name: str):
-    """``__version__``, looked up when first asked for (importlib.metadata costs a command's start-up 40 ms)."""
+    """``__version__`` and the API's names, looked up when first asked for (importlib.metadata costs a
+    command's start-up 40 ms, casadi more)."""
+    if name in API:
+        from . import api
+
+        return getattr(api, name)
     if name != "__version__":
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     from importlib.metadata import PackageNotFoundError, version
