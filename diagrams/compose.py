@@ -262,7 +262,8 @@ class _Signals:
             states=tuple(f.states),
             inputs=tuple(Var(n, (s.stop - s.start, 1), s.start, unit=self.units.inputs[n]) for n, s in f.inputs.items()),
             outputs=tuple(out_vars), params=tuple(f.params), signals=tuple(signals),
-            subsystems=_subsystems(self.instances), source=source, randoms=tuple(f.randoms),
+            subsystems=_subsystems(self.instances), parts=_parts(self.instances), source=source,
+            randoms=tuple(f.randoms),
             xplus=_vstack(xplus, self.sym) if any(v.period is not None for v in f.states) else None,
             matrix_form=matrix_form,
         )
@@ -329,6 +330,28 @@ def _runs(where: list, sym: type) -> list:
             pieces.append(src[i:i + e - d] if e - d > 1 else src[i])
         d = e
     return pieces
+
+
+def _parts(instances: list[Instance]) -> dict[str, Callable[[], System]]:
+    """Every plain block instance by path ("cpg", and "net.cpg" inside the sub-diagram "net"), as a function that
+    composes it alone (``one_block``)."""
+    out: dict[str, Callable[[], System]] = {}
+    for inst in instances:
+        if isinstance(inst.block, DiagramBlock):
+            out.update({f"{inst.name}.{k}": v for k, v in inst.block.system.parts.items()})
+        else:
+            out[inst.name] = (lambda i=inst: one_block(i))
+    return out
+
+
+def one_block(inst: Instance) -> System:
+    """Block instance ``inst`` composed alone, with its parameter settings: each input port an input of the
+    System (of its name), each output port an output; its parameters keep their names (``NAME.W``)."""
+    b = inst.block
+    conns = [Connection(Ref((port,)), Ref((inst.name, port)), f"{port} -> {inst.name}.{port}") for port in b.inputs]
+    return compose(inst.name, f"block {inst.name} ({type(b).__name__}) alone", [inst], conns,
+                   {port: b.inputs[port].size for port in b.inputs},
+                   {port: (Ref((inst.name, port)), None) for port in b.outputs})
 
 
 def _subsystems(instances: list[Instance]) -> dict[str, System]:

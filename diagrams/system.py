@@ -117,6 +117,9 @@ class System:
     signals: tuple[Var, ...]
     #: composed sub-diagrams by instance path ("net", "net.inner"), for export
     subsystems: Mapping[str, "System"] = field(default_factory=dict)
+    #: every plain block instance by path ("cpg", "net.cpg"): composes that block alone as a System, its input
+    #: ports the System's inputs and its output ports its outputs (``export --block``), when called
+    parts: Mapping[str, Callable[[], "System"]] = field(default_factory=dict, compare=False, repr=False)
     #: the resolved diagram (plain data), written into run directories
     source: Mapping = field(default_factory=dict)
     #: random inputs: their slices of u follow the exogenous inputs

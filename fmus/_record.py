@@ -79,7 +79,7 @@ def run_of(folder: Path, runs_dir: Path | None = None) -> Path | None:
     return folder
 
 
-def for_run(d, run: Path, block: str | None = None, runs_dir: Path | None = None) -> dict:
+def for_run(d, run: Path | None, block: str | None = None, runs_dir: Path | None = None) -> dict:
     """The record of an FMU of diagram ``d`` (as loaded for the run, with the run's overrides) exported from
     the run directory ``run`` (the folder of the parameters file), of its sub-diagram instance ``block`` if
     given; it names no path of this machine.  A folder that is no run directory (``run_of``) is recorded as
@@ -87,7 +87,7 @@ def for_run(d, run: Path, block: str | None = None, runs_dir: Path | None = None
     from motorblocks.core.rundir import read_metadata
     from motorblocks.diagrams import LIBRARY
 
-    run = run_of(run, runs_dir)
+    run = None if run is None else run_of(run, runs_dir)
     path, lib = Path(d.path).resolve(), LIBRARY.resolve()
     shipped = path.is_relative_to(lib)
     tasks = [v.name for v in d.system.randoms if v.per == "episode"]

@@ -102,9 +102,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="export a diagram (or a sub-diagram) with a run's parameters as an FMU (--format)")
     _common(p)
-    p.add_argument("--run", required=True, metavar="RUN", help="a run directory, its params.npz, or run:NAME")
+    p.add_argument("--run", metavar="RUN", help="a run directory, its params.npz, or run:NAME (not needed for a part "
+                                                "whose every parameter has a value)")
     p.add_argument("--no-run-settings", action="store_true", help="ignore the --set overrides the run was trained with")
-    p.add_argument("--block", metavar="PATH", help="export this sub-diagram instance (e.g. net) instead of the whole diagram")
+    p.add_argument("--block", metavar="PATH", help="export this block or sub-diagram instance (e.g. net, net.cpg) "
+                                                   "instead of the whole diagram; its inputs and outputs are its ports")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
     p.add_argument("--tolerance", type=_number(0.0), help="largest FMU-versus-native deviation accepted (Euler, "
                                                            "Co-Simulation; relative; the format's default: fmu 1e-9)")

@@ -129,10 +129,10 @@ def cmd_simulate(args) -> int:
 
     ppath = run_params_path(args.params, args.runs) if args.params else None
     d, notes = (_load(args), []) if ppath is None else _load_for_run(args, ppath)
-    s, exp = subsystem(d, args.block), d.experiment  # --block: one sub-diagram instance, driven through its own inputs
+    (s, prefix), exp = subsystem(d, args.block), d.experiment  # --block: one instance, driven through its own inputs
     p = s.initial_params(np.random.default_rng(args.seed))
     if ppath is not None:
-        p = params_from(s, ppath, args.block or "", base=p)
+        p = params_from(s, ppath, prefix, base=p)
         print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
     pinned, given = _named_inputs(s, args.inputs)
     U = _exogenous(args, d, s)
@@ -195,16 +195,21 @@ def _ga_executor(args, d):
 
 
 def subsystem(d, block: str | None):
-    """The System to export: the whole diagram, or the sub-diagram instance at ``block``."""
+    """(the System to export or simulate, the prefix of its parameters in the run's file): the whole diagram, the
+    sub-diagram instance at ``block`` ("net"), or the plain block instance at ``block`` ("net.cpg", "task")
+    composed alone, its ports the System's (its parameters keep their names: "cpg.W" is the run's
+    "net.cpg.W")."""
     if not block:
-        return d.system
-    subs = d.system.subsystems
-    if block not in subs:
-        from motorblocks.core.errors import valid_hint
+        return d.system, ""
+    subs, parts = d.system.subsystems, d.system.parts
+    if block in subs:
+        return subs[block], block
+    if block in parts:
+        return parts[block](), block.rpartition(".")[0]
+    from motorblocks.core.errors import valid_hint
 
-        raise MotorblocksError(f"--block {block!r}: {d.path} has no sub-diagram instance of that name; "
-                               f"{valid_hint(block, list(subs)) if subs else 'it has no sub-diagrams (export the whole diagram)'}")
-    return subs[block]
+    raise MotorblocksError(f"--block {block!r}: {d.path} has no block or sub-diagram instance of that name; "
+                           f"{valid_hint(block, [*subs, *parts])}")
 
 
 def cmd_export(args) -> int:
@@ -218,22 +223,31 @@ def cmd_export(args) -> int:
         raise MotorblocksError(f"--format {args.format} fixes {', '.join(f'{k} = {cls.fixed[k]}' for k in fixed)}; "
                                f"drop {' '.join('--' + k for k in fixed)}, or use --format fmu with them")
     exporter = EXPORTERS.create(args.format, {k: v for k, v in given.items() if k in cls.options and v is not None})
-    ppath = run_params_path(args.run, args.runs)
-    d, notes = _load_for_run(args, ppath)
-    system = subsystem(d, args.block)
-    p = params_from(system, ppath, args.block or "", require_all=True)
+    ppath = run_params_path(args.run, args.runs) if args.run else None
+    d, notes = _load_for_run(args, ppath) if ppath else (_load(args), [])
+    system, prefix = subsystem(d, args.block)
+    if ppath is not None:
+        p = params_from(system, ppath, prefix, require_all=True)
+    else:  # a part whose every parameter has a value (or none at all) needs no run
+        drawn = [v.name for v in system.params if v.value is None and (v.init is None or v.init.random)]
+        if drawn:
+            raise MotorblocksError(f"export {system.name}: its parameters {', '.join(drawn[:6])}"
+                                   f"{' ...' if len(drawn) > 6 else ''} would be drawn at random; give the run that "
+                                   f"trained them (--run RUN: a run directory, its params.npz or run:NAME)")
+        p = system.initial_params(np.random.default_rng(0))
     print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
-    out = Path(args.out) if args.out else ppath.parent / f"{system.name}{exporter.suffix}"
+    out = Path(args.out) if args.out else (ppath.parent if ppath else Path(".")) / f"{system.name}{exporter.suffix}"
     exp = d.experiment
     check = None
     if args.check_inputs:  # the FMU's inputs over time in the check runs against the native simulation
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    record = for_run(d, ppath.parent, args.block)
+    record = for_run(d, ppath.parent if ppath else None, args.block)
     print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, method=exp.method, check_inputs=check,
                           record=record))
-    source = f"run {record['run']['dir']}" if record["run"].get("dir") else f"parameters {ppath} (not a run directory)"
+    source = (f"run {record['run']['dir']}" if record["run"].get("dir") else
+              f"parameters {ppath} (not a run directory)" if ppath else "no run: every parameter has its value")
     print(f"  record: {RECORD_PATH} ({source}, {exp.steps} steps of {exp.dt:g}, {exp.method})")
     return 0
 
