@@ -79,7 +79,7 @@ def test_export_refuses_an_unknown_block(tmp_path, capsys):
     s = load_diagram("single_oscillation").system
     np.savez(run / "params.npz", **s.unpack(s.initial_params(np.random.default_rng(0))))
     assert main(["export", "single_oscillation", "--run", str(run), "--block", "nett", "--runs", str(runs)]) == 2
-    assert "it has no sub-diagrams" in capsys.readouterr().err
+    assert "has no block or sub-diagram instance of that name; did you mean 'net'?" in capsys.readouterr().err
     assert not list(run.glob("*.fmu"))
 
 
