@@ -8,8 +8,9 @@ def test_the_chapter_plans_every_study_with_its_own_options(tmp_path, capsys):
     assert main(["reproduce", "ch4", "--plan", "--runs", str(tmp_path)]) == 0
     said = capsys.readouterr().out
     heads = [ln for ln in said.splitlines() if ln.startswith("== ch4")]
-    assert len(heads) == len(ChapterFour.entries) == 10
+    assert len(heads) == len(ChapterFour.entries) == 12
     assert "'optimizer': 'thesis', 'task': 'phase'" in heads[6] and "4.9-toy" in heads[-1]
+    assert "'optimizer': 'thesis-0.7', 'task': 'frequency'" in heads[7]  # 4.7.2's weight rate 0.7
     assert "train cpg_mean x10 (seeds 0..9), 10000 epochs" in said
     assert not (tmp_path / "experiments").exists()
 
