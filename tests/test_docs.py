@@ -1,7 +1,7 @@
 """Every command in README.md and docs/*.md runs, so the docs cannot go stale.
 
 The fenced blocks of each document are taken in order, in one fresh working
-directory per document:
+directory per document (with a copy of ``examples/``, which the documents' commands use):
 
 - ```` ```sh ````: each line is a command (``\\`` continues a line; comments
   and blank lines are skipped).  It must exit 0, or 2 where the line's comment
@@ -120,6 +120,7 @@ def test_the_commands_of_a_document_run(doc, tmp_path, monkeypatch, capsys):
     bindir = Path(sys.executable).parent
     env = dict(os.environ, PATH=f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
     monkeypatch.chdir(tmp_path)
+    shutil.copytree(ROOT / "examples", tmp_path / "examples", ignore=shutil.ignore_patterns("*.egg-info", "build"))
     for fence in fences(doc):
         if "file" in fence.info:
             (tmp_path / fence.info["file"]).write_text(fence.body)
