@@ -122,8 +122,9 @@ def learning_curves(ctx, key: str, title: str) -> Path:
 
     a = ctx.results["arms"][key]
     path = ctx.out / f"learning_curves_{key.replace('/', '_')}.png"
-    plots.learning_curve(path, [history(r) for r in ctx.results[key.replace("/", "_")]], smoothing=a["smoothing"],
-                         threshold=a["threshold"], E_flat=a["E_flat"], title=title)
+    runs = ctx.results[key.replace("/", "_")]
+    plots.learning_curve(path, [history(r) for r in runs], smoothing=a["smoothing"], threshold=a["threshold"],
+                         E_flat=a["E_flat"], title=title, labels=[f"s{r['seed']}" for r in runs])
     return path
 
 

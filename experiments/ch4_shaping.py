@@ -81,7 +81,7 @@ def _curves(ctx) -> dict:
     hs = [history(r) for r in runs]
     path = ctx.out / "learning_curves_all_pairs.png"
     plots.learning_curve(path, hs, title=f"4.7 vf_cpg: {len(runs)} controllers, each on a fresh CPG", smoothing=sm,
-                         threshold=runs[0]["threshold"], E_flat=runs[0]["E_flat"])
+                         threshold=runs[0]["threshold"], E_flat=runs[0]["E_flat"], labels=[f"s{r['seed']}" for r in runs])
     conv = [r["convergence_epoch"] for r in runs]
     print(f"  controllers reaching the threshold {runs[0]['threshold']:.3g} (E_flat/4, smoothed over {sm} epochs): "
           f"{sum(c is not None for c in conv)}/{len(runs)}, {reached(conv)}")

@@ -174,9 +174,10 @@ def _comparison(ctx) -> dict:
         test = stats.ttest_rel(a, b) if cfg["pairs"] > 1 else None
     figs = [ctx.out / "cpg_controllers.png", ctx.out / "single_nets.png"]
     plots.learning_curve(figs[0], [history(r) for r in ctrl], title=f"4.7 ({cfg['task']}): controllers through a CPG "
-                         "from shaping", smoothing=300, threshold=ctrl[0]["threshold"])
+                         "from shaping", smoothing=300, threshold=ctrl[0]["threshold"],
+                         labels=[f"s{r['seed']}" for r in ctrl])
     plots.learning_curve(figs[1], [history(r) for r in one], title=f"4.5 ({cfg['task']}): single 9-unit nets",
-                         smoothing=300, threshold=one[0]["threshold"])
+                         smoothing=300, threshold=one[0]["threshold"], labels=[f"s{r['seed']}" for r in one])
     out = {"cpg_method_epochs_including_cpg": a.tolist(), "controller_epochs": a_ctrl.tolist(),
            "single_net_epochs": b.tolist(),
            "censored": {"cpg": sum(r["convergence_epoch"] is None for r in cpg),

@@ -343,7 +343,8 @@ def _figures(base: dict):
                 path = ctx.out / f"learning_curves_{pr}_sd{sd}.png"
                 title = f"4.9 toy, {pr} protocol: {len(rs)} controllers at init sd {sd}"
                 plots.learning_curve(path, [history(r) for r in rs], title=title, smoothing=metadata(rs[0])["smoothing"],
-                                     threshold=rs[0]["threshold"], E_flat=rs[0]["E_flat"])
+                                     threshold=rs[0]["threshold"], E_flat=rs[0]["E_flat"],
+                                     labels=[f"s{r['seed']}" for r in rs])
                 figs.append((str(path), title, "none (the thesis shows no learning curves for the toy problem)"))
         return {"figures": figs, "of": of}
     return figures

@@ -108,7 +108,8 @@ def learning_curves(path: Path, rows: list[dict], title: str, *, E_flat: bool = 
     from motorblocks.solvers import plots
 
     plots.learning_curve(path, [history(r["run"]) for r in rows], smoothing=10, title=title,
-                         threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"] if E_flat else None)
+                         threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"] if E_flat else None,
+                         labels=[f"s{r['seed']}" for r in rows])
 
 
 def net_figures(folder: str, label: str, stages: dict, exact: dict, thesis: dict, *, arms: int = 1,

@@ -39,7 +39,7 @@ import numpy as np
 from motorblocks.diagrams.overrides import merged
 
 from .options import Config, Size
-from .stages import Context, Measure, Train, load_override
+from .stages import Context, Measure, Train, history, load_override
 from .study import Study
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
@@ -205,11 +205,6 @@ def pool_of(ctx: Context, *, ga: Evolve, units: tuple[int, int], n: int, per_kin
             "kinds": {kind: files(best[kind], f"kinds/{kind}") for kind in KINDS}}
 
 
-def history(run: str) -> np.ndarray:
-    """A run's E per epoch (its history.csv: ten digits, for the pictures)."""
-    return np.atleast_1d(np.genfromtxt(Path(run) / "history.csv", delimiter=",", names=True)["E"])
-
-
 def figures(ctx: Context, *, key: str, task: str, smoothing: int, folder: str) -> dict:
     """The task's pictures: the GA runs' mean population cost per generation, the controllers' learning curves
     per arm; and one line of how the arms did."""
@@ -226,9 +221,10 @@ def figures(ctx: Context, *, key: str, task: str, smoothing: int, folder: str) -
         rows = ctx.results.get(f"{key}.{arm}")
         if rows:
             figs[arm] = out / f"controllers_{arm}.png"
-            plots.learning_curve(figs[arm], [history(r["run"]) for r in rows], smoothing=smoothing,
+            plots.learning_curve(figs[arm], [history(r) for r in rows], smoothing=smoothing,
                                  title=f"{task}: {len(rows)} controllers through {arm.replace('_', ' ')} CPGs",
-                                 threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"])
+                                 threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"],
+                                 labels=[f"s{r['seed']}" for r in rows])
     e, s = (np.mean(censored_epochs([r["convergence_epoch"] for r in ctx.results[f"{key}.{a}"]], ctx.cfg["epochs"])[0])
             for a in ("evolved", "shaped"))
     kinds = [p["kind"] for p in ctx.results[f"{key}.pool"]["pool"]]

@@ -42,24 +42,29 @@ def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
     return (c[k] - c[lo]) / (k - lo)
 
 
-def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothing: int, threshold: float | None = None,
-                   E_flat: float | None = None, labels: list[str] | None = None,
-                   ylabel: str = "E (integral of squared error)", log: bool = True) -> None:
-    """E per epoch (faint) and its moving mean over ``smoothing`` epochs, one colour per run (legend up to
-    ten runs, a colour bar beyond), with the threshold and E_flat (the best constant output) marked;
-    ``ylabel`` and ``log`` for another quantity (a reward, a model's RMS error)."""
+def learning_curve(path: Path | None, curves: list[np.ndarray], *, title: str, smoothing: int,
+                   threshold: float | None = None, E_flat: float | None = None, labels: list[str] | None = None,
+                   ylabel: str = "E (integral of squared error)", log: bool = True, ax=None):
+    """E per epoch (faint) and its moving mean over ``smoothing`` epochs, one colour per run (``labels``: their
+    names, e.g. the seeds "s0", "s1"; legend up to ten runs, a colour bar beyond), with the threshold and E_flat
+    (the best constant output) marked, the legend beside the axes; ``ylabel`` and ``log`` for another quantity
+    (a reward, a model's RMS error: the legend says that word, not "E").  Into ``ax`` if given (a notebook's),
+    else a new figure; saved to ``path`` unless None; returns the figure."""
     import matplotlib
+    from matplotlib.ticker import MaxNLocator
 
-    fig = _figure(7, 4)
-    ax = fig.subplots()
+    fig = ax.figure if ax is not None else _figure(8, 4)
+    ax = ax if ax is not None else fig.subplots()
     many = len(curves) > 10
     cmap = matplotlib.colormaps["viridis"]
+    word = ylabel.split(" (")[0]
     for k, E in enumerate(curves):
         colour = cmap(k / max(len(curves) - 1, 1)) if many else f"C{k % 10}"
         epochs = np.arange(1, len(E) + 1)
-        ax.plot(epochs, E, lw=0.5, alpha=0.25, color=colour)
-        label = None if many else (labels[k] if labels else (f"run {k + 1}" if len(curves) > 1 else "E"))
-        ax.plot(epochs, moving_mean(E, smoothing), lw=1.3, color=colour, label=label)
+        short = len(E) <= 2  # one or two epochs: markers, or the axes would look empty
+        ax.plot(epochs, E, lw=0.5, alpha=0.25, color=colour, marker="o" if short else None)
+        label = None if many else (labels[k] if labels else (f"run {k + 1}" if len(curves) > 1 else word))
+        ax.plot(epochs, moving_mean(E, smoothing), lw=1.3, color=colour, label=label, marker="o" if short else None)
     if threshold is not None:
         ax.axhline(threshold, color="k", ls=":", lw=1, label=f"threshold {threshold:.3g}")
     if E_flat is not None:
@@ -67,22 +72,30 @@ def learning_curve(path: Path, curves: list[np.ndarray], *, title: str, smoothin
     if many:
         sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(1, len(curves)))
         fig.colorbar(sm, ax=ax, label="run")
-    ax.legend(loc="upper right", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     if log:
         ax.set_yscale("log")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    n = max((len(E) for E in curves), default=0)
+    if 0 < n <= 10:  # a few epochs: one tick each, not a fraction of one
+        ax.set_xticks(range(1, n + 1))
+        ax.set_xlim(0.5, n + 0.5)
     ax.set_xlabel("epoch")
     ax.set_ylabel(ylabel)
     ax.set_title(textwrap.fill(title + f"  (bold: mean over {smoothing} epochs; faint: each epoch)", 80), fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:
+        fig.savefig(path)
+    return fig
 
 
-def fraction_converged(path: Path, arms: Mapping[str, tuple[list, int]], *, title: str) -> None:
+def fraction_converged(path: Path | None, arms: Mapping[str, tuple[list, int]], *, title: str, ax=None):
     """Time to convergence as survival data: per arm the fraction of its runs converged by each epoch (a step
     at each run's convergence epoch; censored runs never step), up to its budget, marked; ``arms``: name ->
-    (convergence epochs, None for censored; the budget)."""
-    fig = _figure(6.5, 3.8)
-    ax = fig.subplots()
+    (convergence epochs, None for censored; the budget).  Into ``ax`` if given; saved to ``path`` unless None;
+    returns the figure."""
+    fig = ax.figure if ax is not None else _figure(6.5, 3.8)
+    ax = ax if ax is not None else fig.subplots()
     for k, (name, (times, budget)) in enumerate(arms.items()):
         n = max(len(times), 1)
         done = np.sort([t for t in times if t is not None])
@@ -99,7 +112,9 @@ def fraction_converged(path: Path, arms: Mapping[str, tuple[list, int]], *, titl
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     ax.set_title(textwrap.fill(title + " (dotted: each arm's budget)", 70), fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:
+        fig.savefig(path)
+    return fig
 
 
 def signal_label(names: list[str], units: Mapping[str, str] | None) -> str:

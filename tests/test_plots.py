@@ -28,8 +28,8 @@ def test_plots_leave_the_backend_alone(tmp_path):
     assert r.stdout.split() == ["svg", "svg", "False"], r.stdout + r.stderr
     from matplotlib.image import imread
 
-    # the sizes the pyplot version wrote: inches times 110 dpi
-    assert imread(tmp_path / "lc.png").shape[:2] == (440, 770)
+    # inches times 110 dpi (8 x 4: the legend beside the axes)
+    assert imread(tmp_path / "lc.png").shape[:2] == (440, 880)
     assert imread(tmp_path / "ot.png").shape[:2] == (484, 880)
     assert imread(tmp_path / "s.png").shape[:2] == (440, 880)
 
