@@ -181,9 +181,15 @@ def test_dot_format_needs_no_graphviz_program(no_dot, tmp_path, capsys):
 def test_bad_options_exit_2(argv, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["draw", "vf_cpg", "--runs", str(tmp_path), *argv]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("motorblocks draw: error: ") and message in err and err.count("\n") == 1
+    err = _error(capsys.readouterr().err)  # a note on stderr may come first (notes and warnings: stderr)
+    assert err.startswith("motorblocks draw: error: ") and message in err
     assert list(tmp_path.iterdir()) == []
+
+
+def _error(err: str) -> str:
+    """The one error line of stderr, the notes before it aside."""
+    (line,) = [ln for ln in err.splitlines() if not ln.startswith("note: ")]
+    return line
 
 
 @pytest.mark.parametrize("case", ["unknown_block_type.toml", "many_problems.toml", "load_wrong_shape.toml",
@@ -206,8 +212,8 @@ def test_missing_dot_says_how_to_install_it(tmp_path):
     r = subprocess.run([sys.executable, "-m", "motorblocks.cli", "draw", "vf_cpg", "--runs", str(tmp_path / "runs")],
                        capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
     assert r.returncode == 2, r.stderr
-    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
-    assert r.stderr.startswith("motorblocks draw: error: Graphviz's dot program is not installed")
+    assert "Traceback" not in r.stderr
+    assert _error(r.stderr).startswith("motorblocks draw: error: Graphviz's dot program is not installed")
     for how in ("apt-get install graphviz", "brew install graphviz", "conda install graphviz", "--format dot"):
         assert how in r.stderr
     assert earlier.read_text() == "earlier picture"

@@ -17,15 +17,16 @@ def test_an_override_used_in_training_is_used_by_export_and_simulate(tmp_path, c
     fmu = tmp_path / "m.fmu"
     # without the run's overrides the 3-unit parameters would not fit the 6-unit diagram
     assert main(["export", "single_oscillation", "--run", str(run), "--out", str(fmu), "--runs", str(runs)]) == 0
-    out = capsys.readouterr().out
-    assert f"using run {run}" in out and "blocks.net.n=3" in out and fmu.is_file()
+    said = capsys.readouterr()
+    out = said.out
+    assert f"using run {run}" in said.err and "blocks.net.n=3" in said.err and fmu.is_file()  # notes: stderr
     assert "3 states" in out
     assert main(["export", "single_oscillation", "--run", str(run), "--out", str(tmp_path / "n.fmu"), "--runs", str(runs),
                  "--no-run-settings"]) == 2
     assert "needs" in capsys.readouterr().err and not (tmp_path / "n.fmu").exists()
     assert main(["simulate", "single_oscillation", "--params", "run:single_oscillation", "--runs", str(runs)]) == 0
-    out = capsys.readouterr().out
-    assert "blocks.net.n=3" in out and "100 steps" in out
+    said = capsys.readouterr()
+    assert "blocks.net.n=3" in said.err and "100 steps" in said.out
 
 
 def test_a_run_that_did_not_learn_is_flagged(tmp_path, capsys):
@@ -37,8 +38,8 @@ def test_a_run_that_did_not_learn_is_flagged(tmp_path, capsys):
     assert meta["learned"] is (meta["E_final_smoothed"] < meta["E_flat"])
     capsys.readouterr()
     assert main(["simulate", "single_oscillation", "--params", str(run), "--runs", str(runs)]) == 0
-    out = capsys.readouterr().out
-    assert ("did not learn" in out) is (not meta["learned"])
+    err = capsys.readouterr().err
+    assert ("did not learn" in err) is (not meta["learned"])  # a warning: stderr
 
 
 def test_simulate_a_sub_diagram_instance_through_its_own_inputs(tmp_path, capsys):
