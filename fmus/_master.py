@@ -82,8 +82,10 @@ def write_results(cd: CosimDiagram, t: np.ndarray, out: dict[str, np.ndarray], o
     fed = {k: v for k, v in out.items() if any(k == f"{lk.src}.{cd.nodes[lk.src].outputs[lk.src_port][i]}"
                                                for lk in cd.links for i in lk.src_index)}
     rest = {k: v for k, v in out.items() if k not in fed}
+    units = {f"{n}.{v}": u for n, node in cd.nodes.items() for v, u in node.units.items() if u}  # the FMUs' own
     return _write(Path(out_dir), cd.name, t, out,
-                  lambda png: _plot.save(png, t, fed, rest or out, {}, f"{cd.name} (co-simulation of {len(cd.nodes)} FMUs)"))
+                  lambda png: _plot.save(png, t, fed, rest or out, units,
+                                         f"{cd.name} (co-simulation of {len(cd.nodes)} FMUs)"))
 
 
 from motorblocks.fmus._ssp import check_ssp_path, ssp_note, stage_ssp, write_ssp  # noqa: E402  (the SSP of a CosimDiagram)

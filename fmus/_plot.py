@@ -27,7 +27,8 @@ def _panel(ax, t: np.ndarray, values: dict[str, np.ndarray], units: dict[str, st
     ax.set_ylabel(axis_label(list(values), units), fontsize=9)
     ax.grid(True, alpha=0.3)
     if values:
-        ax.legend(loc="best", fontsize=7, title=what, title_fontsize=7, ncol=min(len(values), 4))
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, title=what, title_fontsize=7,
+                  frameon=False, ncol=1 if len(values) <= 12 else 2)  # beside the data, not on it
 
 
 def figure(t: np.ndarray, inputs: dict[str, np.ndarray], outputs: dict[str, np.ndarray],
@@ -35,7 +36,7 @@ def figure(t: np.ndarray, inputs: dict[str, np.ndarray], outputs: dict[str, np.n
     """Inputs (the values the FMU was fed, as it reports them) above the outputs, sharing the time axis;
     without inputs, the outputs alone."""
     rows = 2 if inputs else 1
-    fig = Figure(figsize=(8, 5.5 if inputs else 4.5), dpi=100)
+    fig = Figure(figsize=(9.5, 5.5 if inputs else 4.5), dpi=100)
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False, height_ratios=[1, 2] if inputs else None)[:, 0]
     if inputs:
