@@ -52,6 +52,12 @@ def _common(p: argparse.ArgumentParser, diagram: bool = True) -> None:
                        help="override a key of the diagram file, e.g. --set training.epochs=200 (value in TOML syntax)")
     p.add_argument("--runs", default="runs", metavar="DIR", help="runs directory (default: ./runs)")
     p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+    _verbosity(p)
+
+
+def _verbosity(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-q", "--quiet", action="count", default=0, help="no notes on stderr, only warnings and errors")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="debug messages too")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("type", nargs="?", help="one block type (default: a line per type)")
     p.add_argument("--markdown", action="store_true", help="the whole reference as markdown (docs/blocks.md)")
     p.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+    _verbosity(p)
 
     _draw(sub)
 
@@ -248,6 +255,9 @@ def _silence_stdout() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from ._log import configure
+
+    configure(getattr(args, "verbose", 0) - getattr(args, "quiet", 0))
     try:
         from . import commands
 

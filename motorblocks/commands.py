@@ -1,11 +1,11 @@
 """What each CLI verb does (argument parsing lives in cli.py)."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from motorblocks._log import say
 from motorblocks._options import named_values
 from motorblocks.core.errors import MotorblocksError
 from motorblocks.core.rundir import not_learned, params_from, read_metadata, run_params_path
@@ -56,8 +56,8 @@ def cmd_check(args) -> int:
 
         print("  " + LEARNERS.get_class(d.training.learner).describe_training(d.training))
     for reason in missing:  # not an error of the diagram: train, simulate and export need the run, check does not
-        print(f"motorblocks check: note: {reason}; until then those parameters show their initialisers, and "
-              f"train, simulate and export refuse the diagram", file=sys.stderr)
+        say(f"motorblocks check: note: {reason}; until then those parameters show their initialisers, and "
+            f"train, simulate and export refuse the diagram")
     return 0
 
 
@@ -67,7 +67,7 @@ def cmd_draw(args) -> int:
 
     d, note = draw.load_for_drawing(args.diagram, args.overrides, args.runs, SECTIONS)
     if note:
-        print(f"note: {note}", file=sys.stderr)
+        say(f"note: {note}")
     out, fmt = draw.output_path(args.out, args.format, d.name)
     size = draw.write(draw.draw(d, args.expand, args.expand_all), out, fmt)
     print(f"drew {d.name}: wrote {out} ({fmt}, {size} bytes)")
@@ -133,7 +133,7 @@ def cmd_simulate(args) -> int:
     p = s.initial_params(np.random.default_rng(args.seed))
     if ppath is not None:
         p = params_from(s, ppath, prefix, base=p)
-        print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
+        say(notes)  # notes and warnings: stderr
     pinned, given = _named_inputs(s, args.inputs)
     U = _exogenous(args, d, s)
     for name, value in given.items():
@@ -235,7 +235,7 @@ def cmd_export(args) -> int:
                                    f"{' ...' if len(drawn) > 6 else ''} would be drawn at random; give the run that "
                                    f"trained them (--run RUN: a run directory, its params.npz or run:NAME)")
         p = system.initial_params(np.random.default_rng(0))
-    print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
+    say(notes)  # notes and warnings: stderr
     out = Path(args.out) if args.out else (ppath.parent if ppath else Path(".")) / f"{system.name}{exporter.suffix}"
     exp = d.experiment
     check = None

@@ -2,11 +2,11 @@
 solver (the run's, from the FMU's record, unless given), then fmpy (``motorblocks.fmus.cosim``)."""
 from __future__ import annotations
 
-import sys
 
 import shlex
 from pathlib import Path
 
+from motorblocks._log import say
 from motorblocks._options import COSIM_STEP, COSIM_STOP, named_values
 from motorblocks.core.errors import MotorblocksError, valid_hint
 from motorblocks.core.rundir import RUN_REF_FORM, not_learned, read_metadata, run_dir, run_fmus
@@ -34,7 +34,7 @@ def cmd_cosim(args) -> int:
     stop, step, solver, rtol, how = _settings(args, fmu, record, notes if warning is None else [])
     _check_steps(stop, step, args.max_steps)
     if notes:
-        print("\n".join(notes), file=sys.stderr)  # notes and warnings: stderr
+        say(notes)  # notes and warnings: stderr
     out = Path(args.out) if args.out else fmu.parent / f"cosim-{fmu.stem}"
     res = cosim(fmu, inputs=inputs, stop_time=stop, step=step, solver=solver, out_dir=out, start_values=starts,
                 max_steps=args.max_steps, rtol=rtol)

@@ -379,3 +379,17 @@ def test_exit_codes_follow_the_convention_2_for_bad_input_1_for_a_failed_run(tmp
     assert "using run " in said.err and "warning: run " in said.err
     (error,) = [line for line in said.err.splitlines() if "error:" in line]
     assert "deviates from the native run by" in error and "np.float64" not in error and not out.exists()
+
+
+def test_quiet_keeps_the_warnings_and_drops_the_notes(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["train", "cpg_mean", "--epochs", "2", "--runs", str(runs), "--no-progress"]) == 0
+    capsys.readouterr()
+    args = ["simulate", "cpg_mean", "--params", "run:cpg_mean", "--runs", str(runs), "--steps", "20"]
+    assert main(args) == 0
+    loud = capsys.readouterr()
+    assert "using run " in loud.err and "warning: run " in loud.err and "simulated cpg_mean" in loud.out
+    assert main([*args, "-q"]) == 0
+    quiet = capsys.readouterr()
+    assert "using run " not in quiet.err and "warning: run " in quiet.err and "simulated cpg_mean" in quiet.out
+    assert main([*args, "-v"]) == 0 and "using run " in capsys.readouterr().err
