@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import ClassVar, Sequence
 
 import numpy as np
-from tqdm import tqdm
+from tqdm.auto import tqdm  # a notebook gets its widget bar, a terminal the text one
 
 from motorblocks.core.errors import Failed, SolverError
 from motorblocks.core.options import Schema
