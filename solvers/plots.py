@@ -228,10 +228,22 @@ def arm_poses(path: Path, t: np.ndarray, joints: np.ndarray, times: list[float],
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
-        ax.set_title(f"t = {t[i]:.3g}", fontsize=8)
+        ax.set_title(f"t = {t[i]:.3g} s", fontsize=8)
         ax.tick_params(labelsize=6)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+        ax.set_xlabel("x [m]", fontsize=7)
+        if k == 0:
+            ax.set_ylabel("y [m]", fontsize=7)
+    from matplotlib.lines import Line2D
+
+    key = [Line2D([], [], color="C0", marker="o", lw=2, ms=3, label="links and joints"),
+           Line2D([], [], color="0.3", marker="s", ls="", ms=7, label="base"),
+           Line2D([], [], color="C0", lw=0.6, alpha=0.5, label="the tip's path so far")]
+    if len(extra):
+        key += [Line2D([], [], color="C3", marker="o", mfc="none", ls="", ms=10, label="target due now"),
+                Line2D([], [], color="0.5", marker="o", mfc="none", ls="", ms=7, label="the other targets")]
+    fig.legend(handles=key, loc="lower center", ncols=len(key), fontsize=7, frameon=False)
+    fig.suptitle(textwrap.fill(title, 40 * len(times)), fontsize=9)
+    fig.tight_layout(rect=(0, 0.11, 1, 1))
     fig.savefig(path)
     return fig
 
@@ -246,10 +258,11 @@ def arm_animation(path: Path, t: np.ndarray, joints: np.ndarray, *, targets: np.
     extra = np.asarray(targets, dtype=float).reshape(-1, 2) if targets is not None else np.zeros((0, 2))
     allp = np.vstack([joints.reshape(-1, 2), extra])
     lo, hi = allp.min(0) - 0.05, allp.max(0) + 0.05
-    fig = _figure(3.4, 3.4)
+    fig = _figure(3.8, 3.9)
     ax = fig.subplots()
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal")
-    ax.set_title(title, fontsize=8)
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal", xlabel="x [m]", ylabel="y [m]")
+    ax.set_title(textwrap.fill(title, 45), fontsize=8)  # wrapped: a long title is not clipped
+    fig.tight_layout()
     links, = ax.plot([], [], "-o", lw=2, ms=3, color="C0")
     base, = ax.plot([], [], "s", color="0.3", ms=7)
     path_line, = ax.plot([], [], lw=0.6, alpha=0.5, color="C0")
@@ -265,7 +278,7 @@ def arm_animation(path: Path, t: np.ndarray, joints: np.ndarray, *, targets: np.
         on = touch is not None and touch[k] > 0.5
         for r in rings:
             r.set_markeredgecolor("C3" if on else "0.5")
-        stamp.set_text(f"t = {t[k]:.2f}")
+        stamp.set_text(f"t = {t[k]:.2f} s")
         return [links, base, path_line, stamp, *rings]
 
     FuncAnimation(fig, frame, frames=frames, blit=False).save(path, writer=PillowWriter(fps=fps))
