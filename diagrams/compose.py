@@ -78,7 +78,32 @@ def compose(
         return compose(name, doc, instances, connections, inputs, outputs, source=source, refused=refused,
                        units=units, sym=ca.MX)
 
-    return sig.system(name, doc, out_src, source or {}, None if sym is ca.MX else matrix_form)
+    def group(names: tuple[str, ...]) -> System:
+        return compose_group(instances, connections, names)
+
+    system = sig.system(name, doc, out_src, source or {}, None if sym is ca.MX else matrix_form)
+    return replace(system, group=group)
+
+
+def compose_group(instances: list[Instance], connections: list[Connection], names: tuple[str, ...]) -> System:
+    """The instances ``names`` of one diagram composed together, wired as the diagram wires them among
+    themselves; each input port no connection among them feeds is an input ``BLOCK_PORT``, each output port an
+    output ``BLOCK_PORT``; the parameters keep their names (``cpg.W``)."""
+    chosen = [i for i in instances if i.name in names]
+    missing = [n for n in names if n not in {i.name for i in chosen}]
+    if missing:
+        raise DiagramError([Problem("", None, "blocks", f"no block {', '.join(map(repr, missing))} at this level of "
+                                                        f"the diagram; valid: {', '.join(i.name for i in instances)}")])
+    inner = [c for c in connections if len(c.src.path) > 1 and c.src.path[0] in names and c.dst.path[0] in names]
+    fed = {(c.dst.path[0], c.dst.path[1]) for c in inner}
+    ins, wires = {}, list(inner)
+    for i in chosen:
+        for port, spec in i.block.inputs.items():
+            if (i.name, port) not in fed:
+                ins[f"{i.name}_{port}"] = spec.size
+                wires.append(Connection(Ref((f"{i.name}_{port}",)), Ref((i.name, port)), f"{i.name}_{port} -> {i.name}.{port}"))
+    outs = {f"{i.name}_{port}": (Ref((i.name, port)), None) for i in chosen for port in i.block.outputs}
+    return compose(",".join(names), f"blocks {', '.join(names)} together", chosen, wires, ins, outs)
 
 
 class _Problems:

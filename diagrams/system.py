@@ -120,6 +120,9 @@ class System:
     #: every plain block instance by path ("cpg", "net.cpg"): composes that block alone as a System, its input
     #: ports the System's inputs and its output ports its outputs (``export --block``), when called
     parts: Mapping[str, Callable[[], "System"]] = field(default_factory=dict, compare=False, repr=False)
+    #: ``group(("cpg", "arm"))``: those top-level instances composed together, wired among themselves (``export
+    #: --blocks``); their unfed input ports the inputs and their output ports the outputs, ``BLOCK_PORT``
+    group: Callable[[tuple[str, ...]], "System"] | None = field(default=None, compare=False, repr=False)
     #: the resolved diagram (plain data), written into run directories
     source: Mapping = field(default_factory=dict)
     #: random inputs: their slices of u follow the exogenous inputs

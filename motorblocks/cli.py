@@ -114,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-run-settings", action="store_true", help="ignore the --set overrides the run was trained with")
     p.add_argument("--block", metavar="PATH", help="export this block or sub-diagram instance (e.g. net, net.cpg) "
                                                    "instead of the whole diagram; its inputs and outputs are its ports")
+    p.add_argument("--blocks", metavar="A,B", help="export these top-level block instances together, wired as the "
+                                                   "diagram wires them (e.g. cpg,arm); their unfed inputs and their "
+                                                   "outputs are the FMU's, named BLOCK_PORT")
     p.add_argument("--out", metavar="FILE", help="the .fmu to write (default: inside the run directory)")
     p.add_argument("--tolerance", type=_number(0.0), help="largest FMU-versus-native deviation accepted (Euler, "
                                                            "Co-Simulation; relative; the format's default: fmu 1e-9)")

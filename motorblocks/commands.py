@@ -225,7 +225,21 @@ def cmd_export(args) -> int:
     exporter = EXPORTERS.create(args.format, {k: v for k, v in given.items() if k in cls.options and v is not None})
     ppath = run_params_path(args.run, args.runs) if args.run else None
     d, notes = _load_for_run(args, ppath) if ppath else (_load(args), [])
-    system, prefix = subsystem(d, args.block)
+    if getattr(args, "blocks", None):
+        if args.block:
+            raise MotorblocksError("--block and --blocks: give one of them (--block one instance, --blocks a set)")
+        names = tuple(n.strip() for n in args.blocks.split(","))
+        top = [k for k in [*d.system.subsystems, *d.system.parts] if "." not in k]
+        wrong = [n for n in names if n not in top]
+        if wrong or len(names) < 2:
+            from motorblocks.core.errors import valid_hint
+
+            raise MotorblocksError(f"--blocks {args.blocks!r}: expected two or more of the top-level instances of "
+                                   f"{d.path} ({', '.join(top)})" + (f"; {wrong[0]!r}: {valid_hint(wrong[0], top)}"
+                                                                     if wrong else ""))
+        system, prefix = d.system.group(names), ""
+    else:
+        system, prefix = subsystem(d, args.block)
     if ppath is not None:
         p = params_from(system, ppath, prefix, require_all=True)
     else:  # a part whose every parameter has a value (or none at all) needs no run
@@ -243,7 +257,7 @@ def cmd_export(args) -> int:
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    record = for_run(d, ppath.parent if ppath else None, args.block)
+    record = for_run(d, ppath.parent if ppath else None, args.block or getattr(args, "blocks", None))
     print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, method=exp.method, check_inputs=check,
                           record=record))
     source = (f"run {record['run']['dir']}" if record["run"].get("dir") else

@@ -62,3 +62,18 @@ def test_a_part_without_trained_parameters_exports_without_a_run_and_one_with_th
     assert "cpg.V_u would be drawn at random; give the run that trained them (--run RUN" in err
     assert main(["export", "vf_cpg", "--run", "run:vf_cpg", "--block", "net.cgp", "--runs", str(runs)]) == 2
     assert "did you mean 'net.cpg'" in capsys.readouterr().err and not (tmp_path / "x.fmu").exists()
+
+
+def test_a_set_of_blocks_exports_together_wired_as_the_diagram_wires_them(runs, tmp_path, capsys):
+    out = tmp_path / "task_net.fmu"
+    assert main(["export", "vf_cpg", "--run", "run:vf_cpg", "--blocks", "task,net", "--out", str(out),
+                 "--runs", str(runs)]) == 0
+    assert "fmpy Co-Simulation vs native" in capsys.readouterr().out
+    with zipfile.ZipFile(out) as z:
+        md = z.read("modelDescription.xml").decode()
+    for name in ("task_y1", "task_y2", "net_y1", "net_y2"):  # every output port of the set, BLOCK_PORT
+        assert f'name="{name}"' in md
+    assert 'name="net_I"' not in md  # net.I is fed by task.I inside the set: no input of the FMU
+    assert main(["export", "vf_cpg", "--run", "run:vf_cpg", "--blocks", "task,nett", "--runs", str(runs)]) == 2
+    err = capsys.readouterr().err
+    assert "expected two or more of the top-level instances" in err and "did you mean 'net'" in err
