@@ -155,7 +155,8 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
         ax.legend(loc="upper right", fontsize=7, ncol=2 * len(lines))
     axes[-1, 0].set_xlabel(TIME_LABEL)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:  # None: the figure only, for a notebook
+        fig.savefig(path)
     return fig
 
 
@@ -177,11 +178,12 @@ def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max
             ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7, frameon=False)
     axes[-1, 0].set_xlabel(TIME_LABEL)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:  # None: the figure only, for a notebook
+        fig.savefig(path)
     return fig
 
 
-def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str], title: str) -> None:
+def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str], title: str) -> Figure:
     """Predicted against true values, one panel per target element, with the line y = x and the RMS error."""
     predicted, true = np.atleast_2d(predicted), np.atleast_2d(true)
     n = predicted.shape[0]
@@ -198,7 +200,9 @@ def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str]
         ax.set_ylabel("predicted")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:  # None: the figure only, for a notebook
+        fig.savefig(path)
+    return fig
 
 
 def arm_poses(path: Path, t: np.ndarray, joints: np.ndarray, times: list[float], *, targets: np.ndarray | None = None,
@@ -244,7 +248,8 @@ def arm_poses(path: Path, t: np.ndarray, joints: np.ndarray, times: list[float],
     fig.legend(handles=key, loc="lower center", ncols=len(key), fontsize=7, frameon=False)
     fig.suptitle(textwrap.fill(title, 40 * len(times)), fontsize=9)
     fig.tight_layout(rect=(0, 0.11, 1, 1))
-    fig.savefig(path)
+    if path is not None:  # None: the figure only, for a notebook
+        fig.savefig(path)
     return fig
 
 
@@ -285,7 +290,7 @@ def arm_animation(path: Path, t: np.ndarray, joints: np.ndarray, *, targets: np.
 
 
 def joint_traces(path: Path, t: np.ndarray, columns: list[tuple[str, dict[str, np.ndarray], np.ndarray]], *,
-                 title: str, joint_names: tuple[str, ...] = ("joint 1", "joint 2"), unit: str = "rad") -> None:
+                 title: str, joint_names: tuple[str, ...] = ("joint 1", "joint 2"), unit: str = "rad") -> Figure:
     """Joint-space traces (thesis Fig 5.28: the virtual target against the planned and actual reach): one
     column per (title, {label: values (len(t), joints)}, goal (joints,)), one row per joint, the goal dotted."""
     fig = _figure(4.2 * len(columns), 2.2 * len(joint_names) + 0.6)
@@ -304,11 +309,13 @@ def joint_traces(path: Path, t: np.ndarray, columns: list[tuple[str, dict[str, n
     axes[0, -1].legend(loc="best", fontsize=6, frameon=False)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:  # None: the figure only, for a notebook
+        fig.savefig(path)
+    return fig
 
 
 def gait_diagram(path: Path, t: np.ndarray, X: np.ndarray, *, title: str,
-                 names: tuple[str, ...] = ("1 front-left", "2 back-left", "3 back-right", "4 front-right")) -> None:
+                 names: tuple[str, ...] = ("1 front-left", "2 back-left", "3 back-right", "4 front-right")) -> Figure:
     """The oscillators' outputs over time (``X`` (len(t), n)) and, below, the footfall pattern: a bar where
     each is above the midpoint of its range over the record (its "stance")."""
     X = np.asarray(X, dtype=float)
@@ -331,4 +338,6 @@ def gait_diagram(path: Path, t: np.ndarray, X: np.ndarray, *, title: str,
     bottom.set_title("footfalls (above the midpoint)", fontsize=8, loc="left")
     top.set_title(textwrap.fill(title, 90), fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    if path is not None:  # None: the figure only, for a notebook
+        fig.savefig(path)
+    return fig
