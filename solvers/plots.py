@@ -34,6 +34,16 @@ def _figure(width: float, height: float) -> Figure:
     return fig
 
 
+def _panels(ax, new_figure, new_axes, shape: tuple[int, ...] | None = None):
+    """(figure, axes) of a picture of several panels: the caller's ``ax`` (its panels' axes, one per panel, e.g.
+    a notebook's own figure; arranged as ``shape``), else a new figure and its axes."""
+    if ax is not None:
+        axes = np.asarray(ax, dtype=object)
+        return axes.flat[0].figure, (axes.reshape(shape) if shape else axes)
+    fig = new_figure()
+    return fig, new_axes(fig)
+
+
 def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
     """Trailing moving mean over ``n`` epochs (shorter at the start)."""
     c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
@@ -128,13 +138,13 @@ def signal_label(names: list[str], units: Mapping[str, str] | None) -> str:
 
 def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]],
                        times: tuple[float, ...] | None = None, units: Mapping[str, str] | None = None,
-                       masks: list[np.ndarray] | None = None) -> Figure:
+                       masks: list[np.ndarray] | None = None, ax=None) -> Figure:
     """One panel per case; each with (label, output, target) lines; ``times``: where the error counts, marked;
     ``units``: the unit of each line's signal by label, for the y axes; ``masks``: per panel, the weight of
     each sample (a [training] weight signal), shaded where it is not 0.  Signals within [0, 1] share that
     axis; others get their own range."""
-    fig = _figure(8, 2.2 * len(panels))
-    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
+    fig, axes = _panels(ax, lambda: _figure(8, 2.2 * len(panels)),
+                        lambda f: f.subplots(len(panels), 1, sharex=True, squeeze=False), (len(panels), 1))
     for i, (ax, (title, lines)) in enumerate(zip(axes[:, 0], panels)):
         for k, (label, out, target) in enumerate(lines):
             ax.plot(t, out, color=f"C{k}", lw=1.2, label=f"{label}")
@@ -161,12 +171,12 @@ def outputs_vs_targets(path: Path, t: np.ndarray, panels: list[tuple[str, list[t
 
 
 def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max_lines: int = 9,
-            units: Mapping[str, str] | None = None) -> Figure | None:
+            units: Mapping[str, str] | None = None, ax=None) -> Figure | None:
     """One panel per signal (name, values (steps+1, size)), one line per element; ``units``: by signal name."""
     if not panels:  # a diagram without signals: nothing to draw
         return None
-    fig = _figure(8, 1.7 * len(panels) + 0.6)
-    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
+    fig, axes = _panels(ax, lambda: _figure(8, 1.7 * len(panels) + 0.6),
+                        lambda f: f.subplots(len(panels), 1, sharex=True, squeeze=False), (len(panels), 1))
     for ax, (name, values) in zip(axes[:, 0], panels):
         values = values.reshape(len(t), -1)
         for j in range(min(values.shape[1], max_lines)):
@@ -183,14 +193,14 @@ def signals(path: Path, t: np.ndarray, panels: list[tuple[str, np.ndarray]], max
     return fig
 
 
-def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str], title: str) -> Figure:
+def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str], title: str, ax=None) -> Figure:
     """Predicted against true values, one panel per target element, with the line y = x and the RMS error."""
     predicted, true = np.atleast_2d(predicted), np.atleast_2d(true)
     n = predicted.shape[0]
     labels = names if len(names) == n else [f"target {i}" for i in range(n)]
-    fig = _figure(3.6 * n, 3.6)
+    fig, axes = _panels(ax, lambda: _figure(3.6 * n, 3.6), lambda f: f.subplots(1, n, squeeze=False), (1, n))
     for i in range(n):
-        ax = fig.add_subplot(1, n, i + 1)
+        ax = axes[0, i]
         lo, hi = float(min(true[i].min(), predicted[i].min())), float(max(true[i].max(), predicted[i].max()))
         ax.plot([lo, hi], [lo, hi], color="k", lw=0.8, ls=":")
         ax.scatter(true[i], predicted[i], s=4, alpha=0.5)
@@ -206,14 +216,15 @@ def fit(path: Path, predicted: np.ndarray, true: np.ndarray, *, names: list[str]
 
 
 def arm_poses(path: Path, t: np.ndarray, joints: np.ndarray, times: list[float], *, targets: np.ndarray | None = None,
-              title: str, arms: int = 1) -> Figure:
+              title: str, arms: int = 1, ax=None) -> Figure:
     """Stick figures of an arm at ``times`` (thesis Fig 5.2, 5.6-5.9, 5.21): one panel per time, the links
     from ``joints`` ((len(t), 2 m) x, y of base, joints and tip; ``arms`` chains of equal length one after
     another), the numbered ``targets`` ((k, 2), the one due at panel k ringed) and the tip's path so far."""
     joints = np.asarray(joints, dtype=float).reshape(len(t), -1, 2)
     per = joints.shape[1] // arms
-    fig = _figure(2.6 * len(times), 2.9)
-    axes = fig.subplots(1, len(times), squeeze=False)[0]
+    fig, axes = _panels(ax, lambda: _figure(2.6 * len(times), 2.9), lambda f: f.subplots(1, len(times), squeeze=False),
+                        (1, len(times)))
+    axes = np.asarray(axes, dtype=object).reshape(-1)
     pts = joints.reshape(-1, 2)
     extra = np.asarray(targets, dtype=float).reshape(-1, 2) if targets is not None else np.zeros((0, 2))
     allp = np.vstack([pts, extra])
@@ -290,11 +301,13 @@ def arm_animation(path: Path, t: np.ndarray, joints: np.ndarray, *, targets: np.
 
 
 def joint_traces(path: Path, t: np.ndarray, columns: list[tuple[str, dict[str, np.ndarray], np.ndarray]], *,
-                 title: str, joint_names: tuple[str, ...] = ("joint 1", "joint 2"), unit: str = "rad") -> Figure:
+                 title: str, joint_names: tuple[str, ...] = ("joint 1", "joint 2"), unit: str = "rad",
+                 ax=None) -> Figure:
     """Joint-space traces (thesis Fig 5.28: the virtual target against the planned and actual reach): one
     column per (title, {label: values (len(t), joints)}, goal (joints,)), one row per joint, the goal dotted."""
-    fig = _figure(4.2 * len(columns), 2.2 * len(joint_names) + 0.6)
-    axes = fig.subplots(len(joint_names), len(columns), sharex=True, squeeze=False)
+    fig, axes = _panels(ax, lambda: _figure(4.2 * len(columns), 2.2 * len(joint_names) + 0.6),
+                        lambda f: f.subplots(len(joint_names), len(columns), sharex=True, squeeze=False),
+                        (len(joint_names), len(columns)))
     for c, (name, traces, goal) in enumerate(columns):
         for j, joint in enumerate(joint_names):
             ax = axes[j, c]
@@ -315,13 +328,14 @@ def joint_traces(path: Path, t: np.ndarray, columns: list[tuple[str, dict[str, n
 
 
 def gait_diagram(path: Path, t: np.ndarray, X: np.ndarray, *, title: str,
-                 names: tuple[str, ...] = ("1 front-left", "2 back-left", "3 back-right", "4 front-right")) -> Figure:
+                 names: tuple[str, ...] = ("1 front-left", "2 back-left", "3 back-right", "4 front-right"),
+                 ax=None) -> Figure:
     """The oscillators' outputs over time (``X`` (len(t), n)) and, below, the footfall pattern: a bar where
     each is above the midpoint of its range over the record (its "stance")."""
     X = np.asarray(X, dtype=float)
     n = X.shape[1]
-    fig = _figure(8, 4.6)
-    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    fig, (top, bottom) = _panels(ax, lambda: _figure(8, 4.6),
+                                 lambda f: f.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]}), (2,))
     for i in range(n):
         top.plot(t, X[:, i], lw=1.3 if i < 2 else 1.0, ls=("-", "--", "-.", ":")[i % 4],
                  label=names[i] if i < len(names) else f"cell {i + 1}")  # cells in phase stay visible

@@ -50,3 +50,27 @@ def test_outputs_beyond_the_unit_interval_are_not_clipped_and_masks_are_shaded(t
     assert "shaded: where the error counts" in ax.get_title() and len(ax.collections) == 1
     unit = plots.outputs_vs_targets(tmp_path / "u.png", t, [("u", [("y", 0.5 + 0.4 * np.sin(t), 0.5 + 0 * t)])])
     assert unit.axes[0].get_ylim() == (-0.05, 1.05) and "shaded" not in unit.axes[0].get_title()
+
+
+def test_every_picture_draws_into_a_notebooks_axes_and_returns_the_figure():
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from motorblocks.solvers import plots
+
+    t = np.linspace(0, 3, 301)
+    X = np.stack([np.sin(t + k) for k in range(4)], 1)
+    J = np.concatenate([0 * X[:, :1], 0 * X[:, :1], np.cos(X[:, :1]), np.sin(X[:, :1])], 1)
+    cases = [
+        (lambda ax: plots.learning_curve(None, [X[:, 0] + 2], title="c", smoothing=5, ax=ax), ()),
+        (lambda ax: plots.fraction_converged(None, {"a": ([10, None], 50)}, title="k", ax=ax), ()),
+        (lambda ax: plots.gait_diagram(None, t, X, title="g", ax=ax), (2, 1)),
+        (lambda ax: plots.signals(None, t, [("a", X[:, :1]), ("b", X[:, 1:2])], ax=ax), (2, 1)),
+        (lambda ax: plots.outputs_vs_targets(None, t, [("p", [("y", X[:, 0], X[:, 1])])], ax=ax), (1, 1)),
+        (lambda ax: plots.arm_poses(None, t, J, [1.0, 2.0], title="a", ax=ax), (1, 2)),
+        (lambda ax: plots.fit(None, X[:, :2].T, X[:, 2:].T, names=["u", "v"], title="f", ax=ax), (1, 2)),
+    ]
+    for draw, shape in cases:
+        fig = Figure()
+        ax = fig.subplots(*shape) if shape else fig.subplots()
+        assert draw(ax) is fig  # drawn into the given axes, nothing saved (path None)
