@@ -99,10 +99,9 @@ class ReconstructedTargets(Ch4Study):
                                     "(peak to peak, second half of the window)")}
 
     @classmethod
-    def at_thesis_size(cls, cfg: Config) -> bool:
+    def at_thesis_size(cls, cfg: Config, ignore=()) -> bool:
         """A given VF system (--vf-run) makes the epochs of its CPG and controller no size of this run."""
-        skip = ("cpg_epochs", "vf_epochs") if cfg.values.get("vf_run") else ()
-        return all(cfg.values.get(k, s.thesis) >= s.thesis for k, s in cls.sizes.items() if k not in skip)
+        return super().at_thesis_size(cfg, (*ignore, *(("cpg_epochs", "vf_epochs") if cfg.values.get("vf_run") else ())))
 
     def spreads(self, cfg: Config) -> dict[str, str]:
         return {"1.0": "normal(0, 1)", f"{cfg['small_sd']:g}": f"normal(0, {cfg['small_sd']:g})"}

@@ -27,7 +27,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 from motorblocks.core.errors import MotorblocksError
 
@@ -94,9 +94,9 @@ class Study:
 
         if protocol is not None and not cls.protocols and "protocol" in cls.choices:  # a study's own protocol choice
             given, protocol = {**given, "protocol": protocol}, None
-        unknown = sorted(set(given) - cls.accepts() | ({"workers"} if workers is not None and not cls.jobs else set())
-                         | ({"scheduler"} if scheduler is not None and not cls.jobs else set())
-                         | ({"protocol"} if protocol is not None and not cls.protocols else set()))
+        asked = set(given) | {k for k, v in (("workers", workers), ("scheduler", scheduler), ("protocol", protocol))
+                              if v is not None}
+        unknown = sorted(asked - cls.accepts())
         if unknown:
             raise MotorblocksError(f"study {cls.key}: no option {', '.join(unknown)}; its options: "
                                    f"{', '.join(sorted(cls.accepts()))}")
@@ -134,9 +134,10 @@ class Study:
                       bool(progress), workers, scheduler)
 
     @classmethod
-    def at_thesis_size(cls, cfg: Config) -> bool:
-        """Whether ``cfg`` runs the study at the thesis's size: every size at least its ``Size.thesis``."""
-        return all(cfg.values.get(k, s.thesis) >= s.thesis for k, s in cls.sizes.items())
+    def at_thesis_size(cls, cfg: Config, ignore: Sequence[str] = ()) -> bool:
+        """Whether ``cfg`` runs the study at the thesis's size: every size (but those in ``ignore``) at least its
+        ``Size.thesis``."""
+        return all(cfg.values.get(k, s.thesis) >= s.thesis for k, s in cls.sizes.items() if k not in ignore)
 
     @classmethod
     def describe_plan(cls, cfg: Config) -> list[str]:

@@ -44,9 +44,7 @@ from .reporting import SMOOTHING
 def full_size(study, cfg, ignore: Sequence[str] = ()) -> bool:
     """Whether ``cfg`` ran ``study`` at the thesis's size (``Study.at_thesis_size``), or, for a row that does not
     depend on the sizes ``ignore``, at the thesis's size of the others."""
-    if not ignore:
-        return study.at_thesis_size(cfg)
-    return all(cfg.values.get(k, s.thesis) >= s.thesis for k, s in study.sizes.items() if k not in ignore)
+    return study.at_thesis_size(cfg, ignore)
 
 
 def claimed(thesis: dict) -> bool:

@@ -57,8 +57,7 @@ def simulate(diagram, params: np.ndarray | Mapping | str | Path | None = None, *
     elif isinstance(params, Mapping):
         p = s.pack(params, s.initial_params(rng))
     elif isinstance(params, (str, Path)):
-        p = params_from(s, run_params_path(str(params), "runs") if str(params).startswith("run:") else
-                        (Path(params) / "params.npz" if Path(params).is_dir() else Path(params)))
+        p = params_from(s, run_params_path(str(params), "runs"))
     else:
         p = np.asarray(params, dtype=float)
     return _simulate(s, p, dt=exp.dt, steps=exp.steps if steps is None else steps, method=exp.method,
