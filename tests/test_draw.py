@@ -98,8 +98,9 @@ def test_expand_all_draws_the_inner_cpg_blocks(dot_program, tmp_path, monkeypatc
     monkeypatch.chdir(tmp_path)
     assert main(["draw", "ch4/vf_cpg", "--runs", str(tmp_path / "runs")]) == 0  # default: vf_cpg.svg here
     assert main(["draw", "ch4/vf_cpg", "--runs", str(tmp_path / "runs"), "--expand-all", "--out", "x.svg"]) == 0
-    out = capsys.readouterr().out
-    assert "no run of 'cpg_mean'" in out and "(not loaded)" in out and "wrote vf_cpg.svg (svg" in out
+    captured = capsys.readouterr()
+    assert "wrote vf_cpg.svg (svg" in captured.out  # the result on stdout, the note on stderr
+    assert "no run of 'cpg_mean'" in captured.err and "(not loaded)" in captured.err
     top, expanded = (tmp_path / "vf_cpg.svg").read_text(), (tmp_path / "x.svg").read_text()
     assert "<title>net</title>" in top and "<title>net.cpg</title>" not in top
     for node in ("cluster_net", "net.ctrl", "net.cpg", "net.in&#45;I", "net.out&#45;y1", "net.out&#45;y2"):
