@@ -20,6 +20,7 @@ FOLDERS = {
     "motorblocks.diagrams": "diagrams",
     "motorblocks.solvers": "solvers",
     "motorblocks.fmus": "fmus",
+    "motorblocks.reports": "reports",
     "motorblocks.experiments": "experiments",
 }
 

@@ -48,8 +48,9 @@ class _Entry(type):
         return cls.implementation().summary
 
 
-class Experiment(metaclass=_Entry):
-    """One entry of EXPERIMENTS: the Study (or Chapter) class ``study`` of ``module``."""
+class StudyEntry(metaclass=_Entry):
+    """One entry of EXPERIMENTS: the Study (or Chapter) class ``study`` of ``module`` (not the ``[experiment]``
+    section of a diagram, which is its time grid: ``solvers.settings.Experiment``)."""
 
     name = ""
     module = ""
@@ -61,5 +62,5 @@ class Experiment(metaclass=_Entry):
 
 
 for _name, _module, _study in STUDIES:
-    EXPERIMENTS.register(_Entry(_study, (Experiment,), {"name": _name, "module": _module, "study": _study,
+    EXPERIMENTS.register(_Entry(_study, (StudyEntry,), {"name": _name, "module": _module, "study": _study,
                                                         "__module__": f"{__name__}.{_module}"}))

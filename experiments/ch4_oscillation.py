@@ -151,7 +151,7 @@ def typical(res: dict) -> int:
 
 
 def epochs_arm(label: str, res: dict):
-    from .reporting import arm, censored_epochs
+    from motorblocks.reports.rows import arm, censored_epochs
 
     vals, cens = censored_epochs(res["convergence_epochs"], res["budget"])
     return arm(label, vals, censored=cens)
@@ -242,7 +242,7 @@ NOT_TIMES = ("jump_window",)
 
 def _rows(results: dict, cfg: Config) -> list[dict]:
     from . import time_rows as tr
-    from .reporting import arm, compare, describe
+    from motorblocks.reports.rows import arm, compare, describe
 
     arms = results["arms"]
     rows, n = [], cfg["nets"]

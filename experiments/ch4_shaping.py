@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, CoSimulate, engine, history, shaping
 from .options import Config
-from .reporting import reached
+from motorblocks.reports.rows import reached
 from .stages import Measure
 
 FMU_NAME = "cpg_controller.fmu"
@@ -50,7 +50,7 @@ class StructuralShaping(Ch4Study):
                 "runs": [[a["run"], b["run"]] for a, b in zip(cpg, ctrl)]}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from .reporting import arm, censored_epochs, describe
+        from motorblocks.reports.rows import arm, censored_epochs, describe
 
         s = self.summarise(cfg, results)
         epochs, cens = censored_epochs(s["ctrl_convergence_epochs"], s["ctrl_epochs"])

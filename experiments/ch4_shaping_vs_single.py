@@ -135,7 +135,7 @@ HIGH_RATE = ('4.7.2: "the learning rate may be increased to around 0.7, with con
 def _high_rate_rows(task: str, ctrl: list, one: list, budget: int, full: bool) -> list[dict]:
     """4.7.2 at weight rate 0.7: how many controllers (through CPGs) and single nets converge (Fisher), and their
     epochs as survival data."""
-    from . import reporting as rp
+    from motorblocks.reports import rows as rp
     from . import time_rows as tr
 
     said = {"text": HIGH_RATE, "figure": "(no figure)"}

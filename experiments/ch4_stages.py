@@ -21,13 +21,13 @@ from motorblocks.core.errors import MotorblocksError
 
 from .options import Choice, Config, Size
 from .stages import Context, Stage, Train, history  # noqa: F401 (history: callers import it here)
-from .study import Study
+from .thesis import ThesisStudy
 
 
 # -- options ---------------------------------------------------------------------------------------------------
 
 
-class Ch4Study(Study):
+class Ch4Study(ThesisStudy):
     """A chapter-4 study."""
 
     chapter: ClassVar[str] = "ch4"
@@ -143,9 +143,8 @@ class CoSimulate(Stage):
         part, exp = d.system.subsystems[self.block], d.experiment
         p = params_from(part, run / "params.npz", self.block, require_all=True)
         p_all = params_from(d.system, run / "params.npz", require_all=True)
-        rep = export_fmu(part, p, out / self.name, dt=exp.dt, steps=exp.steps,
-                         options=ExportOptions(extra=_record.files(_record.for_run(d, run, self.block)),
-                                               method=exp.method))
+        rep = export_fmu(part, p, out / self.name, exp,
+                         options=ExportOptions(extra=_record.files(_record.for_run(d, run, self.block))))
         print(rep)
         table = _cosim_compare(part, p, out / self.name, exp, out, self.inputs, lambda I: _targets(d, p_all, I, self.block))
         return {"fmu": str(out / self.name), "fmu_euler_deviation_check": rep.euler_deviation,
@@ -160,14 +159,14 @@ class CoSimulate(Stage):
 
         exp, I = d.experiment, self.split
         task = load_diagram(self.task, runs_dir=runs_dir).system
-        export_fmu(task, np.zeros(task.np), out / f"{self.task}.fmu", dt=exp.dt, steps=min(exp.steps, 200),
-                   options=ExportOptions(kinds=("cs",), method=exp.method))
+        export_fmu(task, np.zeros(task.np), out / f"{self.task}.fmu", exp, steps=min(exp.steps, 200),
+                   options=ExportOptions(kinds=("cs",)))
         toml = out / f"{d.name}_split.toml"
         toml.write_text(SPLIT.format(name=toml.stem, diagram=d.name, block=self.block, task=self.task, net=self.name,
                                      I=I, dt=exp.dt, steps=exp.steps))
         cd = read_cosim_diagram(toml)
         t, res = run_master(cd)
-        nat = simulate(d.system, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={"task.I": I})
+        nat = simulate(d.system, p, exp, fixed={"task.I": I})
         dev = max(float(np.max(np.abs(res[f"{self.block}.{y}"] - nat.signal(d.system, f"{self.block}.{y}").ravel())))
                   for y in ("y1", "y2"))
         csv, _ = write_results(cd, t, res, out / "cosim-split")
@@ -187,7 +186,7 @@ def _targets(d, p: np.ndarray, I: float, block: str) -> dict[str, np.ndarray]:
     if len(tasks) != 1:
         raise MotorblocksError(f"{d.path}: expected one random task input to set to I, found "
                                f"{[v.name for v in tasks] or 'none'}")
-    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method="euler", fixed={tasks[0].name: I})
+    traj = simulate(s, p, exp, method="euler", fixed={tasks[0].name: I})
     out = {}
     for t in d.training.targets:
         if t.signal.startswith(f"{block}."):
@@ -207,7 +206,7 @@ def _cosim_compare(system, p, fmu_path: Path, exp, out: Path, inputs, targets) -
         for I in inputs:
             res = cosim(fmu_path, inputs={"I": I}, stop_time=exp.stop_time, step=exp.dt, solver="Euler",
                         out_dir=tmp / f"I={I:g}")
-            nat = simulate(system, p, dt=exp.dt, steps=exp.steps, method="euler", u=[I])
+            nat = simulate(system, p, exp, method="euler", u=[I])
             target, dev, lines = targets(I), 0.0, []
             for v in system.outputs:
                 fm = np.interp(nat.t, res.t, res[v.name])

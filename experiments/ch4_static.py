@@ -68,7 +68,7 @@ class StaticController(Ch4Study):
                 "thesis": "many fail at sd 1.0; all learn at sd 0.2"}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from . import reporting as rp
+        from motorblocks.reports import rows as rp
         from . import time_rows as tr
 
         rows, figures = [], []

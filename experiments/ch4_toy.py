@@ -62,7 +62,7 @@ import numpy as np
 from .ch4_oscillation import STEPS
 from .ch4_stages import Ch4Study, brief, given_run, history, metadata, shaping
 from .options import Config, Size, Value, above, check_table, optimizer, steps, table
-from .reporting import reached
+from motorblocks.reports.rows import reached
 from .stages import Measure, Train
 
 DIAGRAM = "toy_vf"
@@ -155,7 +155,7 @@ class ReconstructedTargets(Ch4Study):
                           "roughly aligned (Fig 4.32)"}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from . import reporting as rp
+        from motorblocks.reports import rows as rp
         from . import time_rows as tr
 
         summary = self.summarise(cfg, results)
@@ -231,7 +231,7 @@ def _scan(stage: Train):
         p = s.initial_params(np.random.default_rng(0))
         p[s.trainable_mask()] = 0.0
         q = dp.system.pack(s.unpack(p))
-        x = float(simulate(s, p, dt=exp.dt, steps=1, method=exp.method, fixed={TASK: 0.0}).signal(s, SIGNAL).ravel()[0])
+        x = float(simulate(s, p, exp, steps=1, fixed={TASK: 0.0}).signal(s, SIGNAL).ravel()[0])
         E = {k: [grad.loss(q, {TASK: I}, np.full(exp.steps + 1, c - x)) for c in SCAN] for k, I in FREQUENCIES.items()}
         argmin = {k: float(SCAN[int(np.argmin(v))]) for k, v in E.items()}
         out = {"c": SCAN.tolist(), "E": E, "argmin": argmin,

@@ -171,7 +171,7 @@ def _drift(ctx) -> dict:
             p = params_from(s, Path(run) / "params.npz")
             E = np.zeros(2)
             for I in (0.0, 0.5, 1.0):
-                traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={"task.I": I},
+                traj = simulate(s, p, exp, fixed={"task.I": I},
                                 rng=np.random.default_rng(0))
                 w = trajectory_weights(s, exp, tr, traj)
                 sq = sum(w[:, None] * (traj.signal(s, tg.signal)[1:, list(tg.signal_index)]
@@ -211,7 +211,7 @@ PHASE_HARDER = ('4.5.1: "The phase condition seems to be more difficult than the
 
 def _rows(results: dict, cfg: Config, single: dict | None) -> list[dict]:
     from . import time_rows as tr
-    from .reporting import arm, compare, describe
+    from motorblocks.reports.rows import arm, compare, describe
 
     arms = results["arms"]
     full = tr.full_size(VariablePatterns, cfg)

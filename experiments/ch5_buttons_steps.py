@@ -3,7 +3,7 @@ epochs to convergence are survival data at chapter 5's threshold family (``time_
 from __future__ import annotations
 
 from . import time_rows as tr
-from .reporting import arm, censored_epochs, describe
+from motorblocks.reports.rows import arm, censored_epochs, describe
 
 THESIS = {"speed": {"a": 2862.5, "b": 8695, "test": "the thesis gives the means; 20 runs each",
                     "figure": "Fig 5.10-5.11: learning curves through a CPG; Fig 5.4: single nets"},

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .reporting import arm, censored_epochs, compare, describe
+from motorblocks.reports.rows import arm, censored_epochs, compare, describe
 
 #: the test reaches: episode k of a measurement draws from default_rng(TEST_SEED + k), so every controller
 #: meets the same starts, goals and speeds
@@ -40,7 +40,7 @@ def _simulate(prepared, k: int) -> dict:
 
     d, p, lo, hi = prepared
     s, exp = d.system, d.experiment
-    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, rng=np.random.default_rng(TEST_SEED + k))
+    traj = simulate(s, p, exp, rng=np.random.default_rng(TEST_SEED + k))
     return {"t": traj.t, "q": traj.signal(s, "arm.q"), "plan": traj.signal(s, "plan.q"),
             "goal": traj.signal(s, "plan.goal")[0], "start": traj.signal(s, "hold.y")[-1],
             "virtual": lo + (hi - lo) * traj.signal(s, "ctrl.x")[:, :2],

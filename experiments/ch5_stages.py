@@ -26,7 +26,7 @@ import numpy as np
 
 from .options import Config, Size, Value
 from .stages import Context, Train
-from .study import Study
+from .thesis import ThesisStudy
 
 #: the plant model's seed: its diagram's own (0), whatever --seed, so one model serves every seed's nets
 MODEL_SEED = 0
@@ -59,7 +59,7 @@ class PlantModel(Train):
                  "epochs": meta.get("epochs"), "fit_png": str(run / "fit.png")}]
 
 
-class ArmStudy(Study):
+class ArmStudy(ThesisStudy):
     """A chapter-5 study: a plant model first (``model``, the sysid diagram), then nets by distal learning."""
 
     chapter = "ch5"
@@ -168,7 +168,7 @@ def simulated(diagram: str, overrides: list[str], run: str, runs_dir: Path):
     s, exp = d.system, d.experiment
     p = params_from(s, Path(run) / "params.npz")
     fixed = {"task.I": 0.5} if any(v.name == "task.I" for v in s.randoms) else None
-    return s, simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed=fixed, rng=np.random.default_rng(0))
+    return s, simulate(s, p, exp, fixed=fixed, rng=np.random.default_rng(0))
 
 
 #: a joint is used where its angle swings by more than this over the trajectory (rad; 5.8's trivial solution: none)

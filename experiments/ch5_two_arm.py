@@ -24,7 +24,7 @@ from motorblocks.diagrams.overrides import Replace, merged
 from .ch5_buttons import Buttons
 from .ch5_stages import THROUGH_MODEL, ArmStudy, net_figures, window
 from .options import Config, Size
-from .reporting import arm, censored_epochs, describe
+from motorblocks.reports.rows import arm, censored_epochs, describe
 from .stages import Measure
 
 EXACT2 = {"blocks": {"arm": Replace(type="TwoArmManipulator")}}

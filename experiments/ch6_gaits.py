@@ -33,7 +33,7 @@ from motorblocks.core.rundir import PARAMS
 from .ch6_report import GAITS
 from .options import Choice, Config, Size
 from .stages import Context, Evaluate, Export, Measure, Search, Train
-from .study import Study
+from .thesis import ThesisStudy
 
 #: the drive's names, as the oscillator block's parameters (gait_cpg) and the agent's first four outputs
 DRIVE = ("a", "f", "k1", "k2")
@@ -96,7 +96,7 @@ def greedy_outputs(diagram: str, sets: dict, run: str, runs_dir) -> np.ndarray:
 
     d = load_diagram(diagram, overrides=overrides_text(sets), runs_dir=runs_dir)
     s = d.system
-    tr = simulate(s, params_from(s, Path(run) / PARAMS), dt=d.experiment.dt, steps=1, method="rk4",
+    tr = simulate(s, params_from(s, Path(run) / PARAMS), d.experiment, steps=1, method="rk4",
                   fixed={"agent.noise": 0.0})
     return tr.signal(s, "agent.y")[0]
 
@@ -119,7 +119,7 @@ def model_learning(run: str) -> dict:
 # -- the studies ------------------------------------------------------------------------------------------------
 
 
-class Gaits(Study):
+class Gaits(ThesisStudy):
     """6.6 (and 6.7: its plant models): SRV agents set the drive; our baseline search first."""
 
     key, chapter = "6.6", "ch6"
@@ -237,7 +237,7 @@ def _draw_gait(ctx: Context, diagram: str, sets: dict, run: dict, path: Path, ti
 
     d = load_diagram(diagram, overrides=overrides_text(sets), runs_dir=ctx.cfg.runs)
     s, exp = d.system, d.experiment
-    tr = simulate(s, params_from(s, Path(run["run"]) / PARAMS), dt=exp.dt, steps=exp.steps, method=exp.method,
+    tr = simulate(s, params_from(s, Path(run["run"]) / PARAMS), exp,
                   rng=np.random.default_rng(ctx.stream("draw")), fixed={"agent.noise": 0.0})
     keep = tr.t >= max(0.0, tr.t[-1] - 4.0)  # the last 4 s: a few settled cycles
     plots.gait_diagram(path, tr.t[keep], tr.signal(s, "osc.x")[keep], title=title)

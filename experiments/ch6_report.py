@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .reporting import arm, compare, describe
+from motorblocks.reports.rows import arm, compare, describe
 
 #: the gaits, in the report's order
 GAITS = ("walk", "trot", "bound")
@@ -87,7 +87,7 @@ def _fig63_ordering(base: dict) -> dict:
     thesis's direction, "reversed" where one is real against it, else "partly" with the step that is not."""
     from scipy.stats import ttest_ind_from_stats
 
-    from .reporting import ALPHA
+    from motorblocks.reports.rows import ALPHA
 
     steps = []
     for hi, lo in (("bound", "walk"), ("walk", "trot")):

@@ -40,7 +40,7 @@ from motorblocks.diagrams.overrides import merged
 
 from .options import Config, Size
 from .stages import Context, Measure, Train, history, load_override
-from .study import Study
+from .thesis import ThesisStudy
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
 CPG_KEYS = ("cpg.W", "cpg.T")
@@ -210,7 +210,7 @@ def figures(ctx: Context, *, key: str, task: str, smoothing: int, folder: str) -
     per arm; and one line of how the arms did."""
     from motorblocks.solvers import plots
 
-    from .reporting import censored_epochs
+    from motorblocks.reports.rows import censored_epochs
 
     out, ga = ctx.out / folder, ctx.results[f"{key}.ga"]
     figs = {"population": out / "population.png"}
@@ -286,7 +286,7 @@ def ga_sizes(default: dict, thesis: dict) -> dict[str, Size]:
     return {k: Size(default[k], thesis[k], docs[k], least.get(k, 1)) for k in docs}
 
 
-class GaCpgStudy(Study):
+class GaCpgStudy(ThesisStudy):
     """The plan of the module doc; a chapter's study sets the class attributes (and, with a plant model,
     ``before`` and ``pins``)."""
 

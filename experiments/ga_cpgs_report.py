@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import time_rows as tr
-from .reporting import arm, compare, describe
+from motorblocks.reports.rows import arm, compare, describe
 
 
 def rows(study, cfg, summary: dict, out_dir: Path | None = None):

@@ -196,7 +196,6 @@ class Export(Stage):
 
         from motorblocks.core.rundir import save_params
         from motorblocks.fmus import export_fmu
-        from motorblocks.fmus._export import ExportOptions
         from motorblocks.solvers import load_diagram
 
         part = load_diagram(self.diagram, runs_dir=ctx.cfg.runs)
@@ -206,9 +205,7 @@ class Export(Stage):
         out = ctx.out / self.key
         out.mkdir(parents=True, exist_ok=True)
         save_params(out / PARAMS, s.unpack(p))
-        exp = part.experiment  # Co-Simulation steps with the diagram's own fixed-step method, as `export` does
-        rep = export_fmu(s, p, out / self.name, dt=exp.dt, steps=exp.steps,
-                         options=ExportOptions(method=exp.method if exp.method != "cvodes" else "rk4"))
+        rep = export_fmu(s, p, out / self.name, part.experiment)  # Co-Simulation steps with the diagram's method
         return {"params": str(out / PARAMS), "fmu": str(rep.path), "values": values,
                 "euler_deviation": rep.euler_deviation, "cvode_deviation": rep.cvode_deviation,
                 "cs_deviation": rep.cs_deviation}

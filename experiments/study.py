@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import ClassVar, Sequence
 
 from motorblocks.core.errors import MotorblocksError
+from motorblocks.reports.pages import Book
 
 from .options import Choice, Config, Size, Value
 from .stages import Context, Stage
@@ -50,6 +51,8 @@ class Study:
     streams: ClassVar[dict[str, int]] = {}
     #: whether the study has independent jobs to spread (--workers, --scheduler)
     jobs: ClassVar[bool] = False
+    #: the report its rows go into (its chapters, their pages' opening words, the order of studies on a page)
+    book: ClassVar[Book] = Book()
 
     def plan(self, cfg: Config) -> list[Stage]:
         raise NotImplementedError
@@ -193,12 +196,14 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False, folder: Path |
     path = out / f"reproduce_{study.key}.json"
     save_json(path, summary)
     if cfg.report is not None:
-        from .reporting import record, sized
+        from motorblocks.reports.pages import record
+        from motorblocks.reports.rows import sized
 
         rows, figures, notes = study.report(cfg, ctx.results, out)
         rows = [r if "full_size" in r else sized(r, study.at_thesis_size(cfg)) for r in rows]  # a row may size itself
         record(cfg.report, study.chapter, study.key, rows, figures=figures, variant=study.variant(cfg),
-               meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {cfg.describe()}. {notes}".strip()})
+               meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {cfg.describe()}. {notes}".strip()},
+               book=study.book)
     print(f"done in {summary['wall_seconds'] / 60:.1f} min; summary {path}")
     return summary
 

@@ -2,8 +2,8 @@
 and 5"; issue 21).
 
 A comparison of epochs to convergence is a ``survival.time_row`` over the runs' E histories as trained
-(``study.history(record)``), judged at the threshold family ``survival.thresholds(E_flat, chapter)`` with
-E_flat each run's own (its record's), E smoothed over the chapter's window (``reporting.SMOOTHING``: 300
+(``study.history(record)``), judged at the threshold family ``survival.thresholds(E_flat, PRINTED[chapter])`` with
+E_flat each run's own (its record's), E smoothed over the chapter's window (``thesis.SMOOTHING``: 300
 epochs in chapter 4, 10 in chapter 5).  Where a diagram sets a threshold of its own (5.12's reaching CPGs:
 E_flat is 0 for a goal held constant, so every E_flat/k is 0 and nothing converges there), that threshold
 joins the family, last.
@@ -37,8 +37,9 @@ from typing import Sequence
 
 import numpy as np
 
-from . import survival
-from .reporting import SMOOTHING
+from motorblocks.reports import survival
+
+from .thesis import PRINTED, SMOOTHING
 
 
 def full_size(study, cfg, ignore: Sequence[str] = ()) -> bool:
@@ -86,7 +87,7 @@ class _Course:
         return t is not None and not np.isclose(float(t), self.E_flat / 4, rtol=1e-9, atol=0.0)
 
     def family(self, chapter: str, own: bool) -> list[tuple[str, float]]:
-        fam = survival.thresholds(self.E_flat, chapter)
+        fam = survival.thresholds(self.E_flat, PRINTED.get(chapter))
         if own:
             t = float(self.record.get("threshold") if self.record.get("threshold") is not None else self.E_flat / 4)
             fam.append((f"the diagram's own threshold = {t:.3g}", t))

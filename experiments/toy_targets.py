@@ -125,7 +125,7 @@ def targets_at(d, dp, grad: SignalGradient, p: np.ndarray, signal: str, task: st
 
     q = dp.system.pack(d.system.unpack(p))  # the same values in the probed layout
     exp, s = d.experiment, d.system
-    traj = simulate(s, p, dt=exp.dt, steps=exp.steps, method=exp.method, fixed={task: value})
+    traj = simulate(s, p, exp, fixed={task: value})
     x = traj.signal(s, signal).reshape(len(traj.t), -1)[:, 0]
     late = traj.t > traj.t[-1] / 2
     amplitude = min(float(np.ptp(traj.signal(s, tg.signal).reshape(len(traj.t), -1)[late][:, list(tg.signal_index)],

@@ -5,7 +5,7 @@ import os
 import tempfile
 import time
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
 from typing import Mapping
 
@@ -245,9 +245,9 @@ def _write_extra(root: Path, extra: Mapping[str, str], where: str) -> None:
         target.write_text(text)
 
 
-def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path: str | os.PathLike, *,
+def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path: str | os.PathLike, grid=None, *,
                model_name: str | None = None, x0: np.ndarray | None = None, check: bool = True,
-               dt: float = 0.01, steps: int = 200, options: ExportOptions | None = None) -> ExportReport:
+               dt: float | None = None, steps: int | None = None, options: ExportOptions | None = None) -> ExportReport:
     """Export ``system`` with parameter values ``pvec`` (flat vector or dict by
     qualified name) as an FMI 3.0 Model Exchange FMU at ``path``.
 
@@ -255,10 +255,20 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
     ``pvec`` as start values, states continuous states with ``x0`` (default:
     the declared start values) as settable start values.  Unless ``check`` is
     False the FMU is validated and simulated with fmpy for ``steps`` steps of
-    ``dt`` against the native simulation.  Raises ExportError on any failure;
-    then nothing is left at ``path``.
+    ``dt`` against the native simulation.  ``grid``: the diagram's time grid
+    (its ``Experiment``): ``dt``, ``steps`` and the fixed-step method that
+    Co-Simulation steps with (RK4 for an adaptive one; ``dt`` or ``steps``
+    given beside it win; without a grid, 200 steps of 0.01 and
+    ``options.method``).  Raises ExportError on
+    any failure; then nothing is left at ``path``.
     """
     opts = options or ExportOptions()
+    if grid is not None:  # Co-Simulation steps with a fixed-step method: the grid's, RK4 for an adaptive one
+        from motorblocks.solvers.integrators import fixed_step_methods
+
+        opts = replace(opts, method=grid.method if grid.method in fixed_step_methods() else "rk4")
+    dt = dt if dt is not None else grid.dt if grid is not None else 0.01
+    steps = steps if steps is not None else grid.steps if grid is not None else 200
     t0 = time.perf_counter()
     path = Path(path)
     where = f"FMU export of system {system.name} to {path}"

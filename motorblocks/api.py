@@ -60,8 +60,7 @@ def simulate(diagram, params: np.ndarray | Mapping | str | Path | None = None, *
         p = params_from(s, run_params_path(str(params), "runs"))
     else:
         p = np.asarray(params, dtype=float)
-    return _simulate(s, p, dt=exp.dt, steps=exp.steps if steps is None else steps, method=exp.method,
-                     fixed=dict(inputs or {}), rng=rng)
+    return _simulate(s, p, exp, steps=steps, fixed=dict(inputs or {}), rng=rng)
 
 
 def signal(diagram, trajectory, name: str) -> np.ndarray:

@@ -140,8 +140,7 @@ def cmd_simulate(args) -> int:
         U[s.input(name).slice] = value
     method, steps = args.method or exp.method, args.steps or exp.steps
     # random inputs at their means (task inputs: the middle of their range) unless --input pins them
-    traj = simulate(s, p, dt=exp.dt, steps=steps, method=method, u=None if U is None else U.T, rtol=exp.rtol,
-                    atol=exp.atol, fixed=pinned)
+    traj = simulate(s, p, exp, steps=steps, method=method, u=None if U is None else U.T, fixed=pinned)
     with runs.NewRun(args.runs, s.name, args.seed, kind="sim") as run:
         names = [n for v in s.signals for n in v.scalar_names()]
         data = np.column_stack([traj.t, traj.s])
@@ -258,7 +257,7 @@ def cmd_export(args) -> int:
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
     record = for_run(d, ppath.parent if ppath else None, args.block or getattr(args, "blocks", None))
-    print(exporter.export(system, p, out, dt=exp.dt, steps=exp.steps, method=exp.method, check_inputs=check,
+    print(exporter.export(system, p, out, exp, check_inputs=check,
                           record=record))
     source = (f"run {record['run']['dir']}" if record["run"].get("dir") else
               f"parameters {ppath} (not a run directory)" if ppath else "no run: every parameter has its value")

@@ -49,7 +49,7 @@ def classify_cpg(diagram, params: np.ndarray, outputs: list[str], *, stop_time: 
 
     s, exp = diagram.system, diagram.experiment
     steps = int(round(stop_time / exp.dt))
-    traj = simulate(s, params, dt=exp.dt, steps=steps, method="euler" if exp.method == "cvodes" else exp.method,
+    traj = simulate(s, params, exp, steps=steps, method="euler" if exp.method == "cvodes" else exp.method,
                     rng=np.random.default_rng(0))
     cols = []
     for name in outputs:

@@ -21,7 +21,7 @@ def evaluate(diagram: Diagram, params: np.ndarray) -> list[tuple[str, Trajectory
     for value in eval_values(diagram):
         fixed = None if value is None else {v.name: value for v in task_inputs(s)}
         exo = exp.exogenous(s, required=False)
-        traj = simulate(s, params, dt=exp.dt, steps=exp.steps, method=exp.method if exp.method != "cvodes" else "rk4",
+        traj = simulate(s, params, exp, method=exp.method if exp.method != "cvodes" else "rk4",
                         u=None if exo is None else exo.T, fixed=fixed)
         out.append(("fixed task" if value is None else f"I = {value:g}", traj))
     return out

@@ -104,29 +104,39 @@ def _table(a: np.ndarray, n: int, steps: int, names: list[str]) -> np.ndarray:
 def simulate(
     system: System,
     p,
+    grid=None,
     *,
-    dt: float,
-    steps: int,
-    method: str = "euler",
+    dt: float | None = None,
+    steps: int | None = None,
+    method: str | None = None,
     x0=None,
     u=None,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float | None = None,
+    atol: float | None = None,
     rng: np.random.Generator | None = None,
     fixed: dict[str, float] | None = None,
 ) -> Trajectory:
     """Simulate ``system`` with parameters ``p`` (flat vector) on ``steps`` steps of ``dt``.
 
-    ``u``: see ``inputs_on_grid`` (held constant over each step).  Random
-    inputs and random starts are drawn from ``rng`` (their means without
-    one); ``fixed`` pins random inputs by name.  The states reported at t_k
-    are those in effect from t_k on (discrete states already sampled there).
+    ``grid``: the time grid as one object, a diagram's ``Experiment`` (``[experiment]``: dt, steps, method, rtol,
+    atol and what drives the inputs); a keyword given beside it overrides that field (``steps=1``: the first step
+    only).  Without a grid, ``dt`` and ``steps`` are required (method Euler).  ``u``: see ``inputs_on_grid`` (held
+    constant over each step; None: the grid's inputs, else 0).  Random inputs and random starts are drawn from
+    ``rng`` (their means without one); ``fixed`` pins random inputs by name.  The states reported at t_k are those
+    in effect from t_k on (discrete states already sampled there).
     """
+    dt, steps = _field(grid, "dt", dt), _field(grid, "steps", steps)
+    if dt is None or steps is None:
+        raise SolverError("simulate: expected a grid (a diagram's experiment) or both dt and steps")
+    method = _field(grid, "method", method) or "euler"
+    rtol, atol = _field(grid, "rtol", rtol) or 1e-8, _field(grid, "atol", atol) or 1e-10
     p = np.asarray(p, dtype=float).ravel()
     if p.size != system.np:
         raise SolverError(f"parameters: expected {system.np} values, found {p.size}")
     if method not in INTEGRATORS:
         raise SolverError(f"unknown method {method!r}; {INTEGRATORS.hint(str(method))}")
+    if u is None and getattr(grid, "inputs", None) is not None and system.inputs:
+        u = grid.inputs.on_grid(system, dt * np.arange(steps + 1)).T
     U = inputs_on_grid(system, u, steps, rng, fixed)
     x0 = system.x0(p, rng) if x0 is None else np.asarray(x0, dtype=float).ravel()
     if x0.size != system.nx:
@@ -143,6 +153,11 @@ def simulate(
     S = np.asarray(sig(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     Y = np.asarray(out(tgrid[None, :], X, U, p)).reshape(-1, steps + 1)
     return Trajectory(tgrid, X.T, Y.T, S.T)
+
+
+def _field(grid, name: str, given):
+    """A keyword given beside a grid wins over the grid's field."""
+    return given if given is not None or grid is None else getattr(grid, name)
 
 
 def _cached(system: System, key: tuple, build):

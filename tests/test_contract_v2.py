@@ -243,6 +243,21 @@ epochs = 3
 """
 
 
+def test_the_time_grid_travels_as_one_object_and_a_keyword_beside_it_wins(tmp_path):
+    path = tmp_path / "driven.toml"
+    path.write_text(DRIVEN.format(inputs='inputs = { time = [0, 1.5, 3], I = [0, 1, 0] }\nmethod = "rk4"'))
+    d = load_diagram(path)
+    s, exp = d.system, d.experiment
+    p = s.initial_params(np.random.default_rng(0))
+    whole = simulate(s, p, exp)  # the grid's dt, steps, method and inputs
+    by_hand = simulate(s, p, dt=exp.dt, steps=exp.steps, method="rk4", u=exp.exogenous(s).T)
+    assert whole.t[-1] == pytest.approx(3.0) and np.array_equal(whole.x, by_hand.x)
+    first = simulate(s, p, exp, steps=10, method="euler")
+    assert len(first.t) == 11 and np.array_equal(first.x, simulate(s, p, dt=0.01, steps=10, u=exp.exogenous(s).T[:11]).x)
+    with pytest.raises(SolverError, match="expected a grid"):
+        simulate(s, p, steps=10)
+
+
 def test_exogenous_inputs_drive_simulation_and_training(tmp_path):
     path = tmp_path / "driven.toml"
     path.write_text(DRIVEN.format(inputs='inputs = { time = [0, 1.5, 3], I = [0, 1, 0] }'))

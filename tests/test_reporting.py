@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from motorblocks.experiments import reporting as rep
+from motorblocks.reports import pages, rows as rep
 
 
 def test_a_paired_row_computes_the_test_and_the_ordering():
@@ -40,16 +40,16 @@ def test_records_make_one_page_in_the_chapters_order_and_a_new_record_replaces_i
     fig.write_bytes(b"\x89PNG fake")
     row = rep.compare("4.8 frequency", "evolved vs shaped", "thesis", rep.arm("evolved", [400, 500]),
                       rep.arm("shaped", [700, 900]), thesis={"a": 440, "b": 795, "test": "t = 8.557"})
-    rep.record(tmp_path / "r", "ch4", "4.8", [row], figures=[(fig, "ours", "Fig 4.18")], variant="thesis")
+    pages.record(tmp_path / "r", "ch4", "4.8", [row], figures=[(fig, "ours", "Fig 4.18")], variant="thesis")
     row44 = rep.describe("4.4", "20 nets", "thesis", rep.arm("plain", [2000, 3000]), thesis={"text": "unstable"})
-    page = rep.record(tmp_path / "r", "ch4", "4.4", [row44])
+    page = pages.record(tmp_path / "r", "ch4", "4.4", [row44])
     text = page.read_text()
     assert text.index("## 4.4") < text.index("## 4.8 (thesis)")
     assert "| 4.8 frequency: evolved vs shaped | thesis | 440 vs 795 | 450 vs 800 | paired t:" in text
     assert "![ours](ch4/4.8-thesis/00-curve.png)" in text and (tmp_path / "r/ch4/4.8-thesis/00-curve.png").is_file()
     row2 = rep.compare("4.8 frequency", "evolved vs shaped", "thesis", rep.arm("evolved", [700, 900]),
                        rep.arm("shaped", [400, 500]), thesis={"a": 440, "b": 795})
-    rep.record(tmp_path / "r", "ch4", "4.8", [row2], variant="thesis")
+    pages.record(tmp_path / "r", "ch4", "4.8", [row2], variant="thesis")
     text = page.read_text()
     assert text.count("## 4.8 (thesis)") == 1 and "reversed, not significant" in text and "00-curve.png" not in text
     assert not list((tmp_path / "r" / "ch4").glob(".*"))  # no partial or old directory left
@@ -57,10 +57,10 @@ def test_records_make_one_page_in_the_chapters_order_and_a_new_record_replaces_i
 
 def test_a_failed_record_leaves_the_page_and_the_old_record_as_they_were(tmp_path):
     row = rep.describe("4.4", "20 nets", "thesis", rep.arm("plain", [1, 2]), thesis={"text": "t"})
-    page = rep.record(tmp_path, "ch4", "4.4", [row])
+    page = pages.record(tmp_path, "ch4", "4.4", [row])
     before = page.read_text()
     with pytest.raises(FileNotFoundError):
-        rep.record(tmp_path, "ch4", "4.4", [row], figures=[(tmp_path / "missing.png", "a", "b")])
+        pages.record(tmp_path, "ch4", "4.4", [row], figures=[(tmp_path / "missing.png", "a", "b")])
     assert page.read_text() == before and (tmp_path / "ch4" / "4.4" / "record.json").is_file()
     assert not list((tmp_path / "ch4").glob(".*"))
 
@@ -81,20 +81,20 @@ def test_a_row_where_no_run_learned_is_failed_and_a_row_below_the_thesis_size_un
     some = rep.compare("x", "runs that learn", "thesis", rep.arm("a", [1, 1, 0], unit="learned"), none,
                        thesis={"text": "a learns"}, test="fisher", lower_is_better=False)
     assert some["test"]["kind"] == "Fisher exact" and some["ordering"] != "failed (no run learned)"
-    assert rep._current(rep.sized(some, False))["ordering"].startswith("untested (size); at this size: ")
-    assert rep._current(rep.sized(some, True))["ordering"] == some["ordering"]
+    assert rep.current(rep.sized(some, False))["ordering"].startswith("untested (size); at this size: ")
+    assert rep.current(rep.sized(some, True))["ordering"] == some["ordering"]
 
 
 def test_the_index_lists_every_claim_once_with_its_verdict_per_protocol_and_links_to_its_section(tmp_path):
-    from motorblocks.experiments.report_index import anchor
+    from motorblocks.reports.index import anchor
 
     said = {"text": "a is faster"}
     row = {p: rep.compare("4.7 vs 4.5 frequency", "epochs to convergence", p, rep.arm("a", [1, 2, 3]),
                           rep.arm("b", [5, 6, 7]), thesis=said) for p in ("thesis", "tuned")}
     ours = rep.compare("x", "a comparison of ours", "thesis", rep.arm("a", [1, 2]), rep.arm("b", [3, 4]),
                        thesis={"text": "(ours)"}, claim=False)
-    rep.record(tmp_path, "ch4", "4.7-vs-4.5", [row["thesis"], row["tuned"], ours], variant="frequency-thesis")
-    rep.record(tmp_path, "ch6", "6.6", [rep.describe("6.6 only the bound", "agents that learnt", "",
+    pages.record(tmp_path, "ch4", "4.7-vs-4.5", [row["thesis"], row["tuned"], ours], variant="frequency-thesis")
+    pages.record(tmp_path, "ch6", "6.6", [rep.describe("6.6 only the bound", "agents that learnt", "",
                                                      rep.arm("a", [1]), thesis={"text": "only the bound"},
                                                      ordering="holds")])
     index = (tmp_path / "README.md").read_text()

@@ -1,12 +1,13 @@
-"""Time to convergence as survival data (experiments/survival.py): hand-made censored samples, a log-rank value
+"""Time to convergence as survival data (reports/survival.py): hand-made censored samples, a log-rank value
 computed by hand, the sign test, Holm, the threshold family and the verdicts."""
 import math
 
 import numpy as np
 import pytest
 
-from motorblocks.experiments import reporting
-from motorblocks.experiments.survival import (compare_times, holm, km_median, thresholds, time_row, times_at,
+from motorblocks.reports import pages
+from motorblocks.reports.rows import holm
+from motorblocks.reports.survival import (compare_times, km_median, thresholds, time_row, times_at,
                                               verdict)
 
 
@@ -59,11 +60,11 @@ def test_holm_against_hand_values():
 
 
 def test_the_threshold_family():
-    fam = thresholds(3.04, "ch4")
+    fam = thresholds(3.04, 5.0)
     assert [v for _, v in fam] == pytest.approx([0.76, 1.52, 0.304, 5.0, 0.25])
     assert fam[0][0].startswith("E_flat/4 = 0.76") and "as RMS: E < 0.25" in fam[4][0]
-    assert [v for _, v in thresholds(2.0, "ch5")][3:] == pytest.approx([3.0, 0.09])
-    assert len(thresholds(1.0, "ch6")) == 3
+    assert [v for _, v in thresholds(2.0, 3.0)][3:] == pytest.approx([3.0, 0.09])
+    assert len(thresholds(1.0)) == 3
 
 
 def _curve(n_epochs, converge_at, low=0.1, high=4.0):
@@ -76,7 +77,7 @@ def _curve(n_epochs, converge_at, low=0.1, high=4.0):
 def test_a_time_row_at_every_threshold_and_its_page(tmp_path):
     a = [_curve(400, k) for k in (50, 80, 100, None)]
     b = [_curve(400, k) for k in (200, None, None, None)]
-    fam = thresholds(3.04, "ch4")
+    fam = thresholds(3.04, 5.0)
     row = time_row("4.x", "shaping against single nets", "thesis", ("shaping", a, 400), ("single", b, 400),
                    family=fam, smoothing=10, paired=True, thesis={"text": "shaping converges faster"})
     assert times_at(a, fam[0][1], 10) == [59, 89, 109, None]  # the moving mean over 10 epochs
@@ -86,6 +87,6 @@ def test_a_time_row_at_every_threshold_and_its_page(tmp_path):
     small = time_row("4.y", "the same, fewer runs", "thesis", ("shaping", a, 400), ("single", b, 400), family=fam,
                      smoothing=10, paired=True, thesis={"text": "x"}, full_size=False)
     assert small["ordering"].startswith("untested (size)")
-    page = reporting.record(tmp_path, "ch4", "4.7", [row, small]).read_text()
+    page = pages.record(tmp_path, "ch4", "4.7", [row, small]).read_text()
     assert "| 4.x: shaping against single nets |" in page and "log-rank z = " in page and "(Holm " in page
     assert "| E_flat/10 = 0.304 |" in page and "tie" not in page

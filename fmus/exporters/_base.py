@@ -40,10 +40,10 @@ def preset(name: str, base: type[Exporter], summary: str, **fixed: Any) -> type[
                                "options": {k: v for k, v in base.options.items() if k not in fixed}})
     return EXPORTERS.register(cls)
 
-    def export(self, system, p: np.ndarray, path: Path, *, dt: float, steps: int, method: str = "euler",
-               check_inputs: np.ndarray | None = None, record: dict | None = None) -> Any:
-        """``dt``, ``steps``, ``method``: the diagram's grid and fixed-step method (the checks run on it,
-        and a Co-Simulation FMU steps with it); ``record``: where the artefact came from
+    def export(self, system, p: np.ndarray, path: Path, grid, *, check_inputs: np.ndarray | None = None,
+               record: dict | None = None) -> Any:
+        """``grid``: the diagram's time grid and method (its ``Experiment``: ``dt``, ``steps``, ``method``; the
+        checks run on it, and a Co-Simulation FMU steps with it); ``record``: where the artefact came from
         (``fmus/_record.py``), stored inside it where the format allows."""
         raise NotImplementedError
 

@@ -23,12 +23,12 @@ class Fmu(Exporter):
         "cvode": Option("bool", True, "also compare fmpy's CVode with native CVODES (Model Exchange)"),
     }
 
-    def export(self, system, p, path, *, dt, steps, method="euler", check_inputs=None, record=None):
+    def export(self, system, p, path, grid, *, check_inputs=None, record=None):
         c = self.config
         opts = ExportOptions(euler_tol=c["tolerance"], cs_tol=c["tolerance"], cvode=c["cvode"], check_inputs=check_inputs,
                              extra=None if record is None else _record.files(record), fmi=c["fmi"],
-                             kinds=_KINDS[c["kind"]], method=method)
-        return export_fmu(system, p, path, dt=dt, steps=steps, options=opts)
+                             kinds=_KINDS[c["kind"]])
+        return export_fmu(system, p, path, grid, options=opts)
 
 
 preset("fmi3-me", Fmu, "FMI 3.0 Model Exchange only (the same as --format fmu --fmi 3 --kind me)", fmi=3, kind="me")

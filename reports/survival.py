@@ -27,18 +27,16 @@ from typing import Sequence
 
 import numpy as np
 
-from .reporting import ALPHA, arm, holm  # noqa: F401 (holm: callers import it here)
-
-#: the thesis's printed threshold per chapter (its own scale of E, which it does not state)
-THESIS_THRESHOLD = {"ch4": 5.0, "ch5": 3.0}
+from .rows import ALPHA, arm
 
 
-def thresholds(E_flat: float, chapter: str, dt: float = 0.01) -> list[tuple[str, float]]:
-    """The family, primary first: (name with its value, value)."""
+def thresholds(E_flat: float, printed: float | None = None, dt: float = 0.01) -> list[tuple[str, float]]:
+    """The family, primary first: (name with its value, value); ``printed``: the thesis's own threshold, on its
+    scale of E, which it does not state (read both as E and as an RMS error on steps of ``dt``)."""
     fam = [(f"E_flat/4 = {E_flat / 4:.3g}", E_flat / 4), (f"E_flat/2 = {E_flat / 2:.3g}", E_flat / 2),
            (f"E_flat/10 = {E_flat / 10:.3g}", E_flat / 10)]
-    if chapter in THESIS_THRESHOLD:
-        t = THESIS_THRESHOLD[chapter]
+    if printed is not None:
+        t = printed
         fam += [(f"thesis {t:g} as E", t), (f"thesis {t:g} as RMS: E < {t ** 2 * dt:.3g}", t ** 2 * dt)]
     return fam
 

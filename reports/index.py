@@ -1,14 +1,10 @@
 """``REPORT/README.md``: every claim of the chapters' pages on one page, one line per claim with its verdict per
-protocol and a link to its section.  Written again whenever a chapter's page is (``reporting.write_page``), from
+protocol and a link to its section.  Written again whenever a chapter's page is (``pages.write_page``), from
 the same records, so it cannot disagree with the pages."""
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from pathlib import Path
-
-CHAPTERS = ("ch4", "ch5", "ch6")
 
 
 def anchor(heading: str) -> str:
@@ -39,9 +35,7 @@ def write_index(report_dir: str | Path, pages: dict[str, list[dict]]) -> Path:
              "direction is the same at every threshold; *untested (size)* below the thesis's sizes, with what that "
              "size showed. Each line links to its section, where the numbers, tests and figures are.", ""]
     counts: dict[str, int] = {}
-    for chapter in CHAPTERS:
-        if chapter not in pages:
-            continue
+    for chapter in pages:
         lines += [f"## Chapter {chapter[2:]} ([{chapter}.md]({chapter}.md))", ""]
         for heading, id, what, verdicts in claims(pages[chapter]):
             said = "; ".join(f"{p}: {v}" for p, v in verdicts)
@@ -52,9 +46,8 @@ def write_index(report_dir: str | Path, pages: dict[str, list[dict]]) -> Path:
         lines.append("")
     if counts:
         lines += ["## Verdicts counted", "", ", ".join(f"{k}: {n}" for k, n in sorted(counts.items())), ""]
+    from .pages import _write
+
     path = Path(report_dir) / "README.md"
-    fd, tmp = tempfile.mkstemp(prefix=".partial-", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write("\n".join(lines))
-    os.replace(tmp, path)
+    _write(path, "\n".join(lines))
     return path
