@@ -245,6 +245,17 @@ def _write_extra(root: Path, extra: Mapping[str, str], where: str) -> None:
         target.write_text(text)
 
 
+def _on_grid(opts: ExportOptions, grid, dt: float | None, steps: int | None) -> tuple[ExportOptions, float, int]:
+    """The options, dt and steps of an export on ``grid`` (an ``Experiment``; None: 200 steps of 0.01): dt and steps
+    given beside it win; Co-Simulation steps with the grid's fixed-step method, RK4 for an adaptive one."""
+    if grid is not None:
+        from motorblocks.solvers.integrators import fixed_step_methods
+
+        opts = replace(opts, method=grid.method if grid.method in fixed_step_methods() else "rk4")
+    dt = dt if dt is not None else grid.dt if grid is not None else 0.01
+    return opts, dt, steps if steps is not None else grid.steps if grid is not None else 200
+
+
 def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path: str | os.PathLike, grid=None, *,
                model_name: str | None = None, x0: np.ndarray | None = None, check: bool = True,
                dt: float | None = None, steps: int | None = None, options: ExportOptions | None = None) -> ExportReport:
@@ -262,13 +273,7 @@ def export_fmu(system: System, pvec: np.ndarray | Mapping[str, np.ndarray], path
     ``options.method``).  Raises ExportError on
     any failure; then nothing is left at ``path``.
     """
-    opts = options or ExportOptions()
-    if grid is not None:  # Co-Simulation steps with a fixed-step method: the grid's, RK4 for an adaptive one
-        from motorblocks.solvers.integrators import fixed_step_methods
-
-        opts = replace(opts, method=grid.method if grid.method in fixed_step_methods() else "rk4")
-    dt = dt if dt is not None else grid.dt if grid is not None else 0.01
-    steps = steps if steps is not None else grid.steps if grid is not None else 200
+    opts, dt, steps = _on_grid(options or ExportOptions(), grid, dt, steps)
     t0 = time.perf_counter()
     path = Path(path)
     where = f"FMU export of system {system.name} to {path}"

@@ -21,6 +21,7 @@ import numpy as np
 
 from motorblocks.core.rundir import command_line, save_json
 
+from .index import index_text
 from .rows import current, holm
 
 
@@ -85,15 +86,14 @@ def entries_of(report_dir: str | Path, chapter: str, book: Book = Book()) -> lis
 def write_page(report_dir: str | Path, chapter: str, book: Book = Book()) -> Path:
     """``REPORT/<chapter>.md`` from every record under ``REPORT/<chapter>/``, and ``REPORT/README.md`` (every
     claim of every chapter's page, ``index``): the book's chapters in its order, then any other page there."""
-    from .index import write_index
-
     entries = entries_of(report_dir, chapter, book)
     page = Path(report_dir) / f"{chapter}.md"
     _write(page, _page(chapter, entries, book))
     present = {chapter, *(p.stem for p in Path(report_dir).glob("*.md") if p.stem != "README")}
     chapters = [*book.chapters, *sorted(present - set(book.chapters))]  # the book's first, then any other page
-    write_index(report_dir, {c: entries if c == chapter else entries_of(report_dir, c, book) for c in chapters
-                             if c == chapter or (Path(report_dir) / f"{c}.md").is_file()})
+    _write(Path(report_dir) / "README.md", index_text({c: entries if c == chapter else entries_of(report_dir, c, book)
+                                                       for c in chapters if c == chapter
+                                                       or (Path(report_dir) / f"{c}.md").is_file()}))
     return page
 
 
