@@ -18,6 +18,7 @@ import numpy as np
 
 from motorblocks.core.errors import SolverError
 
+from ..episodes import episodes
 from ..kernels import LaneKernel, compiler
 from ..loop import Learner
 from ..optimizers import make_optimizer
@@ -69,13 +70,8 @@ class Gradient(Learner):
         self._many = self.rollout.loss_grad.map(K, "thread", min(self.threads, K)) if K > 1 else None
 
     def step(self, k, P, rngs, alive):
-        K, steps = P.shape[1], self.exp.steps
-        X0, U, drawn = np.zeros((self.system.nx, K)), [], {}
-        for j, rng in enumerate(rngs):  # each column its own episode: task inputs, random starts
-            X0[:, j], Uj, d = self.system.episode(rng, steps, self.exo, P[:, j])
-            U.append(Uj)
-            for name, val in d.items():
-                drawn.setdefault(name, np.zeros(K))[j] = val
+        # each column its own episode (task inputs, random starts), drawn from its own generator
+        X0, U, drawn = episodes(self.system, rngs, self.exp.steps, self.exo, P)
         E, G = self._evaluate(X0, U, P)
         ok = alive & np.isfinite(E) & np.all(np.isfinite(G), axis=0) & (E <= self.limit)
         E_used, G_used = np.where(ok, E, 0.0), np.where(ok[None, :], G, 0.0)
@@ -91,7 +87,7 @@ class Gradient(Learner):
         if self._many is None:
             E, g = self.rollout(P[:, 0], X0[:, 0], U[0])
             return np.array([E]), g[:, None]
-        E, G = self._many(X0, np.hstack(U), P)
+        E, G = self._many(X0, np.hstack(list(U)), P)
         return np.asarray(E).ravel(), np.asarray(G)
 
     def state(self):
