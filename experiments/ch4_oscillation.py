@@ -219,21 +219,16 @@ class SingleOscillation(Ch4Study):
         return figs
 
     def summarise(self, cfg: Config, results: dict) -> dict:
-        from motorblocks.core.rundir import command_line
-
         arms = results["arms"]
         first = next(iter(arms.values()))
         return {"nets": cfg["nets"], "seeds": first["seeds"], "epochs": first["budget"], "steps": first["steps"],
                 "protocols": protocols(cfg), "jump_ratio": cfg["jump"], "jump_window": cfg["jump_window"],
                 "threshold": first["threshold"], "E_flat": first["E_flat"], "arms": arms,
-                "rows": quiet_rows(_rows, results, cfg), "figures": [f[0] for f in results["figures"]],
-                "command": command_line()}
+                "rows": quiet_rows(_rows, results, cfg), "figures": [f[0] for f in results["figures"]]}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from .time_rows import km_figures
-
         rows = quiet_rows(_rows, results, cfg)
-        return rows, [tuple(f) for f in results["figures"]] + km_figures(rows, out), short_window(cfg)
+        return rows, [tuple(f) for f in results["figures"]], short_window(cfg)
 
 
 #: the sizes 4.4's time rows do not depend on

@@ -107,7 +107,7 @@ class ShapingVsSingle(Ch4Study):
             figs = [(s["figures"][0], f"{task}: controllers through CPGs by shaping at weight rate 0.7",
                      "(no figure: 4.7.2 states the rate only)"),
                     (s["figures"][1], f"{task}: single 9-unit nets at weight rate 0.7", "(no figure)")]
-            return rows, figs + tr.km_figures(rows, out), (
+            return rows, figs, (
                 "Controllers through CPGs by shaping (the CPGs at 0.2 / 0.1) and single nets, both by plain gradient "
                 "descent at weight rate 0.7, time constants 0.1. Converged: E smoothed below E_flat/4.")
         rows = [tr.row(f"4.7 vs 4.5 {task}", "epochs to convergence: CPG by shaping (CPG epochs included) vs single "
@@ -122,7 +122,7 @@ class ShapingVsSingle(Ch4Study):
         figs = [(s["figures"][0], f"{task}: controllers through CPGs by shaping ({proto})",
                  "Fig 4.13-4.14: learning curves of 20 controllers through CPGs from the mean pattern"),
                 (s["figures"][1], f"{task}: single 9-unit nets ({proto})", "Fig 4.4-4.5: learning curves of 20 single nets")]
-        return rows, figs + tr.km_figures(rows, out), (
+        return rows, figs, (
             "The CPG method's epochs per threshold: the CPG's epochs to that threshold on the mean pattern (at its own "
             "E_flat; its budget where it never got there) plus the controller's; censored where the controller never "
             "converged. Pairs by seed (controller k on CPG k, single net k).")

@@ -89,7 +89,7 @@ class StaticController(Ch4Study):
         notes = (f"Protocols: thesis = SGD lr 0.1, momentum 0.9, as ff_cpg and ff_cpg_sd02 ship; tuned = "
                  f"{cfg['tuned_optimizer']} for both spreads. Learned: E smoothed below {big['threshold']:.3g} = "
                  f"E_flat/4 (E_flat {big['E_flat']:.3g}); the epochs rows at the whole threshold family, paired by seed.")
-        return rows, figures + tr.km_figures(rows, out), notes
+        return rows, figures, notes
 
 
 def _spreads(ctx) -> dict:

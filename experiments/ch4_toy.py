@@ -128,8 +128,6 @@ class ReconstructedTargets(Ch4Study):
                 Measure("figures", fn=_figures(base), doc="Fig 4.31-4.32, the scan, the learning curves")]
 
     def summarise(self, cfg: Config, results: dict) -> dict:
-        from motorblocks.core.rundir import command_line
-
         vf = results[VF][0]
         system = {"params": vf.get("params") or str(Path(vf["run"]) / "params.npz"), "trained_here": not cfg["vf_run"]}
         if not cfg["vf_run"]:
@@ -146,7 +144,7 @@ class ReconstructedTargets(Ch4Study):
                     "threshold": rs[0]["threshold"], "E_flat": rs[0]["E_flat"],
                     "final_weights": results["targets"]["final_weights"][pr][sd],
                     "optimizer": cfg["tuned_optimizer"] if pr == "tuned" else "toy_vf's: sgd lr 0.1, momentum 0.9"}
-        return {"command": command_line(), "vf_system": system, "alive": cfg["alive"],
+        return {"vf_system": system, "alive": cfg["alive"],
                 "actual_targets": {"values": FREQUENCIES, "scan": results["scan"]}, "signal": SIGNAL,
                 "reconstruction": "x*(t_k) = x(t_k) - dE/dx_k / (2 dt)", "protocols": protocols,
                 "targets_at_init": results["targets"]["at_init"], "figures_of": results["figures"]["of"],
@@ -193,7 +191,7 @@ class ReconstructedTargets(Ch4Study):
                  f"problem; 4.9.1's); tuned = {cfg['tuned_optimizer']}. Reconstructed targets x* = x - dE/dx_k / "
                  "(2 dt), dE/dx_k by reverse mode through the training rollout. 'Oscillating': y1 and y2 swing by more "
                  f"than {cfg['alive']:g} (peak to peak) over the second half of the window under the initial output.")
-        return rows, [tuple(f) for f in results["figures"]["figures"]] + tr.km_figures(rows, out), notes
+        return rows, [tuple(f) for f in results["figures"]["figures"]], notes
 
 
 def _learning_rows(rp, pr: str, by_sd: dict, small: str, big: str, results: dict, full: bool) -> list[dict]:

@@ -125,8 +125,6 @@ class VariablePatterns(Ch4Study):
         return figs
 
     def summarise(self, cfg: Config, results: dict) -> dict:
-        from motorblocks.core.rundir import command_line
-
         arms, single = results["arms"], results["single_oscillation"]
         first = next(iter(arms.values()))
         return {"nets": cfg["nets"], "seeds": first["seeds"], "epochs": first["budget"], "steps": first["steps"],
@@ -136,13 +134,11 @@ class VariablePatterns(Ch4Study):
                 "E_flat": {k: a["E_flat"] for k, a in arms.items()}, "arms": arms,
                 "rows": quiet_rows(_rows, results, cfg, single),
                 "single_oscillation_record": None if single is None else single["date"],
-                "figures": [f[0] for f in results["figures"]], "command": command_line()}
+                "figures": [f[0] for f in results["figures"]]}
 
     def report(self, cfg: Config, results: dict, out: Path):
-        from .time_rows import km_figures
-
         rows = quiet_rows(_rows, results, cfg, results["single_oscillation"])
-        return rows, [tuple(f) for f in results["figures"]] + km_figures(rows, out), short_window(cfg)
+        return rows, [tuple(f) for f in results["figures"]], short_window(cfg)
 
 
 #: the test window of the drift, in training windows (the thesis: "a much larger time window")

@@ -108,10 +108,10 @@ class Buttons(ArmStudy):
         model = results["model"][0]
         if Path(model["fit_png"]).is_file():
             figs.append((model["fit_png"], "the plant model on held-out configurations", "(not in the thesis)"))
-        from .time_rows import full_size, km_figures
+        from .time_rows import full_size
 
         got = rows(self.key, cfg, self.summarise(cfg, results), full_size(self, cfg))
-        return got, figs + km_figures(got, out), f"Plant model {model['epochs']} epochs."
+        return got, figs, f"Plant model {model['epochs']} epochs."
 
 
 class ButtonsCpg(Buttons):

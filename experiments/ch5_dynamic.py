@@ -91,10 +91,8 @@ class DynamicArm(ArmStudy):
     def report(self, cfg: Config, results: dict, out: Path):
         from .ch5_dynamic_steps import MIN_REACH, TEST_SEED, report_rows
 
-        from .time_rows import km_figures
-
         figs = [f for p in self.protocol_names(cfg) for f in results[f"{p}_figures"]]
         rows = report_rows(cfg, self.summarise(cfg, results), self)
-        return rows, figs + km_figures(rows, out), (
+        return rows, figs, (
             f"Plant model {results['model'][0]['epochs']} epochs. Test reaches: episodes {TEST_SEED}.. of the diagram, "
             f"the same for every controller; reaches under {MIN_REACH} rad left out of the virtual target's progress.")

@@ -393,4 +393,4 @@ class GaCpgStudy(ThesisStudy):
     def report(self, cfg: Config, results: dict, out: Path):
         from . import ga_cpgs_report
 
-        return ga_cpgs_report.rows(self, cfg, self.summarise(cfg, results), out)
+        return ga_cpgs_report.rows(self, cfg, self.summarise(cfg, results))

@@ -5,15 +5,13 @@ stable CPGs over both tasks (survival data, unpaired, each run at its own task's
 per time row.  As the thesis (4.8.1), the controllers' epochs only: the GA's cost is not charged."""
 from __future__ import annotations
 
-from pathlib import Path
 
 from . import time_rows as tr
 from motorblocks.reports.rows import arm, compare, describe
 
 
-def rows(study, cfg, summary: dict, out_dir: Path | None = None):
-    """(rows, figures, notes) of every protocol in ``summary`` (``GaCpgStudy.summarise``); the Kaplan-Meier
-    figures under ``out_dir`` (none without it)."""
+def rows(study, cfg, summary: dict):
+    """(rows, figures, notes) of every protocol in ``summary`` (``GaCpgStudy.summarise``)."""
     key, thesis, budget, chapter = study.key, study.thesis, cfg["epochs"], study.chapter
     pairs, kinds_full = tr.full_size(study, cfg, ("per_kind",)), tr.full_size(study, cfg, ("controllers",))
     out, figs, notes = [], [], []
@@ -58,8 +56,6 @@ def rows(study, cfg, summary: dict, out_dir: Path | None = None):
                                 ordering="untested (no CPG of one kind)"))
     if "model" in summary:
         notes.append(f"the plant model {summary['model']['run']}, {summary['model']['epochs']} epochs")
-    if out_dir is not None:
-        figs += tr.km_figures(out, out_dir)
     return out, figs, "; ".join(notes) + f". {summary['projection']['text']}."
 
 

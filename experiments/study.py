@@ -160,7 +160,7 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False, folder: Path |
     """Run every stage of ``study.plan(cfg)`` in order, saving each result as it completes; write the summary
     and the report record.  ``resume``: continue the latest unfinished folder of this study with this config;
     ``folder``: that folder of this study (finished or not) with this config."""
-    from motorblocks.core.rundir import save_json
+    from motorblocks.core.rundir import command_line, save_json
 
     if cfg.scheduler:  # the cluster reached before any work starts (and before the study's folder exists)
         from motorblocks.solvers.executor import make_executor
@@ -191,15 +191,17 @@ def run_study(study: Study, cfg: Config, *, resume: bool = False, folder: Path |
         print(f"  [{st.key}] {st.describe()}")
         ctx.results[st.key] = st.run(ctx)
         save_json(done, {"result": ctx.results[st.key], "seconds": time.perf_counter() - t})
-    summary = {"experiment": study.key, "sizes": cfg.describe(), **study.summarise(cfg, ctx.results),
-               "wall_seconds": before + time.perf_counter() - t0}
+    summary = {"experiment": study.key, "sizes": cfg.describe(), "command": command_line(),
+               **study.summarise(cfg, ctx.results), "wall_seconds": before + time.perf_counter() - t0}
     path = out / f"reproduce_{study.key}.json"
     save_json(path, summary)
     if cfg.report is not None:
         from motorblocks.reports.pages import record
         from motorblocks.reports.rows import sized
+        from motorblocks.reports.survival import km_figures
 
         rows, figures, notes = study.report(cfg, ctx.results, out)
+        figures = [*figures, *km_figures(rows, out)]  # the fraction converged of every time row
         rows = [r if "full_size" in r else sized(r, study.at_thesis_size(cfg)) for r in rows]  # a row may size itself
         record(cfg.report, study.chapter, study.key, rows, figures=figures, variant=study.variant(cfg),
                meta={"wall_seconds": summary["wall_seconds"], "notes": f"Sizes: {cfg.describe()}. {notes}".strip()},

@@ -25,11 +25,9 @@ joins the family, last.
   every threshold as that record kept them (``stored_entry`` writes them);
 - ``row(id, what, protocol, a, b, chapter=..., paired=..., thesis=...)``: the row, each threshold named by
   its value (each run's own where they differ: "E_flat/4 (each run's own: 0.76, 1.52)");
-- ``km_figures(rows, out)``: a Kaplan-Meier figure per time row (``survival.km_figure``), for the record.
 """
 from __future__ import annotations
 
-import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -196,20 +194,3 @@ def row(id: str, what: str, protocol: str, a: Arm, b: Arm, *, chapter: str, pair
         out["charged"] = ("the CPG's epochs to each threshold (on its own task, at its own E_flat; its budget where "
                           "it never got there) plus the controller's; censored where the controller never converged")
     return out
-
-
-def km_figures(rows: Sequence[dict], out: Path, prefix: str = "") -> list[tuple[str, str, str]]:
-    """A Kaplan-Meier figure per time row under ``out/km/``: (path, caption, the thesis's figure) each."""
-    figs = []
-    folder = Path(out) / "km"
-    for k, r in enumerate(x for x in rows if x.get("survival")):
-        folder.mkdir(parents=True, exist_ok=True)
-        slug = re.sub(r"[^A-Za-z0-9.]+", "_", f"{prefix}{r['id']}_{r['protocol'] or 'none'}").strip("_")
-        path = folder / f"km_{k:02d}_{slug}.png"
-        survival.km_figure(path, r, f"{r['id']} ({r['protocol'] or 'no protocol'})")
-        s = r["survival"][0]
-        figs.append((str(path), f"{r['id']} ({r['protocol'] or 'no protocol'}): {r['what']}: the fraction of runs "
-                                f"converged against epochs per arm at {s['threshold']} (Kaplan-Meier; censored "
-                                "runs at their budgets)",
-                     r["thesis"].get("figure") or "(no thesis figure: the thesis gives the times' means)"))
-    return figs

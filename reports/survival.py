@@ -22,7 +22,9 @@ threshold: "failed (no run learned)".
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -179,3 +181,20 @@ def km_figure(path, row: dict, title: str) -> None:
     s = row["survival"][0]
     curves = {a["name"]: (times, a["budget"]) for a, times in zip(row["arms"], s["times"])}
     plots.fraction_converged(path, curves, title=f"{title} ({s['threshold']})")
+
+
+def km_figures(rows: Sequence[dict], out: Path, prefix: str = "") -> list[tuple[str, str, str]]:
+    """A Kaplan-Meier figure per time row under ``out/km/``: (path, caption, the thesis's figure) each."""
+    figs = []
+    folder = Path(out) / "km"
+    for k, r in enumerate(x for x in rows if x.get("survival")):
+        folder.mkdir(parents=True, exist_ok=True)
+        slug = re.sub(r"[^A-Za-z0-9.]+", "_", f"{prefix}{r['id']}_{r['protocol'] or 'none'}").strip("_")
+        path = folder / f"km_{k:02d}_{slug}.png"
+        km_figure(path, r, f"{r['id']} ({r['protocol'] or 'no protocol'})")
+        s = r["survival"][0]
+        figs.append((str(path), f"{r['id']} ({r['protocol'] or 'no protocol'}): {r['what']}: the fraction of runs "
+                                f"converged against epochs per arm at {s['threshold']} (Kaplan-Meier; censored "
+                                "runs at their budgets)",
+                     r["thesis"].get("figure") or "(no thesis figure: the thesis gives the times' means)"))
+    return figs

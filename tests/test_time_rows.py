@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from motorblocks.experiments import time_rows as tr
+from motorblocks.reports.survival import km_figures
 from motorblocks.experiments.ch4_static import StaticController
 from motorblocks.experiments.options import Config
 
@@ -65,7 +66,7 @@ def test_the_thesis_size_and_the_kaplan_meier_figures(tmp_path):
     a, b = (tr.arm(n, _records(tmp_path, n, e), 400) for n, e in (("a", [310, 320]), ("b", [None, 380])))
     row = tr.row("4.9.1-epochs", "sd 0.2 vs 1.0", "thesis", a, b, chapter="ch4", paired=True,
                  thesis={"text": "t", "figure": "Fig 4.30"}, full_size=False)
-    (fig,) = tr.km_figures([row, {"id": "other", "survival": None}], tmp_path)
+    (fig,) = km_figures([row, {"id": "other", "survival": None}], tmp_path)
     assert Path(fig[0]).is_file() and fig[2] == "Fig 4.30" and "E_flat/4 = 0.25" in fig[1]
     with pytest.raises(ValueError, match="2 CPGs for 3 controllers"):
         tr.charged("CPG method", [{}, {}], [{}, {}, {}], 10, 10)
