@@ -58,7 +58,7 @@ import numpy as np
 
 from .ch4_stages import ENGINE, Ch4Study, engine, history, metadata
 from .options import Choice, Config, Size, Value, above, optimizer, steps
-from .stages import Measure, Train
+from .stages import Measure, Train, curves
 
 #: protocol -> its arms: (key, label, diagram, sets)
 ARMS = {
@@ -118,14 +118,8 @@ def _final(E: np.ndarray, n: int) -> float:
 
 def learning_curves(ctx, key: str, title: str) -> Path:
     """The learning curves of arm ``key`` (its histories as trained) in the study's folder."""
-    from motorblocks.solvers import plots
-
-    a = ctx.results["arms"][key]
-    path = ctx.out / f"learning_curves_{key.replace('/', '_')}.png"
-    runs = ctx.results[key.replace("/", "_")]
-    plots.learning_curve(path, [history(r) for r in runs], smoothing=a["smoothing"], threshold=a["threshold"],
-                         E_flat=a["E_flat"], title=title, labels=[f"s{r['seed']}" for r in runs])
-    return path
+    return curves(ctx.out / f"learning_curves_{key.replace('/', '_')}.png", ctx.results[key.replace("/", "_")],
+                  title, ctx.results["arms"][key]["smoothing"])
 
 
 def jumps(E, ratio: float, window: int) -> int:

@@ -19,7 +19,7 @@ from pathlib import Path
 from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, CoSimulate, engine, history, shaping
 from .options import Config
 from motorblocks.reports.rows import reached
-from .stages import Measure
+from .stages import Measure, curves
 
 FMU_NAME = "cpg_controller.fmu"
 
@@ -80,8 +80,7 @@ def _curves(ctx) -> dict:
     sm = metadata(runs[0])["smoothing"]
     hs = [history(r) for r in runs]
     path = ctx.out / "learning_curves_all_pairs.png"
-    plots.learning_curve(path, hs, title=f"4.7 vf_cpg: {len(runs)} controllers, each on a fresh CPG", smoothing=sm,
-                         threshold=runs[0]["threshold"], E_flat=runs[0]["E_flat"], labels=[f"s{r['seed']}" for r in runs])
+    curves(path, runs, f"4.7 vf_cpg: {len(runs)} controllers, each on a fresh CPG", sm)
     conv = [r["convergence_epoch"] for r in runs]
     print(f"  controllers reaching the threshold {runs[0]['threshold']:.3g} (E_flat/4, smoothed over {sm} epochs): "
           f"{sum(c is not None for c in conv)}/{len(runs)}, {reached(conv)}")

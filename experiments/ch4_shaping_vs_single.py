@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, engine, history, shaping
+from .ch4_stages import CONTROLLER_EPOCHS, ENGINE, SHAPING, Ch4Study, engine, shaping
 from .options import Choice, Config, optimizer, sgd
-from .stages import Measure, Train
+from .stages import Measure, Train, curves
 
 _SGD = [optimizer({"type": "sgd", "lr": {"weight": 0.2, "time_constant": 0.1}})]
 OPTIMISERS = {
@@ -158,8 +158,6 @@ def _comparison(ctx) -> dict:
     learning curves of the controllers and of the single nets."""
     from scipy import stats
 
-    from motorblocks.solvers import plots
-
     cfg, res = ctx.cfg, ctx.results
     cpg, ctrl, one = res["cpgs"], res["controllers"], res["singles"]
 
@@ -173,11 +171,8 @@ def _comparison(ctx) -> dict:
         warnings.filterwarnings("ignore", message="Precision loss", category=RuntimeWarning)
         test = stats.ttest_rel(a, b) if cfg["pairs"] > 1 else None
     figs = [ctx.out / "cpg_controllers.png", ctx.out / "single_nets.png"]
-    plots.learning_curve(figs[0], [history(r) for r in ctrl], title=f"4.7 ({cfg['task']}): controllers through a CPG "
-                         "from shaping", smoothing=300, threshold=ctrl[0]["threshold"],
-                         labels=[f"s{r['seed']}" for r in ctrl])
-    plots.learning_curve(figs[1], [history(r) for r in one], title=f"4.5 ({cfg['task']}): single 9-unit nets",
-                         smoothing=300, threshold=one[0]["threshold"], labels=[f"s{r['seed']}" for r in one])
+    curves(figs[0], ctrl, f"4.7 ({cfg['task']}): controllers through a CPG from shaping", 300, E_flat=False)
+    curves(figs[1], one, f"4.5 ({cfg['task']}): single 9-unit nets", 300, E_flat=False)
     out = {"cpg_method_epochs_including_cpg": a.tolist(), "controller_epochs": a_ctrl.tolist(),
            "single_net_epochs": b.tolist(),
            "censored": {"cpg": sum(r["convergence_epoch"] is None for r in cpg),

@@ -31,7 +31,7 @@ import numpy as np
 
 from .ch4_stages import Ch4Study, history, metadata
 from .options import Config, Size, Value, check_table, optimizer, table
-from .stages import Measure, Train
+from .stages import Measure, Train, curves
 
 PROTOCOLS = ("thesis", "tuned")
 TUNED = '{ type = "adam", lr = 0.003 }'
@@ -93,8 +93,6 @@ class StaticController(Ch4Study):
 
 
 def _spreads(ctx) -> dict:
-    from motorblocks.solvers import plots
-
     out = {}
     for pr in PROTOCOLS:
         for sd, name in SPREADS.items():
@@ -102,9 +100,8 @@ def _spreads(ctx) -> dict:
             hs = [history(r) for r in runs]
             conv = [r["convergence_epoch"] for r in runs]
             path = ctx.out / f"learning_curves_{pr}_sd{sd}.png"
-            plots.learning_curve(path, hs, title=f"4.9 {name}, {pr} protocol: {len(runs)} controllers at init sd {sd}",
-                                 smoothing=metadata(runs[0])["smoothing"], threshold=runs[0]["threshold"],
-                                 E_flat=runs[0]["E_flat"], labels=[f"s{r['seed']}" for r in runs])
+            curves(path, runs, f"4.9 {name}, {pr} protocol: {len(runs)} controllers at init sd {sd}",
+                   metadata(runs[0])["smoothing"])
             out.setdefault(pr, {})[sd] = {
                 "diagram": name, "learned": sum(c is not None for c in conv), "runs": len(runs),
                 "convergence_epochs": conv, "final_E_smoothed": [float(np.mean(h[-300:])) for h in hs],

@@ -63,7 +63,7 @@ from .ch4_oscillation import STEPS
 from .ch4_stages import Ch4Study, brief, given_run, history, metadata, shaping
 from .options import Config, Size, Value, above, check_table, optimizer, steps, table
 from motorblocks.reports.rows import reached
-from .stages import Measure, Train
+from .stages import Measure, Train, curves
 
 DIAGRAM = "toy_vf"
 SIGNAL, TASK = "ctrl.y", "task.I"
@@ -267,10 +267,10 @@ def _targets(base: dict):
             rows = []
             for r in ctx.results[f"tuned_sd{sd}"]:
                 p = _start(d, r)
-                curves = {k: targets_at(d, dp, grad, p, SIGNAL, TASK, I) for k, I in FREQUENCIES.items()}
+                traces = {k: targets_at(d, dp, grad, p, SIGNAL, TASK, I) for k, I in FREQUENCIES.items()}
                 row = {"seed": r["seed"], "weights": {k: v.ravel().tolist() for k, v in d.system.unpack(p).items()
                                                       if k.startswith("ctrl.")}}
-                for k, c in curves.items():
+                for k, c in traces.items():
                     first, second = halves(c["t"], c["x_star"])
                     row[k] = {"x": float(c["x"][0]), "E": c["E"], "x_star_first_half": first,
                               "x_star_second_half": second, "amplitude": c["amplitude"],
@@ -306,8 +306,6 @@ def _pick(ctx, sd: str, rows: list[dict], learned: bool) -> int:
 
 def _figures(base: dict):
     def figures(ctx) -> dict:
-        from motorblocks.solvers import plots
-
         from .toy_targets import plot_scan, plot_targets, targets_at
 
         at_init = ctx.results["targets"]["at_init"]
@@ -322,13 +320,13 @@ def _figures(base: dict):
             of[what] = {"sd": sd, "seed": seed}
             d, dp, grad = _probed(base[sd], ctx)
             p = _start(d, ctx.results[f"tuned_sd{sd}"][j])
-            curves = {k: targets_at(d, dp, grad, p, SIGNAL, TASK, I) for k, I in FREQUENCIES.items()}
+            traces = {k: targets_at(d, dp, grad, p, SIGNAL, TASK, I) for k, I in FREQUENCIES.items()}
             got = {pr: ctx.results[f"{pr}_sd{sd}"][j]["convergence_epoch"] is not None for pr in ("thesis", "tuned")}
             title = (f"4.9 toy: reconstructed targets at the controller output, init sd {sd} seed {seed} (weights "
                      f"{', '.join(f'{k} {v[0]:.3g}' for k, v in row['weights'].items())}); learned: "
                      + ", ".join(f"{pr} {'yes' if v else 'no'}" for pr, v in got.items()))
             path = ctx.out / f"targets_sd{sd}_seed{seed}.png"
-            plot_targets(path, curves, FREQUENCIES, title=title)
+            plot_targets(path, traces, FREQUENCIES, title=title)
             figs.append((str(path), title, thesis[what]))
         path = ctx.out / "actual_targets_scan.png"
         plot_scan(path, ctx.results["scan"], FREQUENCIES)
@@ -339,9 +337,7 @@ def _figures(base: dict):
                 rs = ctx.results[f"{pr}_sd{sd}"]
                 path = ctx.out / f"learning_curves_{pr}_sd{sd}.png"
                 title = f"4.9 toy, {pr} protocol: {len(rs)} controllers at init sd {sd}"
-                plots.learning_curve(path, [history(r) for r in rs], title=title, smoothing=metadata(rs[0])["smoothing"],
-                                     threshold=rs[0]["threshold"], E_flat=rs[0]["E_flat"],
-                                     labels=[f"s{r['seed']}" for r in rs])
+                curves(path, rs, title, metadata(rs[0])["smoothing"])
                 figs.append((str(path), title, "none (the thesis shows no learning curves for the toy problem)"))
         return {"figures": figs, "of": of}
     return figures

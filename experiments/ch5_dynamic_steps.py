@@ -87,7 +87,8 @@ def figures(protocol: str, steps: dict):
     def figures(ctx) -> list[tuple]:
         from motorblocks.solvers import plots
 
-        from .ch5_stages import learning_curves
+        from .stages import curves
+        from .thesis import SMOOTHING
 
         out = ctx.out / protocol
         out.mkdir(parents=True, exist_ok=True)
@@ -96,8 +97,8 @@ def figures(protocol: str, steps: dict):
                 "1x": "higher controllers, 1x reaches", "fast": "higher controllers, 1.5-3x reaches"}
         for k, st in steps.items():
             rows = ctx.results[st.key]
-            learning_curves(out / f"curves_{k}.png", rows, f"5.12 {what[k]} ({protocol}): {len(rows)} nets",
-                            E_flat=False)
+            curves(out / f"curves_{k}.png", rows, f"5.12 {what[k]} ({protocol}): {len(rows)} nets", SMOOTHING["ch5"],
+                   E_flat=False)
             figs.append((str(out / f"curves_{k}.png"), f"5.12 ({protocol}): learning curves, {what[k]}",
                          THESIS["cpg"] if k.startswith("cpg") else "Fig 5.27 (our higher controllers' curves)"))
         first = {speed: ctx.results[steps[speed].key][0] for speed in ("1x", "fast")}

@@ -24,9 +24,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from . import options
 from .options import Config, Size, Value
-from .stages import Context, Train
-from .thesis import ThesisStudy
+from .stages import Context, Train, curves
+from .thesis import SMOOTHING, ThesisStudy
 
 #: the plant model's seed: its diagram's own (0), whatever --seed, so one model serves every seed's nets
 MODEL_SEED = 0
@@ -36,7 +37,6 @@ STEPS = Size(3000, 3000, "samples per window (the diagrams' 3000; fewer only for
 THROUGH_MODEL = {"arm": ("model", "")}
 
 
-@dataclass
 @dataclass
 class PlantModel(Train):
     """The plant model: ``diagram`` (a sysid learner) fitted here, or the run ``model_run`` names.  One record:
@@ -77,10 +77,6 @@ class ArmStudy(ThesisStudy):
     def exact_on(self, cfg: Config) -> bool:  # False in a Config made in Python without it
         return bool(cfg.values.get("exact"))
 
-    def protocol_names(self, cfg: Config) -> list[str]:
-        """``both`` (the first protocol, overriding nothing): each of the others in turn."""
-        return [p for p in self.protocols if p != "both"] if cfg.protocol == "both" else [cfg.protocol]
-
     def model_stage(self, cfg: Config) -> PlantModel:
         return PlantModel("model", diagram=self.model, seeds=[MODEL_SEED], epochs=cfg["model_epochs"],
                           model_run=cfg.values.get("model_run"))
@@ -93,23 +89,7 @@ class ArmStudy(ThesisStudy):
 
 def window(steps: int) -> dict:
     """``--steps``: the window and the task's idea of it (nothing at the diagrams' own 3000)."""
-    if steps == STEPS.default:
-        return {}
-    return {"experiment": {"steps": steps}, "blocks": {"task": {"window": float(f"{steps * 0.01:g}")}}}
-
-
-def history(run: str) -> np.ndarray:
-    """A run's E per epoch (history.csv)."""
-    return np.atleast_1d(np.genfromtxt(Path(run) / "history.csv", delimiter=",", names=True)["E"])
-
-
-def learning_curves(path: Path, rows: list[dict], title: str, *, E_flat: bool = True) -> None:
-    """The runs' E per epoch, smoothed over chapter 5's 10 epochs, with the threshold (and E_flat)."""
-    from motorblocks.solvers import plots
-
-    plots.learning_curve(path, [history(r["run"]) for r in rows], smoothing=10, title=title,
-                         threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"] if E_flat else None,
-                         labels=[f"s{r['seed']}" for r in rows])
+    return options.window(steps, task=True, shipped=STEPS.default)
 
 
 def net_figures(folder: str, label: str, stages: dict, exact: dict, thesis: dict, *, arms: int = 1,
@@ -125,7 +105,7 @@ def net_figures(folder: str, label: str, stages: dict, exact: dict, thesis: dict
         figs = []
         for k, st in stages.items():
             rows = ctx.results[st.key]
-            learning_curves(out / f"curves_{k}.png", rows, f"{label}: {len(rows)} {k} nets")
+            curves(out / f"curves_{k}.png", rows, f"{label}: {len(rows)} {k} nets", SMOOTHING["ch5"])
             drawn = draw_arm(st.diagram, st.overrides(ctx, 0) + overrides_text(exact), rows[0]["run"],
                              out / f"arm_{k}", f"{label}: {k} net, seed {rows[0]['seed']}, as the exact arm",
                              ctx.cfg.runs, arms=arms, animate=k in animated)

@@ -38,8 +38,9 @@ import numpy as np
 
 from motorblocks.diagrams.overrides import merged
 
+from . import options
 from .options import Config, Size
-from .stages import Context, Measure, Train, history, load_override
+from .stages import Context, Measure, Train, curves, load_override
 from .thesis import ThesisStudy
 
 #: the CPG's parameters in every GA, shaping and controller diagram (block "cpg"; a controller loads them into net)
@@ -220,11 +221,8 @@ def figures(ctx: Context, *, key: str, task: str, smoothing: int, folder: str) -
     for arm in ARMS:
         rows = ctx.results.get(f"{key}.{arm}")
         if rows:
-            figs[arm] = out / f"controllers_{arm}.png"
-            plots.learning_curve(figs[arm], [history(r) for r in rows], smoothing=smoothing,
-                                 title=f"{task}: {len(rows)} controllers through {arm.replace('_', ' ')} CPGs",
-                                 threshold=rows[0]["threshold"], E_flat=rows[0]["E_flat"],
-                                 labels=[f"s{r['seed']}" for r in rows])
+            figs[arm] = curves(out / f"controllers_{arm}.png", rows,
+                               f"{task}: {len(rows)} controllers through {arm.replace('_', ' ')} CPGs", smoothing)
     e, s = (np.mean(censored_epochs([r["convergence_epoch"] for r in ctx.results[f"{key}.{a}"]], ctx.cfg["epochs"])[0])
             for a in ("evolved", "shaped"))
     kinds = [p["kind"] for p in ctx.results[f"{key}.pool"]["pool"]]
@@ -308,16 +306,9 @@ class GaCpgStudy(ThesisStudy):
     #: the GA runs' seeds (SEED + 1 + r), and the draw of the evolved CPGs (default_rng([SEED, 48]) per task)
     streams = {"ga": 1, "pick": 48}
 
-    def protocol_names(self, cfg: Config) -> list[str]:
-        """``both`` (the first protocol, overriding nothing): each of the others in turn."""
-        return [p for p in self.protocols if p != "both"] if cfg.protocol == "both" else [cfg.protocol]
-
     def window(self, steps: int) -> dict:
         """The overrides of ``--steps`` (nothing at the diagrams' own 3000)."""
-        if steps == 3000:
-            return {}
-        return {"experiment": {"steps": steps}, **(
-            {"blocks": {"task": {"window": float(f"{steps * 0.01:g}")}}} if self.windowed else {})}
+        return options.window(steps, task=self.windowed)
 
     def before(self, cfg: Config) -> list:
         """Stages before the protocols' (5.7: the plant model)."""

@@ -98,3 +98,11 @@ def check_table(text: str) -> str | None:
 
 def steps(n: int) -> dict:
     return {"experiment": {"steps": n}}
+
+
+def window(n: int, task: bool = False, shipped: int = 3000) -> dict:
+    """``--steps``: nothing at the diagrams' own ``shipped`` samples, else the window of ``n`` samples (of 0.01 s)
+    and, with ``task``, the task's idea of it (a task timed on its window: the button tasks)."""
+    if n == shipped:
+        return {}
+    return {**steps(n), **({"blocks": {"task": {"window": float(f"{n * 0.01:g}")}}} if task else {})}

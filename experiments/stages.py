@@ -108,6 +108,17 @@ def history(record: dict):
     return np.load(record["history"])
 
 
+def curves(path: Path, records: list[dict], title: str, smoothing: int, *, E_flat: bool = True) -> Path:
+    """The learning curves of a Train stage's ``records`` (their histories as trained, one line per seed ``sN``),
+    smoothed over ``smoothing`` epochs, with the first run's threshold and (``E_flat``) its E_flat."""
+    from motorblocks.solvers import plots
+
+    plots.learning_curve(path, [history(r) for r in records], smoothing=smoothing, title=title,
+                         threshold=records[0]["threshold"], E_flat=records[0]["E_flat"] if E_flat else None,
+                         labels=[f"s{r['seed']}" for r in records])
+    return path
+
+
 @dataclass
 class Evaluate(Stage):
     """A metric of an earlier train stage's runs over ``starts`` random starts (the same starts for every run):

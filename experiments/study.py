@@ -73,6 +73,11 @@ class Study:
     def seeds(self, cfg: Config, n: int) -> list[int]:
         return [cfg.seed + k for k in range(n)]
 
+    def protocol_names(self, cfg: Config) -> list[str]:
+        """The protocols ``cfg`` runs: the one given, or for ``both`` (a first protocol that overrides nothing)
+        each of the others in turn."""
+        return [p for p in self.protocols if p != "both"] if cfg.protocol == "both" else [cfg.protocol]
+
     # -- the options ----------------------------------------------------------------------------------------
     @classmethod
     def all_values(cls) -> dict[str, Value]:

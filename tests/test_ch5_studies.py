@@ -16,6 +16,7 @@ from motorblocks.experiments.ch5_stages import PlantModel, window
 from motorblocks.experiments.stages import Train
 from motorblocks.experiments.ch5_two_arm import TwoArm
 from motorblocks.experiments.stages import Context
+from motorblocks.reports.survival import km_figures
 from motorblocks.experiments.options import Config
 
 SIZES = {"seeds": 2, "epochs": 100, "cpg_epochs": 50, "model_epochs": 10, "steps": 3000, "test_reaches": 3,
@@ -113,8 +114,9 @@ def test_56_charges_each_cpgs_epochs_to_the_cpg_method(tmp_path):
     joints = rows["5.8 speed"]  # one translation-only net: the thesis's "never observed" does not hold
     assert [a["values"] for a in joints["arms"]] == [[1, 0], [1, 1]] and joints["lower_is_better"] is False
     assert joints["ordering"] == "reversed: 1 translation-only"
-    (km,) = figs
-    assert Path(km[0]).is_file() and "Kaplan-Meier" in km[1] and notes == "Plant model 10 epochs."
+    assert figs == [] and notes == "Plant model 10 epochs."  # run_study adds a Kaplan-Meier figure per time row:
+    (km,) = km_figures(list(rows.values()), tmp_path)
+    assert Path(km[0]).is_file() and "Kaplan-Meier" in km[1]
 
 
 def test_the_protocols_write_the_old_experiments_overrides():
