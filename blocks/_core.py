@@ -53,6 +53,9 @@ class Port:
     optional: bool = False
     #: FMI/Modelica-style unit ("rad", "m", "1" dimensionless); "" not stated (see ``Block``)
     unit: str = ""
+    #: inputs only: bounds of every element (None: none); an exported FMU refuses a value set outside them
+    lower: float | None = None
+    upper: float | None = None
 
 
 @dataclass(frozen=True)
@@ -170,10 +173,14 @@ class Block:
         except OptionErrors as es:
             raise BlockErrors([BlockError(e.key, e.message) for e in es.errors]) from None
 
-    def declare_input(self, name: str, size: int, doc: str = "", optional: bool = False, unit: str = "") -> None:
+    def declare_input(self, name: str, size: int, doc: str = "", optional: bool = False, unit: str = "",
+                      lower: float | None = None, upper: float | None = None) -> None:
+        """An input port; ``lower``/``upper`` bound every element (as a parameter's: the diagram inputs it is fed
+        from take them, and an exported FMU refuses a value set outside them)."""
         self._not_in_u("inputs", name)
         name, size = self._new_name("inputs", name), self._size("inputs", name, size)
-        self.inputs[name] = Port(name, size, doc, optional, self._unit("inputs", name, unit))
+        self._bounds("inputs", name, lower, upper)
+        self.inputs[name] = Port(name, size, doc, optional, self._unit("inputs", name, unit), lower, upper)
 
     def declare_random(self, name: str, size: int, dist: str | float | Initialiser, per: str = "episode",
                        doc: str = "", unit: str = "") -> None:
@@ -275,9 +282,7 @@ class Block:
         if not (isinstance(dims, (tuple, list)) and len(dims) == 2 and all(_is_int(n) and n >= 1 for n in dims)):
             raise ContractError(f"params.{name}", f"{type(self).__name__}: parameter {name!r} declared with shape {shape!r}; "
                                                   "expected an integer >= 1 or a pair (rows, columns) of them")
-        if lower is not None and upper is not None and not lower <= upper:
-            raise ContractError(f"params.{name}", f"{type(self).__name__}: parameter {name!r} bounds must be consistent, "
-                                                  f"but upper (={upper:g}) < lower (={lower:g})")
+        self._bounds("params", name, lower, upper)
         self.params[name] = Param(name, (int(dims[0]), int(dims[1])),
                                   init if isinstance(init, Initialiser) else parse_initialiser(init, f"{name}.init"),
                                   group, lower, doc, upper, unit)
@@ -299,6 +304,12 @@ class Block:
                                                       f"{_KINDS[other]}; states, parameters and random inputs "
                                                       "need distinct names (they become variables of one namespace)")
         return name
+
+    def _bounds(self, kind: str, name: str, lower: float | None, upper: float | None) -> None:
+        """ContractError if both bounds are given and ``upper`` < ``lower``."""
+        if lower is not None and upper is not None and not lower <= upper:
+            raise ContractError(f"{kind}.{name}", f"{type(self).__name__}: {_KINDS[kind]} {name!r} bounds must be "
+                                                  f"consistent, but upper (={upper:g}) < lower (={lower:g})")
 
     def _unit(self, kind: str, name: str, unit: Any) -> str:
         """``unit`` in its one spelling if it is a unit (or "", not stated); ContractError otherwise."""

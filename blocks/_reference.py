@@ -71,19 +71,24 @@ def block_section(name: str, cls: type[Block]) -> list[str]:
         return out + [f"(no typical instance: {type(e).__name__}: {e})", ""]
     shown = f" (with `{_toml(dict(cls.example))}`)" if cls.example else ""
     out += [f"Declarations of a typical instance{shown}:", ""]
-    rows = [f"| input | `{p.name}` | {p.size} | {_unit(block, p.unit, 'input')} | {p.doc}{' (optional)' if p.optional else ''} |"
-            for p in block.inputs.values()]
+    rows = [f"| input | `{p.name}` | {p.size} | {_unit(block, p.unit, 'input')} | {p.doc}{' (optional)' if p.optional else ''}"
+            f"{'; ' + _bounds(p) if _bounds(p) else ''} |" for p in block.inputs.values()]
     rows += [f"| output | `{p.name}` | {p.size} | {_unit(block, p.unit, 'output')} | {p.doc} |" for p in block.outputs.values()]
     rows += [f"| {'discrete state, every ' + format(s.period, 'g') if s.period else 'state'} | `{s.name}` | {s.size} | "
              f"{_unit(block, s.unit, 'state')} | starts at {_start(s)}; {s.doc} |" for s in block.states.values()]
     rows += [f"| random input, per {r.per} | `{r.name}` | {r.size} | {_unit(block, r.unit, 'random')} | `{r.dist}`; {r.doc} |"
              for r in block.randoms.values()]
     for p in block.params.values():
-        bounds = ", ".join(b for b in (f">= {p.lower:g}" if p.lower is not None else "",
-                                      f"<= {p.upper:g}" if p.upper is not None else "") if b)
+        bounds = _bounds(p)
         rows.append(f"| parameter ({p.group}) | `{p.name}` | {p.shape[0]}x{p.shape[1]} | {_unit(block, p.unit, 'param')} | "
                     f"init `{p.init}`{'; ' + bounds if bounds else ''}; {p.doc} |")
     return out + ["| kind | name | size | unit | notes |", "| --- | --- | --- | --- | --- |", *rows, ""]
+
+
+def _bounds(decl) -> str:
+    """">= 0", "<= 1", ">= 0, <= 1" for an input port's or a parameter's bounds ("" without)."""
+    return ", ".join(b for b in (f">= {decl.lower:g}" if decl.lower is not None else "",
+                                 f"<= {decl.upper:g}" if decl.upper is not None else "") if b)
 
 
 def _types(library_only: bool) -> dict[str, type[Block]]:

@@ -109,6 +109,14 @@ def test_inconsistent_bounds_are_refused():
     with pytest.raises(BlockError, match=r"bounds must be consistent, but upper \(=1\) < lower \(=2\)"):
         B()
 
+    class In(Block):  # an input port's bounds, the same way
+        def __init__(self):
+            super().__init__()
+            self.declare_input("u", 2, lower=0.5, upper=0.25)
+
+    with pytest.raises(BlockError, match=r"In: input port 'u' bounds must be consistent, but upper \(=0.25\) < lower \(=0.5\)"):
+        In()
+
 
 # -- random inputs -----------------------------------------------------------------------------------
 RANDOM = """
