@@ -5,7 +5,8 @@ composed System), holds every block's equations to its declarations
 (``blocks.equations``), checks every port size at every connection
 (``_wiring``), reads direct feedthrough off the equations
 (``casadi.depends_on``), refuses algebraic loops with the chain of ports and
-orders the outputs (``graph``), resolves and checks units (``_units``), and
+orders the outputs (``graph``), resolves and checks units (``_units``), gives
+the diagram inputs the bounds of the ports they feed (``_bounds``), and
 stacks the equations into one CasADi ODE with qualified names.
 """
 from __future__ import annotations
@@ -20,13 +21,14 @@ from motorblocks.blocks._contract import equations
 from motorblocks.blocks._core import StartParam
 from motorblocks.core.errors import BlockError, DiagramError, Problem
 
+from ._bounds import input_bounds
 from ._units import StatedUnits, Units, resolve_units
 from ._wiring import Inbound, Source, Wiring
 from .graph import AlgebraicLoop, Node, build_graph, evaluation_order
 from .parts import Connection, Instance, ParamSetting
 from .refs import Ref
 from .subdiagram import DiagramBlock
-from .system import ParamVar, RandomVar, StateVar, System, Var
+from .system import InputVar, ParamVar, RandomVar, StateVar, System, Var
 
 
 Report = Callable[[tuple[str, ...], str, "int | None"], None]
@@ -281,11 +283,13 @@ class _Signals:
             out_vars.append(Var(oname, (y.numel(), 1), yo, unit=self.units.outputs.get(oname, "")))
             y_exprs.append(y)
             yo += y.numel()
+        bounds = input_bounds(self.instances, f.inputs, self.inbound)
         return System(
             name=name, doc=doc, t=f.t, x=f.x, u=f.u, p=f.p,
             xdot=_vstack(xdots, self.sym), y=_vstack(y_exprs, self.sym), s=_vstack(sig_exprs, self.sym),
             states=tuple(f.states),
-            inputs=tuple(Var(n, (s.stop - s.start, 1), s.start, unit=self.units.inputs[n]) for n, s in f.inputs.items()),
+            inputs=tuple(InputVar(n, (s.stop - s.start, 1), s.start, lower=bounds[n][0], upper=bounds[n][1],
+                                  unit=self.units.inputs[n]) for n, s in f.inputs.items()),
             outputs=tuple(out_vars), params=tuple(f.params), signals=tuple(signals),
             subsystems=_subsystems(self.instances), parts=_parts(self.instances), source=source,
             randoms=tuple(f.randoms),

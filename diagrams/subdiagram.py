@@ -17,9 +17,11 @@ class DiagramBlock(Block):
     def __init__(self, system: System):
         super().__init__()
         self.system = system
-        # ports as the System declares them (no declare_* checks: its names come from a diagram file)
+        # ports as the System declares them (no declare_* checks: its names come from a diagram file); an input
+        # keeps its bounds (a System built by hand may give plain Vars, without)
         for v in system.inputs:
-            self.inputs[v.name] = Port(v.name, v.size, v.doc, unit=v.unit)
+            self.inputs[v.name] = Port(v.name, v.size, v.doc, unit=v.unit, lower=getattr(v, "lower", None),
+                                       upper=getattr(v, "upper", None))
         for v in system.outputs:
             self.outputs[v.name] = Port(v.name, v.size, v.doc, unit=v.unit)
         for v in system.states:

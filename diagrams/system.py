@@ -13,7 +13,8 @@ exogenous inputs (``inputs``) followed by every block's random inputs
 (``randoms``), which the simulator draws from a seeded generator.  Matrix parameters are stored
 column-major (CasADi's ``vec``); ``pack``/``unpack`` convert to and from
 dicts of numpy arrays in their declared shapes.  Every declaration carries
-its unit (``Var.unit``; ``input_units``, ``output_units``, ... by name).
+its unit (``Var.unit``; ``input_units``, ``output_units``, ... by name),
+an exogenous input its bounds (``InputVar``).
 """
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ import numpy as np
 
 from motorblocks.blocks import Initialiser
 from motorblocks.core.errors import SolverError, valid_hint
+
+from ._describe import describe
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,15 @@ class Var:
         if c == 1:
             return [f"{self.name}[{i}]" for i in range(r)]
         return [f"{self.name}[{i},{j}]" for j in range(c) for i in range(r)]
+
+
+@dataclass(frozen=True)
+class InputVar(Var):
+    """An exogenous input: its slice of u, and bounds every element must meet (None: none), which the
+    diagram takes from the bounded input ports it feeds (``_bounds``) and an exported FMU checks."""
+
+    lower: float | None = None
+    upper: float | None = None
 
 
 @dataclass(frozen=True)
@@ -111,7 +123,7 @@ class System:
     y: ca.SX
     s: ca.SX
     states: tuple[StateVar, ...]
-    inputs: tuple[Var, ...]
+    inputs: tuple[InputVar, ...]
     outputs: tuple[Var, ...]
     params: tuple[ParamVar, ...]
     signals: tuple[Var, ...]
@@ -355,45 +367,5 @@ class System:
         return g
 
     def describe(self) -> str:
-        """A short human-readable summary of the System."""
-        lines = [f"system {self.name}: {self.nx} states, {self.nu} inputs, {self.ny} outputs, {self.np} parameters"]
-        for title, vars_ in (("inputs", self.inputs), ("outputs", self.outputs)):
-            if vars_:
-                lines.append(f"  {title}: " + ", ".join(f"{v.name}[{v.size}]{_unit_text(v)}" for v in vars_))
-        if self.randoms:
-            lines.append("  random inputs: " + ", ".join(f"{v.name}[{v.size}]{_unit_text(v)} ~ {v.dist} per {v.per}"
-                                                         for v in self.randoms))
-        if self.states:
-            lines.append("  states: " + ", ".join(f"{v.name}[{v.size}]{_unit_text(v)}{_start_text(v)}" for v in self.states))
-        if self.params:
-            lines.append("  parameters:")
-            for v in self.params:
-                flags = [v.group]
-                if v.frozen:
-                    flags.append("frozen")
-                if v.lower is not None:
-                    flags.append(f">= {v.lower:g}")
-                if v.upper is not None:
-                    flags.append(f"<= {v.upper:g}")
-                if v.unit:
-                    flags.append(f"unit {v.unit}")
-                flags.append(v.origin if v.value is not None else f"init {v.init}")
-                lines.append(f"    {v.name} {v.shape[0]}x{v.shape[1]}: " + ", ".join(flags))
-        return "\n".join(lines)
-
-
-def _unit_text(v: Var) -> str:
-    """' (unit rad)', or nothing when no unit is stated."""
-    return f" (unit {v.unit})" if v.unit else ""
-
-
-def _start_text(v: StateVar) -> str:
-    """' from uniform(0, 1)', ' from param a.x0', ' every 0.05' (nothing for fixed starts)."""
-    out = ""
-    if v.init is not None:
-        out += f" from {v.init}"
-    elif v.param is not None:
-        out += f" from parameter {v.param}"
-    if v.period is not None:
-        out += f" (discrete, every {v.period:g})"
-    return out
+        """A short human-readable summary of the System (``_describe``)."""
+        return describe(self)
