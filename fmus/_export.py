@@ -30,8 +30,9 @@ class ExportOptions:
     cvode_tol: float = 1e-5
     #: relative tolerance given to fmpy's CVode (its absolute tolerance is the same times the nominals, 1)
     cvode_rtol: float = 1e-10
-    #: inputs of the check runs: None (a smooth default signal, 0.5 sin(2 pi t / T + i) for input i),
-    #: a constant vector (nu,) or a table (steps+1, nu) on the grid; CVode holds the first row constant
+    #: inputs of the check runs: None (a smooth default signal, 0.5 sin(2 pi t / T + i) for input i, clipped
+    #: into the input's bounds), a constant vector (nu,) or a table (steps+1, nu) on the grid, inside the
+    #: bounds (the FMU refuses a value outside them); CVode holds the first row constant
     check_inputs: np.ndarray | None = None
     #: also run fmu_manipulation_toolbox's checkers when it is installed
     toolbox_check: bool = True
@@ -105,11 +106,21 @@ class ExportReport:
         return "\n".join(lines)
 
 
+def _input_bounds(system: System) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of every element of u (an input's, ``InputVar``; -inf and inf where there are none)."""
+    lo, hi = np.full(system.nu, -np.inf), np.full(system.nu, np.inf)
+    for v in system.u_vars:
+        lo[v.slice] = -np.inf if getattr(v, "lower", None) is None else v.lower
+        hi[v.slice] = np.inf if getattr(v, "upper", None) is None else v.upper
+    return lo, hi
+
+
 def _default_inputs(system: System, dt: float, steps: int) -> np.ndarray:
     t = np.arange(steps + 1) * dt
     period = max(steps * dt, dt)
-    return np.column_stack([0.5 * np.sin(2 * np.pi * t / period + i) for i in range(system.nu)]) \
+    u = np.column_stack([0.5 * np.sin(2 * np.pi * t / period + i) for i in range(system.nu)]) \
         if system.nu else np.zeros((steps + 1, 0))
+    return np.clip(u, *_input_bounds(system))  # the FMU refuses values outside an input's bounds
 
 
 def _input_table(system: System, u, steps: int) -> np.ndarray:
@@ -117,9 +128,17 @@ def _input_table(system: System, u, steps: int) -> np.ndarray:
     if a.ndim <= 1:
         if a.size != system.nu:
             raise ExportError(f"check inputs: expected {system.nu} values, found {a.size}")
-        return np.tile(a.reshape(1, system.nu), (steps + 1, 1))
-    if a.shape != (steps + 1, system.nu):
+        a = np.tile(a.reshape(1, system.nu), (steps + 1, 1))
+    elif a.shape != (steps + 1, system.nu):
         raise ExportError(f"check inputs: expected shape ({steps + 1}, {system.nu}), found {a.shape}")
+    lo, hi = _input_bounds(system)
+    out = (a < lo) | (a > hi)
+    if out.any():
+        k, j = np.argwhere(out)[0]
+        name = [n for v in system.u_vars for n in v.scalar_names()][j]
+        raise ExportError(f"check inputs: input {name} is {float(a[k, j])!r} at row {k}, outside its bounds "
+                          f"[{lo[j]:g}, {hi[j]:g}] (the FMU refuses it, as the block's input port bounds it); "
+                          f"valid: values inside them")
     return a
 
 

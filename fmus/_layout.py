@@ -5,6 +5,9 @@ indexes directly: 0 is time, then states, their derivatives, inputs,
 outputs and parameters, one scalar each, in the System's flat order.
 Every variable carries the unit of its declaration (time in ``TIME_UNIT``,
 a derivative in its state's unit per time); ``_xml`` defines the units used.
+A parameter's bounds and an input's (``InputVar``: those of the block ports
+it feeds) are the variable's min and max, which the C core checks every
+value set against (``c/mb_core.h``, mb_set).
 """
 from __future__ import annotations
 
@@ -136,6 +139,11 @@ def start_parameters(system: System) -> list[int]:
     return out
 
 
+def _nearest(value: float, lo: float | None, hi: float | None) -> float:
+    """``value`` moved into [lo, hi] (a bound None: none on that side)."""
+    return min(max(value, lo if lo is not None else value), hi if hi is not None else value)
+
+
 def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     """The FMU variables of ``system`` with parameter values ``pvec`` and
     initial states ``x0`` as start values.
@@ -174,8 +182,11 @@ def layout(system: System, pvec: np.ndarray, x0: np.ndarray) -> Layout:
     variables += [FmuVariable(f"der({n})", vr_dx + i, "local", "continuous", "calculated", derivative=vr_x + i,
                               description=f"time derivative of {n}", unit=per_time(un_))
                   for i, (n, (_, un_)) in enumerate(zip(xn, docs(system.states, "")))]
-    variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, 0.0, description=d, unit=un_)
-                  for i, (n, (d, un_)) in enumerate(zip(un, docs(system.u_vars, "input")))]
+    # an input starts at 0, or at the bound nearest to it when its bounds exclude 0
+    variables += [FmuVariable(n, vr_u + i, "input", "continuous", None, _nearest(0.0, lo, hi), description=d, unit=un_,
+                              min=lo, max=hi)
+                  for i, (n, (d, un_), (lo, hi)) in enumerate(zip(un, docs(system.u_vars, "input"),
+                                                                   bounds(system.u_vars)))]
     variables += [FmuVariable(n, vr_y + i, "output", "continuous", "calculated", description=d, unit=un_)
                   for i, (n, (d, un_)) in enumerate(zip(yn, docs(system.outputs, "output")))]
     variables += [FmuVariable(n, vr_p + i, "parameter", "tunable", "exact", float(pvec[i]), description=d, unit=un_,
