@@ -3,8 +3,9 @@
 ``Stein``: one cell.  ``CoupledOscillators``: n cells coupled through their
 drives, the locomotion CPG of chapter 6.  Both share the cell's equations
 (``stein_rates``) and the choice of where the drive a, f, k1, k2 comes from:
-trainable parameters (``drive = "params"``) or an input port ``drive`` of
-size 4 that another block (an agent, thesis 6.8) sets.
+trainable parameters (``drive = "params"``) or four input ports a, f, k1, k2
+(``drive = "inputs"``; size 1 each, with the parameters' units and bounds)
+that another block (an agent, thesis 6.8) sets.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from motorblocks.core.errors import BlockError
 from ._core import Block, Option, register
 from ._functions import sigmoid
 
-#: the drive's parameters: name -> (default, doc, unit, lower bound); the defaults oscillate (see Stein)
+#: the drive's parameters (or input ports): name -> (default, doc, unit, lower bound); the defaults oscillate (see Stein)
 DRIVE = {
     "a": (5.0, "rate of the activity x", "1/s", 0.0),
     "f": (150.0, "drive strength", "1", None),
@@ -33,7 +34,7 @@ _CELL = {
     "p": Option("float", 1.0, "decay rate of the fast variable y (1/s)"),
     "q": Option("float", 0.1, "decay rate of the slow variable z (1/s)"),
     "drive": Option("str", "params", "where a, f, k1, k2 come from: 'params' (trainable parameters) or 'inputs' "
-                                     "(an input port drive = (a, f, k1, k2))", choices=("params", "inputs")),
+                                     "(input ports a, f, k1, k2)", choices=("params", "inputs")),
 }
 
 
@@ -45,20 +46,20 @@ def stein_rates(x, y, z, fc, a, b, p, q):
 
 
 def _declare_drive(block: Block) -> None:
-    """The drive a, f, k1, k2: four parameters (group "oscillator") or one input port ``drive``."""
-    if block.config["drive"] == "inputs":
-        block.declare_input("drive", 4, "a, f, k1, k2 of the drive (see the parameters of drive = 'params')")
-        return
+    """The drive a, f, k1, k2: four parameters (group "oscillator") or four input ports of size 1, each with
+    the parameter's doc, unit and lower bound (so an FMU exported with them as inputs states and checks them)."""
+    inputs = block.config["drive"] == "inputs"
     for name, (init, doc, unit, lower) in DRIVE.items():
-        block.declare_param(name, 1, f"constant({init!r})", "oscillator", lower=lower, doc=doc, unit=unit)
+        if inputs:
+            block.declare_input(name, 1, doc, unit=unit, lower=lower)
+        else:
+            block.declare_param(name, 1, f"constant({init!r})", "oscillator", lower=lower, doc=doc, unit=unit)
 
 
 def _drive(block: Block, u: dict, p: dict) -> tuple:
-    """a, f, k1, k2 as CasADi scalars, from the parameters or the input port."""
-    if block.config["drive"] == "inputs":
-        d = u["drive"]
-        return d[0], d[1], d[2], d[3]
-    return p["a"], p["f"], p["k1"], p["k2"]
+    """a, f, k1, k2 as CasADi scalars, from the parameters or the input ports."""
+    given = u if block.config["drive"] == "inputs" else p
+    return given["a"], given["f"], given["k1"], given["k2"]
 
 
 def _declare_cells(block: Block, n: int, x0) -> None:
@@ -83,8 +84,9 @@ class Stein(Block):
     x is the cell's activity (the output a CPG passes on), y a fast
     self-excitation and z a slow adaptation variable; all start at 0.  The
     drive a, f, k1, k2 is four trainable parameters (group "oscillator") or,
-    with ``drive = "inputs"``, one input port ``drive`` = (a, f, k1, k2) that
-    another block sets.  a is bounded below by 0 (a negative a is unstable).
+    with ``drive = "inputs"``, four input ports a, f, k1, k2 (size 1 each,
+    the parameters' units and bounds) that another block sets.  a is bounded
+    below by 0 (a negative a is unstable).
 
     The thesis gives the regime a = 5, p = 1, q = 0.1, b about 50, f about
     110-340, but not one set; chosen here as the defaults: a = 5, b = 50,
@@ -199,8 +201,8 @@ class CoupledOscillators(Block):
     lambda_ji is cell j's effect on cell i (thesis eq. 6.2).  a, b, p, q, f,
     k1, k2 are the same for every cell (a Stein cell's, with the same
     defaults and bounds); ``phase`` is one number or one per cell.  The drive
-    a, f, k1, k2 is four parameters or, with ``drive = "inputs"``, an input
-    port ``drive``.
+    a, f, k1, k2 is four parameters or, with ``drive = "inputs"``, four input
+    ports a, f, k1, k2.
 
     Topology.  For the thesis's four legs the cells are 1 front-left, 2
     back-left, 3 back-right and 4 front-right (Fig 6.1).  ``topology`` names

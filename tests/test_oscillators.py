@@ -41,7 +41,12 @@ def test_declarations_and_defaults(osc):
         "a": ("constant(5)", "oscillator", 0.0), "f": ("constant(150)", "oscillator", None),
         "k1": ("constant(0)", "oscillator", None), "k2": ("constant(2)", "oscillator", None)}
     assert list(s.states) == ["x", "y", "z"] and list(s.outputs) == ["x", "y", "z"] and not s.inputs
-    assert list(osc.Stein(drive="inputs").inputs) == ["drive"] and not osc.Stein(drive="inputs").params
+    d = osc.Stein(drive="inputs")
+    # the drive as four input ports of size 1, with the parameters' docs, units and bounds
+    assert {n: (p.size, p.unit, p.lower, p.upper) for n, p in d.inputs.items()} == {
+        "a": (1, "1/s", 0.0, None), "f": (1, "1", None, None), "k1": (1, "1", None, None),
+        "k2": (1, "rad/s", None, None)} and not d.params
+    assert {n: p.doc for n, p in d.inputs.items()} == {n: v.doc for n, v in s.params.items()}
     c = osc.CoupledOscillators()
     # the default: the thesis's directed cycle 1 -> 3 -> 4 -> 2 -> 1, each cell inhibiting the next
     assert c.connections == [(0, 2), (2, 3), (3, 1), (1, 0)] and c.directed
@@ -51,7 +56,8 @@ def test_declarations_and_defaults(osc):
     assert {n: st.size for n, st in c.states.items()} == {"x": 4, "y": 4, "z": 4}
     np.testing.assert_array_equal(wrap(c).x0(), [0.1] + [0.0] * 11)
     both = osc.CoupledOscillators(coupling_input=True, drive="inputs")
-    assert {n: p.size for n, p in both.inputs.items()} == {"lam": 4, "drive": 4} and not both.params
+    assert {n: p.size for n, p in both.inputs.items()} == {"lam": 4, "a": 1, "f": 1, "k1": 1, "k2": 1}
+    assert not both.params and wrap(both).input("a").lower == 0.0 and wrap(both).input("f").lower is None
     assert osc.ring(2) == [(1, 2)] and osc.ring(5) == [(1, 2), (2, 3), (3, 4), (4, 5), (5, 1)]
     assert osc.CoupledOscillators(n=2, topology="ring").params["lam"].shape == (1, 1)
     assert osc.CoupledOscillators(coupling=[[1, 3]], strength=-0.5).params["lam"].init.args == (-0.5,)
@@ -67,7 +73,7 @@ def test_stein_derivatives_by_hand(osc):
         expect = [a * (-x + s_hand), x - 1.2 * y, x - 0.15 * z]
         np.testing.assert_allclose(ode(s, t, [x, y, z], [], P), expect, rtol=1e-13, atol=1e-15)
         assert 0.1 < s_hand < 0.9
-    # x is the output, and the drive port takes (a, f, k1, k2) in that order
+    # x is the output, and the drive's input ports are a, f, k1, k2 in that order
     np.testing.assert_allclose(np.asarray(s.out(0, [0.3, 0.2, 1.1], [], P)).ravel(), [0.3, 0.2, 1.1])
     d = wrap(osc.Stein(b=45.0, p=1.2, q=0.15, phase=0.4, drive="inputs"))
     np.testing.assert_allclose(ode(d, t, [0.3, 0.2, 3.4], [a, f, k1, k2], []), ode(s, t, [0.3, 0.2, 3.4], [], P), rtol=1e-14)
@@ -250,7 +256,7 @@ def test_input_ports_give_the_parameters_trajectories(osc):
                        ({"coupling_input": True, "drive": "inputs"}, {})]:
         v = wrap(osc.CoupledOscillators(phase=[0, 1, 2, 3], **opts))
         u = np.zeros(v.nu)
-        for name, value in (("lam", lam), ("drive", drive)):
+        for name, value in (("lam", lam), *zip(("a", "f", "k1", "k2"), drive)):
             if name in v.input_units:
                 u[v.input(name).slice] = value
         tr = simulate(v, params(v, **vals) if v.np else [], dt=0.005, steps=2000, method="rk4", u=u)
