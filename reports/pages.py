@@ -139,7 +139,7 @@ def _page(chapter: str, entries: list[dict], book: Book) -> str:
         for r in e["rows"]:
             out.append(f"- **{r['id']}** ({r['protocol'] or 'no protocol'}): {r['what']}. " + "; ".join(
                 f"{a['name']}: mean {_num(a['mean'])} {a['unit']} over {a['n']} runs"
-                + (f", {a['censored']} censored" if a["unit"] == "epochs" else "") for a in r["arms"]) + f". Thesis: {_thesis_cell(r)}" + (f" ({r['thesis']['test']})" if r["thesis"].get("test") else "")
+                + (f", {a['censored']} censored" if a["unit"] == "epochs" else "") for a in r["arms"]) + f". Thesis: {_thesis_cell(r).rstrip('.')}" + (f" ({r['thesis']['test']})" if r["thesis"].get("test") else "")
                 + f". Ordering: {r['ordering']}.")
             out += _survival_table(r)
         for f in e["figures"]:
