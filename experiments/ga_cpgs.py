@@ -82,18 +82,30 @@ class Evolve(Train):
         return overrides_text({"training": {"population": self.population, "fitness": cost}}) + super().overrides(ctx, j)
 
     def run(self, ctx: Context) -> list[dict]:
+        """The GA runs one after another, each record kept as its run is written (``stages/KEY.seeds.json``): a
+        resumed study keeps the finished runs and continues the unfinished one from its checkpoint (a thesis-size
+        GA run is half an hour of two cores)."""
         from contextlib import nullcontext
 
+        from motorblocks.core.rundir import save_json
         from motorblocks.diagrams import DiagramSpec
         from motorblocks.solvers.runs import run_training
 
         spec = DiagramSpec.of(self.diagram, self.overrides(ctx, 0), runs_dir=ctx.cfg.runs)
+        kept = ctx.out / "stages" / f"{self.key}.seeds.json"
+        done = json.loads(kept.read_text()) if kept.is_file() else {}
         spread = ctx.cfg.scheduler or ctx.cfg.workers
         with (ctx.executor(self.population) if spread else nullcontext()) as ex:
-            runs = run_training(spec, self.seeds, runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
-                                progress=ctx.cfg.progress, cost_executor=ex)
-        return [{"seed": r.seed, "run": str(r.dir), "seconds": r.seconds, "E_flat": r.E_flat,
-                 "best_cost": r.history.tolist(), "mean_cost": r.metrics["cost_mean"].tolist()} for r in runs]
+            for seed in self.seeds:
+                if str(seed) in done:
+                    print(f"  [{self.key}] seed {seed}: done before, kept ({done[str(seed)]['run']})")
+                    continue
+                (r,) = run_training(spec, [seed], runs_dir=ctx.cfg.runs, epochs=self.epochs, resume=None,
+                                    progress=ctx.cfg.progress, cost_executor=ex)
+                done[str(seed)] = {"seed": r.seed, "run": str(r.dir), "seconds": r.seconds, "E_flat": r.E_flat,
+                                   "best_cost": r.history.tolist(), "mean_cost": r.metrics["cost_mean"].tolist()}
+                save_json(kept, done)
+        return [done[str(seed)] for seed in self.seeds]
 
 
 @dataclass

@@ -102,3 +102,25 @@ def test_reproduce_plan_lists_the_stages_without_training(name, tmp_path, capsys
     out = capsys.readouterr().out
     assert "[evolve] tuned." in out and "[through] tuned." in out and "[measure] timing" in out
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_resumed_ga_stage_keeps_its_finished_runs_and_trains_only_the_rest(tmp_path, capsys):
+    """The GA runs of a stage are kept one by one (``stages/KEY.seeds.json``): a study stopped after its first GA
+    run continues with the second, the first as it was."""
+    import json
+
+    cfg = config(GeneticCpgs, "--protocol", "thesis", "--population", "4", "--generations", "2", "--ga-runs", "2",
+                 "--fitness-epochs", "50", "--steps", "20", "--no-progress", runs=tmp_path / "runs")
+    ga = stages(GeneticCpgs, cfg)["thesis.frequency.ga"]
+    (tmp_path / "out" / "stages").mkdir(parents=True)
+    ctx = Context(cfg, tmp_path / "out", GeneticCpgs())
+    first = ga.run(ctx)
+    kept = tmp_path / "out" / "stages" / f"{ga.key}.seeds.json"
+    assert [r["seed"] for r in first] == ga.seeds and set(json.loads(kept.read_text())) == {"1", "2"}
+    saved = json.loads(kept.read_text())
+    del saved["2"]  # as if the study stopped while the second GA run trained
+    kept.write_text(json.dumps(saved))
+    again = ga.run(ctx)
+    assert again[0] == first[0] and again[1]["run"] != first[1]["run"]  # the first kept, the second trained anew
+    assert again[1]["best_cost"] == first[1]["best_cost"]  # and it is the same run, to the last bit
+    assert "seed 1: done before, kept" in capsys.readouterr().out

@@ -12,14 +12,13 @@ lanes where they apply, CasADi otherwise (and always without compilation).
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from motorblocks.core.errors import SolverError
 
 from ..episodes import episodes
 from ..kernels import LaneKernel, compiler
+from ..kernels import machine
 from ..loop import Learner
 from ..optimizers import make_optimizer
 from ..rollout import Rollout
@@ -36,7 +35,7 @@ class Gradient(Learner):
     def __init__(self, system, exp, training, mask=None, compile: bool = True, threads: int | None = None):
         super().__init__(system, system.trainable_mask() if mask is None else mask & system.trainable_mask())
         self.exp, self.training, self.compile = exp, training, compile
-        self.threads = threads or os.cpu_count() or 1
+        self.threads = threads or machine.cpus()  # the CPUs this process may run on (its affinity)
         self.limit = training.diverge_above
         self.rollout = Rollout(system, exp, training.targets, times=training.times, hold=training.hold,
                                gradient=training.gradient, compile=compile)
