@@ -123,3 +123,25 @@ def test_deferred_outer_products_give_the_bits_of_adding_them_at_every_step(monk
     deferred = _result(lambda: sized(32, 150), 3, "euler", monkeypatch, DEFER=True)
     at_once = _result(lambda: sized(32, 150), 3, "euler", monkeypatch, DEFER=False)
     assert _same(deferred + at_once)
+
+
+@pytest.mark.parametrize("K", [20, 11, 9])
+def test_the_last_nets_of_a_batch_run_in_a_narrower_block_with_the_same_bits(K):
+    """K % 8 nets that fill at most half a block of 8 run in a block of 4 (2, 1) lanes: no padded lanes computed,
+    and every net's E and gradient the bits of the same nets in full blocks of 8 (lanes fixed: no narrower block)."""
+    from motorblocks.solvers import load_diagram
+    from motorblocks.solvers.episodes import episodes
+
+    d = load_diagram("vf_single", overrides=["experiment.steps=120"])
+    s, exp = d.system, d.experiment
+    rngs = [np.random.default_rng(j) for j in range(K)]
+    P = np.column_stack([s.initial_params(r) for r in rngs])
+    X0, U, _ = episodes(s, rngs, exp.steps, None, P)
+    w = Rollout(s, exp, d.training.targets, compile=False).weights
+    free = LaneKernel(s, "euler", d.training.targets)
+    fixed = LaneKernel(s, "euler", d.training.targets, lanes=free.lanes_of(K))
+    L = free.lanes_of(K)
+    assert free.tail_lanes(K, L) == (0 if L == 1 or 2 * (K % L) > L or K % L == 0 else 1 << ((K % L) - 1).bit_length())
+    E, G = free(X0, U, P, dt=exp.dt, w=w)
+    E8, G8 = fixed(X0, U, P, dt=exp.dt, w=w)
+    assert np.array_equal(E, E8) and np.array_equal(G, G8)

@@ -178,6 +178,28 @@ class LaneKernel:
         P = np.asarray(P, dtype=float).reshape(s.np, -1)
         K = P.shape[1]
         L = self.lanes_of(K)
+        tail = self.tail_lanes(K, L)
+        if tail:  # the last K % L nets in a narrower block: no padded lanes computed (the same bits per net)
+            h, U = K - K % L, _inputs(U, K, s.nu, np.asarray(w).size)
+            X0 = np.asarray(X0, dtype=float).reshape(s.nx, K)
+            opts = dict(dt=dt, w=w, checkpoint=checkpoint, grad=grad, threads=threads, pthreads=pthreads)
+            head, rest = self._at(L, X0[:, :h], U[:h], P[:, :h], **opts), self._at(tail, X0[:, h:], U[h:], P[:, h:], **opts)
+            return np.concatenate([head[0], rest[0]]), None if not grad else np.hstack([head[1], rest[1]])
+        return self._at(L, X0, U, P, dt=dt, w=w, checkpoint=checkpoint, grad=grad, threads=threads, pthreads=pthreads)
+
+    def tail_lanes(self, K: int, L: int) -> int:
+        """Lanes of a narrower last block for K nets on blocks of L (0: none): where K % L nets would fill at most
+        half a block, they run in a block of the next power of two lanes instead of L lanes, half of them padding.
+        Only with lanes chosen for the machine (not fixed) and the scalar form (the matrix form runs one net per
+        block)."""
+        r = K % L if self.lanes is None and L > 1 and K > L else 0
+        return 0 if not r or 2 * r > L else 1 << (r - 1).bit_length()
+
+    def _at(self, L: int, X0, U, P, *, dt: float, w, checkpoint: int | None, grad: bool, threads: int | None,
+            pthreads: bool):
+        """The K nets of P on blocks of L lanes."""
+        s = self.system
+        K = P.shape[1]
         w = np.ascontiguousarray(w, dtype=float).ravel()
         steps = w.size
         X0 = np.array(X0, dtype=float).reshape(s.nx, K)
