@@ -190,6 +190,7 @@ def test_a_new_horizon_step_or_weights_does_not_recompile():
     kern = LaneKernel(s, "euler", d.training.targets)
     P, X0, U = nets(s, 3, 100)
     kern(X0, U, P, dt=0.01, w=np.ones(100))
+    build.settle()  # no build of an earlier test still under way
     compiles = build.COMPILES
     for steps, dt in ((250, 0.01), (37, 0.02), (100, 0.005)):
         exp = type(d.experiment)("euler", dt, steps)

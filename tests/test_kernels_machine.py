@@ -126,9 +126,10 @@ def test_deferred_outer_products_give_the_bits_of_adding_them_at_every_step(monk
 
 
 @pytest.mark.parametrize("K", [20, 11, 9])
-def test_the_last_nets_of_a_batch_run_in_a_narrower_block_with_the_same_bits(K):
-    """K % 8 nets that fill at most half a block of 8 run in a block of 4 (2, 1) lanes: no padded lanes computed,
-    and every net's E and gradient the bits of the same nets in full blocks of 8 (lanes fixed: no narrower block)."""
+def test_the_last_nets_of_a_batch_run_in_a_narrower_block_with_the_same_bits(K, tmp_path, monkeypatch):
+    """K % 8 nets that fill at most half a block of 8 run in a block of 4 (2, 1) lanes once its library is built
+    (the first call builds it on a thread of its own and runs the padded block): no padded lanes computed, and
+    every net's E and gradient the bits of the same nets in full blocks of 8 (lanes fixed: no narrower block)."""
     from motorblocks.solvers import load_diagram
     from motorblocks.solvers.episodes import episodes
 
@@ -142,6 +143,13 @@ def test_the_last_nets_of_a_batch_run_in_a_narrower_block_with_the_same_bits(K):
     fixed = LaneKernel(s, "euler", d.training.targets, lanes=free.lanes_of(K))
     L = free.lanes_of(K)
     assert free.tail_lanes(K, L) == (0 if L == 1 or 2 * (K % L) > L or K % L == 0 else 1 << ((K % L) - 1).bit_length())
+    monkeypatch.setenv("MOTORBLOCKS_CACHE", str(tmp_path))  # a cold cache: the narrower library is not built yet
+    first = free(X0, U, P, dt=exp.dt, w=w)  # the narrower block's library is built meanwhile, on its own thread
+    assert free._tails.get(free.tail_lanes(K, L), "building") == "building"
+    build.settle()
     E, G = free(X0, U, P, dt=exp.dt, w=w)
+    tail = free.tail_lanes(K, L)
+    assert not tail or tail in free._libs  # the second call ran the narrower block
     E8, G8 = fixed(X0, U, P, dt=exp.dt, w=w)
-    assert np.array_equal(E, E8) and np.array_equal(G, G8)
+    for e, g in (first, (E, G)):
+        assert np.array_equal(e, E8) and np.array_equal(g, G8)

@@ -100,6 +100,7 @@ def test_a_new_horizon_does_not_recompile_the_matrix_form():
     kern = LaneKernel(s, "euler", d.training.targets)
     P, X0, U = nets(s, 2, 100)
     kern(X0, U, P, dt=0.01, w=np.ones(100))
+    build.settle()  # no build of an earlier test still under way
     compiles = build.COMPILES
     for steps, dt in ((250, 0.01), (37, 0.02)):
         exp = type(d.experiment)("euler", dt, steps)

@@ -77,6 +77,31 @@ def load(source: str, name: str = "lanes", extra: tuple[str, ...] = ()) -> ctype
         return dll
 
 
+#: builds under way on threads of their own (``later``); ``settle`` waits for them
+_PENDING: list[threading.Thread] = []
+
+
+def later(build, what: str) -> threading.Thread:
+    """Run ``build`` (a library's compile and load) on a daemon thread of its own; a failure is dropped (the
+    caller goes on without the library).  gcc runs outside the GIL, so the caller's calls go on meanwhile."""
+    def run():
+        try:
+            build()
+        except Exception:  # noqa: BLE001 (an optional library: its caller keeps what it has)
+            pass
+
+    t = threading.Thread(target=run, name=f"build {what}", daemon=True)
+    _PENDING.append(t)
+    t.start()
+    return t
+
+
+def settle() -> None:
+    """Wait for every build ``later`` started (tests that count compiles; a process about to fork)."""
+    while _PENDING:
+        _PENDING.pop().join()
+
+
 def _compile(source: str, lib: Path, extra: tuple[str, ...] = ()) -> None:
     global COMPILES
     cc = compiler()

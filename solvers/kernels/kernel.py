@@ -19,7 +19,7 @@ from motorblocks.core.errors import SolverError
 
 from ..integrate import check_periods
 from . import machine
-from .build import load
+from .build import later, library_path, load
 from .clib import library
 from .driver import PARAMS, driver
 from .matrix import emit_split as emit_matrix
@@ -129,6 +129,8 @@ class LaneKernel:
         self._dts: set[float] = set()
         self._intervals: dict[tuple[int, int], int] = {}
         self._starts = system.start_params()
+        #: lanes of a narrower last block -> "built" (in the cache), "building" (``build.later``) or "failed"
+        self._tails: dict[int, str] = {}
 
     def source(self, lanes: int) -> str:
         s = self.system
@@ -179,6 +181,8 @@ class LaneKernel:
         K = P.shape[1]
         L = self.lanes_of(K)
         tail = self.tail_lanes(K, L)
+        if tail and not self._tail_ready(tail):
+            tail = 0  # until its library is built (in the background): the padded block, the same bits
         if tail:  # the last K % L nets in a narrower block: no padded lanes computed (the same bits per net)
             h, U = K - K % L, _inputs(U, K, s.nu, np.asarray(w).size)
             X0 = np.asarray(X0, dtype=float).reshape(s.nx, K)
@@ -194,6 +198,26 @@ class LaneKernel:
         block)."""
         r = K % L if self.lanes is None and L > 1 and K > L else 0
         return 0 if not r or 2 * r > L else 1 << (r - 1).bit_length()
+
+    def _tail_ready(self, lanes: int) -> bool:
+        """Whether the narrower block's library is loaded; if it is not built yet, it is built on a thread of its
+        own (``build.later``) while the calls go on with padded blocks, so a first training waits for no more than
+        its one library (the compile goal); a build that fails leaves the padded blocks."""
+        if lanes in self._libs:
+            return True
+        if lanes not in self._tails:
+            name = f"lanes-L{lanes}"
+            self._tails[lanes] = "built" if library_path(self.source(lanes), name).exists() else "building"
+            if self._tails[lanes] == "building":
+                later(lambda: self.library(lanes), f"the {lanes}-lane kernel of {self.system.name}")
+        if self._tails[lanes] == "built" or lanes in self._libs:
+            try:
+                self.library(lanes)
+            except SolverError:
+                self._tails[lanes] = "failed"
+                return False
+            return True
+        return False
 
     def _at(self, L: int, X0, U, P, *, dt: float, w, checkpoint: int | None, grad: bool, threads: int | None,
             pthreads: bool):
