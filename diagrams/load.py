@@ -7,7 +7,6 @@ Nothing in a file is run as code.
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -20,6 +19,7 @@ from motorblocks.core.errors import BlockError, DiagramError, Problem, valid_hin
 from ._names import check_exported_names
 from ._params import BlockParams
 from ._ports import read_inputs, read_outputs
+from ._set import apply_overrides, apply_set, blame_overrides
 from ._source import Source, read_source
 from ._store import LIBRARY, DiskStore, Store, find_diagram, library_names
 from ._units import StatedUnits
@@ -63,45 +63,6 @@ class Diagram:
         return self.settings.get("training")
 
 
-def apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
-    """Apply ``key.path=value`` settings (value in TOML syntax, else a string); return errors."""
-    errors = []
-    for item in overrides:
-        if "=" not in item:
-            errors.append(f"--set {item!r}: expected KEY=VALUE, e.g. training.epochs=200")
-            continue
-        key, raw = item.split("=", 1)
-        try:
-            value = tomllib.loads(f"v = {raw}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = raw
-        parts = key.strip().split(".")
-        node = data
-        for part in parts[:-1]:
-            nxt = node.setdefault(part, {})
-            if not isinstance(nxt, dict):
-                errors.append(f"--set {item!r}: {part} is not a table")
-                break
-            node = nxt
-        else:
-            node[parts[-1]] = value
-    return errors
-
-
-def _blame_overrides(problems: Sequence[Problem], top: str, overrides: Sequence[str]) -> list[Problem]:
-    """A problem in the top file at a key a --set gave (or inside it) is located at "--set ITEM", not at file:line."""
-    given = {}
-    for item in overrides:
-        key, sep, _ = item.partition("=")
-        if sep:
-            given[".".join(k.strip() for k in key.split("."))] = item  # a later --set of a key wins
-    out = []
-    for p in problems:
-        item = next((i for k, i in given.items() if p.key == k or p.key.startswith(k + ".")), None) if p.file == top else None
-        out.append(p if item is None else Problem(f"--set {item}", None, p.key, p.message))
-    return out
-
-
 class _Loader:
     def __init__(self, store: Store, section_names: tuple[str, ...] | None = None):
         #: where every file and params file is read (disk, or a DiagramSpec)
@@ -109,6 +70,8 @@ class _Loader:
         #: the top-level tables besides [diagram] and [blocks]; None: any (kept unread)
         self.section_names = section_names
         self.problems: list[Problem] = []
+        #: every key a --set gave or created -> the item (its problems are located at the --set)
+        self.given: dict[str, str] = {}
         self.broken: set[str] = set()
         self.files: list[Path] = []
         #: per included file being loaded: inner parameter names an outer ``load`` will supply
@@ -137,9 +100,9 @@ class _Loader:
             self.problems.append(prob)
             return None, None
         self.files.append(path)
-        for item in overrides:  # the command line is at fault, not the file: the problem is located at "--set ITEM"
-            for e in apply_overrides(src.data, [item]):
-                self.problems.append(Problem(f"--set {item}", None, "--set", e.removeprefix(f"--set {item!r}: ")))
+        if not stack:  # the command line is at fault, not the file: the problem is located at "--set ITEM"
+            problems, self.given = apply_set(src.data, overrides)
+            self.problems += problems
         self.top_keys(src)
         dia = self.diagram_table(src)
         name, doc = self.header(src, dia, path.stem)
@@ -394,7 +357,7 @@ def load_diagram(name: str | Path, overrides: Sequence[str] = (), runs_dir: str 
     if src is not None and sections:
         settings = loader.sections(src, system, sections)
     if loader.problems or system is None:
-        problems = _blame_overrides(loader.problems, str(path), overrides)
+        problems = blame_overrides(loader.problems, str(path), loader.given)
         raise DiagramError(problems or [Problem(str(path), None, "diagram", "could not be composed")])
     return Diagram(path, system, tuple(loader.files), src.data, settings, getattr(store, "runs_dir", None))
 

@@ -11,6 +11,8 @@ are in the corpus tests/diagrams/bad/ (load_*_values, load_run_*, input_*refused
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -308,6 +310,42 @@ def test_problems_of_the_file_itself_stay_located_in_it(tmp_path):
 def test_a_good_set_still_applies(tmp_path):
     d = load_diagram(FLAT, overrides=["experiment.steps=7"], runs_dir=tmp_path)
     assert d.experiment.steps == 7
+    # a key's parts may have spaces around the dots, as in TOML
+    assert load_diagram(FLAT, overrides=["experiment . steps=8"], runs_dir=tmp_path).experiment.steps == 8
+
+
+#: --set values that cannot be read as they are written: each refused as the file's own text would be
+UNREADABLE_SETS = [
+    ("training.epochs=" + "9" * 5000, "a number of thousands of digits; expected a 64-bit integer or a float"),
+    ("x=[" + "9" * 5000 + "]", "a number of thousands of digits"),
+    ("x=" + "{a=" * 3000 + "1" + "}" * 3000, "arrays or inline tables nested more than 64 deep; a setting needs a few"),
+    ("x=" + "[" * 3000 + "1" + "]" * 3000, "arrays or inline tables nested more than 64 deep"),
+    ("training." + ".".join(["a"] * 3000) + "=1", "a key of 3001 parts; a setting's key has at most 64"),
+]
+
+
+@pytest.mark.parametrize("item, text", UNREADABLE_SETS, ids=["long-int", "long-int-in-array", "deep-table", "deep-array",
+                                                             "deep-key"])
+def test_a_set_that_cannot_be_read_is_refused_at_the_set(item, text, tmp_path, capsys):
+    with pytest.raises(DiagramError) as e:
+        load_diagram(FLAT, overrides=[item], runs_dir=tmp_path)
+    (p,) = e.value.problems
+    assert p.file == f"--set {item[:100]}...({len(item)} characters)" and p.key == "--set" and text in p.message
+    err = _cli_error(["check", str(FLAT), "--set", item, "--runs", str(tmp_path)], capsys)
+    assert err.startswith(f"motorblocks check: error: --set {item[:100]}...({len(item)} characters): --set: ")
+    assert text in err and len(err) < 400  # the item shown cut, not 5000 digits
+    # and through the real console script: no traceback, exit 2
+    r = subprocess.run([str(Path(sys.executable).parent / "motorblocks"), "check", str(FLAT), "--set", item,
+                        "--runs", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and text in r.stderr
+
+
+def test_a_table_only_a_set_makes_is_the_sets_problem(tmp_path, capsys):
+    # 'foo' exists only because the --set made it: its problem is the --set's, not the file's (which has no line for it)
+    with pytest.raises(DiagramError) as e:
+        load_diagram(FLAT, overrides=["foo.bar=1"], runs_dir=tmp_path)
+    assert [(p.file, p.key) for p in e.value.problems] == [("--set foo.bar=1", "foo")]
+    assert "unknown section" in str(e.value)
 
 
 # -- (3) messages: run:NAME stays inside the runs directory -------------------------------------------
