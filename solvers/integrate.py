@@ -6,6 +6,7 @@ times.  The grid is ``t_k = k dt``, k = 0..steps.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -17,13 +18,27 @@ from motorblocks.diagrams.system import System
 from .integrators import INTEGRATORS, fixed_step_methods, integrator
 
 
+def period_problem(period: float, dt: float) -> str | None:
+    """Why a discrete state's ``period`` is not a whole number of steps ``dt`` ('period P, which is not ...'),
+    else None."""
+    m = period / dt
+    if math.isfinite(m) and m >= 1 - 1e-9 and abs(m - round(m)) <= 1e-9 * max(1.0, m):
+        return None
+    head = f"period {period:g}, which is not a whole number of steps dt = {dt:g}"
+    if not math.isfinite(m):
+        return f"{head}; expected a period of a whole number of steps dt (choose a larger dt)"
+    if m < 1:
+        return f"{head}; expected a period of at least one step dt (e.g. {dt:g} or {2 * dt:g})"
+    lo, hi = math.floor(m) * dt, math.ceil(m) * dt
+    return f"{head}; expected a multiple of dt (e.g. {lo:g} or {hi:g}), or a dt dividing {period:g}"
+
+
 def check_periods(system: System, dt: float) -> None:
     """Every discrete state's period must be a whole number of steps dt."""
     for v in system.discrete:
-        m = v.period / dt
-        if m < 1 - 1e-9 or abs(m - round(m)) > 1e-9 * max(1.0, m):
-            raise SolverError(f"discrete state {v.name} has period {v.period:g}, which is not a whole number of steps "
-                              f"dt = {dt:g}; choose dt dividing {v.period:g} (or a period that is a multiple of dt)")
+        why = period_problem(v.period, dt)
+        if why:
+            raise SolverError(f"discrete state {v.name} has {why}")
 
 
 def sampled_update(system: System, dt: float) -> ca.Function | None:

@@ -18,6 +18,7 @@ from motorblocks.core.errors import OptionError, OptionErrors, SolverError, vali
 from motorblocks.core.options import Option, read_options
 
 from .inputs import INTERPOLATIONS, InputTable, read_csv, table
+from .integrate import period_problem
 from .integrators import INTEGRATORS
 from .losses import LOSSES, Target
 from .optimizers import OPTIMIZERS
@@ -169,6 +170,7 @@ class ExperimentSection:
     name = "experiment"
 
     def missing(self, ctx) -> Experiment:
+        _check_periods(Experiment().dt, ctx)
         return Experiment()
 
     def read(self, data: Any, ctx) -> Experiment:
@@ -179,7 +181,28 @@ class ExperimentSection:
         interp = kw.pop("interp", "linear")
         if kw.get("inputs") is not None:
             kw["inputs"] = _input_table(kw["inputs"], interp, ctx)
-        return Experiment(**kw)
+        exp = Experiment(**kw)
+        if all(k in kw for k in ("dt", "steps") if k in data):  # dt and steps as given (else reported already)
+            _check_periods(exp.dt, ctx)
+        return exp
+
+
+def _check_periods(dt: float, ctx) -> None:
+    """Every discrete state's period (a ZeroOrderHold's ``period``) must be a whole number of steps dt: located at
+    the block's key in this file (the include, for a block inside a sub-diagram)."""
+    if ctx.system is None:
+        return
+    blocks = ctx.source.data.get("blocks")
+    for v in ctx.system.discrete:
+        why = period_problem(v.period, dt)
+        if not why:
+            continue
+        path = v.name.rpartition(".")[0]
+        top = path.split(".")[0]
+        table = blocks.get(top) if isinstance(blocks, dict) else None
+        keys = ("blocks", top, "period") if path == top and isinstance(table, dict) and "period" in table else ("blocks", top)
+        where = "" if len(keys) == 3 else f"block {path} (its period): "
+        ctx.problem(keys, f"{where}discrete state {v.name} has {why}", ctx.line(*keys))
 
 
 def _input_table(raw: Any, interp: str, ctx) -> InputTable | None:

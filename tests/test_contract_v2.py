@@ -181,9 +181,12 @@ def test_zero_order_hold_samples_and_holds(tmp_path, method):
 def test_discrete_period_must_be_a_whole_number_of_steps(tmp_path):
     path = tmp_path / "zoh.toml"
     path.write_text(ZOH.format(period=0.015))
-    s = load_diagram(path).system
+    with pytest.raises(DiagramError, match=r"zoh.toml:11: blocks.hold.period: discrete state hold.h has period 0.015, "
+                                           r"which is not a whole number of steps dt = 0.01"):
+        load_diagram(path)  # the diagram's own dt: refused as it is loaded (check), at the block's key
+    s = load_diagram(path, overrides=["experiment.dt=0.005"]).system
     with pytest.raises(SolverError, match=r"discrete state hold.h has period 0.015, which is not a whole number of steps"):
-        simulate(s, [], dt=0.01, steps=10)
+        simulate(s, [], dt=0.01, steps=10)  # another dt, given to the solver: refused there
 
 
 def test_training_through_a_sampled_controller(tmp_path):
