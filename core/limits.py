@@ -39,6 +39,10 @@ MAX_STEPS              10_000_000  ``[experiment] steps``.  The thesis's longest
                                    is 6000 steps; a trajectory keeps every state per
                                    step (8 B x states x steps: 10^7 steps of 10 states
                                    are 800 MB).
+MAX_TIME               10^9        ``[experiment]`` stop time ``dt * steps`` (and so ``dt``), in time
+                                   units.  The thesis's longest window is 60; a time
+                                   that overflows (dt = 1e308) or a step of years
+                                   makes no trajectory, only a NaN or a divergence.
 MAX_EPOCHS             10_000_000  ``[training] epochs`` (and windows counted in epochs):
                                    the thesis trains for 10^3-10^4 epochs; the history
                                    keeps a row per epoch.
@@ -93,6 +97,7 @@ MAX_BLOCKS_TOTAL = _limit("MAX_BLOCKS_TOTAL", 10_000)
 MAX_INCLUDES = _limit("MAX_INCLUDES", 1_000)
 MAX_DEPTH = _limit("MAX_DEPTH", 32)
 MAX_STEPS = _limit("MAX_STEPS", 10_000_000)
+MAX_TIME = _limit("MAX_TIME", 1_000_000_000)
 MAX_EPOCHS = _limit("MAX_EPOCHS", 10_000_000)
 MAX_SAMPLES = _limit("MAX_SAMPLES", 10_000_000)
 MAX_PLOTS = _limit("MAX_PLOTS", 100)

@@ -105,7 +105,9 @@ POSITIVE = "a positive number"
 def experiment_schema() -> dict[str, Option]:
     return {
         "method": Option("str", "euler", "integration method", choices=tuple(INTEGRATORS), noun="method"),
-        "dt": Option("float", 0.01, "step size (fixed-step methods) and output interval", above=0.0, expect=POSITIVE),
+        "dt": Option("float", 0.01, "step size (fixed-step methods) and output interval; dt * steps at most "
+                                    "MAX_TIME (core/limits.py)", above=0.0, expect=POSITIVE, maximum=limits.MAX_TIME,
+                     env="MAX_TIME"),
         "steps": Option("int", 3000, "number of steps of dt", minimum=1, expect="a positive integer",
                         maximum=limits.MAX_STEPS, env="MAX_STEPS"),
         "rtol": Option("float", 1e-8, "relative tolerance (adaptive methods)", above=0.0, expect=POSITIVE),
@@ -183,8 +185,22 @@ class ExperimentSection:
             kw["inputs"] = _input_table(kw["inputs"], interp, ctx)
         exp = Experiment(**kw)
         if all(k in kw for k in ("dt", "steps") if k in data):  # dt and steps as given (else reported already)
-            _check_periods(exp.dt, ctx)
+            if _stop_time_ok(exp, ctx):
+                _check_periods(exp.dt, ctx)
         return exp
+
+
+def _stop_time_ok(exp: Experiment, ctx) -> bool:
+    """Whether the stop time dt * steps is at most MAX_TIME (finite: a time that overflows is no grid); reported
+    when it is not."""
+    stop = exp.dt * exp.steps
+    if stop <= limits.MAX_TIME:
+        return True
+    ctx.problem(("experiment", "dt"), f"expected dt and steps with dt * steps (the stop time) at most "
+                                      f"{limits.MAX_TIME:_} time units, found dt = {exp.dt:g} and steps = "
+                                      f"{exp.steps:_} (dt * steps = {stop:g}); {limits.raise_hint('MAX_TIME')}",
+                ctx.line("experiment", "dt"))
+    return False
 
 
 def _check_periods(dt: float, ctx) -> None:
