@@ -46,12 +46,17 @@ class InputTable:
             R, _ = system.draw_randoms(None, len(tgrid) - 1)
             out[system.n_in:] = R
         t = np.asarray(self.time)
+        driven: dict[int, str] = {}  # element of u -> the column that drives it
         for col, values in self.columns.items():
             name, idx = _column_target(col, names, self.where)
             v = names[name]
             series = self._sample(t, np.asarray(values), tgrid)
             rows = range(v.size) if idx is None else [idx]
             for i in rows:
+                if v.offset + i in driven:  # 'u' and 'u[0]': the later would silently win
+                    raise SolverError(f"{self.where}: columns {driven[v.offset + i]!r} and {col!r} both drive "
+                                      f"{v.name}[{i}]; expected one column per input element")
+                driven[v.offset + i] = col
                 out[v.offset + i] = series
         missing = [f"{v.name}" for v in vars_ if np.isnan(out[v.slice]).any()]
         if missing:
@@ -141,10 +146,21 @@ def read_rows(path: str | Path) -> tuple[list[str], np.ndarray]:
         raise SolverError(f"{path}:1: the first column of an input CSV must be 'time' "
                           f"(found {rows[0][0] if rows else 'an empty file'!r})")
     header = [h.strip() for h in rows[0]]
+    _no_repeats(header, path)
     data = [_row(r, header, path, i) for i, r in enumerate(rows[1:], start=2)]
     if not data:
         raise SolverError(f"{path}: no rows under the header")
     return header, np.array(data, dtype=float)
+
+
+def _no_repeats(header: list[str], path: Path) -> None:
+    """A column name given twice is refused (the second would silently win), naming both positions."""
+    first: dict[str, int] = {}
+    for i, h in enumerate(header, start=1):
+        if h in first:
+            raise SolverError(f"{path}:1: column {h!r} is given twice, as columns {first[h]} and {i} of the header; "
+                              "expected each column name once (time, then one column per input or input element)")
+        first[h] = i
 
 
 def _row(r: list[str], header: list[str], path: Path, line: int) -> list[float]:

@@ -184,6 +184,12 @@ class ExperimentSection:
         if kw.get("inputs") is not None:
             kw["inputs"] = _input_table(kw["inputs"], interp, ctx)
         exp = Experiment(**kw)
+        if exp.inputs is not None and ctx.system is not None and ctx.whole and ctx.system.inputs:
+            try:  # the columns against the diagram's inputs, as a simulation or a training takes them
+                exp.inputs.on_grid(ctx.system, np.zeros(1))
+            except SolverError as e:
+                ctx.problem(("experiment", "inputs"), str(e).removeprefix("experiment.inputs: "),
+                            ctx.line("experiment", "inputs"))
         if all(k in kw for k in ("dt", "steps") if k in data):  # dt and steps as given (else reported already)
             if _stop_time_ok(exp, ctx):
                 _check_periods(exp.dt, ctx)

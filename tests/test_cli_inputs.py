@@ -54,3 +54,31 @@ def test_inputs_through_simulate_train_and_the_fmu_check(tmp_path, capsys):
                  "--check-inputs", str(tmp_path / "bad.csv")]) == 2
     err = capsys.readouterr().err
     assert "column 'J' is not an input of the diagram" in err and not (tmp_path / "x.fmu").exists()
+
+
+def test_an_input_csv_that_names_a_column_twice_is_refused_and_nothing_is_written(tmp_path, capsys):
+    """Before: the second of two columns of a name silently drove the input; now refused with the file, the column and
+    both positions, through [experiment] inputs (check) and simulate --inputs, with no run directory left."""
+    d = tmp_path / "driven.toml"
+    d.write_text(DRIVEN)
+    runs = tmp_path / "runs"
+    text = "column 'I' is given twice, as columns 2 and 3 of the header; expected each column name once"
+    (tmp_path / "drive.csv").write_text("time,I,I\n0,0,5\n1,1,5\n")
+    assert main(["check", str(d), "--runs", str(runs)]) == 2
+    err = capsys.readouterr().err
+    assert f"driven.toml:15: experiment.inputs: {tmp_path / 'drive.csv'}:1: {text}" in err and err.count("error:") == 1
+    (tmp_path / "drive.csv").write_text("time,I\n0,0\n1,1\n")
+    (tmp_path / "twice.csv").write_text("time, I ,I\n0,0,5\n1,1,5\n")  # the same name once its spaces are trimmed
+    for verb in ("simulate", "train"):
+        argv = [verb, str(d), "--runs", str(runs)] + (["--inputs", str(tmp_path / "twice.csv")] if verb == "simulate" else
+                                                       ["--no-progress", "--set", 'experiment.inputs="twice.csv"'])
+        assert main(argv) == 2
+        out, err = capsys.readouterr()
+        assert f"twice.csv:1: {text}" in err and "Traceback" not in err and err.count("error:") == 1
+        assert not runs.exists() or list(runs.rglob("*")) == []
+    # 'I' drives every element of I and 'I[0]' the first again: refused too, naming both
+    (tmp_path / "both.csv").write_text("time,I,I[0]\n0,0,5\n1,1,5\n")
+    assert main(["simulate", str(d), "--runs", str(runs), "--inputs", str(tmp_path / "both.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "both.csv: columns 'I' and 'I[0]' both drive I[0]; expected one column per input element" in err
+    assert not runs.exists() or list(runs.rglob("*")) == []

@@ -294,9 +294,8 @@ def test_training_refuses_undriven_inputs_and_bad_tables(tmp_path):
     with pytest.raises(SolverError, match=r"driven has inputs \['I'\] and nothing drives them"):
         train(load_diagram(path), progress=False)
     path.write_text(DRIVEN.format(inputs='inputs = { time = [0, 1], J = [0, 1] }'))
-    d = load_diagram(path)
-    with pytest.raises(SolverError, match=r"column 'J' is not an input of the diagram"):
-        d.experiment.exogenous(d.system)
+    with pytest.raises(DiagramError, match=r"driven.toml:\d+: experiment.inputs: column 'J' is not an input of the diagram"):
+        load_diagram(path)  # refused as it is loaded (check), not first by the training
     path.write_text(DRIVEN.format(inputs='inputs = "missing.csv"'))
     with pytest.raises(DiagramError, match=r"experiment.inputs: .*missing.csv: no such input file"):
         load_diagram(path)
