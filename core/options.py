@@ -10,7 +10,7 @@ choices, defaults and "valid: ..." hints, so nothing is written twice.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 from . import limits
@@ -27,6 +27,7 @@ KINDS = {
     "ints": "a non-empty list of integers",
     "floats": "a number or a non-empty list of numbers",
     "rates": "a number, or a table of parameter group = number, e.g. { weight = 0.2, time_constant = 0.1 }",
+    "table": "a table of options",
     "any": "a value",
 }
 
@@ -79,6 +80,10 @@ class Option:
     items_env: str | None = None
     #: a file path: the diagram loader makes a relative one relative to the diagram file that gives it
     path: bool = False
+    #: a ``table``'s own keys (checked as ``read_options`` checks a table; a problem is keyed ``KEY.SUBKEY``)
+    schema: Schema | None = field(default=None, compare=False)
+    #: a ``table``'s check across its keys, given the checked table: raises OptionError (key: the subkey)
+    relate: Callable[[dict], None] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -196,6 +201,8 @@ class Option:
             return self._sizes(key, value, bad)
         if k == "ints":
             return self._ints(key, value)
+        if k == "table":
+            return self._table(key, value, bad)
         if k == "floats":
             items = [value] if _is_num(value) else value
             if not isinstance(items, list) or not items or not all(_is_num(n) for n in items):
@@ -205,6 +212,21 @@ class Option:
                 self._number(key, float(n), value)
             return [float(n) for n in items]
         return self._rates(key, value, bad)
+
+    def _table(self, key: str, value: Any, bad: Callable[[], OptionError]) -> dict[str, Any]:
+        """A ``table`` value: its keys checked against ``schema`` (unknown ones named, required ones asked for),
+        then ``relate`` (given the table with the defaults filled in); every problem at once (OptionErrors), each
+        keyed ``key.SUBKEY``.  The keys given, checked: a default stays the reader's to fill in."""
+        if not isinstance(value, Mapping):
+            raise bad()
+        try:
+            out = read_options(key, self.schema or {}, value)
+            if self.relate is not None:
+                self.relate(out)
+        except OptionError as es:
+            errors = es.errors if isinstance(es, OptionErrors) else [es]
+            raise OptionErrors([OptionError(f"{key}.{e.key}", e.message) for e in errors]) from None
+        return {k: v for k, v in out.items() if k in value}
 
     def _rates(self, key: str, value: Any, bad: Callable[[], OptionError]) -> float | dict[str, float]:
         """A ``rates`` value: a number or {group: number}."""

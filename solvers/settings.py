@@ -163,6 +163,9 @@ def _checked(ctx, sec: tuple[str, ...], schema: dict[str, Option], data: dict) -
             continue
         try:
             out[k] = schema[k].check(k, v)
+        except OptionErrors as es:  # a table's own keys (KEY.SUBKEY)
+            for e in es.errors:
+                ctx.problem(sec + tuple(e.key.split(".")), e.message, ctx.line(*sec, *e.key.split(".")))
         except OptionError as e:
             ctx.problem(sec + (k,), e.message, ctx.line(*sec, k))
     return out

@@ -224,6 +224,44 @@ def test_a_bad_fitness_is_one_clear_message(fitness, says):
         GeneticAlgorithm(load_diagram("cpg_mean").system, None, None, fitness=fitness)
 
 
+@pytest.mark.parametrize("value, where, says", [
+    ("1", "training.fitness", 'expected a table like { diagram = "vf_ga", prefix = "net.", epochs = 800, last = 50 }, '
+                              "found 1"),
+    ('"vf_ga"', "training.fitness", "expected a table like"),
+    ('{ diagram = "vf_ga", epoch = 10 }', "training.fitness.epoch", "fitness has no option 'epoch'; did you mean 'epochs'?"),
+    ('{ prefix = "net." }', "training.fitness.diagram", "fitness needs option 'diagram' (a string)"),
+    ('{ diagram = 3 }', "training.fitness.diagram", "expected a string, found 3"),
+    ('{ diagram = "vf_ga", epochs = 0 }', "training.fitness.epochs", "expected an integer >= 1, found 0"),
+    ('{ diagram = "vf_ga", last = 0 }', "training.fitness.last", "expected an integer >= 1, found 0"),
+    ('{ diagram = "vf_ga", epochs = 10, last = 50 }', "training.fitness.last",
+     "expected an integer >= 1 and <= epochs (10), found 50"),
+    ('{ diagram = "vf_ga", last = 900 }', "training.fitness.last", "expected an integer >= 1 and <= epochs (800), found 900"),  # the default epochs
+    ('{ diagram = "vf_ga", set = "experiment.steps=10" }', "training.fitness.set", "expected a list of strings"),
+    ('{ diagram = "vf_ga", set = [1] }', "training.fitness.set", "expected a list of strings, found [1]"),
+    ('{ diagram = "vf_ga", runs = false }', "training.fitness.runs", "expected a string, found False"),
+])
+def test_check_refuses_a_bad_fitness_at_its_key(value, where, says, tmp_path, capsys):
+    """Before: fitness had no schema (Option "any"): --set training.fitness=1 was an AttributeError traceback, and an
+    unknown key passed unnoticed."""
+    from motorblocks.cli import main
+
+    item = f"training.fitness={value}"
+    assert main(["check", "ch4/ga_frequency", "--runs", str(tmp_path), "--set", item]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "Traceback" not in err and err.count("error:") == 1
+    assert f"--set {item}: {where}: {says}" in err, err
+
+
+def test_a_good_fitness_passes_check_and_keeps_only_the_keys_given(tmp_path):
+    d = load_diagram("ch4/ga_frequency", overrides=['training.fitness={ diagram = "vf_ga", prefix = "net.", last = 5, '
+                                                    'set = ["experiment.steps=10"] }'], runs_dir=tmp_path)
+    assert d.training.learner_options["fitness"] == {"diagram": "vf_ga", "prefix": "net.", "last": 5,
+                                                      "set": ["experiment.steps=10"]}
+    # one key of the file's table changed by a --set (the studies' form), the rest kept
+    d = load_diagram("ch4/ga_frequency", overrides=["training.fitness.epochs=60"], runs_dir=tmp_path)
+    assert d.training.learner_options["fitness"] == {"diagram": "vf_ga", "prefix": "net.", "epochs": 60, "last": 50}
+
+
 def test_train_spreads_the_costs_over_workers_with_the_same_generations(tmp_path, capsys):
     from motorblocks.cli import main
 

@@ -34,7 +34,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from motorblocks.core.errors import SolverError
+from motorblocks.core import limits
+from motorblocks.core.errors import OptionError, SolverError
 from motorblocks.core.options import Option
 
 from ..loop import Learner
@@ -115,6 +116,24 @@ def next_generation(strings: np.ndarray, cost: np.ndarray, rng: np.random.Genera
 
 
 # --------------------------------------------------------------------------- the learner
+FITNESS_EXAMPLE = 'a table like { diagram = "vf_ga", prefix = "net.", epochs = 800, last = 50 }'
+#: the keys of ``fitness``: what a string costs (TrainingCost)
+FITNESS = {
+    "diagram": Option("str", required=True, doc="the diagram a string's cost trains (a file or a shipped name)"),
+    "prefix": Option("str", "", "where the GA's block sits in that diagram, e.g. \"net.\" (its parameters' prefix)"),
+    "epochs": Option("int", 800, "epochs of training a fresh controller through the decoded block", minimum=1,
+                     maximum=limits.MAX_EPOCHS, env="MAX_EPOCHS"),
+    "last": Option("int", 50, "the cost: the mean E over the last this many of those epochs (<= epochs)", minimum=1),
+    "set": Option("strs", [], "--set overrides of that diagram, e.g. [\"experiment.steps=2000\"]"),
+    "runs": Option("str", "runs", "the runs directory its run:NAME references are resolved in"),
+}
+
+
+def _last_within_epochs(f: dict) -> None:
+    if f["last"] > f["epochs"]:
+        raise OptionError("last", f"expected an integer >= 1 and <= epochs ({f['epochs']}), found {f['last']}")
+
+
 @LEARNERS.register
 class GeneticAlgorithm(Learner):
     name = "ga"
@@ -130,8 +149,9 @@ class GeneticAlgorithm(Learner):
         "tournament": Option("int", 3, "individuals per selection tournament", minimum=1),
         "elite": Option("int", 2, "best individuals passed on unchanged", minimum=0),
         "population": Option("int", 100, "individuals per generation (thesis: 100)", minimum=2, maximum=100_000),
-        "fitness": Option("any", None, "the cost of a string: { diagram = \"vf_cpg\", prefix = \"net.cpg.\", "
-                                       "epochs = 800, last = 50 } (a controller trained through the decoded block)"),
+        "fitness": Option("table", None, "the cost of a string: { diagram = \"vf_cpg\", prefix = \"net.cpg.\", "
+                                         "epochs = 800, last = 50 } (a controller trained through the decoded block)",
+                          expect=FITNESS_EXAMPLE, schema=FITNESS, relate=_last_within_epochs),
     }
 
     def __init__(self, system, exp, training, mask=None, compile: bool = True, bits: int = 10, ranges=None,
