@@ -112,6 +112,9 @@ MAX_FMU_XML_BYTES = _limit("MAX_FMU_XML_BYTES", 50_000_000)
 MAX_FMU_VARIABLES = _limit("MAX_FMU_VARIABLES", 100_000)
 #: the file system's limit on one part of a path (POSIX NAME_MAX); not a setting
 NAME_MAX = 255
+#: a diagram's name names its runs' folder: at most this many bytes in UTF-8 (a name of 100 characters of another
+#: script can be 400), NAME_MAX less room for what is appended to it in a file name ("<name>.fmu"); not a setting
+NAME_BYTES = NAME_MAX - 55
 #: a seed is written into file names (``-s<seed>``): at most 2^63 - 1, 19 digits
 MAX_SEED = 2**63 - 1
 

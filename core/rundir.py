@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import sys
 import tempfile
@@ -121,8 +120,15 @@ def command_line() -> str:
     return " ".join([Path(sys.argv[0]).name] + sys.argv[1:])
 
 
-#: one part of a run reference: a diagram name or a run directory's name (no path separators, no '..')
-_RUN_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
+def _run_part(part: str) -> bool:
+    """Whether ``part`` can be one part of a run reference: a diagram name or a run directory's name.  Letters and
+    digits of any script (a diagram's name may be "réseau", and its runs are under runs/réseau/), '_', '-' and
+    '.', starting with a letter, a digit or '_', with no '..': never a path separator, nor a way out of the
+    runs directory."""
+    return (bool(part) and (part[0].isalnum() or part[0] == "_") and ".." not in part
+            and all(c.isalnum() or c in "_-." for c in part))
+
+
 RUN_REF_FORM = "run:NAME (the latest run of diagram NAME) or run:NAME/ID (one run directory under the runs directory)"
 
 
@@ -130,7 +136,7 @@ def _run_ref(spec: str) -> tuple[str, str]:
     """'run:NAME' or 'run:NAME/ID' -> (NAME, ID or ''); a ValueError for anything that could leave the runs directory."""
     ref = spec[4:].rstrip("/")
     parts = ref.split("/")
-    if len(parts) > 2 or not all(_RUN_PART.fullmatch(p) and ".." not in p for p in parts):
+    if len(parts) > 2 or not all(_run_part(p) for p in parts):
         raise ValueError(f"{spec!r}: not a valid run reference; expected {RUN_REF_FORM}, where NAME and ID are "
                          f"names of letters, digits, '_', '-' and '.', with no '..', no other '/' or '\\' and no absolute path")
     return parts[0], parts[1] if len(parts) == 2 else ""

@@ -153,6 +153,10 @@ class _Loader:
             name = stem
         elif self.long_name(src, ("diagram", "name"), name, "a name (it names the run directories)"):
             name = stem
+        elif len(name.encode("utf-8")) > limits.NAME_BYTES:
+            self.add(src, ("diagram", "name"), f"expected a name of at most {limits.NAME_BYTES} bytes in UTF-8 (it names "
+                     f"the run directories), found one of {len(name.encode('utf-8'))} bytes ({len(name)} characters)")
+            name = stem
         doc = dia.get("doc", "")
         if not isinstance(doc, str):
             self.add(src, ("diagram", "doc"), f"expected a string, found {doc!r}")

@@ -350,7 +350,8 @@ def test_a_table_only_a_set_makes_is_the_sets_problem(tmp_path, capsys):
 
 # -- (3) messages: run:NAME stays inside the runs directory -------------------------------------------
 BAD_REFS = ["run:..", "run:../outside", "run:../outside/r1", "run:cpg/..", "run:cpg/../../etc", "run:/etc/passwd",
-            "run:cpg/r1/extra", "run:a\\..\\b", "run:", "run:.", "run:cpg/.", "run:c..pg", "run:~root", "run:C:/x"]
+            "run:cpg/r1/extra", "run:a\\..\\b", "run:", "run:.", "run:cpg/.", "run:c..pg", "run:~root", "run:C:/x",
+            "run:a\uff0fb", "run:-x", "run:x\u0301", "run:r\u00e9seau/..", "run:a b"]
 
 
 @pytest.mark.parametrize("spec", BAD_REFS)
@@ -371,6 +372,31 @@ def test_valid_run_references_resolve_inside_the_runs_directory(tmp_path):
     for spec in ["run:cpg", "run:cpg/", "run:cpg/20240101-120000-s0", "run:cpg/20240101-120000-s0/"]:
         assert resolve_params_file(spec, tmp_path, runs) == want
         assert run_params_path(spec, runs) == want
+
+
+@pytest.mark.parametrize("name", ["r\u00e9seau", "\u30cd\u30c3\u30c8", "net_\u00e9tat-2"])
+def test_a_run_reference_takes_a_diagram_name_of_any_script(name, tmp_path):
+    # a diagram's name is letters and digits of any script (str.isalnum), and names its runs' folder: run:NAME takes it
+    runs = tmp_path / "runs"
+    (runs / name / "20240101-120000-s0").mkdir(parents=True)
+    np.savez(runs / name / "20240101-120000-s0" / "params.npz", x=np.zeros(1))
+    want = runs / name / "20240101-120000-s0" / "params.npz"
+    for spec in [f"run:{name}", f"run:{name}/20240101-120000-s0"]:
+        assert resolve_params_file(spec, tmp_path, runs) == want and run_params_path(spec, runs) == want
+
+
+def test_a_diagram_named_in_another_script_is_trained_then_used_as_run_name(tmp_path, capsys):
+    d = tmp_path / "r.toml"
+    d.write_text(FLAT.read_text().replace('name = "flat"', 'name = "r\u00e9seau"'))
+    runs = tmp_path / "runs"
+    assert main(["train", str(d), "--runs", str(runs), "--epochs", "1", "--no-progress"]) == 0
+    assert [p.name for p in runs.iterdir()] == ["r\u00e9seau"]
+    capsys.readouterr()
+    assert main(["simulate", str(d), "--runs", str(runs), "--params", "run:r\u00e9seau"]) == 0, capsys.readouterr()
+    other = tmp_path / "other.toml"  # and a diagram's load = "run:NAME"
+    other.write_text(FLAT.read_text().replace('name = "flat"', 'name = "other"')
+                     .replace('[blocks.ctrl]\ntype = "CTRNN"\n', '[blocks.ctrl]\ntype = "CTRNN"\nload = "run:r\u00e9seau"\n'))
+    assert load_diagram(other, runs_dir=runs).system.param("ctrl.W").value is not None
 
 
 def test_run_dotdot_does_not_read_outside_the_runs_directory(tmp_path, capsys):
