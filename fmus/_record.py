@@ -12,8 +12,10 @@ motorblocks owns no domain yet; ``RECORD`` is the one place naming the folder.
 diagram, the run it was exported from (relative to the runs directory), the
 block, whether the run learned, the experiment's grid and method, and the
 values its task inputs were evaluated at.  Parameters from a file that is not
-in a run directory (one copied elsewhere, say) are recorded as that: the
-run's ``dir``, ``id`` and ``ref`` are null, never a path of this machine.  ``cosim`` reads it (``read``) to
+in a run directory of the runs directory (one copied elsewhere, say) are
+recorded as that: the run's ``dir``, ``id`` and ``ref`` are null and ``params``
+is the file's name, never a path of this machine (nor a ``run:`` reference made
+of its folders' names).  ``cosim`` reads it (``read``) to
 co-simulate on the run's grid with the run's method.
 """
 from __future__ import annotations
@@ -34,17 +36,18 @@ MAX_BYTES = 64 * 1024
 
 
 #: what the record says of parameters that come from no run directory
-NOT_A_RUN = "the parameters were read from a file outside any run directory"
+NOT_A_RUN = ("the parameters were read from a params file outside the runs directory (params: its name; no path "
+             "of the machine that exported it is recorded)")
 
 
 def make(*, diagram: str, file: str, shipped: bool, run: Path | None, block: str | None, meta: dict, dt: float,
-         steps: int, method: str, rtol: float, eval_inputs: dict | None) -> dict:
+         steps: int, method: str, rtol: float, eval_inputs: dict | None, params: str | None = None) -> dict:
     """The record of an FMU exported from the run directory ``run`` (``runs/<diagram>/<id>``) with metadata ``meta``;
-    ``run`` None: from a parameters file in no run directory."""
+    ``run`` None: from a parameters file in no run directory, named ``params`` (a file name, no folders)."""
     from motorblocks import __version__
 
     if run is None:
-        of_run = {"dir": None, "id": None, "ref": None, "note": NOT_A_RUN}
+        of_run = {"dir": None, "id": None, "ref": None, **({"params": params} if params else {}), "note": NOT_A_RUN}
     else:
         ref = f"{run.parent.name}/{run.name}"
         of_run = {"dir": ref, "id": run.name, "ref": f"run:{ref}"}
@@ -79,11 +82,12 @@ def run_of(folder: Path, runs_dir: Path | None = None) -> Path | None:
     return folder
 
 
-def for_run(d, run: Path | None, block: str | None = None, runs_dir: Path | None = None) -> dict:
+def for_run(d, run: Path | None, block: str | None = None, runs_dir: Path | None = None,
+            params: Path | None = None) -> dict:
     """The record of an FMU of diagram ``d`` (as loaded for the run, with the run's overrides) exported from
-    the run directory ``run`` (the folder of the parameters file), of its sub-diagram instance ``block`` if
-    given; it names no path of this machine.  A folder that is no run directory (``run_of``) is recorded as
-    no run."""
+    the run directory ``run`` (the folder of the parameters file ``params``), of its sub-diagram instance
+    ``block`` if given; it names no path of this machine.  A folder that is no run directory (``run_of``; of
+    ``runs_dir`` when given) is recorded as no run, with the name of ``params``."""
     from motorblocks.core.rundir import read_metadata
     from motorblocks.diagrams import LIBRARY
 
@@ -95,7 +99,8 @@ def for_run(d, run: Path | None, block: str | None = None, runs_dir: Path | None
     exp = d.experiment
     return make(diagram=d.name, file=path.relative_to(lib).as_posix() if shipped else path.name, shipped=shipped,
                 run=run, block=block, meta={} if run is None else read_metadata(run), dt=exp.dt, steps=exp.steps,
-                method=exp.method, rtol=exp.rtol, eval_inputs=evals)
+                method=exp.method, rtol=exp.rtol, eval_inputs=evals,
+                params=None if run is not None or params is None else Path(params).name)
 
 
 def files(record: dict) -> dict[str, str]:

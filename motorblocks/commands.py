@@ -256,7 +256,8 @@ def cmd_export(args) -> int:
         from motorblocks.solvers.inputs import read_csv
 
         check = read_csv(args.check_inputs).on_grid(system, exp.grid(), whole_u=True).T
-    record = for_run(d, ppath.parent if ppath else None, args.block or getattr(args, "blocks", None))
+    record = for_run(d, ppath.parent if ppath else None, args.block or getattr(args, "blocks", None),
+                     runs_dir=Path(args.runs), params=ppath)
     print(exporter.export(system, p, out, exp, check_inputs=check,
                           record=record))
     source = (f"run {record['run']['dir']}" if record["run"].get("dir") else

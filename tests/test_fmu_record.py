@@ -73,3 +73,36 @@ def test_the_export_command_records_a_params_file_elsewhere_as_no_run(d, tmp_pat
     assert rec["run"]["ref"] is None and rec["run"]["dir"] is None
     record, warning = _record.read(fmu)
     assert warning is None and record.run is None
+
+
+def test_a_copied_run_outside_the_runs_directory_is_recorded_as_its_params_file(d, tmp_path):
+    """A copy of a run directory (its metadata with it) outside the runs directory is no run of it: recorded by its
+    params file's name, not as the ``run:`` reference its folders' names would make."""
+    copy = _a_run(tmp_path / "some")  # some/single_oscillation/<id>, metadata and all
+    rec = _record.for_run(d, copy, runs_dir=tmp_path / "runs", params=copy / PARAMS)["run"]
+    assert {k: rec[k] for k in ("dir", "id", "ref", "params")} == {"dir": None, "id": None, "ref": None,
+                                                                   "params": PARAMS}
+    assert rec["note"] == _record.NOT_A_RUN and "learned" not in rec
+    rec = _record.for_run(d, copy, runs_dir=tmp_path / "some", params=copy / PARAMS)["run"]  # its own runs directory
+    assert rec["ref"] == f"run:{DIAGRAM}/{copy.name}" and "params" not in rec
+
+
+def test_the_export_command_records_a_copied_run_by_its_params_file(d, tmp_path, monkeypatch, capsys):
+    """Before: ``export --run /elsewhere/DIAGRAM/ID/params.npz`` (a copied run) recorded ref 'run:DIAGRAM/ID', a run
+    the runs directory does not hold: the command did not say which runs directory a run must be in."""
+    copy = _a_run(tmp_path / "elsewhere")
+    p = d.system.initial_params(np.random.default_rng(0))
+    np.savez(copy / PARAMS, **d.system.unpack(p))
+    (tmp_path / "runs").mkdir()
+    monkeypatch.chdir(tmp_path / "runs")
+    fmu = tmp_path / "osc.fmu"
+    assert main(["export", DIAGRAM, "--run", str(copy / PARAMS), "--out", str(fmu), "--runs", str(tmp_path / "runs"),
+                 "--set", OUTPUTS, "--fmi", "2", "--kind", "cs"]) == 0
+    assert "(not a run directory)" in capsys.readouterr().out
+    with zipfile.ZipFile(fmu) as zf:
+        text = zf.read(_record.RECORD_PATH).decode()
+    rec = json.loads(text)["run"]
+    assert rec["ref"] is None and rec["dir"] is None and rec["params"] == PARAMS
+    assert "run:" not in text and str(tmp_path) not in text and "elsewhere" not in text
+    record, warning = _record.read(fmu)
+    assert warning is None and record.run is None
