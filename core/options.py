@@ -82,7 +82,8 @@ class Option:
     path: bool = False
     #: a ``table``'s own keys (checked as ``read_options`` checks a table; a problem is keyed ``KEY.SUBKEY``)
     schema: Schema | None = field(default=None, compare=False)
-    #: a ``table``'s check across its keys, given the checked table: raises OptionError (key: the subkey)
+    #: a ``table``'s check across its keys, given the checked table (or an ``any`` value's own check, given the
+    #: value): raises OptionError (key: the subkey, or "" for the value as a whole)
     relate: Callable[[dict], None] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -170,6 +171,11 @@ class Option:
 
         k = self.kind
         if k == "any":
+            if self.relate is not None:  # an open value's own check (e.g. a table of ranges by group)
+                try:
+                    self.relate(value)
+                except OptionError as e:
+                    raise OptionError(f"{key}.{e.key}" if e.key else key, e.message) from None
             return value
         if k == "int":
             if not _is_int(value):

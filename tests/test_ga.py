@@ -289,3 +289,22 @@ def test_a_cpg_is_classified_as_a_stable_oscillator_or_damped():
     s = d.system
     quiet = s.pack({"cpg.W": np.zeros((6, 6)), "cpg.T": np.ones((6, 1))})  # no coupling: settles at sigma(0)
     assert classify_cpg(d, quiet, ["cpg.x[4]", "cpg.x[5]"], stop_time=60).kind == "damped"
+
+
+@pytest.mark.parametrize("value, says", [
+    ("1", "expected a table such as { weight = [-16, 16], time_constant = [0.5, 5.5] }, found 1"),
+    ("{ weight = [3, 1] }", "expected [low, high] with low < high, found [3, 1]"),
+    ('{ weight = [-1, "a"] }', "expected [low, high] with low < high, found [-1, 'a']"),
+    ("{ weight = [-1, 0, 1] }", "expected [low, high] with low < high, found [-1, 0, 1]"),
+])
+def test_check_refuses_bad_ranges_in_one_message(value, says, tmp_path, capsys):
+    """Before: ranges was an open value: --set training.ranges=1 passed check and crashed the training."""
+    from motorblocks.cli import main
+
+    item = f"training.ranges={value}"
+    assert main(["check", "ch4/ga_frequency", "--runs", str(tmp_path), "--set", item]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "Traceback" not in err and err.count("error:") == 1
+    assert f"--set {item}: training.ranges" in err and says in err, err
+    assert main(["check", "ch4/ga_frequency", "--runs", str(tmp_path), "--set",
+                 "training.ranges={ weight = [-8, 8] }"]) == 0

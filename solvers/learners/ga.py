@@ -129,6 +129,18 @@ FITNESS = {
 }
 
 
+def _ranges_table(value) -> None:
+    """``ranges``: a table of parameter groups, each [low, high] with low < high (finite numbers)."""
+    example = "a table such as { weight = [-16, 16], time_constant = [0.5, 5.5] }"
+    if not isinstance(value, Mapping):
+        raise OptionError("", f"expected {example}, found {value!r}")
+    for group, pair in value.items():
+        ok = (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                               and np.isfinite(x) for x in pair))
+        if not ok or not pair[0] < pair[1]:
+            raise OptionError(str(group), f"expected [low, high] with low < high, found {pair!r} ({example})")
+
+
 def _last_within_epochs(f: dict) -> None:
     if f["last"] > f["epochs"]:
         raise OptionError("last", f"expected an integer >= 1 and <= epochs ({f['epochs']}), found {f['last']}")
@@ -142,7 +154,7 @@ class GeneticAlgorithm(Learner):
     options = {
         "bits": Option("int", 10, "bits per parameter (Gray code)", minimum=2, maximum=30),
         "ranges": Option("any", None, "range of each parameter group, e.g. { weight = [-16, 16], time_constant = "
-                                      "[0.5, 5.5] } (default: those, the thesis's)"),
+                                      "[0.5, 5.5] } (default: those, the thesis's)", relate=_ranges_table),
         "crossover": Option("float", 0.6, "probability of one-point crossover per pair", minimum=0.0, maximum=1.0),
         "mutation": Option("float", None, "probability of a flip per bit (default: 1 / string length)",
                            minimum=0.0, maximum=1.0),
