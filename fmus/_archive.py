@@ -279,6 +279,7 @@ def probe_binary(fmu: FmuFile, unzipped: Path, names: list[str]) -> None:
         said = f" (it says: {log[-1]})" if log else ""
         raise FmuRefused(f"{fmu.path.name}: its binary fails to initialise: {e}{said}") from None
     finally:
+        _FMI2["log"] = None  # later messages: fmpy's own printer
         if made:
             try:
                 model.freeInstance()
@@ -286,14 +287,33 @@ def probe_binary(fmu: FmuFile, unzipped: Path, names: list[str]) -> None:
                 pass
 
 
+#: the FMI 2.0 callbacks of every probe, made once and kept for the process (``_fmi2_callbacks``)
+_FMI2: dict = {}
+
+
 def _fmi2_callbacks(log: list[str]):
-    """FMI 2.0 callbacks whose logger keeps the FMU's messages in ``log`` (fmpy formats them)."""
+    """FMI 2.0 callbacks whose logger keeps the FMU's messages in ``log`` (fmpy formats them) until the next probe.
+
+    fmpy formats an FMI 2.0 message (a C format and its arguments) through a proxy in its logging library, which
+    keeps the *last* logger given to ``addLoggerProxy`` in a global and calls it for every FMI 2.0 FMU of the
+    process, fmpy's own default ones included.  A logger made per probe would be freed with the probe and leave that
+    global dangling: the next FMU to log through fmpy's defaults would call freed memory (seen: an FMI 2.0 FMU that
+    refuses a value, after an imported FMU was probed, crashed the process).  So one logger is registered, once, and
+    kept: it writes into the log of the probe under way and hands every other message to fmpy's own printer."""
     from fmpy import calloc, free
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
+                           fmi2CallbackLoggerTYPE, printLogMessage)
+
+    _FMI2["log"] = log
+    if "callbacks" in _FMI2:
+        return _FMI2["callbacks"]
 
     def logger(component, instance, status, category, message):
-        log.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
+        sink = _FMI2.get("log")
+        if sink is None:
+            printLogMessage(component, instance, status, category, message)
+        else:
+            sink.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
 
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -307,5 +327,6 @@ def _fmi2_callbacks(log: list[str]):
         addLoggerProxy(byref(cb))
     except Exception:  # noqa: BLE001  (without the proxy the messages are unformatted; they are only shown)
         pass
+    _FMI2["callbacks"], _FMI2["logger"] = cb, logger  # kept: fmpy's proxy calls it from now on
     return cb
 

@@ -122,3 +122,45 @@ def test_check_inputs_outside_the_bounds_are_refused_with_where(driven, tmp_path
         export_fmu(driven, driven.initial_params(np.random.default_rng(0)), tmp_path / "driven.fmu", dt=0.005,
                    steps=10, options=ExportOptions(cvode=False, toolbox_check=False, check_inputs=u))
     assert not (tmp_path / "driven.fmu").exists()
+
+
+PROBED_THEN_LOGGED = """
+import gc, sys
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Model
+from motorblocks.fmus import ExportOptions, export_fmu
+from motorblocks.fmus._archive import _FMI2, _fmi2_callbacks
+from motorblocks.solvers import load_diagram
+
+log = []
+_fmi2_callbacks(log)  # what probing an imported FMI 2.0 FMU registers with fmpy's logging proxy
+_FMI2["log"] = None   # the probe is over
+del log
+gc.collect()
+s = load_diagram(sys.argv[1]).system
+export_fmu(s, s.initial_params(np.random.default_rng(0)), sys.argv[2], dt=0.005, steps=10,
+           options=ExportOptions(fmi=2, cvode=False, toolbox_check=False))
+md = read_model_description(sys.argv[2])
+m = FMU2Model(guid=md.guid, unzipDirectory=extract(sys.argv[2]), modelIdentifier=md.modelExchange.modelIdentifier,
+              instanceName="after")
+m.instantiate()  # fmpy's default callbacks: their logger is the proxy
+vr = {v.name: v.valueReference for v in md.modelVariables}
+try:
+    m.setReal([vr["a"]], [-1.0])  # refused: the FMU logs through the proxy
+except FMICallException:
+    print("refused")
+"""
+
+
+def test_an_fmi2_fmu_logs_through_fmpys_defaults_after_an_imported_fmu_was_probed(tmp_path):
+    """fmpy's FMI 2.0 logging proxy calls the last logger registered with it for every FMU of the process: the
+    probe's must outlive the probe (before: freed with it, so the next FMU that logged crashed the process)."""
+    import subprocess
+    import sys
+
+    (tmp_path / "driven.toml").write_text(DRIVEN)
+    r = subprocess.run([sys.executable, "-c", PROBED_THEN_LOGGED, str(tmp_path / "driven.toml"),
+                        str(tmp_path / "after.fmu")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "refused" in r.stdout, (r.returncode, r.stderr[-2000:])
