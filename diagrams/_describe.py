@@ -8,14 +8,10 @@ every fingerprint of the Systems it changes for.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from .system import StateVar, System, Var
-
-
-def describe(system: System) -> str:
-    """A short human-readable summary of ``system``."""
+def describe(system) -> str:
+    """A short human-readable summary of ``system`` (a ``System``; this module imports nothing of system.py, which
+    calls it)."""
     s = system
     lines = [f"system {s.name}: {s.nx} states, {s.nu} inputs, {s.ny} outputs, {s.np} parameters"]
     for title, vars_ in (("inputs", s.inputs), ("outputs", s.outputs)):
@@ -43,18 +39,18 @@ def describe(system: System) -> str:
     return "\n".join(lines)
 
 
-def _unit_text(v: Var) -> str:
+def _unit_text(v) -> str:
     """' (unit rad)', or nothing when no unit is stated."""
     return f" (unit {v.unit})" if v.unit else ""
 
 
-def _bounds_text(v: Var) -> str:
+def _bounds_text(v) -> str:
     """' >= 0', ' >= 0 <= 1' for an input with bounds (nothing without, and for outputs)."""
     lo, hi = getattr(v, "lower", None), getattr(v, "upper", None)
     return (f" >= {lo:g}" if lo is not None else "") + (f" <= {hi:g}" if hi is not None else "")
 
 
-def _start_text(v: StateVar) -> str:
+def _start_text(v) -> str:
     """' from uniform(0, 1)', ' from param a.x0', ' every 0.05' (nothing for fixed starts)."""
     out = ""
     if v.init is not None:
