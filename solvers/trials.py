@@ -110,15 +110,18 @@ class Trials:
 
 
 def episodes(system, rngs: Sequence[np.random.Generator], steps: int, P: np.ndarray | None = None,
-             fixed: dict[str, float] | None = None):
+             fixed: dict[str, float] | None = None, exo: np.ndarray | None = None):
     """Each generator's episode: start states (nx, K), inputs (K, nu, steps+1), and the drawn task inputs by name.
-    ``fixed`` pins random inputs by name (e.g. an agent's exploration noise to 0).
+    ``fixed`` pins random inputs by name (e.g. an agent's exploration noise to 0); ``exo``: the exogenous inputs
+    (n_in, steps + 1) every column shares (zeros when None).
 
     The values of ``System.draw_randoms`` and then ``System.x0`` from each generator, in their order (the same
     numbers), from a plan made once per system: an epoch of chapter 6 draws its starts in microseconds."""
     K = len(rngs)
     base, randoms, drawn_starts, param_starts = _plan(system)
     X0, U, drawn = np.repeat(base[:, None], K, axis=1), np.zeros((K, system.nu, steps + 1)), {}
+    if exo is not None:
+        U[:, :system.n_in] = exo
     for name in (r[4] for r in randoms if r[4]):
         drawn[name] = np.zeros(K)
     for j, rng in enumerate(rngs):

@@ -1,11 +1,11 @@
-"""K episodes at once (solvers/episodes.py) are, column by column, the bits of one episode per column."""
+"""K episodes at once (solvers.trials.episodes) are, column by column, the bits of one episode per column."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from motorblocks.solvers import load_diagram
-from motorblocks.solvers.episodes import episodes
+from motorblocks.solvers.trials import episodes
 
 
 @pytest.mark.parametrize("name", ["ch4/vf_ga", "ch5/two_link_sysid", "ch6/gait_walk", "ch4/single_oscillation"])
@@ -15,7 +15,7 @@ def test_k_episodes_at_once_are_one_episode_per_column_to_the_bit(name, tmp_path
     exo = np.linspace(0, 1, s.n_in * (steps + 1)).reshape(s.n_in, steps + 1) if s.n_in else None
     P = np.column_stack([s.initial_params(np.random.default_rng(100 + j)) for j in range(K)])
     gens = [np.random.default_rng(j) for j in range(K)]
-    X0, U, drawn = episodes(s, gens, steps, exo, P)
+    X0, U, drawn = episodes(s, gens, steps, P, exo=exo)
     assert X0.shape == (s.nx, K) and U.shape == (K, s.nu, steps + 1)
     for j in range(K):
         rng = np.random.default_rng(j)

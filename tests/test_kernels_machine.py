@@ -131,13 +131,13 @@ def test_the_last_nets_of_a_batch_run_in_a_narrower_block_with_the_same_bits(K, 
     (the first call builds it on a thread of its own and runs the padded block): no padded lanes computed, and
     every net's E and gradient the bits of the same nets in full blocks of 8 (lanes fixed: no narrower block)."""
     from motorblocks.solvers import load_diagram
-    from motorblocks.solvers.episodes import episodes
+    from motorblocks.solvers.trials import episodes
 
     d = load_diagram("vf_single", overrides=["experiment.steps=120"])
     s, exp = d.system, d.experiment
     rngs = [np.random.default_rng(j) for j in range(K)]
     P = np.column_stack([s.initial_params(r) for r in rngs])
-    X0, U, _ = episodes(s, rngs, exp.steps, None, P)
+    X0, U, _ = episodes(s, rngs, exp.steps, P)
     w = Rollout(s, exp, d.training.targets, compile=False).weights
     free = LaneKernel(s, "euler", d.training.targets)
     fixed = LaneKernel(s, "euler", d.training.targets, lanes=free.lanes_of(K))

@@ -16,12 +16,12 @@ import numpy as np
 
 from motorblocks.core.errors import SolverError
 
-from ..episodes import episodes
 from ..kernels import LaneKernel, compiler
 from ..kernels import machine
 from ..loop import Learner
 from ..optimizers import make_optimizer
 from ..rollout import Rollout
+from ..trials import episodes
 from ._base import LEARNERS
 from ._base import bounds, clamp
 
@@ -70,7 +70,7 @@ class Gradient(Learner):
 
     def step(self, k, P, rngs, alive):
         # each column its own episode (task inputs, random starts), drawn from its own generator
-        X0, U, drawn = episodes(self.system, rngs, self.exp.steps, self.exo, P)
+        X0, U, drawn = episodes(self.system, rngs, self.exp.steps, P, exo=self.exo)
         E, G = self._evaluate(X0, U, P)
         ok = alive & np.isfinite(E) & np.all(np.isfinite(G), axis=0) & (E <= self.limit)
         E_used, G_used = np.where(ok, E, 0.0), np.where(ok[None, :], G, 0.0)
