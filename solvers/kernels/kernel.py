@@ -210,14 +210,14 @@ class LaneKernel:
             self._tails[lanes] = "built" if library_path(self.source(lanes), name).exists() else "building"
             if self._tails[lanes] == "building":
                 later(lambda: self.library(lanes), f"the {lanes}-lane kernel of {self.system.name}")
-        if self._tails[lanes] == "built" or lanes in self._libs:
-            try:
-                self.library(lanes)
-            except SolverError:
-                self._tails[lanes] = "failed"
-                return False
-            return True
-        return False
+        if self._tails[lanes] != "built":  # building (a later call finds it in _libs) or failed
+            return False
+        try:
+            self.library(lanes)
+        except SolverError:
+            self._tails[lanes] = "failed"
+            return False
+        return True
 
     def _at(self, L: int, X0, U, P, *, dt: float, w, checkpoint: int | None, grad: bool, threads: int | None,
             pthreads: bool):
